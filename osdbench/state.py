@@ -1,0 +1,369 @@
+"""The state layout: the one module that indexes raw state vectors.
+
+Layout (paper / authors' code, RBDL convention)::
+
+    q  in R^67 = [root xyz (3) | root quaternion x,y,z (3) | 20 joints x 3 Euler ZXY (60) | root quat w (1)]
+    qd in R^66 = [root linear velocity (3) | root angular velocity (3) | joint angle rates (60)]
+
+Conventions (chosen here, tested in ``tests/test_state.py`` and ``tests/test_rigid_body.py``):
+
+* world frame is z up, metres, radians;
+* the root quaternion is (x, y, z, w), real part last, and rotates root-frame vectors into the world;
+* root linear and angular velocity in ``qd`` are expressed in the **world** frame, so that
+  ``q_{t+1} = q_t + qd_t dt`` holds for the position and ``quat_{t+1} = quat_t + 0.5 (omega * quat_t) dt``
+  for the rotation (paper appendix E);
+* each joint is a chain of revolute joints Z, X, Y: ``R_joint = Rz(a) @ Rx(b) @ Ry(c)`` for angles (a, b, c).
+
+Pinocchio uses ``q = [xyz, quat xyzw, joints]`` and a LOCAL-frame root velocity; the conversion lives here
+too (``to_pinocchio_q`` and friends) so that no other module does index arithmetic on raw vectors.
+All torch functions accept arbitrary leading dimensions ``(...)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+N_JOINTS = 20  # ball joints of the proxy character
+Q_DIM = 67
+QD_DIM = 66
+
+# --- q (67) -------------------------------------------------------------------------------
+ROOT_POS = slice(0, 3)
+ROOT_QUAT_XYZ = slice(3, 6)
+JOINT_ANGLES = slice(6, 66)
+ROOT_QUAT_W = slice(66, 67)
+
+# --- qd (66) and every tangent-space quantity (torques, forces, accelerations) ------------
+QD_ROOT_LIN = slice(0, 3)
+QD_ROOT_ANG = slice(3, 6)
+QD_JOINTS = slice(6, 66)
+
+#: the three gain groups used by the PD controller and the force clamps
+TANGENT_GROUPS = {"translation": QD_ROOT_LIN, "rotation": QD_ROOT_ANG, "joints": QD_JOINTS}
+
+
+def tangent_group_index(device=None) -> torch.Tensor:
+    """(66,) long tensor: 0 for root translation, 1 for root rotation, 2 for joint coordinates."""
+    idx = torch.full((QD_DIM,), 2, dtype=torch.long, device=device)
+    idx[QD_ROOT_LIN] = 0
+    idx[QD_ROOT_ANG] = 1
+    return idx
+
+
+# =========================================================================================
+# split / join
+# =========================================================================================
+def root_position(q: torch.Tensor) -> torch.Tensor:
+    """(..., 67) -> (..., 3) root translation."""
+    return q[..., ROOT_POS]
+
+
+def root_quat(q: torch.Tensor) -> torch.Tensor:
+    """(..., 67) -> (..., 4) root quaternion (x, y, z, w)."""
+    return torch.cat([q[..., ROOT_QUAT_XYZ], q[..., ROOT_QUAT_W]], dim=-1)
+
+
+def joint_angles(q: torch.Tensor) -> torch.Tensor:
+    """(..., 67) -> (..., 20, 3) Euler ZXY angles per joint."""
+    return q[..., JOINT_ANGLES].reshape(*q.shape[:-1], N_JOINTS, 3)
+
+
+def compose_q(pos: torch.Tensor, quat: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+    """Build q (..., 67) from root position (..., 3), quaternion xyzw (..., 4), joint angles (..., 20, 3)."""
+    angles = angles.reshape(*angles.shape[:-2], N_JOINTS * 3) if angles.shape[-1] == 3 else angles
+    return torch.cat([pos, quat[..., :3], angles, quat[..., 3:4]], dim=-1)
+
+
+def with_root_quat(q: torch.Tensor, quat: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with its root quaternion replaced by ``quat`` (..., 4)."""
+    return compose_q(root_position(q), quat, q[..., JOINT_ANGLES])
+
+
+def normalize_root_quat(q: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with a unit root quaternion."""
+    return with_root_quat(q, quat_normalize(root_quat(q)))
+
+
+def split_qd(qd: torch.Tensor):
+    """(..., 66) -> (linear (..., 3), angular (..., 3), joint rates (..., 60))."""
+    return qd[..., QD_ROOT_LIN], qd[..., QD_ROOT_ANG], qd[..., QD_JOINTS]
+
+
+def compose_qd(lin: torch.Tensor, ang: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
+    """(..., 3), (..., 3), (..., 60) -> (..., 66)."""
+    return torch.cat([lin, ang, joints], dim=-1)
+
+
+def identity_q(*batch: int, dtype=torch.float64, device=None) -> torch.Tensor:
+    """The rest configuration (..., 67): root at the origin, identity rotation, all joint angles zero."""
+    q = torch.zeros(*batch, Q_DIM, dtype=dtype, device=device)
+    q[..., ROOT_QUAT_W] = 1.0
+    return q
+
+
+# =========================================================================================
+# quaternions (x, y, z, w), real part last
+# =========================================================================================
+def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product a * b of (..., 4) quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a.unbind(-1)
+    bx, by, bz, bw = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        dim=-1,
+    )
+
+
+def quat_conjugate(q: torch.Tensor) -> torch.Tensor:
+    """(..., 4) conjugate; equals the inverse for unit quaternions."""
+    return torch.cat([-q[..., :3], q[..., 3:]], dim=-1)
+
+
+def quat_inverse(q: torch.Tensor) -> torch.Tensor:
+    """(..., 4) multiplicative inverse q^-1 = conj(q) / |q|^2."""
+    return quat_conjugate(q) / (q * q).sum(-1, keepdim=True)
+
+
+def quat_normalize(q: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
+    """(..., 4) unit quaternion."""
+    return q / q.norm(dim=-1, keepdim=True).clamp_min(eps)
+
+
+def quat_exp(rotvec: torch.Tensor) -> torch.Tensor:
+    """Rotation vector (..., 3) (axis * angle, radians) -> unit quaternion (..., 4). Smooth at 0."""
+    angle = rotvec.norm(dim=-1, keepdim=True)
+    half = 0.5 * angle
+    # sin(x/2)/x with its Taylor series near zero so gradients stay finite
+    small = angle < 1e-6
+    safe = torch.where(small, torch.ones_like(angle), angle)
+    k = torch.where(small, 0.5 - angle * angle / 48.0, torch.sin(half) / safe)
+    return torch.cat([rotvec * k, torch.cos(half)], dim=-1)
+
+
+def quat_log(q: torch.Tensor) -> torch.Tensor:
+    """Unit quaternion (..., 4) -> rotation vector (..., 3) with angle in [0, pi] (shortest rotation)."""
+    q = torch.where(q[..., 3:4] < 0, -q, q)  # q and -q are the same rotation
+    v = q[..., :3]
+    s = v.norm(dim=-1, keepdim=True)
+    angle = 2.0 * torch.atan2(s, q[..., 3:4])
+    small = s < 1e-8
+    safe = torch.where(small, torch.ones_like(s), s)
+    k = torch.where(small, 2.0 / q[..., 3:4].clamp_min(1e-12), angle / safe)
+    return v * k
+
+
+def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
+    u = q[..., :3]
+    w = q[..., 3:4]
+    t = 2.0 * torch.cross(u, v, dim=-1)
+    return v + w * t + torch.cross(u, t, dim=-1)
+
+
+def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
+    """Unit quaternion (..., 4) xyzw -> rotation matrix (..., 3, 3)."""
+    x, y, z, w = quat_normalize(q).unbind(-1)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+        ],
+        dim=-1,
+    ).reshape(*q.shape[:-1], 3, 3)
+
+
+def matrix_to_quat(m: torch.Tensor) -> torch.Tensor:
+    """Rotation matrix (..., 3, 3) -> unit quaternion (..., 4) xyzw with w >= 0 (Shepperd's method)."""
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    tr = m00 + m11 + m22
+    cands = torch.stack(
+        [
+            torch.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0],
+                         m[..., 1, 0] - m[..., 0, 1], 1 + tr], -1),
+            torch.stack([1 + m00 - m11 - m22, m[..., 0, 1] + m[..., 1, 0],
+                         m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] - m[..., 1, 2]], -1),
+            torch.stack([m[..., 0, 1] + m[..., 1, 0], 1 - m00 + m11 - m22,
+                         m[..., 1, 2] + m[..., 2, 1], m[..., 0, 2] - m[..., 2, 0]], -1),
+            torch.stack([m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1],
+                         1 - m00 - m11 + m22, m[..., 1, 0] - m[..., 0, 1]], -1),
+        ],
+        dim=-2,
+    )  # (..., 4 candidates, 4)
+    best = torch.stack([tr, m00, m11, m22], -1).argmax(-1)
+    q = torch.gather(cands, -2, best[..., None, None].expand(*best.shape, 1, 4)).squeeze(-2)
+    q = quat_normalize(q)
+    return torch.where(q[..., 3:4] < 0, -q, q)
+
+
+# =========================================================================================
+# Euler ZXY (each joint: revolute Z, then X, then Y, intrinsic)
+# =========================================================================================
+def _axis_rotation(angle: torch.Tensor, axis: int) -> torch.Tensor:
+    c, s = torch.cos(angle), torch.sin(angle)
+    o, z = torch.ones_like(angle), torch.zeros_like(angle)
+    if axis == 0:
+        rows = [o, z, z, z, c, -s, z, s, c]
+    elif axis == 1:
+        rows = [c, z, s, z, o, z, -s, z, c]
+    else:
+        rows = [c, -s, z, s, c, z, z, z, o]
+    return torch.stack(rows, -1).reshape(*angle.shape, 3, 3)
+
+
+def euler_zxy_to_matrix(angles: torch.Tensor) -> torch.Tensor:
+    """Euler angles (..., 3) = (z, x, y) -> R = Rz(z) @ Rx(x) @ Ry(y), (..., 3, 3)."""
+    return (
+        _axis_rotation(angles[..., 0], 2)
+        @ _axis_rotation(angles[..., 1], 0)
+        @ _axis_rotation(angles[..., 2], 1)
+    )
+
+
+def matrix_to_euler_zxy(m: torch.Tensor) -> torch.Tensor:
+    """Rotation matrix (..., 3, 3) -> Euler (z, x, y) with x in [-pi/2, pi/2]; inverse of euler_zxy_to_matrix.
+
+    For R = Rz(a) Rx(b) Ry(c): R[2,1] = sin b, R[0,1] = -sin a cos b, R[1,1] = cos a cos b,
+    R[2,0] = -cos b sin c, R[2,2] = cos b cos c.
+    """
+    b = torch.asin(m[..., 2, 1].clamp(-1.0, 1.0))
+    a = torch.atan2(-m[..., 0, 1], m[..., 1, 1])
+    c = torch.atan2(-m[..., 2, 0], m[..., 2, 2])
+    return torch.stack([a, b, c], -1)
+
+
+# =========================================================================================
+# integration and differences on the configuration manifold
+# =========================================================================================
+def integrate(q: torch.Tensor, qd: torch.Tensor, dt: float, quat_mode: str = "exp") -> torch.Tensor:
+    """q (..., 67) advanced by velocity qd (..., 66) over dt.
+
+    ``quat_mode="exp"``: exact rotation ``exp(omega dt) * quat``; ``"linear"``: the paper's first-order
+    ``quat + 0.5 (omega * quat) dt`` followed by normalisation (appendix E).
+    """
+    lin, ang, rates = split_qd(qd)
+    quat = root_quat(q)
+    if quat_mode == "exp":
+        new_quat = quat_mul(quat_exp(ang * dt), quat)
+    elif quat_mode == "linear":
+        omega = torch.cat([ang, torch.zeros_like(ang[..., :1])], -1)
+        new_quat = quat_normalize(quat + 0.5 * quat_mul(omega, quat) * dt)
+    else:
+        raise ValueError(f"quat_mode must be 'exp' or 'linear', got {quat_mode!r}")
+    return compose_q(root_position(q) + lin * dt, new_quat, q[..., JOINT_ANGLES] + rates * dt)
+
+
+def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
+    """Tangent difference (..., 66) such that ``integrate(q_from, difference(q_to, q_from), 1) == q_to``.
+
+    The root rotation part is the world-frame rotation vector of ``quat_to * quat_from^-1`` (appendix E).
+    """
+    dquat = quat_mul(root_quat(q_to), quat_inverse(root_quat(q_from)))
+    return compose_qd(
+        root_position(q_to) - root_position(q_from),
+        quat_log(quat_normalize(dquat)),
+        q_to[..., JOINT_ANGLES] - q_from[..., JOINT_ANGLES],
+    )
+
+
+def velocity(q: torch.Tensor, dt: float) -> torch.Tensor:
+    """Finite-difference velocity (..., T, 66) of a trajectory q (..., T, 67); the first frame repeats."""
+    v = difference(q[..., 1:, :], q[..., :-1, :]) / dt
+    return torch.cat([v[..., :1, :], v], dim=-2)
+
+
+def tangent_to_q_delta(delta: torch.Tensor) -> torch.Tensor:
+    """Embed a tangent vector (..., 66) into q-space (..., 67) (rotation part zero) for additive updates."""
+    lin, ang, rates = split_qd(delta)
+    return compose_q(lin, torch.zeros(*ang.shape[:-1], 4, dtype=ang.dtype, device=ang.device), rates)
+
+
+# =========================================================================================
+# Pinocchio boundary (numpy, float64). Pinocchio: q = [xyz, qx, qy, qz, qw, joints], v LOCAL.
+# =========================================================================================
+def to_pinocchio_q(q: np.ndarray) -> np.ndarray:
+    """Our q (..., 67) -> Pinocchio q (..., 67) = [xyz, quat xyzw, 60 joint angles]."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.concatenate([q[..., 0:6], q[..., 66:67], q[..., 6:66]], axis=-1)
+
+
+def from_pinocchio_q(q_pin: np.ndarray) -> np.ndarray:
+    """Pinocchio q (..., 67) -> our q (..., 67)."""
+    q_pin = np.asarray(q_pin, dtype=np.float64)
+    return np.concatenate([q_pin[..., 0:6], q_pin[..., 7:67], q_pin[..., 6:7]], axis=-1)
+
+
+def root_rotation_np(q: np.ndarray) -> np.ndarray:
+    """Our q (..., 67) -> root rotation matrices (..., 3, 3) (numpy)."""
+    return quat_to_matrix(torch.from_numpy(np.concatenate([q[..., 3:6], q[..., 66:67]], -1))).numpy()
+
+
+def velocity_transform(q: np.ndarray) -> np.ndarray:
+    """T(q) (..., 66, 66) with ``v_pinocchio = T @ qd_ours``: blockdiag(R^T, R^T, I).
+
+    Generalized forces map back with the transpose: ``tau_ours = T^T tau_pinocchio``.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    rt = np.swapaxes(root_rotation_np(q), -1, -2)
+    t = np.broadcast_to(np.eye(QD_DIM), (*q.shape[:-1], QD_DIM, QD_DIM)).copy()
+    t[..., 0:3, 0:3] = rt
+    t[..., 3:6, 3:6] = rt
+    return t
+
+
+def to_pinocchio_v(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """Our world-frame qd (..., 66) at q -> Pinocchio's LOCAL-frame v (..., 66)."""
+    rt = np.swapaxes(root_rotation_np(np.asarray(q, dtype=np.float64)), -1, -2)
+    qd = np.asarray(qd, dtype=np.float64)
+    return np.concatenate(
+        [np.einsum("...ij,...j->...i", rt, qd[..., 0:3]), np.einsum("...ij,...j->...i", rt, qd[..., 3:6]),
+         qd[..., 6:66]], axis=-1)
+
+
+def from_pinocchio_v(q: np.ndarray, v_pin: np.ndarray) -> np.ndarray:
+    """Pinocchio LOCAL v (..., 66) -> our world-frame qd (..., 66)."""
+    r = root_rotation_np(np.asarray(q, dtype=np.float64))
+    v_pin = np.asarray(v_pin, dtype=np.float64)
+    return np.concatenate(
+        [np.einsum("...ij,...j->...i", r, v_pin[..., 0:3]), np.einsum("...ij,...j->...i", r, v_pin[..., 3:6]),
+         v_pin[..., 6:66]], axis=-1)
+
+
+def pinocchio_acceleration_offset(v_pin: np.ndarray) -> np.ndarray:
+    """c (..., 66) with ``a_pinocchio = T qdd_ours + c``: the term dT/dt qd = [-w_local x v_local, 0, 0].
+
+    Pinocchio's free-flyer acceleration is the time derivative of the LOCAL spatial velocity; for our
+    world-frame velocities, d/dt(R^T pdot) = R^T pddot - w_local x (R^T pdot) and d/dt(R^T w) = R^T wdot.
+    """
+    v_pin = np.asarray(v_pin, dtype=np.float64)
+    c = np.zeros_like(v_pin)
+    c[..., 0:3] = -np.cross(v_pin[..., 3:6], v_pin[..., 0:3])
+    return c
+
+
+def to_pinocchio_a(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Our world-frame acceleration qdd (..., 66) -> Pinocchio's a (..., 66)."""
+    return to_pinocchio_v(q, qdd) + pinocchio_acceleration_offset(to_pinocchio_v(q, qd))
+
+
+def force_from_pinocchio(q: np.ndarray, tau_pin: np.ndarray) -> np.ndarray:
+    """Generalized force in Pinocchio's coordinates (..., 66) -> ours: ``T^T tau_pin``."""
+    # T^T = blockdiag(R, R, I), the same map as for velocities from Pinocchio
+    return from_pinocchio_v(q, tau_pin)
+
+
+def matrix_from_pinocchio(q: np.ndarray, m_pin: np.ndarray) -> np.ndarray:
+    """A (..., 66, 66) quadratic form in Pinocchio's velocity (mass matrix) -> ours: ``T^T M T``."""
+    t = velocity_transform(q)
+    return np.swapaxes(t, -1, -2) @ m_pin @ t
+
+
+def jacobian_from_pinocchio(q: np.ndarray, j_pin: np.ndarray) -> np.ndarray:
+    """A Jacobian (..., k, 66) w.r.t. Pinocchio's v -> w.r.t. our qd: ``J T``."""
+    return j_pin @ velocity_transform(q)

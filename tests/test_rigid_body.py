@@ -1,0 +1,166 @@
+"""Character, rigid-body priors and torch FK against Pinocchio itself (the oracle)."""
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+from osdbench import state
+from osdbench.simulators import rigid_body as rb
+from osdbench.simulators.character import Character, load_urdf
+from osdbench.simulators.kinematics import ForwardKinematics, forward_kinematics
+from osdbench.simulators.skeleton import JOINT_KEYPOINT, JOINT_NAMES, Skeleton
+
+from .conftest import random_q
+
+
+def test_model_dimensions_and_mass(character):
+    assert (character.model.nq, character.model.nv) == (67, 66)
+    assert abs(character.total_mass - 69.5) / 69.5 < 0.01
+    assert abs(character.total_mass - Skeleton().total_mass) < 1e-9
+
+
+def test_fk_matches_pinocchio_frames(character, rng):
+    q = random_q(rng, 128, angle=np.pi)
+    ref = rb.keypoint_positions(character, q)
+    ours = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets)).numpy()
+    assert ours.shape == (128, 26, 3)
+    assert np.abs(ours - ref).max() <= 1e-6
+
+
+def test_fk_scaled_skeleton_and_leading_dims(rng):
+    char = Character(Skeleton.scaled(1.07))
+    q = random_q(rng, 12)
+    fk = ForwardKinematics(char.skeleton).double()
+    ours = fk(torch.from_numpy(q).reshape(3, 4, 67)).reshape(12, 26, 3).numpy()
+    assert np.abs(ours - rb.keypoint_positions(char, q)).max() <= 1e-6
+
+
+def test_fk_is_differentiable(rng):
+    q = torch.from_numpy(random_q(rng, 4)).requires_grad_()
+    fk = ForwardKinematics(learn_bone_lengths=True).double()
+    fk(q).square().sum().backward()
+    assert torch.isfinite(q.grad).all() and q.grad.abs().sum() > 0
+    assert fk.log_scale.grad is not None
+
+
+def test_mass_matrix_spd(character, rng):
+    m = rb.mass_matrix(character, random_q(rng, 50, angle=1.0))
+    assert m.shape == (50, 66, 66)
+    assert np.abs(m - np.swapaxes(m, 1, 2)).max() < 1e-10
+    assert np.linalg.eigvalsh(m).min() > 0
+
+
+def test_equation_of_motion_matches_rnea(character, rng):
+    """M(q) qdd + h(q, qd) == rnea(q, v, a) through the layout and frame conversions."""
+    n = 40
+    q = random_q(rng, n)
+    qd = rng.normal(size=(n, 66))
+    qdd = rng.normal(size=(n, 66))
+    lhs = np.einsum("bij,bj->bi", rb.mass_matrix(character, q), qdd) + rb.nonlinear_effects(character, q, qd)
+    q_pin = state.to_pinocchio_q(q)
+    v_pin = state.to_pinocchio_v(q, qd)
+    a_pin = state.to_pinocchio_a(q, qd, qdd)
+    tau_pin = np.stack([pin.rnea(character.model, character.data, q_pin[i], v_pin[i], a_pin[i]).copy()
+                        for i in range(n)])
+    rhs = state.force_from_pinocchio(q, tau_pin)
+    assert np.abs(lhs - rhs).max() <= 1e-8 * np.abs(rhs).max()
+
+
+def test_world_frame_acceleration_is_physical(character):
+    """Free fall: with no forces, qdd = -M^-1 h must be (0, 0, -9.81) on the root, any orientation/spin."""
+    q = state.identity_q(1, dtype=torch.float64).numpy()
+    q[0, state.ROOT_QUAT_XYZ] = [0.3, -0.2, 0.1]
+    q[0, state.ROOT_QUAT_W] = np.sqrt(1 - 0.14)
+    qd = np.zeros((1, 66))
+    qd[0, state.QD_ROOT_LIN] = [1.0, 2.0, 0.5]
+    qd[0, state.QD_ROOT_ANG] = [0.0, 0.0, 0.0]
+    m = rb.mass_matrix(character, q)
+    h = rb.nonlinear_effects(character, q, qd)
+    qdd = -np.linalg.solve(m, h[..., None])[..., 0]
+    assert np.allclose(qdd[0, state.QD_ROOT_LIN], [0, 0, -9.81], atol=1e-9)
+    assert np.allclose(qdd[0, 3:], 0, atol=1e-9)
+
+
+def test_gravity_equals_h_at_zero_velocity(character, rng):
+    q = random_q(rng, 20)
+    g = rb.gravity(character, q)
+    h0 = rb.nonlinear_effects(character, q, np.zeros((20, 66)))
+    assert np.abs(g - h0).max() < 1e-10
+    # the root-translation part of gravity is the total weight along +z (h = -(external) gravity force)
+    assert np.allclose(g[:, state.QD_ROOT_LIN], [0, 0, 9.81 * character.total_mass], atol=1e-8)
+
+
+def test_velocity_convention_integrates_like_pinocchio(character, rng):
+    """Finite difference: our integrate(q, qd dt) equals pin.integrate(q_pin, v_pin dt) to O(dt^2)."""
+    n, dt = 20, 1e-5
+    q = random_q(rng, n)
+    qd = rng.normal(size=(n, 66))
+    ours = state.to_pinocchio_q(state.integrate(torch.from_numpy(q), torch.from_numpy(qd), dt).numpy())
+    q_pin = state.to_pinocchio_q(q)
+    v_pin = state.to_pinocchio_v(q, qd)
+    ref = np.stack([pin.integrate(character.model, q_pin[i], v_pin[i] * dt) for i in range(n)])
+    err = np.abs(ours - ref).max()
+    assert err < 1e-3 * dt  # first-order agreement; a frame mix-up gives O(dt) errors
+    wrong = np.stack([pin.integrate(character.model, q_pin[i], qd[i] * dt) for i in range(n)])
+    assert np.abs(ours - wrong).max() > 10 * err
+
+
+def test_center_of_mass_and_contact_jacobians(character, rng):
+    n = 10
+    q = random_q(rng, n)
+    com = rb.center_of_mass(character, q)
+    # oracle: mass-weighted mean of the segment centres placed by the torch FK frames
+    pos, rot = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets),
+                                  return_rotations=True)
+    total = np.zeros((n, 3))
+    for seg in character.skeleton.segments:
+        k = 0 if seg.joint < 0 else JOINT_KEYPOINT[seg.joint]
+        c = pos[:, k] + (rot[:, k] @ torch.tensor(seg.center, dtype=torch.float64))
+        total += seg.mass * c.numpy()
+    assert np.abs(com - total / character.skeleton.total_mass).max() < 1e-9
+    jac = rb.contact_jacobians(character, q)
+    assert jac.shape == (n, 2, 3, 3, 66)
+    qd = rng.normal(size=(n, 66))
+    eps = 1e-6
+    off = torch.from_numpy(character.skeleton.offsets)
+    p0 = forward_kinematics(torch.from_numpy(q), off)
+    p1 = forward_kinematics(state.integrate(torch.from_numpy(q), torch.from_numpy(qd), eps), off)
+    fd = ((p1 - p0) / eps).numpy()[:, [3, 4, 5, 8, 9, 10]].reshape(n, 2, 3, 3)
+    assert np.abs(np.einsum("bfpkd,bd->bfpk", jac, qd) - fd).max() < 1e-4
+
+
+def test_com_of_rest_pose_is_between_the_hips(character):
+    q = state.identity_q(1, dtype=torch.float64).numpy()
+    com = rb.center_of_mass(character, q)[0]
+    assert abs(com[0]) < 1e-9  # left/right symmetric
+    assert 0.0 < com[2] < 0.5  # above the pelvis, below the chest
+
+
+def test_priors_pool_matches_serial(character, rng):
+    q = random_q(rng, 16)
+    qd = rng.normal(size=(16, 66))
+    m, h = rb.PriorsPool(character, n_threads=2).mass_and_bias(q, qd)
+    assert np.allclose(m, rb.mass_matrix(character, q), atol=1e-12)
+    assert np.allclose(h, rb.nonlinear_effects(character, q, qd), atol=1e-12)
+
+
+def test_urdf_roundtrip(character, rng, tmp_path):
+    path = character.export_urdf(tmp_path / "proxy.urdf")
+    model = load_urdf(path)
+    assert model.nq == 67 and model.nv == 66
+    assert abs(pin.computeTotalMass(model) - character.total_mass) < 1e-6
+    # map velocity indices by joint name (the URDF parser may order siblings differently)
+    perm = [0, 1, 2, 3, 4, 5]
+    for name in JOINT_NAMES:
+        for ax in "zxy":
+            perm.append(model.idx_vs[model.getJointId(f"{name}_{ax}")])
+    perm = np.array(perm)
+    qperm = np.concatenate([np.arange(7), 1 + perm[6:]])
+    data = model.createData()
+    for qp in state.to_pinocchio_q(random_q(rng, 10)):
+        m_ref = rb.pinocchio_mass_matrix(character, qp)
+        q_urdf = np.empty(67)
+        q_urdf[qperm] = qp
+        m = pin.crba(model, data, q_urdf)
+        m = np.triu(m) + np.triu(m, 1).T
+        assert np.abs(m[np.ix_(perm, perm)] - m_ref).max() < 1e-9

@@ -1,0 +1,108 @@
+"""State layout, quaternion and Euler helpers against scipy's Rotation (an independent oracle)."""
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from osdbench import state
+
+
+def _quats(rng, n):
+    return Rotation.random(n, random_state=rng.integers(1 << 31)).as_quat()  # scipy: xyzw, scalar last
+
+
+def test_slices_partition_the_vectors():
+    q_idx = np.concatenate([np.arange(67)[s] for s in
+                            (state.ROOT_POS, state.ROOT_QUAT_XYZ, state.JOINT_ANGLES, state.ROOT_QUAT_W)])
+    assert sorted(q_idx) == list(range(67))
+    qd_idx = np.concatenate([np.arange(66)[s] for s in (state.QD_ROOT_LIN, state.QD_ROOT_ANG, state.QD_JOINTS)])
+    assert sorted(qd_idx) == list(range(66))
+
+
+def test_compose_split_roundtrip(rng):
+    q = torch.from_numpy(rng.normal(size=(4, 5, 67)))
+    back = state.compose_q(state.root_position(q), state.root_quat(q), state.joint_angles(q))
+    assert torch.equal(back, q)
+    assert state.root_quat(q)[..., 3].equal(q[..., 66])
+
+
+def test_quat_mul_matches_scipy(rng):
+    a, b = _quats(rng, 50), _quats(rng, 50)
+    ours = state.quat_mul(torch.from_numpy(a), torch.from_numpy(b)).numpy()
+    ref = (Rotation.from_quat(a) * Rotation.from_quat(b)).as_quat()
+    # q and -q are the same rotation
+    assert np.allclose(np.abs(np.sum(ours * ref, axis=1)), 1.0, atol=1e-12)
+
+
+def test_quat_inverse_and_rotate(rng):
+    a = torch.from_numpy(_quats(rng, 20) * 2.5)  # not unit: inverse must still be exact
+    ident = state.quat_mul(a, state.quat_inverse(a))
+    assert torch.allclose(ident, torch.tensor([0.0, 0, 0, 1], dtype=torch.float64).expand_as(ident), atol=1e-12)
+    u = state.quat_normalize(a)
+    v = torch.from_numpy(rng.normal(size=(20, 3)))
+    ref = Rotation.from_quat(u.numpy()).apply(v.numpy())
+    assert np.allclose(state.quat_rotate(u, v).numpy(), ref, atol=1e-12)
+    assert np.allclose(state.quat_to_matrix(u).numpy(), Rotation.from_quat(u.numpy()).as_matrix(), atol=1e-12)
+
+
+def test_exp_log_against_scipy_rotvec(rng):
+    rv = rng.normal(size=(100, 3))
+    rv *= (rng.uniform(0, np.pi - 1e-3, 100) / np.linalg.norm(rv, axis=1))[:, None]
+    rv[0] = 0.0
+    rv[1] = 1e-9
+    q = state.quat_exp(torch.from_numpy(rv))
+    assert np.allclose(q.numpy(), Rotation.from_rotvec(rv).as_quat(), atol=1e-12)
+    assert np.allclose(state.quat_log(q).numpy(), rv, atol=1e-9)
+    # log of -q is the same rotation vector
+    assert np.allclose(state.quat_log(-q).numpy(), rv, atol=1e-9)
+
+
+def test_exp_is_differentiable_at_zero():
+    v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    state.quat_exp(v).sum().backward()
+    assert torch.isfinite(v.grad).all()
+
+
+def test_matrix_to_quat_inverse(rng):
+    q = _quats(rng, 200)
+    m = torch.from_numpy(Rotation.from_quat(q).as_matrix())
+    back = state.matrix_to_quat(m).numpy()
+    assert np.allclose(np.abs(np.sum(back * q, axis=1)), 1.0, atol=1e-12)
+
+
+def test_euler_zxy_matches_scipy_intrinsic(rng):
+    ang = rng.uniform(-np.pi / 2 + 0.05, np.pi / 2 - 0.05, size=(100, 3))
+    ours = state.euler_zxy_to_matrix(torch.from_numpy(ang)).numpy()
+    ref = Rotation.from_euler("ZXY", ang).as_matrix()  # uppercase: intrinsic, R = Rz Rx Ry
+    assert np.allclose(ours, ref, atol=1e-12)
+    back = state.matrix_to_euler_zxy(torch.from_numpy(ref)).numpy()
+    assert np.allclose(back, ang, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["exp", "linear"])
+def test_integrate_difference_roundtrip(rng, mode):
+    from .conftest import random_q
+
+    q0 = torch.from_numpy(random_q(rng, 30))
+    qd = torch.from_numpy(rng.normal(size=(30, 66)) * 0.3)
+    q1 = state.integrate(q0, qd, 0.04, quat_mode=mode)
+    assert torch.allclose(state.root_quat(q1).norm(dim=-1), torch.ones(30, dtype=torch.float64))
+    delta = state.difference(q1, q0)
+    if mode == "exp":
+        assert torch.allclose(delta, qd * 0.04, atol=1e-12)
+    back = state.integrate(q0, delta, 1.0)
+    assert torch.allclose(back, q1, atol=1e-10)
+
+
+def test_world_angular_velocity_convention():
+    """A world-z angular velocity turns the root about the world z axis, whatever its orientation."""
+    q = state.identity_q(dtype=torch.float64)
+    tilt = Rotation.from_euler("x", 0.7)
+    q = state.with_root_quat(q, torch.from_numpy(tilt.as_quat()))
+    qd = torch.zeros(66, dtype=torch.float64)
+    qd[state.QD_ROOT_ANG] = torch.tensor([0.0, 0.0, 0.5])
+    q1 = state.integrate(q, qd, 1.0)
+    expect = Rotation.from_euler("z", 0.5) * tilt
+    got = Rotation.from_quat(state.root_quat(q1).numpy())
+    assert np.allclose((got.inv() * expect).magnitude(), 0.0, atol=1e-12)
