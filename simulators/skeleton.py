@@ -180,3 +180,33 @@ class Skeleton:
     @property
     def total_mass(self) -> float:
         return float(sum(s.mass for s in self.segments))
+
+
+#: Human joint ranges (rad) per body joint and Euler axis (z, x, y), used to check generated motion and to
+#: bound the retargeting IK. Conventions: +x at hip/shoulder = flexion (limb forward), knee flexion is
+#: negative x, +y at the right shoulder lowers the arm from the T-pose (negative for the left), elbow
+#: flexion is +z on the right and -z on the left.
+JOINT_LIMITS = {
+    "l_hip": ((-0.9, 0.9), (-0.6, 2.3), (-0.9, 0.9)),
+    "l_knee": ((-0.5, 0.5), (-2.7, 0.1), (-0.4, 0.4)),
+    "l_ankle": ((-0.9, 0.9), (-1.0, 1.0), (-0.7, 0.7)),
+    "l_foot": ((-0.5, 0.5), (-0.9, 0.9), (-0.5, 0.5)),
+    "spine": ((-0.7, 0.7), (-0.9, 0.6), (-0.6, 0.6)),
+    "thorax": ((-0.7, 0.7), (-0.9, 0.6), (-0.6, 0.6)),
+    "l_collar": ((-0.6, 0.6), (-0.6, 0.6), (-0.6, 0.6)),
+    "l_shoulder": ((-1.8, 1.8), (-1.6, 3.0), (-2.6, 1.6)),
+    "l_elbow": ((-2.7, 0.2), (-1.8, 1.8), (-0.8, 0.8)),
+    "l_wrist": ((-1.3, 1.3), (-1.3, 1.3), (-1.3, 1.3)),
+    "neck": ((-1.0, 1.0), (-0.8, 0.8), (-0.6, 0.6)),
+    "head": ((-1.0, 1.0), (-0.8, 0.8), (-0.6, 0.6)),
+}
+
+
+def _mirror(lim):
+    (z, x, y) = lim
+    return ((-z[1], -z[0]), x, (-y[1], -y[0]))
+
+
+for _n in ("hip", "knee", "ankle", "foot", "collar", "shoulder", "elbow", "wrist"):
+    JOINT_LIMITS[f"r_{_n}"] = _mirror(JOINT_LIMITS[f"l_{_n}"])
+del _n

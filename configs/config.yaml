@@ -1,0 +1,24 @@
+# osdbench root config. Compose with `osdbench config <overrides>`; groups select components by name.
+defaults:
+  - _self_
+  - dataset: synthetic
+  - filter: kalmannet
+  - dynamics: pd_inertia_bias
+  - model: osdnet
+  - trainer: default
+  - observation: trace_like
+  - profile: default
+  - optional ablation: null
+  - optional study: null
+
+# run name (runs/<name>/); derived from the components unless set
+name: ${filter.name}-${dynamics.name}
+seed: 0
+seeds: [0]
+device: cpu              # cpu | cuda | auto
+runs_dir: runs
+reports_dir: reports
+cache_dir: ${oc.env:OSDBENCH_CACHE,.cache/osdbench}
+# sweeps and studies: Optuna RDB storage (SQLite file by default; a postgresql:// URL to share across machines)
+storage: null
+n_workers: 1             # worker processes for `osdbench sweep`

@@ -1,0 +1,6 @@
+# Real CMU motion capture retargeted to the proxy (shipped in the package); an out-of-domain test set.
+name: cmu
+seed: 0
+fps: 25.0
+window: 100
+stride: 50

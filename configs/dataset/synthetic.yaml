@@ -1,0 +1,12 @@
+# The embedded default: deterministic synthetic motions of the proxy character + a TRACE-like observation.
+name: synthetic
+seed: 0
+fps: 25.0
+window: 100
+stride: 100
+n_subjects: 8
+test_subjects: [6, 7]
+clips_per_family: 6          # per subject and motion family
+clip_seconds: 8.0
+families: [walk, squat, lunge, jump, arms, stand]
+bone_scale_range: 0.08       # subject bone scale in 1 ± this

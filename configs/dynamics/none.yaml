@@ -1,0 +1,2 @@
+# No simulation: kinematics-only rows.
+name: none

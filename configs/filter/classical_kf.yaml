@@ -1,0 +1,4 @@
+# filterpy KalmanFilter gain schedule with Q = ratio * I, R = I (Table 4), applied inside the physics loop.
+name: classical_kf
+online: true
+ratio: 1.0

@@ -1,0 +1,22 @@
+max_epochs: 15
+batch_size: 64
+lr: 5.0e-4
+optimizer: adamax
+warmup_epochs: 5
+milestones: [10, 13]
+gamma: 0.1
+grad_clip: 0.8
+num_workers: 0
+limit_train_batches: 1.0
+precision: 32
+deterministic: true
+log_every_n_steps: 10
+loss:
+  w_p_filtered: 0.5     # omega1
+  w_q_filtered: 0.1     # omega2
+  w_p_predicted: 0.7    # omega3
+  w_q_predicted: 0.2    # omega4
+  w_contact: 0.4        # omega5
+  w_acc: 0.14           # omega6
+  w_vel: 0.03           # omega7
+  w_friction: 0.28      # omega8

@@ -1,0 +1,23 @@
+"""Foot contact labels by the paper's rule (appendix D)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from osdbench.simulators.skeleton import FOOT_KEYPOINTS
+
+
+def contact_labels(keypoints: np.ndarray, max_height: float = 0.10, max_move: float = 0.02,
+                   ground: float = 0.0) -> np.ndarray:
+    """Contacts (T, 2) for keypoints (T, 26, 3) (metres, z up, ground at ``ground``).
+
+    A foot (its ``foot`` keypoint, left then right) is in contact when it is within ``max_height`` above
+    the ground and has moved less than ``max_move`` since the previous frame (the first frame is compared
+    with the second). The thresholds are per frame: apply at the rate the labels are used (25 Hz).
+    """
+    keypoints = np.asarray(keypoints, dtype=np.float64)
+    feet = keypoints[:, list(FOOT_KEYPOINTS)]  # (T, 2, 3)
+    height = feet[..., 2] - ground
+    move = np.linalg.norm(np.diff(feet, axis=0), axis=-1)  # (T-1, 2)
+    move = np.concatenate([move[:1], move], axis=0)
+    return ((height <= max_height) & (move < max_move)).astype(np.float64)

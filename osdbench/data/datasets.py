@@ -1,0 +1,84 @@
+"""Dataset sources, registered by name (``configs/dataset/<name>.yaml``).
+
+A source is a function ``(cfg) -> list[Sequence]`` taking the root config; every sequence carries
+``meta["split"]`` ("train" or "test"). :func:`load_dataset` adds caching and logging.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from osdbench.registry import DATASETS
+
+from . import observation as obs_model
+from .schema import Sequence, load_sequences, save_sequences
+
+log = logging.getLogger("osdbench.data")
+
+
+def config_hash(*nodes) -> str:
+    blob = json.dumps([OmegaConf.to_container(n, resolve=True) if not isinstance(n, dict) else n
+                       for n in nodes], sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def cache_path(cfg) -> Path:
+    return Path(cfg.cache_dir) / f"{cfg.dataset.name}-{config_hash(cfg.dataset, cfg.observation)}.npz"
+
+
+@DATASETS.register("synthetic")
+def synthetic(cfg) -> list[Sequence]:
+    from .synthetic import generate_sequences
+
+    obs_cfg = OmegaConf.to_container(cfg.observation, resolve=True)
+    test_subjects = set(int(s) for s in cfg.dataset.test_subjects)
+
+    def observe(q, kp, rng, skeleton, fps):
+        q_hat, cam = obs_model.observe(q, rng, fps, obs_cfg)
+        observe.meta.append(cam)
+        return q_hat
+
+    observe.meta = []
+    seqs = generate_sequences(cfg.dataset, observe)
+    for s, cam in zip(seqs, observe.meta):
+        s.meta.update(cam)
+        s.meta["split"] = "test" if s.meta["subject"] in test_subjects else "train"
+    return seqs
+
+
+def load_dataset(cfg, rebuild: bool = False) -> list[Sequence]:
+    """Sequences of ``cfg.dataset`` (built and cached under ``cfg.cache_dir`` for generated sources)."""
+    name = cfg.dataset.name
+    builder = DATASETS.get(name)
+    cacheable = getattr(builder, "cacheable", name == "synthetic")
+    path = cache_path(cfg)
+    if cacheable and path.exists() and not rebuild:
+        return load_sequences(path)
+    t0 = time.perf_counter()
+    seqs = builder(cfg)
+    if cacheable:
+        save_sequences(path, seqs)
+        log.info("built %s: %d sequences, %d frames in %.1fs -> %s", name, len(seqs),
+                 sum(s.n_frames for s in seqs), time.perf_counter() - t0, path)
+    return seqs
+
+
+def split(seqs: list[Sequence], which: str) -> list[Sequence]:
+    out = [s for s in seqs if s.meta.get("split") == which]
+    if not out:
+        raise ValueError(f"the dataset has no '{which}' sequences (check the subject split in its config)")
+    return out
+
+
+def summary_counts(seqs: list[Sequence]) -> dict:
+    fam: dict[str, int] = {}
+    for s in seqs:
+        fam[s.meta.get("action", "?")] = fam.get(s.meta.get("action", "?"), 0) + 1
+    return {"sequences": len(seqs), "frames": int(np.sum([s.n_frames for s in seqs])), "families": fam}
