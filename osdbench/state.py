@@ -38,6 +38,7 @@ ROOT_QUAT_W = slice(66, 67)
 QD_ROOT_LIN = slice(0, 3)
 QD_ROOT_ANG = slice(3, 6)
 QD_JOINTS = slice(6, 66)
+QD_ROOT = slice(0, 6)  # the six unactuated root coordinates (linear, angular)
 
 #: the three gain groups used by the PD controller and the force clamps
 TANGENT_GROUPS = {"translation": QD_ROOT_LIN, "rotation": QD_ROOT_ANG, "joints": QD_JOINTS}
@@ -367,3 +368,13 @@ def matrix_from_pinocchio(q: np.ndarray, m_pin: np.ndarray) -> np.ndarray:
 def jacobian_from_pinocchio(q: np.ndarray, j_pin: np.ndarray) -> np.ndarray:
     """A Jacobian (..., k, 66) w.r.t. Pinocchio's v -> w.r.t. our qd: ``J T``."""
     return j_pin @ velocity_transform(q)
+
+
+def align_quat_hemisphere(q: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with its root quaternion sign flipped where it points away from ``reference``'s (..., 67).
+
+    q and -q are the same rotation; linear filters on the raw vector need consecutive quaternions in the
+    same hemisphere.
+    """
+    dot = (root_quat(q) * root_quat(reference)).sum(-1, keepdim=True)
+    return with_root_quat(q, torch.where(dot < 0, -root_quat(q), root_quat(q)))

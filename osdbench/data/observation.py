@@ -37,8 +37,10 @@ def smooth_noise(rng: np.random.Generator, shape: tuple, timescale_frames: float
     white = rng.normal(size=shape)
     if timescale_frames <= 0.5:
         return white
-    sm = gaussian_filter1d(white, sigma=timescale_frames, axis=0, mode="reflect")
-    return sm / (sm.std(axis=0, keepdims=True) + 1e-12)
+    sm = gaussian_filter1d(white, sigma=timescale_frames, axis=0, mode="reflect", truncate=4.0)
+    # std of unit white noise after a Gaussian kernel of width s: (2 sqrt(pi) s)^(-1/2) (not the sample
+    # std, which is tiny for short sequences and would blow the noise up)
+    return sm * np.sqrt(2.0 * np.sqrt(np.pi) * timescale_frames)
 
 
 def _events(rng, n_frames: int, rate_per_frame: float, length: int) -> list[int]:

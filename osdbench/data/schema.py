@@ -130,22 +130,23 @@ def load_sequences(path: str | Path) -> list[Sequence]:
     missing = [f for f in REQUIRED_FIELDS if f not in z.files]
     if missing:
         raise DataError(f"{path}: field '{missing[0]}': missing (expected fields {', '.join(REQUIRED_FIELDS)})")
-    lengths = z["lengths"]
+    arrays = {f: z[f] for f in REQUIRED_FIELDS}  # decompress each field once
+    lengths = arrays["lengths"]
     total = int(lengths.sum())
     for fld in ("q", "keypoints", "observation", "contacts"):
-        if z[fld].shape[0] != total:
+        if arrays[fld].shape[0] != total:
             raise DataError(f"{path}: field '{fld}': expected {total} frames (sum of 'lengths'), "
-                            f"got {z[fld].shape[0]}")
-    meta = json.loads(str(z["meta"]))
-    fps = z["fps"]
+                            f"got {arrays[fld].shape[0]}")
+    meta = json.loads(str(arrays["meta"]))
+    fps = arrays["fps"]
     if len(meta) != len(lengths) or len(fps) != len(lengths):
         raise DataError(f"{path}: field 'meta'/'fps': expected one entry per sequence ({len(lengths)})")
     bounds = np.concatenate([[0], np.cumsum(lengths)])
     seqs = []
     for i in range(len(lengths)):
         sl = slice(bounds[i], bounds[i + 1])
-        seq = Sequence(z["q"][sl].astype(np.float64), z["keypoints"][sl].astype(np.float64),
-                       z["observation"][sl].astype(np.float64), z["contacts"][sl].astype(np.float64),
+        seq = Sequence(arrays["q"][sl].astype(np.float64), arrays["keypoints"][sl].astype(np.float64),
+                       arrays["observation"][sl].astype(np.float64), arrays["contacts"][sl].astype(np.float64),
                        float(fps[i]), meta[i])
         seqs.append(validate_sequence(seq, f"{path} (sequence {i}, {meta[i].get('name', '')})"))
     return seqs

@@ -1,0 +1,136 @@
+"""The ``osdbench`` command line. Every subcommand takes Hydra overrides (``group=option``, ``a.b=v``).
+
+    osdbench config [overrides]                 print the resolved config
+    osdbench run [overrides]                    train if needed, evaluate, write runs/<name>/seed<k>/
+    osdbench sweep ablation=X [overrides]       every row x seed of a paper table (Optuna grid, resumable)
+    osdbench tune study=X [overrides]           Optuna search (TPE + Lightning pruning)
+    osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
+    osdbench data build|show|calibrate [overrides]
+    osdbench character export PATH.urdf
+    osdbench bench [--quick] [--sweep]          reports/bench.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from osdbench.config import ConfigError, compose, to_yaml
+
+EPILOG = "Overrides use Hydra's grammar, e.g. filter=classical_kf filter.ratio=10 profile=smoke seeds=[0,1]."
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="osdbench", description="Physics-based human motion capture benchmarks "
+                                "(OSDCap ablations): pluggable filters, dynamics and datasets.", epilog=EPILOG)
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def add(name, help_, **kw):
+        sp = sub.add_parser(name, help=help_, description=help_, epilog=EPILOG, **kw)
+        sp.add_argument("overrides", nargs="*", help="Hydra overrides")
+        return sp
+
+    add("config", "print the resolved config")
+    add("run", "train one row if needed, evaluate it, write runs/<name>/seed<k>/")
+    sw = add("sweep", "run every row x seed of an ablation table as an Optuna study (resumable)")
+    sw.add_argument("--no-progress", action="store_true", help="no progress display")
+    add("tune", "Optuna study from configs/study/ (best parameters to reports/tune_<study>.yaml)")
+    add("report", "render Markdown / LaTeX tables and plots from reports/<ablation>.csv")
+    d = sub.add_parser("data", help="build, summarise or calibrate datasets")
+    d.add_argument("action", choices=["build", "show", "calibrate"])
+    d.add_argument("overrides", nargs="*")
+    d.add_argument("--trials", type=int, default=60, help="calibrate: Optuna trials")
+    c = sub.add_parser("character", help="the proxy character")
+    c.add_argument("action", choices=["export", "info"])
+    c.add_argument("path", nargs="?", default="proxy.urdf")
+    b = add("bench", "benchmarks to reports/bench.csv")
+    b.add_argument("--quick", action="store_true", help="smoke sizes and few iterations (CI)")
+    b.add_argument("--sweep", action="store_true", help="also time `sweep ablation=ckf_ratios profile=default`")
+    b.add_argument("--output", default=None, help="CSV path (default reports/bench.csv)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(message)s")
+    for noisy in ("lightning", "lightning.pytorch", "lightning.fabric", "pytorch_lightning"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    try:
+        return _dispatch(args) or 0
+    except ConfigError as e:
+        print(f"osdbench: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("osdbench: interrupted (completed work is kept; run the same command again to resume)",
+              file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - user-facing errors get one line; -v shows the traceback
+        from osdbench.data.schema import DataError
+        from osdbench.lightning_module import NonFiniteLossError
+        from osdbench.system import ConfigurationError
+
+        if isinstance(e, (DataError, NonFiniteLossError, ConfigurationError, FileNotFoundError, ValueError)) \
+                and not args.verbose:
+            print(f"osdbench: error: {e}", file=sys.stderr)
+            return 1
+        raise
+
+
+def _dispatch(args) -> int | None:
+    cmd = args.command
+    if cmd == "character":
+        from osdbench.simulators.character import Character
+
+        char = Character()
+        if args.action == "export":
+            path = char.export_urdf(args.path)
+            print(f"wrote {path} ({char.model.nq} q, {char.model.nv} dof, {char.total_mass:.2f} kg)")
+        else:
+            print(char.model)
+        return 0
+    overrides = list(getattr(args, "overrides", []))
+    if cmd == "data":
+        from osdbench import data_commands
+
+        return data_commands.main(args.action, overrides, trials=args.trials)
+    if cmd == "bench":
+        from osdbench import bench
+
+        return bench.main(overrides, quick=args.quick, sweep=args.sweep, output=args.output)
+    if cmd == "sweep":
+        from osdbench import sweep
+
+        if not any(o.startswith("ablation=") for o in overrides):
+            from osdbench.config import group_options
+
+            raise ConfigError(f"sweep needs ablation=<name>; valid ablation choices: "
+                              f"{', '.join(group_options('ablation'))}")
+        return sweep.main(overrides, progress=not args.no_progress)
+    if cmd == "tune":
+        from osdbench import tune
+
+        if not any(o.startswith("study=") for o in overrides):
+            from osdbench.config import group_options
+
+            raise ConfigError(f"tune needs study=<name>; valid study choices: {', '.join(group_options('study'))}")
+        return tune.main(overrides)
+    if cmd == "report":
+        from osdbench import report
+
+        return report.main(overrides)
+    cfg = compose(overrides)
+    if cmd == "config":
+        print(to_yaml(cfg), end="")
+        return 0
+    if cmd == "run":
+        from osdbench.runner import run
+
+        run(cfg)
+        return 0
+    raise ConfigError(f"unknown command {cmd!r}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

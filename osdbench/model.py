@@ -1,0 +1,87 @@
+"""OSDNet (paper Section 3.2 and appendix A): the state-embedding trunk and the physics heads.
+
+Trunk: ``n_layers`` x (Linear -> LayerNorm -> LeakyReLU) of width ``hidden`` over the state features
+[q_t (67), qd_t (66), C q_hat_{t+1} - q_t (67), optionally M(q_t) flattened (66^2)]. Heads on the embedding:
+PD gains (2 x 66), inertia bias (66 x 66, symmetrised, only with ``pd_inertia_bias``), contact
+probabilities (2) and foot forces (2 x 3) from [embedding, feet positions and velocities (36)], and the
+contact Jacobians (2 x 66 x 3). The Kalman-gain module (``filters/kalmannet.py``) reads the same embedding.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from osdbench import state
+
+N_FEET_FEATURES = 36  # 6 foot points x (position, velocity) x 3
+STATE_FEATURES = state.Q_DIM + state.QD_DIM  # q_t, qd_t
+GAIN_FEATURES = STATE_FEATURES + 4 * state.Q_DIM  # + evolution, update, innovation, observation (eq. 5)
+
+
+def mlp(n_in: int, hidden: int, n_layers: int) -> nn.Sequential:
+    layers = []
+    for i in range(n_layers):
+        layers += [nn.Linear(n_in if i == 0 else hidden, hidden), nn.LayerNorm(hidden), nn.LeakyReLU()]
+    return nn.Sequential(*layers)
+
+
+class OSDNet(nn.Module):
+    def __init__(self, hidden: int = 512, n_layers: int = 3, feed_mass_matrix: bool = True,
+                 inertia_bias: bool = True, inertia_bias_scale: float = 0.01, total_mass: float = 69.89,
+                 rest_jacobian: torch.Tensor | None = None):
+        """rest_jacobian: (2, 66, 3) transposed foot Jacobians at the rest pose, to initialise the
+        Jacobian head's bias (so initial contact forces act on the root as forces should)."""
+        super().__init__()
+        self.feed_mass_matrix = feed_mass_matrix
+        n_in = STATE_FEATURES + state.Q_DIM + (state.QD_DIM**2 if feed_mass_matrix else 0)
+        self.trunk = mlp(n_in, hidden, n_layers)
+        self.pd_head = nn.Linear(hidden, 2 * state.QD_DIM)
+        self.inertia_head = nn.Linear(hidden, state.QD_DIM**2) if inertia_bias else None
+        self.inertia_bias_scale = inertia_bias_scale
+        self.contact_head = nn.Sequential(nn.Linear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
+                                          nn.Linear(hidden, 2))
+        self.force_head = nn.Sequential(nn.Linear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
+                                        nn.Linear(hidden, 6))
+        self.jacobian_head = nn.Linear(hidden, 2 * state.QD_DIM * 3)
+        with torch.no_grad():
+            if self.inertia_head is not None:
+                self.inertia_head.weight.mul_(1e-3)
+                self.inertia_head.bias.zero_()
+            self.force_head[-1].weight.mul_(1e-2)
+            self.force_head[-1].bias.copy_(torch.tensor([0.0, 0.0, 9.81 * total_mass] * 2))
+            self.jacobian_head.weight.mul_(1e-3)
+            if rest_jacobian is not None:
+                self.jacobian_head.bias.copy_(rest_jacobian.reshape(-1).float())
+            else:
+                self.jacobian_head.bias.zero_()
+
+    def forward(self, q, qd, obs_next, feet, m=None):
+        """q (B, 67), qd (B, 66), obs_next (B, 67) (already C-adapted), feet (B, 36), m (B, 66, 66).
+
+        Returns a dict: embedding (B, H), raw_kp, raw_kd (B, 66), m_bias (B, 66, 66) or None,
+        contact_logit (B, 2), force (B, 2, 3), jacobian (B, 2, 66, 3).
+        """
+        x = [q, qd, obs_next - q]
+        if self.feed_mass_matrix:
+            x.append(m.reshape(m.shape[0], -1))
+        e = self.trunk(torch.cat(x, -1))
+        raw = self.pd_head(e)
+        ef = torch.cat([e, feet], -1)
+        m_bias = None
+        if self.inertia_head is not None:
+            base = self.inertia_head(e).view(-1, state.QD_DIM, state.QD_DIM)
+            m_bias = self.inertia_bias_scale * (base + base.transpose(-1, -2))
+        return {
+            "embedding": e,
+            "raw_kp": raw[:, : state.QD_DIM],
+            "raw_kd": raw[:, state.QD_DIM:],
+            "m_bias": m_bias,
+            "contact_logit": self.contact_head(ef),
+            "force": self.force_head(ef).view(-1, 2, 3),
+            "jacobian": self.jacobian_head(e).view(-1, 2, state.QD_DIM, 3),
+        }
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)

@@ -1,0 +1,149 @@
+"""``osdbench run``: train one ablation row if needed, evaluate it on the test split, write results.
+
+Writes ``runs/<name>/seed<k>/``: ``config.yaml``, ``metrics.json`` (mean/std per metric, parameter
+count, training time, config hash), ``per_sequence.csv`` (one row per test window), CSV logs and
+checkpoints (``checkpoints/final.ckpt`` is reused when the training config is unchanged).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import time
+import warnings
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from osdbench.data.datamodule import MotionDataModule
+from osdbench.data.datasets import config_hash
+from osdbench.evaluate import evaluate, summarize
+from osdbench.lightning_module import NonFiniteLossError, OSDModule
+from osdbench.model import count_parameters
+
+log = logging.getLogger("osdbench.run")
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=Path(__file__).resolve().parent).stdout.strip()
+    except Exception:  # noqa: BLE001 - not a git checkout (installed wheel)
+        return "unknown"
+
+
+def run_dir(cfg) -> Path:
+    return Path(cfg.runs_dir) / str(cfg.name) / f"seed{int(cfg.seed)}"
+
+
+def training_hash(cfg) -> str:
+    """Hash of everything that changes the trained weights."""
+    return config_hash(cfg.dataset, cfg.observation, cfg.filter, cfg.dynamics, cfg.model, cfg.trainer,
+                       {"seed": int(cfg.seed)})
+
+
+def _device(cfg) -> str:
+    dev = str(cfg.device)
+    if dev == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if dev == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device=cuda but no CUDA device is available; use device=cpu or device=auto")
+    return dev
+
+
+def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: bool = True) -> float:
+    """Fit with Lightning; returns the training wall time in seconds."""
+    import lightning as L
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger
+
+    t = cfg.trainer
+    ckpt_dir = out / "checkpoints"
+    callbacks = [ModelCheckpoint(dirpath=ckpt_dir, filename="epoch{epoch}", save_last=True,
+                                 auto_insert_metric_name=False)]
+    callbacks += list(getattr(cfg, "_extra_callbacks", []))
+    dev = _device(cfg)
+    trainer = L.Trainer(
+        max_epochs=int(t.max_epochs), accelerator="gpu" if dev == "cuda" else "cpu", devices=1,
+        gradient_clip_val=float(t.grad_clip), deterministic=bool(t.deterministic),
+        logger=CSVLogger(str(out), name="logs", version=""), callbacks=callbacks,
+        enable_progress_bar=progress, log_every_n_steps=int(t.log_every_n_steps),
+        limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0, limit_val_batches=0,
+        enable_model_summary=False,
+    )
+    last = ckpt_dir / "last.ckpt"
+    t0 = time.perf_counter()
+    try:
+        trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.exists() else None)
+    except NonFiniteLossError as e:
+        path = ckpt_dir / "nonfinite.ckpt"
+        trainer.save_checkpoint(str(path))
+        raise NonFiniteLossError(f"{e}; checkpoint kept at {path}") from None
+    elapsed = time.perf_counter() - t0
+    trainer.save_checkpoint(str(ckpt_dir / "final.ckpt"))
+    return elapsed
+
+
+def run(cfg, progress: bool = True, print_table: bool = True) -> dict:
+    """Train (when the row has learnable parts and no matching checkpoint) and evaluate one row."""
+    import lightning as L
+
+    warnings.filterwarnings("ignore", ".*does not have many workers.*")
+    warnings.filterwarnings("ignore", ".*LeafSpec.*")
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    out = run_dir(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    module = OSDModule(cfg)
+    n_params = count_parameters(module.system)
+    thash = training_hash(cfg)
+    final = out / "checkpoints" / "final.ckpt"
+    meta_path = out / "train.json"
+    train_time = 0.0
+    if module.system.trainable and not bool(cfg.get("eval_only", False)):
+        prev = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        if final.exists() and prev.get("hash") == thash:
+            module.load_state_dict(torch.load(final, map_location="cpu", weights_only=False)["state_dict"])
+            train_time = float(prev.get("train_time_s", 0.0))
+            log.info("reusing trained weights %s", final)
+        else:
+            if prev.get("hash") != thash and (out / "checkpoints").exists():
+                for f in (out / "checkpoints").glob("*.ckpt"):
+                    f.unlink()  # stale checkpoints of another config must not be resumed
+            train_time = train(cfg, module, dm, out, progress)
+            meta_path.write_text(json.dumps({"hash": thash, "train_time_s": train_time}))
+    module.system.to("cpu")
+    t0 = time.perf_counter()
+    df, _ = evaluate(module.system, dm.test_set, batch_size=int(cfg.trainer.batch_size))
+    eval_time = time.perf_counter() - t0
+    summary = summarize(df)
+    result = {
+        "name": str(cfg.name), "seed": int(cfg.seed), "dataset": str(cfg.dataset.name),
+        "profile": str(cfg.get("profile_name", "?")), "filter": str(cfg.filter.name),
+        "dynamics": str(cfg.dynamics.name), "online": bool(module.system.online), "n_params": n_params,
+        "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),
+        "metrics": summary, "config_hash": thash, "git_commit": git_commit(),
+    }
+    df.to_csv(out / "per_sequence.csv", index=False)
+    tmp = out / "metrics.json.tmp"
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, out / "metrics.json")
+    if print_table:
+        print(format_result(result))
+    return result
+
+
+def format_result(result: dict) -> str:
+    m = result["metrics"]
+    head = (f"{result['name']} (seed {result['seed']}, {result['dataset']}, profile {result['profile']}, "
+            f"{result['n_params']:,} params, train {result['train_time_s']:.0f}s, "
+            f"{result['n_test_windows']} test windows)")
+    lines = [head, f"{'metric':<10} {'mean':>10} {'std':>10}"]
+    for k, v in m.items():
+        lines.append(f"{k:<10} {v['mean']:>10.2f} {v['std']:>10.2f}")
+    return "\n".join(lines)

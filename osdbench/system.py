@@ -1,0 +1,211 @@
+"""The OSDCap closed loop as one step function, used by training, evaluation and the online API.
+
+One frame t -> t+1 for B sequences at once (paper eq. 3-10)::
+
+    q_{t+1|t}   = integrate(q_{t|t}, qd_t, dt)                                  predict (eq. 4)
+    M, h        = Pinocchio priors at (q_{t|t}, qd_t)                           (detached)
+    OSDNet      -> PD gains, inertia bias, contacts, forces, Jacobian, embedding
+    K           = filter.gain(features of eq. 5, embedding)                     (fusing filters)
+    q_{t+1|t+1} = q_{t+1|t} + K (C q_hat_{t+1} - H q_{t+1|t})                   update (eq. 3)
+    qd_{t+1}    = PD torque + contact forces -> forward dynamics -> velocity    (eq. 7-10)
+
+Without a fusing filter (PD-only rows) the PD target is the (pre-filtered) observation and the output
+is the simulated prediction. Without dynamics the output is the pre-filtered observation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+from torch import nn
+
+import osdbench.filters  # noqa: F401  (registers the filters)
+import osdbench.simulators  # noqa: F401  (registers the dynamics)
+from osdbench import state
+from osdbench.model import GAIN_FEATURES, OSDNet
+from osdbench.registry import DYNAMICS, FILTERS
+from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench.simulators.rigid_body import contact_jacobians
+from osdbench.simulators.skeleton import CONTACT_KEYPOINTS
+
+FOOT_POINTS = [k for foot in CONTACT_KEYPOINTS for k in foot]
+
+
+class ConfigurationError(ValueError):
+    pass
+
+
+@dataclass
+class LoopState:
+    """What the loop carries between frames (all (B, ...))."""
+
+    q: torch.Tensor          # q_{t|t} (B, 67)
+    qd: torch.Tensor         # qd_t (B, 66)
+    q_prev: torch.Tensor     # q_{t-1|t-1}
+    q_prior: torch.Tensor    # q_{t|t-1}
+    feet: torch.Tensor       # foot points of q_{t|t} (B, 6, 3)
+    gain_state: Any = None
+    t: int = 0
+
+
+class OSDSystem(nn.Module):
+    """Filter + dynamics + OSDNet + FK for one ablation row, built from the root config."""
+
+    def __init__(self, cfg):
+        super().__init__()
+        self.dt = 1.0 / float(cfg.dataset.fps)
+        fcfg = OmegaConf.to_container(cfg.filter, resolve=True)
+        dcfg = OmegaConf.to_container(cfg.dynamics, resolve=True)
+        mcfg = cfg.model
+        self.dynamics = DYNAMICS.build(dcfg)
+        if fcfg["name"] == "kalmannet":
+            fcfg.update(feature_dim=GAIN_FEATURES, embedding_dim=int(mcfg.hidden), gru_size=int(mcfg.gru_size))
+        self.filter = FILTERS.build(fcfg)
+        if self.filter.fuses and not self.dynamics.simulates:
+            raise ConfigurationError(
+                f"filter={self.filter.name} fuses a physics prediction with the observation: it needs "
+                "dynamics=pd or dynamics=pd_inertia_bias (got dynamics=none)")
+        self.fk = ForwardKinematics(learn_bone_lengths=bool(mcfg.learn_bone_lengths))
+        self.net = None
+        if self.dynamics.simulates:
+            rest = state.identity_q(1, dtype=torch.float64)
+            rest_j = torch.as_tensor(contact_jacobians(self.dynamics.character, rest)[0, :, 1]).transpose(-1, -2)
+            self.net = OSDNet(hidden=int(mcfg.hidden), n_layers=int(mcfg.n_layers),
+                              feed_mass_matrix=bool(mcfg.feed_mass_matrix),
+                              inertia_bias=self.dynamics.inertia_bias,
+                              inertia_bias_scale=float(mcfg.inertia_bias_scale),
+                              total_mass=self.dynamics.total_mass, rest_jacobian=rest_j)
+        if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test)
+            self.H = nn.Parameter(torch.eye(state.Q_DIM))
+            self.C = nn.Parameter(torch.eye(state.Q_DIM))
+
+    @property
+    def trainable(self) -> bool:
+        return self.net is not None or self.filter.learned
+
+    @property
+    def online(self) -> bool:
+        return self.filter.online
+
+    # ---------------------------------------------------------------------------------------
+    def _feet(self, q: torch.Tensor) -> torch.Tensor:
+        return self.fk(q)[:, FOOT_POINTS]
+
+    def init_loop(self, obs0: torch.Tensor) -> LoopState:
+        """Start from the (pre-filtered) first observation (B, 67) at rest."""
+        q0 = state.normalize_root_quat(obs0)
+        qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
+        gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
+        return LoopState(q0, qd0, q0, q0, self._feet(q0), gs)
+
+    def step(self, ls: LoopState, obs_next: torch.Tensor) -> tuple[LoopState, dict]:
+        """One frame of the closed loop; obs_next (B, 67) is the pre-filtered observation of frame t+1."""
+        dyn = self.dynamics
+        q, qd = ls.q, ls.qd
+        q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
+        obs = state.align_quat_hemisphere(obs_next, q_pred)
+        m, h = dyn.mass_and_bias(q, qd)
+        feet = self._feet(q)
+        feet_features = torch.cat([feet, (feet - ls.feet) / self.dt], -1).flatten(1)
+        out = {"q_pred": q_pred}
+        k_diag = None
+        if self.filter.fuses:
+            obs_c = state.normalize_root_quat(obs @ self.C.T.to(obs))
+            net = self.net(q, qd, obs_c, feet_features, m)
+            hq = q_pred @ self.H.T.to(q_pred)
+            # a root-rotation innovation above the threshold: trust the prediction, reset the spin
+            angle = state.quat_log(state.quat_mul(state.root_quat(obs_c),
+                                                  state.quat_inverse(state.root_quat(q_pred)))).norm(dim=-1)
+            reset = (angle > dyn.rotation_reset)[:, None]
+            obs_c = torch.where(reset, state.with_root_quat(obs_c, state.root_quat(hq)), obs_c)
+            innovation = obs_c - hq
+            features = torch.cat([q, qd, q - ls.q_prev, q - ls.q_prior, innovation, obs_c - q], -1)
+            k, gain_state = self.filter.gain(features, net["embedding"], ls.gain_state, ls.t)
+            q_filt = state.normalize_root_quat(q_pred + (k @ innovation.unsqueeze(-1)).squeeze(-1))
+            target, q_next = q_filt, q_filt
+            qd = torch.where(reset, state.compose_qd(qd[:, state.QD_ROOT_LIN], torch.zeros_like(qd[:, :3]),
+                                                     qd[:, state.QD_JOINTS]), qd)
+            k_diag = torch.diagonal(k, dim1=-2, dim2=-1)
+        else:
+            net = self.net(q, qd, obs, feet_features, m)
+            gain_state = None
+            target, q_next = obs, q_pred
+        kp, kd = dyn.gains(net["raw_kp"], net["raw_kd"])
+        rho = torch.sigmoid(net["contact_logit"])
+        if dyn.contact_jacobian == "pinocchio":
+            jac = dyn.foot_jacobians(q)
+        else:
+            jac = net["jacobian"]
+        lam = torch.einsum("bcdk,bck->bd", jac, rho[..., None] * net["force"])
+        qd_new, qdd = dyn.velocity_update(q_pred, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt)
+        new = replace(ls, q=q_next, qd=qd_new, q_prev=q, q_prior=q_pred, feet=feet, gain_state=gain_state,
+                      t=ls.t + 1)
+        out.update(q=q_next, qdd=qdd, contact_logit=net["contact_logit"], k_diag=k_diag)
+        return new, out
+
+    # ---------------------------------------------------------------------------------------
+    def rollout(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Run a whole batch of windows. obs (B, T, 67) -> dict of (B, T, ...) tensors:
+        q (output poses), and with dynamics q_pred, qdd (B, T, 66), contact_logit (B, T, 2), k_diag."""
+        obs = self.filter.preprocess(obs)
+        if not self.dynamics.simulates:
+            return {"q": obs}
+        ls = self.init_loop(obs[:, 0])
+        q0 = ls.q[:, None]
+        outs = []
+        for t in range(obs.shape[1] - 1):
+            ls, o = self.step(ls, obs[:, t + 1])
+            outs.append(o)
+        res = {}
+        for key, first in outs[0].items():
+            if first is None:
+                continue
+            seq = torch.stack([o[key] for o in outs], 1)
+            head = q0 if key in ("q", "q_pred") else seq[:, :1]  # frame 0 has no step: repeat step 1's
+            res[key] = torch.cat([head, seq], 1)
+        return res
+
+
+class OnlineTracker:
+    """Frame-by-frame API: ``pose = tracker.step(observation)`` with the state carried between calls.
+
+    observation: (67,) or (B, 67); returns the output pose of that frame, same shape. Offline filters
+    (median, Gaussian) are refused: they need the whole sequence.
+    """
+
+    def __init__(self, system: OSDSystem):
+        if not system.online:
+            raise ConfigurationError(f"filter={system.filter.name} is offline (whole-sequence smoothing); "
+                                     "OnlineTracker needs an online filter")
+        self.system = system.eval()
+        self.ls: LoopState | None = None
+        self._obs_state = None
+        self._t = -1
+
+    def reset(self):
+        self.ls = None
+        self._t = -1
+
+    @torch.no_grad()
+    def step(self, observation: torch.Tensor) -> torch.Tensor:
+        single = observation.dim() == 1
+        obs = observation[None] if single else observation
+        sysm, filt = self.system, self.system.filter
+        self._t += 1
+        if self._t == 0:
+            self._obs_state = filt.init_observation_state(obs)
+            y = obs
+        else:
+            y, self._obs_state = filt.step_observation(obs, self._obs_state, self._t)
+        if not sysm.dynamics.simulates:
+            pose = y
+        elif self.ls is None:
+            self.ls = sysm.init_loop(y)
+            pose = self.ls.q
+        else:
+            self.ls, out = sysm.step(self.ls, y)
+            pose = out["q"]
+        return pose[0] if single else pose

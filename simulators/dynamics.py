@@ -1,0 +1,167 @@
+"""Dynamics models (``configs/dynamics/``): ``none``, ``pd`` (meta-PD, eq. 7 + forward dynamics eq. 1) and
+``pd_inertia_bias`` (adds the learned symmetric bias M^b to M^-1, eq. 9).
+
+The network heads (PD gains, inertia bias, contacts, forces, Jacobian) live in OSDNet; this module owns
+the physics: learnable gain ceilings, Pinocchio priors, contact forces (eq. 8), clamps and integration.
+Every choice the paper leaves open is a constructor argument (see ``configs/dynamics/pd.yaml``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from osdbench import state
+from osdbench.registry import DYNAMICS
+
+from .character import Character
+from .rigid_body import PriorsPool, contact_jacobians
+
+
+@DYNAMICS.register("none")
+class NoDynamics(nn.Module):
+    """Kinematics-only rows: no simulation."""
+
+    simulates = False
+    inertia_bias = False
+
+    def __init__(self, **_):
+        super().__init__()
+
+
+@DYNAMICS.register("pd")
+class PDDynamics(nn.Module):
+    """Meta-PD controller and forward dynamics on the proxy character.
+
+    Per frame (B batched sequences), with the PD acceleration ``a = kp * (q_target - q_pred) - kd * qd``
+    (eq. 7; damping enters with a minus sign, see README):
+
+    ``joint_control: prescribed`` (default, ours) -- the joints follow ``a`` (their muscles supply the
+    torque that takes), the root obeys the floating-base rows of the equation of motion (eq. 1)::
+
+        M_rr qdd_r = clamp(M_rr a_r) + lam_r - h_r - M_rj a_j,      lam = sum_c J_c rho_c f_c  (eq. 8)
+        qdd       += M^b (M qdd)                                   (inertia bias on M^-1, eq. 9)
+
+    so contact forces and gravity move the body as a whole (M_rr is the 6x6 composite inertia).
+
+    ``joint_control: torque`` -- full forward dynamics as in the authors' code::
+
+        qdd = ((M + eps I)^-1 + M^b) (clamp(S a) + lam - h),   S = M(q) or the total mass (torque_scaling)
+
+    The proxy's distal segments (toes, hands) have inertias of ~1e-4 kg m^2: with free joints, ground
+    forces and the authors' ``total_mass * tau`` scaling give accelerations of 1e3-1e6 rad/s^2 and explicit
+    integration diverges on our character, hence the default. Gains are accelerations per unit error.
+    Velocity: ``qd += qdd dt / substeps``, ``substeps`` times (eq. 10).
+    """
+
+    simulates = True
+
+    def __init__(self, inertia_bias: bool = False, substeps: int = 2, quat_mode: str = "exp",
+                 kp_ceiling=(30.0, 14.0, 1.9), kd_ceiling=(1.5, 0.1, 0.05), gain_temperature: float = 1.0,
+                 learn_ceilings: bool = True, force_clamp=(1500.0, 500.0, 100.0),
+                 joint_control: str = "prescribed", torque_scaling: str = "mass_matrix",
+                 contact_jacobian: str = "predicted",
+                 rotation_reset: float = 1.6, mass_regularization: float = 1e-4, prior_threads: int = 1,
+                 velocity_limit: float = 50.0, character: Character | None = None, name: str = "pd"):
+        super().__init__()
+        if contact_jacobian not in ("predicted", "pinocchio"):
+            raise ValueError(f"dynamics.contact_jacobian must be 'predicted' or 'pinocchio', got {contact_jacobian!r}")
+        if substeps < 1:
+            raise ValueError(f"dynamics.substeps must be >= 1, got {substeps}")
+        self.inertia_bias = bool(inertia_bias)
+        self.substeps = int(substeps)
+        self.quat_mode = quat_mode
+        self.temperature = float(gain_temperature)
+        if torque_scaling not in ("mass_matrix", "total_mass"):
+            raise ValueError(f"dynamics.torque_scaling must be 'mass_matrix' or 'total_mass', got {torque_scaling!r}")
+        self.torque_scaling = torque_scaling
+        if joint_control not in ("prescribed", "torque"):
+            raise ValueError(f"dynamics.joint_control must be 'prescribed' or 'torque', got {joint_control!r}")
+        self.joint_control = joint_control
+        self.contact_jacobian = contact_jacobian
+        self.rotation_reset = float(rotation_reset)
+        self.eps = float(mass_regularization)
+        self.velocity_limit = float(velocity_limit)
+        self.character = character or Character()
+        self.total_mass = self.character.total_mass
+        self.priors_pool = PriorsPool(self.character, n_threads=prior_threads)
+        group = state.tangent_group_index()
+        self.register_buffer("group", group, persistent=False)
+        self.log_kp_ceiling = nn.Parameter(torch.log(torch.tensor(list(kp_ceiling), dtype=torch.float32)),
+                                           requires_grad=learn_ceilings)
+        self.log_kd_ceiling = nn.Parameter(torch.log(torch.tensor(list(kd_ceiling), dtype=torch.float32)),
+                                           requires_grad=learn_ceilings)
+        self.register_buffer("force_limit", torch.tensor(list(force_clamp), dtype=torch.float32)[group],
+                             persistent=False)
+
+    # ---- priors (detached, Pinocchio) -------------------------------------------------------
+    def mass_and_bias(self, q: torch.Tensor, qd: torch.Tensor):
+        """M (B, 66, 66) and h (B, 66) from Pinocchio at (q, qd), as detached tensors like q."""
+        m, h = self.priors_pool.mass_and_bias(q.detach(), qd.detach())
+        return torch.as_tensor(m, dtype=q.dtype, device=q.device), torch.as_tensor(h, dtype=q.dtype, device=q.device)
+
+    def foot_jacobians(self, q: torch.Tensor) -> torch.Tensor:
+        """(B, 2, 66, 3) transposed linear Jacobians of the two 'foot' contact points (Pinocchio)."""
+        jac = contact_jacobians(self.character, q.detach())[:, :, 1]  # (B, 2, 3, 66): middle foot point
+        return torch.as_tensor(np.swapaxes(jac, -1, -2), dtype=q.dtype, device=q.device)
+
+    # ---- gains --------------------------------------------------------------------------------
+    def gains(self, raw_kp: torch.Tensor, raw_kd: torch.Tensor):
+        """Raw head outputs (B, 66) each -> kp, kd (B, 66): ``ceiling_group * sigmoid(x / T)``."""
+        kp = self.log_kp_ceiling.exp()[self.group] * torch.sigmoid(raw_kp / self.temperature)
+        kd = self.log_kd_ceiling.exp()[self.group] * torch.sigmoid(raw_kd / self.temperature)
+        return kp, kd
+
+    # ---- one velocity update ------------------------------------------------------------------
+    def _clamp(self, f, part=slice(None)):
+        limit = self.force_limit[part].to(f.dtype)
+        return torch.maximum(torch.minimum(f, limit), -limit)
+
+    def acceleration(self, err, qd, kp, kd, m, h, lam, m_bias):
+        """qdd (B, 66) for PD error err (B, 66) at velocity qd; m (B, 66, 66), h, lam (B, 66)."""
+        a_pd = kp * err - kd * qd
+        if self.joint_control == "prescribed":
+            # joints follow the PD acceleration (the muscles supply whatever torque that takes); the root
+            # obeys the floating-base rows: M_rr qdd_r = clamp(M_rr a_r) + lam_r - h_r - M_rj qdd_j
+            r, j = state.QD_ROOT, state.QD_JOINTS
+            a_j = a_pd[:, j]
+            m_rr = m[:, r, r]
+            f_r = (self._clamp((m_rr @ a_pd[:, r, None]).squeeze(-1), r)
+                   + lam[:, r] - h[:, r] - (m[:, r, j] @ a_j.unsqueeze(-1)).squeeze(-1))
+            qdd = torch.cat([torch.linalg.solve(m_rr, f_r), a_j], -1)
+            if m_bias is not None:  # eq. 9: (M^-1 + M^b) G with G = M qdd the net generalized force
+                qdd = qdd + (m_bias @ (m @ qdd.unsqueeze(-1))).squeeze(-1)
+            return qdd
+        if self.torque_scaling == "mass_matrix":
+            f_pd = (m @ a_pd.unsqueeze(-1)).squeeze(-1)
+        else:
+            f_pd = self.total_mass * a_pd
+        eye = torch.eye(state.QD_DIM, dtype=m.dtype, device=m.device)
+        m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + self.eps * eye))
+        if m_bias is not None:
+            m_inv = m_inv + m_bias
+        return (m_inv @ (self._clamp(f_pd) + lam - h).unsqueeze(-1)).squeeze(-1)
+
+    def velocity_update(self, q_pred, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float):
+        """New velocity (B, 66) and the mean acceleration (B, 66) over the frame.
+
+        q_pred, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None.
+        The PD error is fixed over the frame; damping is re-evaluated at each of ``substeps`` sub-steps.
+        """
+        err = state.difference(q_target, q_pred)
+        qdd_sum = torch.zeros_like(qd)
+        h_step = dt / self.substeps
+        for _ in range(self.substeps):
+            qdd = self.acceleration(err, qd, kp, kd, m, h, lam, m_bias)
+            qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
+            qdd_sum = qdd_sum + qdd
+        return qd, qdd_sum / self.substeps
+
+
+@DYNAMICS.register("pd_inertia_bias")
+class PDInertiaBiasDynamics(PDDynamics):
+    def __init__(self, **kw):
+        kw["inertia_bias"] = True
+        kw.setdefault("name", "pd_inertia_bias")
+        super().__init__(**kw)
