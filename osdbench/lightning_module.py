@@ -24,7 +24,7 @@ class OSDModule(L.LightningModule):
 
     def _loss(self, batch):
         out = self.system.rollout(batch["observation"])
-        return osdcap_loss(out, batch, self.system.fk, self.cfg.trainer.loss)
+        return osdcap_loss(out, batch, self.system.fk, self.cfg.trainer.loss, self.system.dt)
 
     def training_step(self, batch, batch_idx):
         loss, terms = self._loss(batch)

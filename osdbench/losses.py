@@ -26,7 +26,7 @@ def _lq(q, q_gt):
     return state.difference(q, q_gt).abs().sum(-1)[:, 1:].mean()
 
 
-def osdcap_loss(out: dict, batch: dict, fk, w) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+def osdcap_loss(out: dict, batch: dict, fk, w, dt: float = 1.0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """out: rollout dict (q, q_pred (B, T, 67), qdd (B, T, 66), contact_logit (B, T, 2));
     batch: q, keypoints, contacts. Returns (total, per-term dict of unweighted values)."""
     q_gt, p_gt = batch["q"], batch["keypoints"]
@@ -39,7 +39,10 @@ def osdcap_loss(out: dict, batch: dict, fk, w) -> tuple[torch.Tensor, dict[str, 
         "q_predicted": _lq(out["q_pred"], q_gt),
         "contact": F.binary_cross_entropy_with_logits(out["contact_logit"][:, 1:], batch["contacts"][:, 1:],
                                                       reduction="none").sum(-1).mean(),
-        "acc": (out["qdd"][:, 2:] - out["qdd"][:, 1:-1]).abs().sum(-1).mean(),
+        # with ``acc_per_frame`` the accelerations are in units per frame^2 (qdd dt^2), the unit of the Accel
+        # metric; in 1/s^2 the term is ~1e2 and swamps the pose terms at the paper's weight
+        "acc": (out["qdd"][:, 2:] - out["qdd"][:, 1:-1]).abs().sum(-1).mean()
+        * (dt * dt if w.get("acc_per_frame", True) else 1.0),
         "vel": (state.difference(q_gt[:, 1:], q_gt[:, :-1]).abs()
                 - state.difference(out["q"][:, 1:], out["q"][:, :-1]).abs()).abs().sum(-1).mean(),
         "friction": (torch.sigmoid(out["contact_logit"][:, 1:])

@@ -96,14 +96,14 @@ def mpjpe_pa(pred, gt):
 
 def pck(pred, gt, threshold_mm: float = 150.0):
     err = joint_errors(pred, gt, "root")[..., 1:]  # the root is always 0 after root alignment
-    return (err * MM <= threshold_mm).float().mean((-1, -2)) * 100.0
+    return (err * MM <= threshold_mm).to(err.dtype).mean((-1, -2)) * 100.0
 
 
 def cps(pred, gt, max_mm: int = 300):
     """Area under the correct-pose curve over theta = 1..max_mm (mm); a perfect method scores max_mm."""
     worst = joint_errors(pred, gt, "procrustes").amax(-1) * MM  # (B, T)
     thetas = torch.arange(1, max_mm + 1, dtype=worst.dtype, device=worst.device)
-    correct = (worst[..., None] <= thetas).float().mean(-2)  # (B, n_theta): fraction of frames
+    correct = (worst[..., None] <= thetas).to(worst.dtype).mean(-2)  # (B, n_theta): fraction of frames
     return correct.sum(-1)  # 1 mm steps
 
 
@@ -161,7 +161,7 @@ def velocity(pred, gt):
 def skating(pred, gt, contacts, threshold_mm: float = 20.0):
     both = contacts[:, 1:] * contacts[:, :-1]  # (B, T-1, 2)
     foot_move = _foot_steps(pred).reshape(*both.shape, 3).amax(-1) * MM  # (B, T-1, 2)
-    skate = ((foot_move > threshold_mm).float() * both).amax(-1)
+    skate = ((foot_move > threshold_mm).to(both.dtype) * both).amax(-1)
     return skate.mean(-1) * 100.0
 
 

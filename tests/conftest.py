@@ -32,3 +32,20 @@ def character():
 @pytest.fixture(autouse=True)
 def _torch_seed():
     torch.manual_seed(0)
+
+
+@pytest.fixture(scope="session")
+def smoke_cache(tmp_path_factory):
+    """A cache dir holding the smoke-profile synthetic dataset (built once per test session)."""
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="session")
+def smoke_windows(smoke_cache):
+    """(N, W, 67) test-split observation windows of the smoke dataset."""
+    from osdbench.config import compose
+    from osdbench.data.datamodule import MotionDataModule
+
+    dm = MotionDataModule(compose(["profile=smoke", f"cache_dir={smoke_cache}"]))
+    dm.setup()
+    return dm.test_set.tensors["observation"]

@@ -1,0 +1,272 @@
+"""Result tables and plots: ``reports/<ablation>.csv`` from a sweep's stored trials, and
+``osdbench report`` rendering Markdown + LaTeX (best per column in bold, paper values beside ours) and
+plots (per-metric bars vs the paper, a trajectory figure, the Kalman-gain diagonal over time).
+
+Every number in a rendered table comes from the CSV, which comes from stored runs; paper numbers are in
+their own ``paper_<metric>`` columns and labelled "paper" wherever shown.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from osdbench.config import compose, group_options
+from osdbench.metrics import HIGHER_IS_BETTER
+
+log = logging.getLogger("osdbench.report")
+
+UNITS = {"mpjpe": "mm", "mpjpe_g": "mm", "mpjpe_pa": "mm", "pck": "%", "cps": "mm", "grp": "mm",
+         "accel": "mm/frame²", "gp": "mm", "gd": "mm", "friction": "mm/frame", "velocity": "mm/frame",
+         "skating": "%"}
+LABELS = {"mpjpe": "MPJPE", "mpjpe_g": "MPJPE-G", "mpjpe_pa": "MPJPE-PA", "pck": "PCK", "cps": "CPS",
+          "grp": "GRP", "accel": "Accel", "gp": "GP", "gd": "GD", "friction": "Friction",
+          "velocity": "Velocity", "skating": "Foot-skating"}
+
+
+def paper_values(cfg, row) -> dict:
+    by_ds = cfg.ablation.get("paper_by_dataset") or {}
+    ds = str(cfg.dataset.name)
+    if ds in by_ds and row.name in by_ds[ds]:
+        return dict(by_ds[ds][row.name])
+    return dict(row.get("paper") or {})
+
+
+def ablation_frame(cfg, results: dict[int, list[dict]]) -> pd.DataFrame:
+    """One row per table row: mean/std over seeds per metric, paper values, provenance."""
+    records = []
+    for i, row in enumerate(cfg.ablation.rows):
+        runs = results.get(i, [])
+        if not runs:
+            continue
+        rec = {"row": row.name, "n_params": int(runs[0]["n_params"]),
+               "online": bool(runs[0]["online"]), "train_time_s": float(np.mean([r["train_time_s"] for r in runs]))}
+        paper = paper_values(cfg, row)
+        for m in cfg.ablation.metrics:
+            vals = np.array([r["metrics"][m]["mean"] for r in runs])
+            rec[f"{m}_mean"] = float(vals.mean())
+            rec[f"{m}_std"] = float(vals.std(ddof=0))
+            rec[f"paper_{m}"] = paper.get(m, np.nan)
+        rec["paper_n_params"] = paper.get("n_params", np.nan)
+        rec["seeds"] = " ".join(str(r["seed"]) for r in sorted(runs, key=lambda r: r["seed"]))
+        rec["dataset"] = runs[0]["dataset"]
+        rec["profile"] = runs[0]["profile"]
+        rec["git_commit"] = runs[0]["git_commit"]
+        records.append(rec)
+    return pd.DataFrame.from_records(records)
+
+
+def write_ablation_csv(cfg, study) -> Path:
+    from optuna.trial import TrialState
+
+    results: dict[int, list[dict]] = {}
+    seen = set()
+    for t in sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: t.number):
+        key = (int(t.params["row"]), int(t.params["seed"]))
+        if key in seen:
+            continue
+        seen.add(key)
+        results.setdefault(key[0], []).append(json.loads(t.user_attrs["result"]))
+    df = ablation_frame(cfg, results)
+    out = Path(cfg.reports_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{cfg.ablation.name}{csv_suffix(cfg)}.csv"
+    df.to_csv(path, index=False, float_format="%.4f")
+    return path
+
+
+def csv_suffix(cfg) -> str:
+    """``reports/<ablation>.csv`` for the synthetic default profile; other datasets/profiles get a suffix."""
+    parts = []
+    if str(cfg.dataset.name) != "synthetic":
+        parts.append(str(cfg.dataset.name))
+    if str(cfg.get("profile_name", "default")) != "default":
+        parts.append(str(cfg.profile_name))
+    return "".join(f"_{p}" for p in parts)
+
+
+# =========================================================================================
+# rendering
+# =========================================================================================
+def _metrics_of(df: pd.DataFrame) -> list[str]:
+    return [c[: -len("_mean")] for c in df.columns if c.endswith("_mean")]
+
+
+def _best(df: pd.DataFrame, m: str) -> int:
+    col = df[f"{m}_mean"]
+    return int(col.idxmax() if HIGHER_IS_BETTER.get(m) else col.idxmin())
+
+
+def _fmt_params(n) -> str:
+    if n is None or (isinstance(n, float) and np.isnan(n)) or n == 0:
+        return "-"
+    return f"{n / 1e6:.2f}M" if n >= 1e5 else f"{int(n):,}"
+
+
+def to_markdown(df: pd.DataFrame, title: str) -> str:
+    metrics = _metrics_of(df)
+    multi_seed = df["seeds"].astype(str).str.contains(" ").any()
+    head = ["row", "#params"] + [f"{LABELS.get(m, m)} [{UNITS.get(m, '')}] (paper)" for m in metrics]
+    lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    best = {m: _best(df, m) for m in metrics}
+    for i, r in df.iterrows():
+        cells = [str(r["row"]) + ("" if r.get("online", True) else " (offline)"), _fmt_params(r["n_params"])]
+        for m in metrics:
+            v = f"{r[f'{m}_mean']:.1f}" + (f" ± {r[f'{m}_std']:.1f}" if multi_seed else "")
+            if best[m] == i:
+                v = f"**{v}**"
+            p = r.get(f"paper_{m}")
+            cells.append(f"{v} ({p:.1f})" if p is not None and not pd.isna(p) else f"{v} (-)")
+        lines.append("| " + " | ".join(cells) + " |")
+    r0 = df.iloc[0]
+    lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {r0['seeds']}, commit "
+              f"`{r0['git_commit']}`. In parentheses: the paper's number (Human3.6M / its dataset), not ours. "
+              "Bold: best of ours per column. Accel is mm/frame² (the paper labels it mm/s²)."]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(df: pd.DataFrame, title: str) -> str:
+    metrics = _metrics_of(df)
+    best = {m: _best(df, m) for m in metrics}
+    cols = "l|c|" + "cc" * len(metrics)
+    head = " & ".join(["Method", r"\#params"] + [f"{LABELS.get(m, m)} & paper" for m in metrics])
+    lines = [r"\begin{table}[t]", r"\centering", r"\scriptsize", rf"\begin{{tabular}}{{{cols}}}", r"\toprule",
+             head + r" \\", r"\midrule"]
+    for i, r in df.iterrows():
+        cells = [str(r["row"]).replace("_", r"\_").replace("%", r"\%"), _fmt_params(r["n_params"])]
+        for m in metrics:
+            v = f"{r[f'{m}_mean']:.1f}"
+            cells.append(rf"\textbf{{{v}}}" if best[m] == i else v)
+            p = r.get(f"paper_{m}")
+            cells.append(f"{p:.1f}" if p is not None and not pd.isna(p) else "-")
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}",
+              rf"\caption{{{title} (ours on {df.iloc[0]['dataset']}, profile {df.iloc[0]['profile']}; "
+              r"'paper' columns: the paper's numbers).}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metrics = _metrics_of(df)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.6), squeeze=False)
+    x = np.arange(len(df))
+    for ax, m in zip(axes[0], metrics):
+        ax.bar(x - 0.2, df[f"{m}_mean"], 0.4, yerr=df[f"{m}_std"], label="ours", color="tab:cyan")
+        ax.bar(x + 0.2, df[f"paper_{m}"].astype(float), 0.4, label="paper", color="tab:gray", alpha=0.6)
+        ax.set_title(f"{LABELS.get(m, m)} [{UNITS.get(m, '')}]", fontsize=9)
+        ax.set_xticks(x, df["row"], rotation=60, ha="right", fontsize=7)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
+    """Root path and one joint over time (GT / observation / OSDCap) and the Kalman-gain diagonal of the
+    root translation axes over time (the paper's Fig. 4 idea), from the default OSDCap run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    from osdbench import state
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.evaluate import evaluate
+    from osdbench.lightning_module import OSDModule
+    from osdbench.runner import run_dir
+
+    rcfg = compose([f"profile={cfg.get('profile_name', 'default')}", "filter=kalmannet",
+                    "dynamics=pd_inertia_bias", f"dataset={cfg.dataset.name}", f"runs_dir={cfg.runs_dir}",
+                    f"cache_dir={cfg.cache_dir}", f"name={cfg.ablation.name}-{cfg.get('profile_name', 'default')}/OSDCap"])
+    ckpt = run_dir(rcfg) / "checkpoints" / "final.ckpt"
+    if not ckpt.exists():
+        log.info("no trained OSDCap run at %s: skipping trajectory plots", ckpt)
+        return []
+    module = OSDModule(rcfg)
+    module.load_state_dict(torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"])
+    dm = MotionDataModule(rcfg)
+    dm.setup()
+    _, kept = evaluate(module.system, dm.test_set, batch_size=8, keep_outputs=1)
+    dt = 1.0 / float(rcfg.dataset.fps)
+    t = np.arange(kept["q"].shape[1]) * dt
+    paths = []
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for key, lab, col in (("q_gt", "ground truth", "tab:red"), ("q_obs", "observation", "tab:purple"),
+                          ("q", "OSDCap (ours)", "tab:cyan")):
+        q = torch.from_numpy(kept[key][0]).double()
+        root = state.root_position(q).numpy()
+        axes[0].plot(root[:, 0], root[:, 1], label=lab, color=col)
+        axes[1].plot(t, root[:, 2], color=col)
+        axes[2].plot(t, state.joint_angles(q)[:, 1, 1].numpy(), color=col)  # left knee flexion
+    axes[0].set(title="root path (top view) [m]", xlabel="x", ylabel="y")
+    axes[0].axis("equal")
+    axes[1].set(title="root height [m]", xlabel="time [s]")
+    axes[2].set(title="left knee flexion [rad]", xlabel="time [s]")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{dm.test_set.names[0]} ({rcfg.dataset.name}, profile {rcfg.profile_name})", fontsize=9)
+    fig.tight_layout()
+    p = out_dir / f"{cfg.ablation.name}{csv_suffix(cfg)}_trajectory.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    paths.append(p)
+    if "k_diag" in kept:
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        kd = kept["k_diag"][0]
+        for i, axis in enumerate("xyz"):
+            ax.plot(t, kd[:, state.ROOT_POS][:, i], label=f"K root {axis}")
+        ax.set(title="Kalman gain diagonal, root translation", xlabel="time [s]", ylabel="gain")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        p = out_dir / f"{cfg.ablation.name}{csv_suffix(cfg)}_kalman_gain.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
+    df = pd.read_csv(csv_path)
+    title = str(cfg.ablation.title)
+    stem = csv_path.with_suffix("")
+    md = stem.with_suffix(".md")
+    md.write_text(to_markdown(df, title))
+    tex = stem.with_suffix(".tex")
+    tex.write_text(to_latex(df, title))
+    written = [md, tex]
+    if plots:
+        written.append(bar_plot(df, title, stem.parent / f"{stem.name}_bars.png"))
+        try:
+            written += trajectory_plots(cfg, stem.parent)
+        except Exception as e:  # noqa: BLE001 - a missing/old checkpoint must not block the tables
+            log.warning("trajectory plots skipped: %s", e)
+    return written
+
+
+def main(overrides: list[str]) -> int:
+    names = [o.split("=", 1)[1] for o in overrides if o.startswith("ablation=")]
+    rest = [o for o in overrides if not o.startswith("ablation=")]
+    names = names or group_options("ablation")
+    any_done = False
+    for name in names:
+        cfg = compose(rest + [f"ablation={name}"])
+        path = Path(cfg.reports_dir) / f"{name}{csv_suffix(cfg)}.csv"
+        if not path.exists():
+            print(f"{path}: not found (run `osdbench sweep ablation={name}` first)")
+            continue
+        for p in render(cfg, path, plots=bool(cfg.get("plots", True))):
+            print(f"wrote {p}")
+        any_done = True
+    return 0 if any_done else 1
+

@@ -1,0 +1,55 @@
+"""CLI and config composition from the user's side."""
+
+import subprocess
+import sys
+
+import pytest
+
+from osdbench.cli import main
+from osdbench.config import ConfigError, compose
+
+
+def test_help_runs():
+    out = subprocess.run([sys.executable, "-m", "osdbench.cli", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "sweep" in out.stdout
+
+
+def test_config_profile_smoke(capsys):
+    assert main(["config", "profile=smoke"]) == 0
+    out = capsys.readouterr().out
+    assert "profile_name: smoke" in out and "hidden: 32" in out
+
+
+def test_unknown_filter_lists_choices_and_exits_2(capsys):
+    assert main(["config", "filter=nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    for name in ("classical_kf", "gaussian", "kalmannet", "kin_only_kf", "median", "none"):
+        assert name in err
+
+
+def test_unknown_key_lists_valid_keys(capsys):
+    assert main(["config", "model.bogus=1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown config key 'model.bogus'" in err and "hidden" in err
+
+
+def test_overrides_apply():
+    cfg = compose(["filter=classical_kf", "filter.ratio=10", "dynamics=pd"])
+    assert cfg.filter.ratio == 10 and cfg.dynamics.name == "pd" and cfg.dynamics.inertia_bias is False
+    assert compose(["dynamics=pd_inertia_bias"]).dynamics.inertia_bias is True
+
+
+def test_sweep_requires_ablation(capsys):
+    assert main(["sweep"]) == 2
+    assert "ckf_ratios" in capsys.readouterr().err
+
+
+def test_character_export(tmp_path, capsys):
+    assert main(["character", "export", str(tmp_path / "p.urdf")]) == 0
+    assert (tmp_path / "p.urdf").read_text().startswith("<?xml")
+
+
+def test_bad_override_syntax():
+    with pytest.raises(ConfigError):
+        compose(["filter=="])

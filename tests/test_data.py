@@ -1,0 +1,133 @@
+"""Data schema validation, determinism, contact rule, synthetic physical sanity, windowing."""
+
+import numpy as np
+import pytest
+import torch
+
+from osdbench import state
+from osdbench.data.contacts import contact_labels
+from osdbench.data.schema import DataError, Sequence, load_sequences, save_sequences, validate_sequence
+from osdbench.data.synthetic import FAMILIES, generate_clip
+from osdbench.data.windows import make_windows, resample
+from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, JOINT_LIMITS, JOINT_NAMES
+
+
+def _seq(t=20):
+    q = state.identity_q(t, dtype=torch.float64).numpy()
+    return Sequence(q, np.zeros((t, 26, 3)), q.copy(), np.zeros((t, 2)), 25.0, {"name": "x"})
+
+
+def test_valid_sequence_roundtrip(tmp_path):
+    path = save_sequences(tmp_path / "d.npz", [_seq(), _seq(30)])
+    seqs = load_sequences(path)
+    assert [s.n_frames for s in seqs] == [20, 30] and seqs[0].meta["name"] == "x"
+
+
+@pytest.mark.parametrize("field,mutate,message", [
+    ("observation", lambda s: s.observation.__setitem__((3, 10), np.nan), "non-finite value"),
+    ("keypoints", lambda s: setattr(s, "keypoints", np.zeros((20, 17, 3))), r"expected shape \('T', 26, 3\)"),
+    ("q", lambda s: s.q.__setitem__((5, 66), 0.5), "not unit length at frame 5"),
+    ("fps", lambda s: setattr(s, "fps", 0.0), "positive number"),
+    ("contacts", lambda s: s.contacts.__setitem__((0, 0), 0.5), "binary"),
+])
+def test_schema_errors_name_file_and_field(tmp_path, field, mutate, message):
+    s = _seq()
+    mutate(s)
+    with pytest.raises(DataError, match=message) as e:
+        validate_sequence(s, "clip.npz")
+    assert str(e.value).startswith(f"clip.npz: field '{field}'")
+
+
+def test_bad_file_errors(tmp_path):
+    with pytest.raises(DataError, match="file not found"):
+        load_sequences(tmp_path / "missing.npz")
+    np.savez(tmp_path / "partial.npz", q=np.zeros((3, 67)))
+    with pytest.raises(DataError, match="field 'keypoints': missing"):
+        load_sequences(tmp_path / "partial.npz")
+
+
+def test_synthetic_is_deterministic():
+    a = generate_clip("walk", np.random.default_rng(7), 1.03, 3.0)
+    b = generate_clip("walk", np.random.default_rng(7), 1.03, 3.0)
+    for x, y in zip(a[:3], b[:3]):
+        assert np.array_equal(x, y)
+    c = generate_clip("walk", np.random.default_rng(8), 1.03, 3.0)
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_synthetic_dataset_build_is_deterministic(tmp_path):
+    from osdbench.config import compose
+    from osdbench.data.datasets import load_dataset
+
+    cfg = compose(["profile=smoke", f"cache_dir={tmp_path / 'a'}"])
+    a = load_dataset(cfg)
+    cfg2 = compose(["profile=smoke", f"cache_dir={tmp_path / 'b'}"])
+    b = load_dataset(cfg2)
+    assert len(a) == len(b) == 3 * 6
+    assert all(np.array_equal(x.observation, y.observation) and np.array_equal(x.q, y.q) for x, y in zip(a, b))
+    assert {s.meta["action"] for s in a} == set(FAMILIES)
+    assert {s.meta["split"] for s in a} == {"train", "test"}
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_synthetic_feet_on_ground_and_not_sliding(family):
+    for seed in range(4):
+        q, kp, contacts, _ = generate_clip(family, np.random.default_rng(seed), 0.95 + 0.05 * seed, 6.0)
+        for f, pts in enumerate(CONTACT_KEYPOINTS):
+            on = contacts[:, f].astype(bool)
+            feet = kp[:, list(pts)]
+            assert np.abs(feet[on, :, 2]).max() <= 0.01  # |z| <= 1 cm at contact frames
+            both = on[1:] & on[:-1]
+            step = np.linalg.norm(feet[2::2] - feet[:-2:2], axis=-1)  # per 25 Hz frame
+            both25 = both[1::2][: len(step)] & both[:-1:2][: len(step)]
+            if both25.any():
+                assert step[both25].max() <= 0.02
+        assert kp[..., 2].min() > -0.01  # nothing below the ground
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_synthetic_joints_within_human_ranges_and_legs_apart(family):
+    for seed in range(4):
+        q, kp, _, _ = generate_clip(family, np.random.default_rng(seed), 0.92 + 0.05 * seed, 6.0)
+        ang = q[:, state.JOINT_ANGLES].reshape(-1, 20, 3)
+        for j, name in enumerate(JOINT_NAMES):
+            for a in range(3):
+                lo, hi = JOINT_LIMITS[name][a]
+                assert lo <= ang[:, j, a].min() and ang[:, j, a].max() <= hi, (family, seed, name, "zxy"[a])
+        # no self-penetrating legs: knees and ankles of the two legs stay apart
+        for left, right in ((2, 7), (3, 8), (4, 9)):
+            assert np.linalg.norm(kp[:, left] - kp[:, right], axis=-1).min() > 0.12
+
+
+def test_contact_rule_hand_cases():
+    kp = np.zeros((8, 26, 3))
+    kp[:, 4, 2] = [0.05, 0.05, 0.05, 0.15, 0.15, 0.02, 0.02, 0.02]  # left foot height
+    kp[:, 4, 0] = [0.0, 0.0, 0.03, 0.03, 0.03, 0.03, 0.03, 0.045]  # slides 3 cm at frame 2, 1.5 cm at 7
+    kp[:, 9, 2] = 0.2  # right foot in the air
+    c = contact_labels(kp)
+    # low & still; slid 3 cm; above 10 cm (x2); came down 13 cm; still; moved 1.5 cm (< 2 cm)
+    assert c[:, 0].tolist() == [1, 1, 0, 0, 0, 0, 1, 1]
+    assert c[:, 1].tolist() == [0] * 8
+    kp[:, 9, 2] = 0.0
+    kp[:, 9, 1] = np.arange(8) * 0.019  # moves 1.9 cm per frame on the ground: still contact
+    assert contact_labels(kp)[:, 1].tolist() == [1] * 8
+
+
+def test_resample_and_windows():
+    t = 100
+    q = state.identity_q(t, dtype=torch.float64).numpy()
+    q[:, 0] = np.arange(t) * 0.01 + 5.0  # root walks along x from x = 5
+    kp = np.zeros((t, 26, 3))
+    kp[:, :, 0] = q[:, :1]
+    s = Sequence(q, kp, q.copy(), np.ones((t, 2)), 50.0, {})
+    r = resample(s, 25.0)
+    assert r.n_frames == 50 and np.allclose(r.q[1, 0], 5.02)
+    r2 = resample(s, 30.0)  # non-integer ratio: interpolation
+    assert np.allclose(r2.q[:, 0], 5.0 + np.arange(r2.n_frames) / 30.0 * 0.5)
+    w = make_windows([r], window=20, stride=10)
+    assert w["q"].shape == (4, 20, 67) and w["keypoints"].shape == (4, 20, 26, 3)
+    assert np.allclose(w["q"][:, 0, 0], 0.0)  # first-frame root at the origin
+    assert np.allclose(w["keypoints"][1, 0, :, 0], 0.0)
+    assert np.allclose(w["q"][2, 5, 0], 0.1)
+    with pytest.raises(ValueError, match="lower dataset.window"):
+        make_windows([r], window=80, stride=10)

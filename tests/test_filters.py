@@ -1,0 +1,136 @@
+"""Filters against filterpy / scipy run independently, and the no-look-ahead property of online rows."""
+
+import numpy as np
+import pytest
+import torch
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+from scipy.ndimage import gaussian_filter1d
+
+from osdbench import state
+from osdbench.config import compose
+from osdbench.registry import FILTERS
+
+import osdbench.filters  # noqa: F401
+
+from .conftest import random_q
+
+
+@pytest.mark.parametrize("ratio", [100.0, 0.1])
+def test_classical_kf_gain_matches_filterpy_step_by_step(ratio, rng):
+    """Our batched torch recursion with the cached gain schedule == filterpy run on the same data."""
+    t_len, dim = 30, state.Q_DIM
+    z = np.cumsum(rng.normal(size=(t_len, dim)) * 0.1, 0)
+    kf = KalmanFilter(dim_x=dim, dim_z=dim)
+    kf.F, kf.H, kf.Q, kf.R, kf.P = np.eye(dim), np.eye(dim), ratio * np.eye(dim), np.eye(dim), np.eye(dim)
+    kf.x = z[0].copy()
+    ref = [z[0].copy()]
+    for t in range(1, t_len):
+        kf.predict()
+        kf.update(z[t])
+        ref.append(kf.x.copy())
+    filt = FILTERS.build({"name": "classical_kf", "ratio": ratio})
+    zt = torch.from_numpy(z)[None].repeat(3, 1, 1)  # batch of 3 identical sequences
+    x = zt[:, 0]
+    ours = [x]
+    for t in range(1, t_len):
+        k, _ = filt.gain(x, None, None, t - 1)  # F = I: the "physics" prediction is x itself
+        x = x + (k @ (zt[:, t] - x).unsqueeze(-1)).squeeze(-1)
+        ours.append(x)
+    ours = torch.stack(ours, 1).numpy()
+    assert np.abs(ours - np.asarray(ref)[None]).max() <= 1e-6
+
+
+def test_kin_only_kf_matches_filterpy(rng):
+    t_len = 40
+    q = random_q(rng, 1)[0]
+    traj = np.repeat(q[None], t_len, 0)
+    traj[:, state.JOINT_ANGLES] += np.cumsum(rng.normal(size=(t_len, 60)) * 0.05, 0)
+    traj[:, state.ROOT_POS] += np.cumsum(rng.normal(size=(t_len, 3)) * 0.02, 0)
+    filt = FILTERS.build({"name": "kin_only_kf", "process_noise": 0.3, "measurement_noise": 2.0})
+    ours = filt.preprocess(torch.from_numpy(traj)[None])[0].numpy()
+    for coord in (0, 2, 10, 40):  # position and joint coordinates (the quaternion is re-normalised)
+        kf = KalmanFilter(dim_x=2, dim_z=1)
+        kf.F = np.array([[1.0, 1.0], [0.0, 1.0]])
+        kf.H = np.array([[1.0, 0.0]])
+        kf.Q = Q_discrete_white_noise(dim=2, dt=1.0, var=0.3)
+        kf.R = np.array([[2.0]])
+        kf.P = np.diag([2.0, 20.0])
+        kf.x = np.array([traj[0, coord], 0.0])
+        ref = [traj[0, coord]]
+        for t in range(1, t_len):
+            kf.predict()
+            kf.update(np.array([traj[t, coord]]))
+            ref.append(kf.x[0])
+        assert np.abs(ours[:, coord] - np.asarray(ref)).max() <= 1e-6
+
+
+def test_gaussian_and_median_match_scipy(rng):
+    obs = torch.from_numpy(random_q(rng, 2))[:, None].repeat(1, 25, 1)
+    obs[..., state.JOINT_ANGLES] += torch.from_numpy(rng.normal(size=(2, 25, 60)) * 0.1)
+    g = FILTERS.build({"name": "gaussian", "sigma": 1.5}).preprocess(obs)
+    ref = gaussian_filter1d(obs.numpy(), 1.5, axis=1, mode="nearest")
+    assert np.allclose(g[..., state.JOINT_ANGLES].numpy(), ref[..., state.JOINT_ANGLES], atol=1e-9)
+    m = FILTERS.build({"name": "median", "kernel": 5}).preprocess(obs)
+    x = obs.numpy()[0, :, 10]
+    assert np.isclose(m[0, 12, 10].item(), np.median(x[10:15]))
+    assert FILTERS.get("median").online is False
+
+
+def test_kalmannet_initial_gain_diagonal():
+    from osdbench.model import GAIN_FEATURES
+
+    f = FILTERS.build({"name": "kalmannet", "feature_dim": GAIN_FEATURES, "embedding_dim": 16, "gru_size": 8})
+    h = f.init_gain_state(4, "cpu", torch.float32)
+    k, _ = f.gain(torch.randn(4, GAIN_FEATURES), torch.randn(4, 16), h, 0)
+    assert k.shape == (4, 67, 67)
+    assert torch.allclose(torch.diagonal(k, dim1=-2, dim2=-1), torch.full((4, 67), 0.5), atol=0.05)
+    off = k - torch.diag_embed(torch.diagonal(k, dim1=-2, dim2=-1))
+    assert off.abs().max() < 0.05
+
+
+ONLINE_ROWS = [
+    ["filter=none", "dynamics=none"],
+    ["filter=kin_only_kf", "dynamics=none"],
+    ["filter=none", "dynamics=pd_inertia_bias"],
+    ["filter=classical_kf", "dynamics=pd_inertia_bias"],
+    ["filter=kalmannet", "dynamics=pd"],
+    ["filter=kalmannet", "dynamics=pd_inertia_bias"],
+]
+
+
+@pytest.mark.parametrize("row", ONLINE_ROWS, ids=lambda r: "+".join(o.split("=")[1] for o in r))
+def test_online_rows_do_not_look_ahead(row, smoke_windows):
+    """Changing observations after frame k must leave outputs 0..k bit-identical (rollout and tracker)."""
+    from osdbench.system import OnlineTracker, OSDSystem
+
+    torch.manual_seed(0)
+    cfg = compose(["profile=smoke"] + row)
+    system = OSDSystem(cfg).eval()
+    obs = smoke_windows[:2, :12]
+    changed = obs.clone()
+    k = 6
+    changed[:, k + 1:] += 0.3
+    with torch.no_grad():
+        a = system.rollout(obs)["q"]
+        b = system.rollout(changed)["q"]
+    assert torch.equal(a[:, : k + 1], b[:, : k + 1])
+    assert not torch.equal(a[:, k + 1:], b[:, k + 1:])
+    tracker = OnlineTracker(system)
+    frames = torch.stack([tracker.step(obs[:, t]) for t in range(obs.shape[1])], 1)
+    assert torch.allclose(frames, a, atol=1e-6)
+
+
+def test_offline_filters_refuse_online_tracking():
+    from osdbench.system import ConfigurationError, OnlineTracker, OSDSystem
+
+    system = OSDSystem(compose(["profile=smoke", "filter=gaussian", "dynamics=none"]))
+    with pytest.raises(ConfigurationError, match="offline"):
+        OnlineTracker(system)
+
+
+def test_fusing_filter_needs_dynamics():
+    from osdbench.system import ConfigurationError, OSDSystem
+
+    with pytest.raises(ConfigurationError, match="needs dynamics"):
+        OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=none"]))
