@@ -53,7 +53,13 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args, unknown = _parser().parse_known_args(argv)
+    if unknown:  # overrides given after an option (e.g. `data calibrate --trials 5 profile=smoke`)
+        bad = [u for u in unknown if u.startswith("-")]
+        if bad:
+            print(f"osdbench: error: unrecognized arguments: {' '.join(bad)}", file=sys.stderr)
+            return 2
+        args.overrides = list(getattr(args, "overrides", [])) + unknown
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(message)s")
     for noisy in ("lightning", "lightning.pytorch", "lightning.fabric", "pytorch_lightning"):
         logging.getLogger(noisy).setLevel(logging.WARNING)

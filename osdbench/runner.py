@@ -54,7 +54,8 @@ def _device(cfg) -> str:
     return dev
 
 
-def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: bool = True) -> float:
+def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: bool = True,
+          callbacks: list | None = None) -> float:
     """Fit with Lightning; returns the training wall time in seconds."""
     import lightning as L
     from lightning.pytorch.callbacks import ModelCheckpoint
@@ -62,16 +63,19 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
 
     t = cfg.trainer
     ckpt_dir = out / "checkpoints"
-    callbacks = [ModelCheckpoint(dirpath=ckpt_dir, filename="epoch{epoch}", save_last=True,
+    ckpt_cb = [ModelCheckpoint(dirpath=ckpt_dir, filename="epoch{epoch}", save_last=True,
                                  auto_insert_metric_name=False)]
-    callbacks += list(getattr(cfg, "_extra_callbacks", []))
+    callbacks_extra = list(callbacks or [])
+    callbacks = ckpt_cb + callbacks_extra
+    validate = bool(t.get("validate", False)) or bool(callbacks_extra)
     dev = _device(cfg)
     trainer = L.Trainer(
         max_epochs=int(t.max_epochs), accelerator="gpu" if dev == "cuda" else "cpu", devices=1,
         gradient_clip_val=float(t.grad_clip), deterministic=bool(t.deterministic),
         logger=CSVLogger(str(out), name="logs", version=""), callbacks=callbacks,
         enable_progress_bar=progress, log_every_n_steps=int(t.log_every_n_steps),
-        limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0, limit_val_batches=0,
+        limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0,
+        limit_val_batches=1.0 if validate else 0,
         enable_model_summary=False,
     )
     last = ckpt_dir / "last.ckpt"
@@ -87,7 +91,7 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
     return elapsed
 
 
-def run(cfg, progress: bool = True, print_table: bool = True) -> dict:
+def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | None = None) -> dict:
     """Train (when the row has learnable parts and no matching checkpoint) and evaluate one row."""
     import lightning as L
 
@@ -115,7 +119,7 @@ def run(cfg, progress: bool = True, print_table: bool = True) -> dict:
             if prev.get("hash") != thash and (out / "checkpoints").exists():
                 for f in (out / "checkpoints").glob("*.ckpt"):
                     f.unlink()  # stale checkpoints of another config must not be resumed
-            train_time = train(cfg, module, dm, out, progress)
+            train_time = train(cfg, module, dm, out, progress, callbacks)
             meta_path.write_text(json.dumps({"hash": thash, "train_time_s": train_time}))
     module.system.to("cpu")
     t0 = time.perf_counter()

@@ -8,6 +8,7 @@ gamma: 0.1
 grad_clip: 0.8
 num_workers: 0
 limit_train_batches: 1.0
+validate: false           # run validation each epoch (on the evaluation split; set by `osdbench tune`)
 precision: 32
 deterministic: true
 log_every_n_steps: 10

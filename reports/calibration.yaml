@@ -1,0 +1,10 @@
+jitter: 0.00913
+root_jitter: 0.00054
+depth_drift: 0.24758
+lateral_drift: 0.03082
+pose_bias: 0.09125
+burst_rate: 0.7037
+burst_magnitude: 0.1403
+float_height: 0.06737
+root_rot_noise: 0.01577
+root_flip_rate: 0.00966
