@@ -15,6 +15,7 @@ defaults:
 name: ${filter.name}-${dynamics.name}
 seed: 0
 seeds: [0]
+eval_dataset: null       # evaluate on another dataset's test split (e.g. cmu) after training on `dataset`
 device: cpu              # cpu | cuda | auto
 runs_dir: runs
 reports_dir: reports

@@ -39,7 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     add("tune", "Optuna study from configs/study/ (best parameters to reports/tune_<study>.yaml)")
     add("report", "render Markdown / LaTeX tables and plots from reports/<ablation>.csv")
     d = sub.add_parser("data", help="build, summarise or calibrate datasets")
-    d.add_argument("action", choices=["build", "show", "calibrate"])
+    d.add_argument("action", choices=["build", "show", "calibrate", "retarget-cmu"])
+    d.add_argument("--mocap-root", default="../shared/data/mocap", help="retarget-cmu: the CMU clips folder")
     d.add_argument("overrides", nargs="*")
     d.add_argument("--trials", type=int, default=60, help="calibrate: Optuna trials")
     c = sub.add_parser("character", help="the proxy character")
@@ -100,7 +101,7 @@ def _dispatch(args) -> int | None:
     if cmd == "data":
         from osdbench import data_commands
 
-        return data_commands.main(args.action, overrides, trials=args.trials)
+        return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root)
     if cmd == "bench":
         from osdbench import bench
 

@@ -83,14 +83,14 @@ def show(cfg) -> int:
     gt_kp = t["keypoints"][0].numpy()
     fig = plt.figure(figsize=(12, 4))
     ax = fig.add_subplot(1, 3, 1, projection="3d")
-    for k, (kp, col, lab) in enumerate(((gt_kp, "tab:red", "ground truth"), (obs_kp, "tab:purple", "observation"))):
+    for kp, col, lab in ((gt_kp, "tab:red", "ground truth"), (obs_kp, "tab:purple", "observation")):
         for f in (0, len(kp) // 2, len(kp) - 1):
             ax.scatter(*kp[f].T, s=6, color=col, label=lab if f == 0 else None)
     ax.set(title=w.names[0], xlabel="x", ylabel="y", zlabel="z")
     ax.legend(fontsize=7)
     time_s = np.arange(len(gt_kp)) / float(cfg.dataset.fps)
     ax2 = fig.add_subplot(1, 3, 2)
-    for f, (k, lab) in enumerate(((4, "left"), (9, "right"))):
+    for k, lab in ((4, "left"), (9, "right")):
         ax2.plot(time_s, gt_kp[:, k, 2], label=f"{lab} foot (GT)")
         ax2.plot(time_s, obs_kp[:, k, 2], "--", label=f"{lab} foot (obs)")
     ax2.set(title="foot height [m]", xlabel="time [s]")
@@ -131,7 +131,7 @@ def calibrate(cfg, trials: int = 60) -> int:
     dcfg = cfg.dataset
     rng = np.random.default_rng(int(dcfg.seed) + 999)  # a calibration set separate from the benchmark's
     clips = []
-    for subject in range(4):
+    for _subject in range(4):
         scale = 1.0 + rng.uniform(-1, 1) * float(dcfg.bone_scale_range)
         for fam in dcfg.families:
             for _ in range(2):
@@ -187,8 +187,37 @@ def calibrate(cfg, trials: int = 60) -> int:
     return 0
 
 
-def main(action: str, overrides: list[str], trials: int = 60) -> int:
+def retarget_cmu(cfg, mocap_root: str) -> int:
+    import shutil
+
+    from osdbench.data.cmu import asset_path, retarget
+
+    root = Path(mocap_root)
+    if not (root / "manifest.json").exists():
+        raise FileNotFoundError(f"{root}/manifest.json not found: pass --mocap-root pointing at the CMU clips "
+                                "folder (shared/data/mocap of this project)")
+    out = asset_path()
+    t0 = time.perf_counter()
+    report = retarget(root, out)
+    for lic in sorted((root / "licenses").glob("*.txt")):
+        shutil.copy(lic, out.parent / lic.name)
+    lines = ["# CMU retargeting residuals", "",
+             f"`osdbench data retarget-cmu` ({time.perf_counter() - t0:.0f}s): mean keypoint error of the fitted "
+             "proxy against the matched source keypoints, per clip (25 Hz).", "",
+             "| clip | frames (25 Hz) | residual [mm] | fit time [s] |", "|---|---|---|---|"]
+    lines += [f"| {r['clip']} | {r['frames_25hz']} | {r['residual_mm']} | {r['seconds']} |" for r in report]
+    lines += ["", f"Asset: `{out.name}`, {out.stat().st_size / 1024:.0f} KiB."]
+    rep = Path(cfg.reports_dir) / "cmu_retargeting.md"
+    rep.parent.mkdir(parents=True, exist_ok=True)
+    rep.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+def main(action: str, overrides: list[str], trials: int = 60, mocap_root: str = "../shared/data/mocap") -> int:
     cfg = compose(overrides)
+    if action == "retarget-cmu":
+        return retarget_cmu(cfg, mocap_root)
     torch.set_grad_enabled(False)
     if action == "build":
         return build(cfg)

@@ -189,7 +189,8 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
 
     rcfg = compose([f"profile={cfg.get('profile_name', 'default')}", "filter=kalmannet",
                     "dynamics=pd_inertia_bias", f"dataset={cfg.dataset.name}", f"runs_dir={cfg.runs_dir}",
-                    f"cache_dir={cfg.cache_dir}", f"name={cfg.ablation.name}-{cfg.get('profile_name', 'default')}/OSDCap"])
+                    f"cache_dir={cfg.cache_dir}",
+                    f"name={cfg.ablation.name}-{cfg.get('profile_name', 'default')}/OSDCap"])
     ckpt = run_dir(rcfg) / "checkpoints" / "final.ckpt"
     if not ckpt.exists():
         log.info("no trained OSDCap run at %s: skipping trajectory plots", ckpt)

@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
+from osdbench.config import compose
 from osdbench.data.datamodule import MotionDataModule
 from osdbench.data.datasets import config_hash
 from osdbench.evaluate import evaluate, summarize
@@ -122,12 +123,20 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
             train_time = train(cfg, module, dm, out, progress, callbacks)
             meta_path.write_text(json.dumps({"hash": thash, "train_time_s": train_time}))
     module.system.to("cpu")
+    test_set, eval_name = dm.test_set, str(cfg.dataset.name)
+    if cfg.get("eval_dataset"):  # e.g. train on synthetic, evaluate on the real CMU clips (out of domain)
+        eval_name = str(cfg.eval_dataset)
+        ecfg = cfg.copy()
+        ecfg.dataset = compose([f"dataset={eval_name}", f"profile={cfg.get('profile_name', 'default')}"]).dataset
+        edm = MotionDataModule(ecfg)
+        edm.setup()
+        test_set = edm.test_set
     t0 = time.perf_counter()
-    df, _ = evaluate(module.system, dm.test_set, batch_size=int(cfg.trainer.batch_size))
+    df, _ = evaluate(module.system, test_set, batch_size=int(cfg.trainer.batch_size))
     eval_time = time.perf_counter() - t0
     summary = summarize(df)
     result = {
-        "name": str(cfg.name), "seed": int(cfg.seed), "dataset": str(cfg.dataset.name),
+        "name": str(cfg.name), "seed": int(cfg.seed), "dataset": eval_name, "train_dataset": str(cfg.dataset.name),
         "profile": str(cfg.get("profile_name", "?")), "filter": str(cfg.filter.name),
         "dynamics": str(cfg.dynamics.name), "online": bool(module.system.online), "n_params": n_params,
         "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),

@@ -129,9 +129,8 @@ class Character:
                     "sphere": lambda s: f'<sphere radius="{s[0]:.6g}"/>',
                 }[seg.shape](seg.size)
                 lines.append("    <visual>")
-                lines.append(
-                    f'      <origin xyz="{t[0]:.9g} {t[1]:.9g} {t[2]:.9g}" rpy="{rpy[0]:.9g} {rpy[1]:.9g} {rpy[2]:.9g}"/>'
-                )
+                lines.append(f'      <origin xyz="{t[0]:.9g} {t[1]:.9g} {t[2]:.9g}" '
+                             f'rpy="{rpy[0]:.9g} {rpy[1]:.9g} {rpy[2]:.9g}"/>')
                 lines.append(f"      <geometry>{geo}</geometry>")
                 lines.append("    </visual>")
             lines.append("  </link>")
@@ -152,7 +151,7 @@ class Character:
             kp = JOINT_KEYPOINT[j]
             parent = body_link[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
             xyz = offsets[kp]
-            for i, (suffix, _, axis) in enumerate(_AXES):
+            for suffix, _, axis in _AXES:
                 child = name if suffix == "y" else f"{name}_{suffix}_link"
                 link(child, segs.get(j) if suffix == "y" else None)
                 joint(f"{name}_{suffix}", "revolute", parent, child, xyz, axis)

@@ -82,3 +82,7 @@ def summary_counts(seqs: list[Sequence]) -> dict:
     for s in seqs:
         fam[s.meta.get("action", "?")] = fam.get(s.meta.get("action", "?"), 0) + 1
     return {"sequences": len(seqs), "frames": int(np.sum([s.n_frames for s in seqs])), "families": fam}
+
+
+from . import cmu as _cmu  # noqa: E402,F401  (registers the ``cmu`` source)
+from . import real as _real  # noqa: E402,F401  (registers h36m, fit3d, sportspose)

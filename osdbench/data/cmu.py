@@ -1,0 +1,226 @@
+"""Real CMU motion capture, retargeted to the proxy character (dataset ``cmu``).
+
+Source clips (``shared/data/mocap``, CMU Graphics Lab Motion Capture Database): 9 BVH files (B. Hahne's
+31-joint conversions, 120 fps, CMU length units, Y up; frame 0 of the ``cmu_mb2010`` files is a synthetic
+T-pose and is dropped) and 6 NVIDIA AMP-humanoid ``.npy`` clips (15 bodies, 60 fps, Z up). BVH files are
+read with ``bvhio``; AMP clips with numpy (local quaternions xyzw + local translations).
+
+Retargeting (``osdbench data retarget-cmu``): matched keypoints are resampled to 25 Hz and converted to
+our frame (metres, z up, y forward), then the proxy's q (T, 67) and a per-clip, per-bone log scale are
+fitted by batched differentiable IK in torch (Adam on all frames at once: keypoint error + temporal
+smoothness + joint-limit penalty). The mean keypoint error after fitting (the retargeting residual) is
+stored per clip. The result ships in the package (``assets/cmu_retargeted.npz``) with the CMU
+acknowledgement and the source repositories' licence notices (``assets/CMU_NOTICE.txt``).
+
+"The data used in this project was obtained from mocap.cs.cmu.edu. The database was created with
+funding from NSF EIA-0196217."
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from osdbench import state
+from osdbench.registry import DATASETS
+from osdbench.simulators.kinematics import forward_kinematics
+from osdbench.simulators.skeleton import JOINT_LIMITS, JOINT_NAMES, Skeleton
+
+from .contacts import contact_labels
+from .schema import DataError, Sequence
+
+log = logging.getLogger("osdbench.data")
+CMU_UNIT_M = 0.0564444  # 1 CMU ASF unit = 1/0.45 inch
+FPS = 25.0
+ASSET = "cmu_retargeted.npz"
+
+# our keypoint index <- source joint name
+BVH_MB2010 = {0: "Hips", 1: "LeftUpLeg", 2: "LeftLeg", 3: "LeftFoot", 4: "LeftToeBase", 6: "RightUpLeg",
+              7: "RightLeg", 8: "RightFoot", 9: "RightToeBase", 12: "Spine1", 23: "Neck1", 24: "Head",
+              14: "LeftArm", 15: "LeftForeArm", 16: "LeftHand", 19: "RightArm", 20: "RightForeArm",
+              21: "RightHand"}
+BVH_3DSMAX = {0: "Hips", 1: "LeftHip", 2: "LeftKnee", 3: "LeftAnkle", 4: "LeftToe", 6: "RightHip",
+              7: "RightKnee", 8: "RightAnkle", 9: "RightToe", 12: "Chest2", 23: "Neck", 24: "Head",
+              14: "LeftShoulder", 15: "LeftElbow", 16: "LeftWrist", 19: "RightShoulder", 20: "RightElbow",
+              21: "RightWrist"}
+AMP = {0: "pelvis", 1: "left_thigh", 2: "left_shin", 3: "left_foot", 6: "right_thigh", 7: "right_shin",
+       8: "right_foot", 12: "torso", 23: "head", 14: "left_upper_arm", 15: "left_lower_arm", 16: "left_hand",
+       19: "right_upper_arm", 20: "right_lower_arm", 21: "right_hand"}
+
+
+def _resample_points(p: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.ndarray:
+    t_in = np.arange(len(p)) / fps_in
+    t_out = np.arange(int(np.floor(t_in[-1] * fps_out)) + 1) / fps_out
+    flat = p.reshape(len(p), -1)
+    return np.stack([np.interp(t_out, t_in, flat[:, i]) for i in range(flat.shape[1])], 1).reshape(
+        len(t_out), *p.shape[1:])
+
+
+def read_bvh_keypoints(path: Path, drop_first: bool) -> tuple[np.ndarray, list[int], float]:
+    """World joint positions of a BVH file -> (T, K, 3) in our frame (metres, z up), keypoint ids, fps."""
+    import bvhio
+
+    root = bvhio.readAsHierarchy(str(path))
+    joints = {j[0].Name: j[0] for j in root.layout()}
+    mapping = BVH_MB2010 if "LeftUpLeg" in joints else BVH_3DSMAX
+    missing = [n for n in mapping.values() if n not in joints]
+    if missing:
+        raise DataError(f"{path}: field 'HIERARCHY': joints {missing} not found; expected the Hahne CMU "
+                        "31-joint skeleton (MotionBuilder or 3dsMax naming)")
+    n_frames = len(root.Keyframes)
+    frames = range(1 if drop_first else 0, n_frames)
+    ids = sorted(mapping)
+    pos = np.empty((len(frames), len(ids), 3))
+    for i, f in enumerate(frames):
+        root.loadPose(f)
+        pos[i] = [np.asarray(joints[mapping[k]].PositionWorld, dtype=np.float64) for k in ids]
+    fps = 120.0
+    pos *= CMU_UNIT_M
+    ours = np.stack([-pos[..., 0], pos[..., 2], pos[..., 1]], -1)  # BVH Y up, faces +Z -> z up, y forward
+    return ours, ids, fps
+
+
+def read_amp_keypoints(path: Path) -> tuple[np.ndarray, list[int], float]:
+    """NVIDIA poselib SkeletonMotion .npy -> world body positions (T, K, 3) (already z up, metres)."""
+    from scipy.spatial.transform import Rotation
+
+    d = np.load(path, allow_pickle=True).item()
+    names = list(d["skeleton_tree"]["node_names"])
+    parents = np.asarray(d["skeleton_tree"]["parent_indices"]["arr"])
+    local_t = np.asarray(d["skeleton_tree"]["local_translation"]["arr"], dtype=np.float64)
+    rot = np.asarray(d["rotation"]["arr"], dtype=np.float64)  # (T, 15, 4) xyzw
+    root_t = np.asarray(d["root_translation"]["arr"], dtype=np.float64)
+    t, nb = rot.shape[:2]
+    g_rot = [None] * nb
+    g_pos = np.zeros((t, nb, 3))
+    for b in range(nb):
+        r = Rotation.from_quat(rot[:, b])
+        if parents[b] < 0:
+            g_rot[b], g_pos[:, b] = r, root_t
+        else:
+            p = parents[b]
+            g_rot[b] = g_rot[p] * r
+            g_pos[:, b] = g_pos[:, p] + g_rot[p].apply(local_t[b])
+    ids = sorted(AMP)
+    pos = g_pos[:, [names.index(AMP[k]) for k in ids]]
+    return pos, ids, float(d["fps"])  # the heading is free: the root rotation is fitted
+
+
+def _limits_tensor():
+    lim = np.array([JOINT_LIMITS[n] for n in JOINT_NAMES])  # (20, 3, 2)
+    return torch.from_numpy(lim[..., 0]).reshape(60), torch.from_numpy(lim[..., 1]).reshape(60)
+
+
+def _initial_root(target: torch.Tensor, ids: list[int]) -> torch.Tensor:
+    """Root rotation vectors (T, 3) from the hips (right axis) and the spine (up axis)."""
+    k = {kp: i for i, kp in enumerate(ids)}
+    right = target[:, k[6]] - target[:, k[1]]
+    up = target[:, k[12]] - target[:, k[0]]
+    x = right / right.norm(dim=-1, keepdim=True)
+    z = up - (up * x).sum(-1, keepdim=True) * x
+    z = z / z.norm(dim=-1, keepdim=True)
+    y = torch.cross(z, x, dim=-1)
+    return state.quat_log(state.matrix_to_quat(torch.stack([x, y, z], -1)))
+
+
+def fit_clip(target: np.ndarray, ids: list[int], iters: int = 600, lr: float = 0.03,
+             smooth: float = 1.0, limit: float = 10.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Batched IK: target keypoints (T, K, 3) for keypoint ids -> (q (T, 67), keypoints (T, 26, 3),
+    bone log-scales (26,), mean keypoint residual in metres)."""
+    torch.manual_seed(0)
+    tgt = torch.from_numpy(target)
+    n = len(tgt)
+    base = torch.from_numpy(Skeleton().offsets)
+    root_pos = tgt[:, ids.index(0)].clone().requires_grad_()
+    root_rv = _initial_root(tgt, ids).clone().requires_grad_()
+    angles = torch.zeros(n, 60, dtype=torch.float64)
+    arm = [JOINT_NAMES.index(f"{s}_shoulder") * 3 + 2 for s in "lr"]
+    angles[:, arm[0]], angles[:, arm[1]] = -1.2, 1.2  # start with the arms down, not in a T-pose
+    angles.requires_grad_()
+    log_scale = torch.zeros(26, 1, dtype=torch.float64, requires_grad=True)
+    lo, hi = _limits_tensor()
+    opt = torch.optim.Adam([root_pos, root_rv, angles, log_scale], lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, iters)
+    for _ in range(iters):
+        opt.zero_grad()
+        q = state.compose_q(root_pos, state.quat_exp(root_rv), angles)
+        p = forward_kinematics(q, base * log_scale.exp())[:, ids]
+        err = (p - tgt).square().sum(-1).mean()
+        rough = (angles[2:] - 2 * angles[1:-1] + angles[:-2]).square().mean() if n > 2 else 0.0
+        viol = (torch.relu(lo - angles) + torch.relu(angles - hi)).square().mean()
+        loss = err + smooth * rough + limit * viol + 1e-3 * log_scale.square().mean()
+        loss.backward()
+        opt.step()
+        sched.step()
+    with torch.no_grad():
+        q = state.compose_q(root_pos, state.quat_exp(root_rv), angles)
+        kp = forward_kinematics(q, base * log_scale.exp())
+        resid = float((kp[:, ids] - tgt).norm(dim=-1).mean())
+    return q.numpy(), kp.numpy(), log_scale.detach().numpy()[:, 0], resid
+
+
+def retarget(mocap_root: Path, out_path: Path, iters: int = 600) -> list[dict]:
+    """Retarget every clip of ``mocap_root`` (its manifest.json) and write the package asset."""
+    manifest = json.loads((mocap_root / "manifest.json").read_text())
+    seqs, report = [], []
+    for entry in manifest:
+        path = mocap_root / entry["file"]
+        t0 = time.perf_counter()
+        if entry["format"] == "BVH":
+            pts, ids, fps = read_bvh_keypoints(path, bool(entry.get("first_frame_is_synthetic_tpose")))
+        else:
+            pts, ids, fps = read_amp_keypoints(path)
+        pts = _resample_points(pts, fps)
+        q, kp, scales, resid = fit_clip(pts, ids, iters)
+        # the floor: 5th percentile over frames of the lowest foot point
+        ground = np.array([0.0, 0.0, np.percentile(kp[:, [3, 4, 5, 8, 9, 10], 2].min(1), 5)])
+        qt = torch.from_numpy(q)
+        q = state.compose_q(state.root_position(qt) - torch.from_numpy(ground), state.root_quat(qt),
+                            qt[:, state.JOINT_ANGLES]).numpy()
+        kp = kp - ground
+        name = Path(entry["file"]).stem
+        meta = {"name": name, "subject": entry.get("cmu", name), "action": entry.get("kind", ""),
+                "source": entry["file"], "residual_mm": round(resid * 1000, 1), "split": "test",
+                "bone_log_scale": [round(float(s), 4) for s in scales]}
+        seqs.append(Sequence(q, kp, q.copy(), contact_labels(kp), FPS, meta))
+        report.append({"clip": entry["file"], "frames_25hz": len(q), "residual_mm": meta["residual_mm"],
+                       "seconds": round(time.perf_counter() - t0, 1)})
+        log.info("%s: %d frames, residual %.1f mm", entry["file"], len(q), resid * 1000)
+    from .schema import save_sequences
+
+    save_sequences(out_path, seqs)
+    return report
+
+
+def asset_path() -> Path:
+    return Path(str(resources.files("osdbench.data") / "assets" / ASSET))
+
+
+@DATASETS.register("cmu")
+def cmu(cfg) -> list[Sequence]:
+    """The shipped retargeted clips with a TRACE-like observation (seeded per clip); all in the test split."""
+    from omegaconf import OmegaConf
+
+    from . import observation as obs_model
+    from .schema import load_sequences
+
+    path = asset_path()
+    if not path.exists():
+        raise DataError(f"{path}: file not found; regenerate it with `osdbench data retarget-cmu` from "
+                        "shared/data/mocap (the CMU clips)")
+    ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
+    seqs = load_sequences(path)
+    rng = np.random.default_rng(int(cfg.dataset.seed))
+    for s in seqs:
+        s.observation, cam = obs_model.observe(s.q, np.random.default_rng(rng.integers(1 << 62)), s.fps, ocfg)
+        s.meta.update(cam, split="test")
+    return seqs
+
+
+cmu.cacheable = True

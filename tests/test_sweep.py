@@ -1,0 +1,103 @@
+"""End-to-end: sweeps write the table, resume after kill -9 without rerunning trials, share work."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pandas as pd
+import pytest
+from optuna.trial import TrialState
+
+# a tiny but complete sweep: smoke profile, short windows, two training batches
+TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
+
+
+def _cli(*args, env=None):
+    return [sys.executable, "-m", "osdbench.cli", *args]
+
+
+def _sweep_args(tmp, extra=()):
+    return ["sweep", "ablation=ckf_ratios", *TINY, f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports",
+            f"cache_dir={tmp}/cache", "--no-progress", *extra]
+
+
+def _completed(tmp) -> list[tuple[int, int]]:
+    url = f"sqlite:///{Path(tmp, 'runs', 'sweeps.db').resolve()}"
+    if not Path(tmp, "runs", "sweeps.db").exists():
+        return []
+    names = optuna.get_all_study_names(url)
+    if not names:
+        return []
+    study = optuna.load_study(study_name=names[0], storage=url)
+    return [(t.params["row"], t.params["seed"]) for t in study.get_trials(states=(TrialState.COMPLETE,))]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep_full")
+    out = subprocess.run(_cli(*_sweep_args(tmp)), capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return tmp
+
+
+def test_sweep_writes_table_4(uninterrupted):
+    df = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke.csv")
+    assert list(df["row"]) == ["TRACE", "cKF_kin_only", "cKF_100/1", "cKF_10/1", "cKF_1/1", "cKF_1/10",
+                               "cKF_1/100", "OSDCap"]
+    for m in ("mpjpe", "mpjpe_g", "mpjpe_pa", "pck", "grp", "accel"):
+        assert np.isfinite(df[f"{m}_mean"]).all(), m
+        assert df[f"paper_{m}"].notna().all()
+    assert (df.loc[df.row == "TRACE", "n_params"] == 0).all() and (df.loc[df.row == "OSDCap", "n_params"] > 0).all()
+    assert sorted(_completed(uninterrupted)) == [(r, 0) for r in range(8)]
+
+
+def test_report_renders(uninterrupted):
+    out = subprocess.run(_cli("report", "ablation=ckf_ratios", *TINY, f"runs_dir={uninterrupted}/runs",
+                              f"reports_dir={uninterrupted}/reports", f"cache_dir={uninterrupted}/cache"),
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    md = (uninterrupted / "reports" / "ckf_ratios_smoke.md").read_text()
+    assert "| cKF_1/1 |" in md and "**" in md and "(78.4)" in md  # paper value beside ours
+    assert (uninterrupted / "reports" / "ckf_ratios_smoke.tex").read_text().startswith(r"\begin{table}")
+    for png in ("ckf_ratios_smoke_bars.png", "ckf_ratios_smoke_trajectory.png", "ckf_ratios_smoke_kalman_gain.png"):
+        assert (uninterrupted / "reports" / png).stat().st_size > 1000
+
+
+def test_sweep_resumes_after_kill_9(tmp_path, uninterrupted):
+    proc = subprocess.Popen(_cli(*_sweep_args(tmp_path)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 600
+    def poll():
+        try:
+            return len(_completed(tmp_path))
+        except Exception:  # the sweep may be creating the database schema right now
+            return 0
+
+    time.sleep(3)
+    while poll() < 3 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = _completed(tmp_path)
+    assert 3 <= len(before) < 8
+    out = subprocess.run(_cli(*_sweep_args(tmp_path)), capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stdout + out.stderr
+    after = _completed(tmp_path)
+    assert sorted(after) == [(r, 0) for r in range(8)]  # every grid point exactly once
+    assert set(before) <= set(after)
+    a = pd.read_csv(tmp_path / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s"])
+    b = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s"])
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_two_workers_share_one_study(tmp_path):
+    out = subprocess.run(_cli(*_sweep_args(tmp_path, ["n_workers=2"])), capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stdout + out.stderr
+    done = _completed(tmp_path)
+    assert sorted(done) == [(r, 0) for r in range(8)]  # no grid point ran twice
