@@ -7,6 +7,7 @@ checkpoints (``checkpoints/final.ckpt`` is reused when the training config is un
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -28,10 +29,19 @@ from osdbench.model import count_parameters
 log = logging.getLogger("osdbench.run")
 
 
+@functools.lru_cache(maxsize=1)
 def git_commit() -> str:
+    """HEAD of the checkout this process started from (+ "-dirty" with uncommitted changes to tracked files).
+
+    Cached at first use, so a long sweep records the code it is running, not a later HEAD.
+    """
+    here = Path(__file__).resolve().parent
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True, cwd=Path(__file__).resolve().parent).stdout.strip()
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=here).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, check=True, cwd=here).stdout.strip()
+        return head + ("-dirty" if dirty else "")
     except Exception:  # noqa: BLE001 - not a git checkout (installed wheel)
         return "unknown"
 

@@ -123,6 +123,9 @@ def worker(overrides: list[str], quiet: bool = True, on_progress=None) -> None:
     """Pop and run WAITING trials until the grid is complete (waits for other workers' trials)."""
     optuna.logging.set_verbosity(optuna.logging.WARNING if quiet else optuna.logging.INFO)
     logging.getLogger("osdbench").setLevel(logging.WARNING)
+    from osdbench.runner import git_commit
+
+    git_commit()  # pin the commit this worker runs before any row starts
     cfg = compose(overrides)
     study = load_study(cfg, overrides)
     objective = objective_factory(cfg, overrides)
