@@ -123,8 +123,9 @@ def to_markdown(df: pd.DataFrame, title: str) -> str:
             cells.append(f"{v} ({p:.1f})" if p is not None and not pd.isna(p) else f"{v} (-)")
         lines.append("| " + " | ".join(cells) + " |")
     r0 = df.iloc[0]
-    lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {r0['seeds']}, commit "
-              f"`{r0['git_commit']}`. In parentheses: the paper's number (Human3.6M / its dataset), not ours. "
+    commits = ", ".join(f"`{c}`" for c in dict.fromkeys(df["git_commit"].astype(str)))
+    lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {r0['seeds']}, commit(s) "
+              f"{commits}. In parentheses: the paper's number (Human3.6M / its dataset), not ours. "
               "Bold: best of ours per column. Accel is mm/frame² (the paper labels it mm/s²)."]
     return "\n".join(lines) + "\n"
 

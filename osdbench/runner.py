@@ -72,6 +72,8 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
     from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.loggers import CSVLogger
 
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning.pytorch.utilities.rank_zero"):
+        logging.getLogger(name).setLevel(logging.WARNING)  # Lightning resets these to INFO on import
     t = cfg.trainer
     ckpt_dir = out / "checkpoints"
     ckpt_cb = [ModelCheckpoint(dirpath=ckpt_dir, filename="epoch{epoch}", save_last=True,

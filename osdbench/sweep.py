@@ -5,7 +5,7 @@
 * The grid (rows x seeds) is enqueued once; workers pop WAITING trials atomically, so N workers (processes
   via ``n_workers=N``, or machines running the same command) split the work.
 * Completed trials are never rerun. A killed worker leaves its trial RUNNING; its heartbeat stops, Optuna
-  marks it FAILED after the grace period and ``RetryFailedTrialCallback`` re-enqueues it, so running the
+  marks it FAILED after the grace period and ``RetryHeartbeatStaleTrialCallback`` re-enqueues it, so running the
   same command again finishes the remaining trials (``kill -9`` included).
 * When the grid is complete, ``reports/<ablation>.csv`` is written from the stored trials (pandas).
 """
@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 import optuna
-from optuna.storages import RDBStorage, RetryFailedTrialCallback
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from osdbench.config import compose
@@ -40,7 +40,7 @@ def storage_url(cfg) -> str:
 def make_storage(url: str) -> RDBStorage:
     kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
     return RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
-                      failed_trial_callback=RetryFailedTrialCallback(max_retry=3))
+                      failed_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
 
 
 def _extra_overrides(overrides: list[str]) -> list[str]:

@@ -1,0 +1,72 @@
+"""Training and evaluation of one row: determinism, outputs on disk, NaN handling, losses."""
+
+import json
+
+import pytest
+import torch
+
+from osdbench.config import compose
+
+TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
+
+
+def _cfg(tmp, cache, *extra):
+    return compose(TINY + [f"runs_dir={tmp}", f"cache_dir={cache}", *extra])
+
+
+def test_run_is_deterministic_and_writes_results(tmp_path, smoke_cache):
+    from osdbench.runner import run
+
+    a = run(_cfg(tmp_path / "a", smoke_cache), progress=False, print_table=False)
+    b = run(_cfg(tmp_path / "b", smoke_cache), progress=False, print_table=False)
+    assert a["metrics"] == b["metrics"]  # bit-identical on CPU with the same seed
+    out = tmp_path / "a" / a["name"] / "seed0"
+    assert json.loads((out / "metrics.json").read_text())["metrics"] == a["metrics"]
+    per_seq = (out / "per_sequence.csv").read_text().splitlines()
+    assert per_seq[0].startswith("window,mpjpe") and len(per_seq) == a["n_test_windows"] + 1
+    assert (out / "checkpoints" / "final.ckpt").exists() and (out / "logs" / "metrics.csv").exists()
+    # a second run with the same config reuses the trained weights and gives the same numbers
+    c = run(_cfg(tmp_path / "a", smoke_cache), progress=False, print_table=False)
+    assert c["metrics"] == a["metrics"]
+
+
+def test_non_learned_rows_do_not_train(tmp_path, smoke_cache):
+    from osdbench.runner import run
+
+    r = run(_cfg(tmp_path, smoke_cache, "filter=gaussian", "dynamics=none"), progress=False, print_table=False)
+    assert r["n_params"] == 0 and r["train_time_s"] == 0.0 and r["online"] is False
+    assert not (tmp_path / r["name"] / "seed0" / "checkpoints").exists()
+
+
+def test_nan_loss_names_step_and_term_and_keeps_checkpoint(tmp_path, smoke_cache, monkeypatch):
+    import osdbench.lightning_module as lm
+    from osdbench.runner import run
+
+    real = lm.osdcap_loss
+
+    def poisoned(out, batch, fk, w, dt=1.0):
+        total, terms = real(out, batch, fk, w, dt)
+        terms["friction"] = terms["friction"] * float("nan")
+        return total + terms["friction"], terms
+
+    monkeypatch.setattr(lm, "osdcap_loss", poisoned)
+    with pytest.raises(lm.NonFiniteLossError, match=r"epoch 0, step 0 .*term 'friction' = nan.*nonfinite.ckpt"):
+        run(_cfg(tmp_path, smoke_cache), progress=False, print_table=False)
+    assert list(tmp_path.rglob("nonfinite.ckpt"))
+
+
+def test_loss_terms_vanish_for_perfect_prediction():
+    from osdbench.losses import osdcap_loss
+    from osdbench.simulators.kinematics import ForwardKinematics
+
+    cfg = compose(["profile=smoke"])
+    fk = ForwardKinematics()
+    q = torch.zeros(2, 6, 67)
+    q[..., 66] = 1.0
+    q[..., 2] = torch.linspace(0.8, 0.9, 6)
+    batch = {"q": q, "keypoints": fk(q), "contacts": torch.zeros(2, 6, 2)}
+    out = {"q": q, "q_pred": q, "qdd": torch.zeros(2, 6, 66), "contact_logit": torch.full((2, 6, 2), -30.0)}
+    total, terms = osdcap_loss(out, batch, fk, cfg.trainer.loss, 0.04)
+    for k in ("p_filtered", "q_filtered", "p_predicted", "q_predicted", "acc", "vel", "friction"):
+        assert terms[k].abs() < 1e-5, k
+    assert terms["contact"] < 1e-6
