@@ -33,7 +33,7 @@ class OSDModule(L.LightningModule):
             raise NonFiniteLossError(
                 f"non-finite loss at epoch {self.current_epoch}, step {self.global_step} (batch {batch_idx}): "
                 f"term '{bad[0]}' = {terms.get(bad[0], loss).item()}")
-        self.log("train/loss", loss, prog_bar=True, batch_size=batch["q"].shape[0])
+        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=batch["q"].shape[0])
         for k, v in terms.items():
             self.log(f"train/{k}", v, batch_size=batch["q"].shape[0])
         return loss

@@ -180,6 +180,9 @@ def main(overrides: list[str], progress: bool = True) -> int:
         update()
         bar.close()
         return _finish(cfg, study)
+    from osdbench.data.datasets import load_dataset
+
+    load_dataset(cfg)  # build the dataset cache once, before the workers start
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=_worker_entry, args=(list(overrides),), daemon=False) for _ in range(n_workers)]
     for p in procs:

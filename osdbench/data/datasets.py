@@ -67,6 +67,9 @@ def load_dataset(cfg, rebuild: bool = False) -> list[Sequence]:
         save_sequences(path, seqs)
         log.info("built %s: %d sequences, %d frames in %.1fs -> %s", name, len(seqs),
                  sum(s.n_frames for s in seqs), time.perf_counter() - t0, path)
+        # return what the cache holds (float32 on disk): a run that built the cache and a run that read it
+        # must see bit-identical data
+        return load_sequences(path)
     return seqs
 
 

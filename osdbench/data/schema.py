@@ -17,6 +17,7 @@ what was expected.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,7 +101,7 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
     for i, s in enumerate(sequences):
         validate_sequence(s, f"{path} (sequence {i})")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.npz")
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # per process: concurrent builders never clash
     np.savez_compressed(
         tmp,
         q=np.concatenate([s.q for s in sequences]).astype(np.float32),
