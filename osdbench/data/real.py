@@ -251,7 +251,8 @@ def fit3d(cfg) -> list[Sequence]:
             seqs.append(_sequence(_to_z_up(pts[:, :17], up), H36M17_TO_OURS, q_hat, float(d.source_fps), meta,
                                   int(d.ik_iters), trace))
     if not seqs:
-        raise DataError(f"{root}: no joints3d_25/*.json of the subjects {list(d.train_subjects) + list(d.test_subjects)}")
+        subjects = list(d.train_subjects) + list(d.test_subjects)
+        raise DataError(f"{root}: no joints3d_25/*.json of the subjects {subjects}")
     return seqs
 
 
