@@ -154,6 +154,20 @@ def _split_of(subject: str, cfg) -> str | None:
     return None
 
 
+def _subjects(folder: Path, cfg):
+    """(subject folder, split) for the subject folders of the configured splits, sorted."""
+    for subj in sorted(p for p in folder.iterdir() if p.is_dir()):
+        split = _split_of(subj.name, cfg)
+        if split is not None:
+            yield subj, split
+
+
+def _world_observation(trace: Path, r_w2c: np.ndarray, c_w: np.ndarray, up: str) -> np.ndarray:
+    """TRACE file -> q-hat (T, 67) in our z-up world, for a camera x_c = R (x_w - c) in the dataset's world."""
+    q_hat = trace_to_q(*load_trace(trace), r_w2c.T, c_w)
+    return _rotate_q(q_hat, up) if up != "z" else q_hat
+
+
 # =========================================================================================
 # Human3.6M
 # =========================================================================================
@@ -172,10 +186,7 @@ def h36m(cfg) -> list[Sequence]:
     cams = json.loads(cam_path.read_text())
     proc = _require_dir(root / "processed", "processed/ folder", "run h36m-fetch's process_all.py")
     seqs = []
-    for subj_dir in sorted(p for p in proc.iterdir() if p.is_dir()):
-        split = _split_of(subj_dir.name, cfg)
-        if split is None:
-            continue
+    for subj_dir, split in _subjects(proc, cfg):
         for act_dir in sorted(p for p in subj_dir.iterdir() if p.is_dir()):
             action = act_dir.name.split("-")[0]
             if action in list(d.exclude_actions):
@@ -197,7 +208,7 @@ def h36m(cfg) -> list[Sequence]:
                 r = np.asarray(cams[str(cam)]["R"], dtype=np.float64)
                 c_w = np.asarray(cams[str(cam)]["T"], dtype=np.float64).reshape(3) / 1000.0
                 trace = Path(d.trace_root) / subj_dir.name / f"{act_dir.name}.{cam}.npz"
-                q_hat = trace_to_q(*load_trace(trace), r.T, c_w)
+                q_hat = _world_observation(trace, r, c_w, "z")
                 meta = {"name": f"{subj_dir.name}_{act_dir.name}_{cam}", "subject": subj_dir.name,
                         "action": action, "camera": str(cam), "source": "h36m", "split": split}
                 seqs.append(_sequence(pose[camera == cam], H36M32_TO_OURS, q_hat, float(d.source_fps), meta,
@@ -226,10 +237,7 @@ def fit3d(cfg) -> list[Sequence]:
     root = _require_dir(Path(d.root), "Fit3D root", "download Fit3D (fit3d.imar.ro) and set dataset.root "
                         "(or OSDBENCH_FIT3D_ROOT) to the folder holding the subject folders s03 ... s11")
     seqs = []
-    for subj in sorted(p for p in root.iterdir() if p.is_dir()):
-        split = _split_of(subj.name, cfg)
-        if split is None:
-            continue
+    for subj, split in _subjects(root, cfg):
         for jf in sorted((subj / "joints3d_25").glob("*.json")):
             action = jf.stem
             if action in list(d.exclude_actions):
@@ -243,9 +251,7 @@ def fit3d(cfg) -> list[Sequence]:
             r, t_w = _extrinsics(subj / "camera_parameters" / str(d.camera) / f"{action}.json", nested=True)
             up = str(d.up_axis)
             trace = Path(d.trace_root) / subj.name / f"{action}.{d.camera}.npz"
-            q_hat = trace_to_q(*load_trace(trace), r.T, t_w)
-            if up != "z":  # bring both GT and observation into the z-up world
-                q_hat = _rotate_q(q_hat, up)
+            q_hat = _world_observation(trace, r, t_w, up)
             meta = {"name": f"{subj.name}_{action}", "subject": subj.name, "action": action,
                     "camera": str(d.camera), "source": "fit3d", "split": split}
             seqs.append(_sequence(_to_z_up(pts[:, :17], up), H36M17_TO_OURS, q_hat, float(d.source_fps), meta,
@@ -272,10 +278,7 @@ def sportspose(cfg) -> list[Sequence]:
     root = _require_dir(Path(d.root), "SportsPose root", "download SportsPose and set dataset.root (or "
                         "OSDBENCH_SPORTSPOSE_ROOT) to the folder holding the subject folders S02 ... S14")
     seqs = []
-    for subj in sorted(p for p in root.iterdir() if p.is_dir()):
-        split = _split_of(subj.name, cfg)
-        if split is None:
-            continue
+    for subj, split in _subjects(root, cfg):
         for act in sorted(p for p in subj.iterdir() if p.is_dir()):
             jf = act / "joints3d.npy"
             if not jf.exists():
@@ -284,11 +287,9 @@ def sportspose(cfg) -> list[Sequence]:
             if pts.ndim != 3 or pts.shape[1:] != (17, 3):
                 raise DataError(f"{jf}: field 'joints3d': expected shape (T, 17, 3), got {pts.shape}")
             r, t_w = _extrinsics(act / "camera.json", nested=False)
-            trace = Path(d.trace_root) / subj.name / f"{act.name}.npz"
-            q_hat = trace_to_q(*load_trace(trace), r.T, t_w)
             up = str(d.up_axis)
-            if up != "z":
-                q_hat = _rotate_q(q_hat, up)
+            trace = Path(d.trace_root) / subj.name / f"{act.name}.npz"
+            q_hat = _world_observation(trace, r, t_w, up)
             meta = {"name": f"{subj.name}_{act.name}", "subject": subj.name, "action": act.name,
                     "source": "sportspose", "split": split}
             seqs.append(_sequence(_to_z_up(pts, up), H36M17_TO_OURS, q_hat, float(d.source_fps), meta,
