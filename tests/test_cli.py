@@ -53,3 +53,15 @@ def test_character_export(tmp_path, capsys):
 def test_bad_override_syntax():
     with pytest.raises(ConfigError):
         compose(["filter=="])
+
+
+def test_bench_quick_writes_a_well_formed_csv(tmp_path):
+    import pandas as pd
+
+    out = tmp_path / "bench.csv"
+    assert main(["bench", "--quick", "--output", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert {"name", "size", "batch", "unit", "median", "p95", "cpu", "cores", "torch_threads"} <= set(df.columns)
+    assert df["median"].notna().all() and (df["median"] > 0).all()
+    names = set(df["name"])
+    assert {"online_latency/kalmannet", "train_throughput/osdcap", "priors_M_h/threads1"} <= names
