@@ -17,6 +17,7 @@ import json
 import logging
 import multiprocessing as mp
 import time
+import warnings
 from pathlib import Path
 
 import optuna
@@ -39,6 +40,7 @@ def storage_url(cfg) -> str:
 
 def make_storage(url: str) -> RDBStorage:
     kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     return RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
                       failed_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
 
@@ -131,7 +133,9 @@ def worker(overrides: list[str], quiet: bool = True, on_progress=None) -> None:
     objective = objective_factory(cfg, overrides)
     total = len(grid(cfg))
     while True:
-        optuna.storages.fail_stale_trials(study)  # killed workers' trials -> FAILED -> re-enqueued
+        with warnings.catch_warnings():  # experimental API since Optuna 2.9, stable in practice
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            optuna.storages.fail_stale_trials(study)  # killed workers' trials -> FAILED -> re-enqueued
         waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
         complete = _trial_keys(study, (TrialState.COMPLETE,))
         if len(complete) >= total:
