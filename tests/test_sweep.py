@@ -101,3 +101,16 @@ def test_two_workers_share_one_study(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     done = _completed(tmp_path)
     assert sorted(done) == [(r, 0) for r in range(8)]  # no grid point ran twice
+
+
+def test_tune_ckf_ratio_writes_best_params(tmp_path):
+    import yaml
+
+    out = subprocess.run(_cli("tune", "study=ckf_ratio", "study.n_trials=2", *TINY, f"runs_dir={tmp_path}/runs",
+                              f"reports_dir={tmp_path}/reports", f"cache_dir={tmp_path}/cache"),
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    best = yaml.safe_load((tmp_path / "reports" / "tune_ckf_ratio.yaml").read_text())
+    assert 0.003 <= best["best_params"]["filter.ratio"] <= 300 and np.isfinite(best["best_value"])
+    assert best["split"].startswith("validation subject")  # never the test split
+    assert (tmp_path / "reports" / "tune_ckf_ratio.png").stat().st_size > 1000
