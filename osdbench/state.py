@@ -40,10 +40,6 @@ QD_ROOT_ANG = slice(3, 6)
 QD_JOINTS = slice(6, 66)
 QD_ROOT = slice(0, 6)  # the six unactuated root coordinates (linear, angular)
 
-#: the three gain groups used by the PD controller and the force clamps
-TANGENT_GROUPS = {"translation": QD_ROOT_LIN, "rotation": QD_ROOT_ANG, "joints": QD_JOINTS}
-
-
 def tangent_group_index(device=None) -> torch.Tensor:
     """(66,) long tensor: 0 for root translation, 1 for root rotation, 2 for joint coordinates."""
     idx = torch.full((QD_DIM,), 2, dtype=torch.long, device=device)
@@ -271,18 +267,6 @@ def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
         quat_log(quat_normalize(dquat)),
         q_to[..., JOINT_ANGLES] - q_from[..., JOINT_ANGLES],
     )
-
-
-def velocity(q: torch.Tensor, dt: float) -> torch.Tensor:
-    """Finite-difference velocity (..., T, 66) of a trajectory q (..., T, 67); the first frame repeats."""
-    v = difference(q[..., 1:, :], q[..., :-1, :]) / dt
-    return torch.cat([v[..., :1, :], v], dim=-2)
-
-
-def tangent_to_q_delta(delta: torch.Tensor) -> torch.Tensor:
-    """Embed a tangent vector (..., 66) into q-space (..., 67) (rotation part zero) for additive updates."""
-    lin, ang, rates = split_qd(delta)
-    return compose_q(lin, torch.zeros(*ang.shape[:-1], 4, dtype=ang.dtype, device=ang.device), rates)
 
 
 # =========================================================================================
