@@ -17,6 +17,7 @@ seed: 0
 seeds: [0]
 eval_dataset: null       # evaluate on another dataset's test split (e.g. cmu) after training on `dataset`
 device: cpu              # cpu | cuda | auto
+compile: false           # torch.compile the closed-loop step (faster steps; ~1-2 min of compiling per process)
 runs_dir: runs
 reports_dir: reports
 cache_dir: ${oc.env:OSDBENCH_CACHE,.cache/osdbench}

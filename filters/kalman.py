@@ -26,6 +26,7 @@ def fusion_gain_schedule(ratio: float, n_steps: int, dim: int = state.Q_DIM) -> 
     """Gains (n_steps, dim, dim) of filterpy's KalmanFilter with F = H = I, Q = ratio I, R = I, P0 = R.
 
     Step t's gain is the one used to fuse the observation of frame t+1 with the physics prediction.
+    Every matrix of this model is a multiple of I, so ``dim=1`` gives the scalar k_t with K_t = k_t I.
     """
     kf = KalmanFilter(dim_x=dim, dim_z=dim)
     kf.F = np.eye(dim)
@@ -40,6 +41,20 @@ def fusion_gain_schedule(ratio: float, n_steps: int, dim: int = state.Q_DIM) -> 
         kf.update(z)
         gains[t] = kf.K
     return gains
+
+
+@lru_cache(maxsize=64)
+def converged_fusion_gains(ratio: float, tol: float = 1e-12) -> np.ndarray:
+    """Scalar gains k_t (n,) of :func:`fusion_gain_schedule` (K_t = k_t I), run until k_t has converged.
+
+    Beyond the returned length the gain is the steady-state value ``k[-1]`` (change per step < ``tol``).
+    """
+    n = 256
+    while True:
+        k = fusion_gain_schedule(ratio, n, 1)[:, 0, 0]
+        if abs(k[-1] - k[-2]) < tol or n >= 1 << 20:
+            return k
+        n *= 4
 
 
 @lru_cache(maxsize=64)
@@ -70,20 +85,19 @@ class ClassicalKF(Filter):
     name = "classical_kf"
     fuses = True
 
-    def __init__(self, ratio: float = 1.0, online: bool = True, max_steps: int = 10000):
+    def __init__(self, ratio: float = 1.0, online: bool = True):
         super().__init__()
         if ratio <= 0:
             raise ValueError(f"filter.ratio (Q/R) must be > 0, got {ratio}")
         self.ratio = float(ratio)
-        self._cache: dict = {}
+        k = torch.as_tensor(converged_fusion_gains(self.ratio))
+        self.register_buffer("schedule", k, persistent=False)  # (n,) float64, moves with the module
+        self.register_buffer("eye", torch.eye(state.Q_DIM, dtype=torch.float64), persistent=False)
 
-    def gain(self, features, embedding, s, t: int):
-        """K (B, 67, 67) for loop step t (fusing observation t+1)."""
-        key = (t // 256, features.dtype, features.device)
-        if key not in self._cache:
-            sched = fusion_gain_schedule(self.ratio, 256 * (t // 256 + 1))[256 * (t // 256):]
-            self._cache[key] = torch.as_tensor(sched, dtype=features.dtype, device=features.device)
-        k = self._cache[key][t % 256]
+    def gain(self, features, embedding, s, t):
+        """K (B, 67, 67) = k_t I for loop step t (int or 0-dim tensor; fusing observation t+1)."""
+        t = torch.as_tensor(t, device=self.schedule.device).clamp(max=self.schedule.shape[0] - 1)
+        k = (self.schedule[t] * self.eye).to(features.dtype)
         return k.expand(features.shape[0], -1, -1), s
 
 

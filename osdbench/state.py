@@ -285,14 +285,40 @@ def from_pinocchio_q(q_pin: np.ndarray) -> np.ndarray:
 
 
 def root_rotation_np(q: np.ndarray) -> np.ndarray:
-    """Our q (..., 67) -> root rotation matrices (..., 3, 3) (numpy)."""
-    return quat_to_matrix(torch.from_numpy(np.concatenate([q[..., 3:6], q[..., 66:67]], -1))).numpy()
+    """Our q (..., 67) -> root rotation matrices (..., 3, 3) (numpy float64; the quaternion is normalised)."""
+    q = np.asarray(q, dtype=np.float64)
+    quat = np.concatenate([q[..., 3:6], q[..., 66:67]], -1)
+    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(quat, -1, 0)
+    r = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                  2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                  2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)
+    return r.reshape(*q.shape[:-1], 3, 3)
+
+
+def _root_block(r: np.ndarray) -> np.ndarray:
+    """blockdiag(R, R) (..., 6, 6) from root rotations (..., 3, 3)."""
+    r6 = np.zeros((*r.shape[:-2], 6, 6))
+    r6[..., 0:3, 0:3] = r
+    r6[..., 3:6, 3:6] = r
+    return r6
+
+
+def _rotate_root_rows(r: np.ndarray, x: np.ndarray, transpose: bool) -> np.ndarray:
+    """x (..., 66) with its root linear and angular parts rotated by R (or R^T): blockdiag(R, R, I) x."""
+    if transpose:
+        r = np.swapaxes(r, -1, -2)
+    out = np.array(x, dtype=np.float64, copy=True)
+    out[..., 0:3] = (r @ out[..., 0:3, None])[..., 0]
+    out[..., 3:6] = (r @ out[..., 3:6, None])[..., 0]
+    return out
 
 
 def velocity_transform(q: np.ndarray) -> np.ndarray:
     """T(q) (..., 66, 66) with ``v_pinocchio = T @ qd_ours``: blockdiag(R^T, R^T, I).
 
-    Generalized forces map back with the transpose: ``tau_ours = T^T tau_pinocchio``.
+    Generalized forces map back with the transpose: ``tau_ours = T^T tau_pinocchio``. (The conversions
+    below apply T blockwise, without forming it.)
     """
     q = np.asarray(q, dtype=np.float64)
     rt = np.swapaxes(root_rotation_np(q), -1, -2)
@@ -302,22 +328,16 @@ def velocity_transform(q: np.ndarray) -> np.ndarray:
     return t
 
 
-def to_pinocchio_v(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """Our world-frame qd (..., 66) at q -> Pinocchio's LOCAL-frame v (..., 66)."""
-    rt = np.swapaxes(root_rotation_np(np.asarray(q, dtype=np.float64)), -1, -2)
-    qd = np.asarray(qd, dtype=np.float64)
-    return np.concatenate(
-        [np.einsum("...ij,...j->...i", rt, qd[..., 0:3]), np.einsum("...ij,...j->...i", rt, qd[..., 3:6]),
-         qd[..., 6:66]], axis=-1)
+def to_pinocchio_v(q: np.ndarray, qd: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
+    """Our world-frame qd (..., 66) at q -> Pinocchio's LOCAL-frame v (..., 66) (``r``: root_rotation_np(q))."""
+    r = root_rotation_np(q) if r is None else r
+    return _rotate_root_rows(r, qd, transpose=True)
 
 
-def from_pinocchio_v(q: np.ndarray, v_pin: np.ndarray) -> np.ndarray:
+def from_pinocchio_v(q: np.ndarray, v_pin: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
     """Pinocchio LOCAL v (..., 66) -> our world-frame qd (..., 66)."""
-    r = root_rotation_np(np.asarray(q, dtype=np.float64))
-    v_pin = np.asarray(v_pin, dtype=np.float64)
-    return np.concatenate(
-        [np.einsum("...ij,...j->...i", r, v_pin[..., 0:3]), np.einsum("...ij,...j->...i", r, v_pin[..., 3:6]),
-         v_pin[..., 6:66]], axis=-1)
+    r = root_rotation_np(q) if r is None else r
+    return _rotate_root_rows(r, v_pin, transpose=False)
 
 
 def pinocchio_acceleration_offset(v_pin: np.ndarray) -> np.ndarray:
@@ -328,7 +348,10 @@ def pinocchio_acceleration_offset(v_pin: np.ndarray) -> np.ndarray:
     """
     v_pin = np.asarray(v_pin, dtype=np.float64)
     c = np.zeros_like(v_pin)
-    c[..., 0:3] = -np.cross(v_pin[..., 3:6], v_pin[..., 0:3])
+    w, v = v_pin[..., 3:6], v_pin[..., 0:3]
+    c[..., 0] = w[..., 2] * v[..., 1] - w[..., 1] * v[..., 2]
+    c[..., 1] = w[..., 0] * v[..., 2] - w[..., 2] * v[..., 0]
+    c[..., 2] = w[..., 1] * v[..., 0] - w[..., 0] * v[..., 1]
     return c
 
 
@@ -337,21 +360,34 @@ def to_pinocchio_a(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray
     return to_pinocchio_v(q, qdd) + pinocchio_acceleration_offset(to_pinocchio_v(q, qd))
 
 
-def force_from_pinocchio(q: np.ndarray, tau_pin: np.ndarray) -> np.ndarray:
+def force_from_pinocchio(q: np.ndarray, tau_pin: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
     """Generalized force in Pinocchio's coordinates (..., 66) -> ours: ``T^T tau_pin``."""
     # T^T = blockdiag(R, R, I), the same map as for velocities from Pinocchio
-    return from_pinocchio_v(q, tau_pin)
+    return from_pinocchio_v(q, tau_pin, r)
 
 
-def matrix_from_pinocchio(q: np.ndarray, m_pin: np.ndarray) -> np.ndarray:
-    """A (..., 66, 66) quadratic form in Pinocchio's velocity (mass matrix) -> ours: ``T^T M T``."""
-    t = velocity_transform(q)
-    return np.swapaxes(t, -1, -2) @ m_pin @ t
+def matrix_from_pinocchio(q: np.ndarray, m_pin: np.ndarray, r: np.ndarray | None = None,
+                          out: np.ndarray | None = None) -> np.ndarray:
+    """A (..., 66, 66) quadratic form in Pinocchio's velocity (mass matrix) -> ours: ``T^T M T``.
+
+    Only the six root rows and columns change: ``rows[:6] = R6 M[:6]``, then ``cols[:6] = M[:, :6] R6^T``
+    with R6 = blockdiag(R, R). ``out`` may be ``m_pin`` itself (in place).
+    """
+    r6 = _root_block(root_rotation_np(q) if r is None else r)
+    out = np.array(m_pin, dtype=np.float64, copy=True) if out is None else out
+    if out is not m_pin:
+        out[...] = m_pin
+    out[..., 0:6, :] = r6 @ out[..., 0:6, :]
+    out[..., :, 0:6] = out[..., :, 0:6] @ np.swapaxes(r6, -1, -2)
+    return out
 
 
 def jacobian_from_pinocchio(q: np.ndarray, j_pin: np.ndarray) -> np.ndarray:
     """A Jacobian (..., k, 66) w.r.t. Pinocchio's v -> w.r.t. our qd: ``J T``."""
-    return j_pin @ velocity_transform(q)
+    r6t = np.swapaxes(_root_block(root_rotation_np(q)), -1, -2)
+    out = np.array(j_pin, dtype=np.float64, copy=True)
+    out[..., :, 0:6] = out[..., :, 0:6] @ r6t
+    return out
 
 
 def align_quat_hemisphere(q: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:

@@ -31,7 +31,7 @@ from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.simulators.rigid_body import contact_jacobians
 from osdbench.simulators.skeleton import CONTACT_KEYPOINTS
 
-FOOT_POINTS = [k for foot in CONTACT_KEYPOINTS for k in foot]
+FOOT_POINTS = tuple(k for foot in CONTACT_KEYPOINTS for k in foot)
 
 
 class ConfigurationError(ValueError):
@@ -48,7 +48,7 @@ class LoopState:
     q_prior: torch.Tensor    # q_{t|t-1}
     feet: torch.Tensor       # foot points of q_{t|t} (B, 6, 3)
     gain_state: Any = None
-    t: int = 0
+    t: torch.Tensor | int = 0  # loop step, a 0-dim long tensor (a tensor so torch.compile does not specialise on it)
 
 
 class OSDSystem(nn.Module):
@@ -81,6 +81,8 @@ class OSDSystem(nn.Module):
         if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test)
             self.H = nn.Parameter(torch.eye(state.Q_DIM))
             self.C = nn.Parameter(torch.eye(state.Q_DIM))
+        # `compile=true`: the closed-loop step through torch.compile (Pinocchio stays outside the graph)
+        self._step = torch.compile(self._step_eager) if bool(cfg.get("compile", False)) else self._step_eager
 
     @property
     def trainable(self) -> bool:
@@ -92,17 +94,25 @@ class OSDSystem(nn.Module):
 
     # ---------------------------------------------------------------------------------------
     def _feet(self, q: torch.Tensor) -> torch.Tensor:
-        return self.fk(q)[:, FOOT_POINTS]
+        return self.fk(q, FOOT_POINTS)
 
     def init_loop(self, obs0: torch.Tensor) -> LoopState:
         """Start from the (pre-filtered) first observation (B, 67) at rest."""
         q0 = state.normalize_root_quat(obs0)
         qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
-        return LoopState(q0, qd0, q0, q0, self._feet(q0), gs)
+        t0 = torch.zeros((), dtype=torch.long, device=q0.device)
+        return LoopState(q0, qd0, q0, q0, self._feet(q0), gs, t0)
 
     def step(self, ls: LoopState, obs_next: torch.Tensor) -> tuple[LoopState, dict]:
-        """One frame of the closed loop; obs_next (B, 67) is the pre-filtered observation of frame t+1."""
+        """One frame of the closed loop; obs_next (B, 67) is the pre-filtered observation of frame t+1.
+
+        Returns the new loop state and a dict of (B, ...) outputs: q, q_pred (B, 67), qdd (B, 66),
+        contact_logit (B, 2), k_diag (B, 67) or None.
+        """
+        return self._step(ls, obs_next)
+
+    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor) -> tuple[LoopState, dict]:
         dyn = self.dynamics
         q, qd = ls.q, ls.qd
         q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)

@@ -95,12 +95,14 @@ class PDDynamics(nn.Module):
         self.register_buffer("force_limit", torch.tensor(list(force_clamp), dtype=torch.float32)[group],
                              persistent=False)
 
-    # ---- priors (detached, Pinocchio) -------------------------------------------------------
+    # ---- priors (detached, Pinocchio; opaque to torch.compile) ----------------------------------
+    @torch.compiler.disable
     def mass_and_bias(self, q: torch.Tensor, qd: torch.Tensor):
         """M (B, 66, 66) and h (B, 66) from Pinocchio at (q, qd), as detached tensors like q."""
         m, h = self.priors_pool.mass_and_bias(q.detach(), qd.detach())
         return torch.as_tensor(m, dtype=q.dtype, device=q.device), torch.as_tensor(h, dtype=q.dtype, device=q.device)
 
+    @torch.compiler.disable
     def foot_jacobians(self, q: torch.Tensor) -> torch.Tensor:
         """(B, 2, 66, 3) transposed linear Jacobians of the two 'foot' contact points (Pinocchio)."""
         jac = contact_jacobians(self.character, q.detach())[:, :, 1]  # (B, 2, 3, 66): middle foot point

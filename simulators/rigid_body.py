@@ -116,7 +116,9 @@ class PriorsPool:
     """M(q) and h(q, qd) for a batch, spread over ``n_threads`` threads (one Pinocchio Data each).
 
     Pinocchio's bindings release the GIL inside the algorithms, so threads give real parallelism on
-    multi-core machines; with ``n_threads=1`` it is the plain loop.
+    multi-core machines; with ``n_threads=1`` it is the plain loop. The hot path: two C++ calls per
+    sample (``crba``, ``rnea``) written straight into preallocated arrays, the frame conversions applied
+    blockwise to the whole batch (``osdbench.state``).
     """
 
     def __init__(self, char: Character, n_threads: int = 1):
@@ -124,20 +126,29 @@ class PriorsPool:
         self.n_threads = max(1, int(n_threads))
         self._datas = [char.model.createData() for _ in range(self.n_threads)]
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
+        # Pinocchio 4's Python crba returns the full symmetric matrix; older builds fill the upper triangle
+        q0 = pin.neutral(char.model)
+        q0[7:] = 0.3
+        m0 = pin.crba(char.model, self._datas[0], q0)
+        self._crba_full = bool(np.allclose(m0, m0.T))
 
     def _work(self, i: int, q_pin, v_pin, c, m_out, h_out, lo: int, hi: int):
         model, data = self.char.model, self._datas[i]
+        crba, rnea = pin.crba, pin.rnea
         for b in range(lo, hi):
-            m = pin.crba(model, data, q_pin[b])
-            m_out[b] = np.triu(m) + np.triu(m, 1).T
-            h_out[b] = pin.rnea(model, data, q_pin[b], v_pin[b], c[b])
+            m_out[b] = crba(model, data, q_pin[b])
+            h_out[b] = rnea(model, data, q_pin[b], v_pin[b], c[b])
+        if not self._crba_full:
+            m = m_out[lo:hi]
+            m[...] = np.triu(m) + np.swapaxes(np.triu(m, 1), -1, -2)
 
     def mass_and_bias(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(M (B, 66, 66), h (B, 66)) in our coordinates."""
         q, qd = _batched(q, qd)
         n = q.shape[0]
+        r = state.root_rotation_np(q)
         q_pin = state.to_pinocchio_q(q)
-        v_pin = state.to_pinocchio_v(q, qd)
+        v_pin = state.to_pinocchio_v(q, qd, r)
         c = state.pinocchio_acceleration_offset(v_pin)
         m_pin = np.empty((n, state.QD_DIM, state.QD_DIM))
         h_pin = np.empty((n, state.QD_DIM))
@@ -149,4 +160,4 @@ class PriorsPool:
                     for i in range(self.n_threads)]
             for f in futs:
                 f.result()
-        return state.matrix_from_pinocchio(q, m_pin), state.force_from_pinocchio(q, h_pin)
+        return state.matrix_from_pinocchio(q, m_pin, r, out=m_pin), state.force_from_pinocchio(q, h_pin, r)

@@ -25,6 +25,11 @@ def test_fk_matches_pinocchio_frames(character, rng):
     ours = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets)).numpy()
     assert ours.shape == (128, 26, 3)
     assert np.abs(ours - ref).max() <= 1e-6
+    feet = (3, 4, 5, 8, 9, 10)  # a subset walks only its ancestors
+    sub = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets), keypoints=feet)
+    assert sub.shape == (128, 6, 3) and np.abs(sub.numpy() - ref[:, list(feet)]).max() <= 1e-6
+    hand = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets), keypoints=(22,))
+    assert np.abs(hand.numpy() - ref[:, [22]]).max() <= 1e-6
 
 
 def test_fk_scaled_skeleton_and_leading_dims(rng):

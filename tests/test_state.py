@@ -106,3 +106,28 @@ def test_world_angular_velocity_convention():
     expect = Rotation.from_euler("z", 0.5) * tilt
     got = Rotation.from_quat(state.root_quat(q1).numpy())
     assert np.allclose((got.inv() * expect).magnitude(), 0.0, atol=1e-12)
+
+
+def test_blockwise_pinocchio_conversions_equal_the_explicit_transform(rng):
+    """The hot-path conversions apply T = blockdiag(R^T, R^T, I) blockwise; compare with T formed from scipy's R."""
+    b = 6
+    quat = _quats(rng, b)
+    q = rng.normal(size=(b, 67))
+    q[:, 3:6], q[:, 66] = quat[:, :3] * 1.7, quat[:, 3] * 1.7  # not unit: the rotation is of the normalised one
+    r = Rotation.from_quat(quat).as_matrix()
+    t = np.tile(np.eye(66), (b, 1, 1))
+    t[:, 0:3, 0:3] = t[:, 3:6, 3:6] = np.swapaxes(r, 1, 2)
+    assert np.allclose(state.velocity_transform(q), t, atol=1e-12)
+    a = rng.normal(size=(b, 66, 66))
+    m = a @ np.swapaxes(a, 1, 2)
+    assert np.allclose(state.matrix_from_pinocchio(q, m), np.swapaxes(t, 1, 2) @ m @ t, atol=1e-10)
+    m_copy = m.copy()
+    state.matrix_from_pinocchio(q, m_copy, out=m_copy)  # in place gives the same
+    assert np.allclose(m_copy, np.swapaxes(t, 1, 2) @ m @ t, atol=1e-10)
+    j = rng.normal(size=(b, 2, 3, 66))
+    assert np.allclose(state.jacobian_from_pinocchio(q[:, None], j), j @ t[:, None], atol=1e-12)
+    tau, qd = rng.normal(size=(b, 66)), rng.normal(size=(b, 66))
+    assert np.allclose(state.force_from_pinocchio(q, tau), (np.swapaxes(t, 1, 2) @ tau[..., None])[..., 0])
+    assert np.allclose(state.to_pinocchio_v(q, qd), (t @ qd[..., None])[..., 0])
+    v = state.to_pinocchio_v(q, qd)
+    assert np.allclose(state.pinocchio_acceleration_offset(v)[:, :3], -np.cross(v[:, 3:6], v[:, 0:3]))
