@@ -12,6 +12,7 @@ from torch import nn
 
 from osdbench import state
 from osdbench.registry import FILTERS
+from osdbench.rollout_linear import RolloutLinear
 
 from .base import Filter
 
@@ -26,9 +27,9 @@ class KalmanNetGain(Filter):
                  online: bool = True):
         super().__init__()
         d = state.Q_DIM
-        self.input = nn.Sequential(nn.Linear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())
+        self.input = nn.Sequential(RolloutLinear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())
         self.gru = nn.GRUCell(gru_size, gru_size)
-        self.out = nn.Linear(gru_size + embedding_dim, d * d)
+        self.out = RolloutLinear(gru_size + embedding_dim, d * d)
         nn.init.normal_(self.out.weight, std=1e-4)
         with torch.no_grad():
             self.out.bias.copy_((init_diag * torch.eye(d)).flatten())

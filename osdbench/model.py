@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from osdbench import state
+from osdbench.rollout_linear import RolloutLinear
 
 N_FEET_FEATURES = 36  # 6 foot points x (position, velocity) x 3
 STATE_FEATURES = state.Q_DIM + state.QD_DIM  # q_t, qd_t
@@ -22,7 +23,7 @@ GAIN_FEATURES = STATE_FEATURES + 4 * state.Q_DIM  # + evolution, update, innovat
 def mlp(n_in: int, hidden: int, n_layers: int) -> nn.Sequential:
     layers = []
     for i in range(n_layers):
-        layers += [nn.Linear(n_in if i == 0 else hidden, hidden), nn.LayerNorm(hidden), nn.LeakyReLU()]
+        layers += [RolloutLinear(n_in if i == 0 else hidden, hidden), nn.LayerNorm(hidden), nn.LeakyReLU()]
     return nn.Sequential(*layers)
 
 
@@ -36,14 +37,14 @@ class OSDNet(nn.Module):
         self.feed_mass_matrix = feed_mass_matrix
         n_in = STATE_FEATURES + state.Q_DIM + (state.QD_DIM**2 if feed_mass_matrix else 0)
         self.trunk = mlp(n_in, hidden, n_layers)
-        self.pd_head = nn.Linear(hidden, 2 * state.QD_DIM)
-        self.inertia_head = nn.Linear(hidden, state.QD_DIM**2) if inertia_bias else None
+        self.pd_head = RolloutLinear(hidden, 2 * state.QD_DIM)
+        self.inertia_head = RolloutLinear(hidden, state.QD_DIM**2) if inertia_bias else None
         self.inertia_bias_scale = inertia_bias_scale
-        self.contact_head = nn.Sequential(nn.Linear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
-                                          nn.Linear(hidden, 2))
-        self.force_head = nn.Sequential(nn.Linear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
-                                        nn.Linear(hidden, 6))
-        self.jacobian_head = nn.Linear(hidden, 2 * state.QD_DIM * 3)
+        self.contact_head = nn.Sequential(RolloutLinear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
+                                          RolloutLinear(hidden, 2))
+        self.force_head = nn.Sequential(RolloutLinear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
+                                        RolloutLinear(hidden, 6))
+        self.jacobian_head = RolloutLinear(hidden, 2 * state.QD_DIM * 3)
         with torch.no_grad():
             if self.inertia_head is not None:
                 self.inertia_head.weight.mul_(1e-3)

@@ -134,3 +134,20 @@ def test_fusing_filter_needs_dynamics():
 
     with pytest.raises(ConfigurationError, match="needs dynamics"):
         OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=none"]))
+
+
+def test_classical_kf_gain_far_beyond_the_recorded_schedule():
+    """Long sequences use the steady-state gain; it equals filterpy's full 67-dim gain after many steps."""
+    ratio = 0.1
+    kf = KalmanFilter(dim_x=state.Q_DIM, dim_z=state.Q_DIM)
+    kf.F, kf.H, kf.Q, kf.R, kf.P = (np.eye(state.Q_DIM), np.eye(state.Q_DIM), ratio * np.eye(state.Q_DIM),
+                                    np.eye(state.Q_DIM), np.eye(state.Q_DIM))
+    for _ in range(300):
+        kf.predict()
+        kf.update(np.zeros(state.Q_DIM))
+    filt = FILTERS.build({"name": "classical_kf", "ratio": ratio})
+    x = torch.zeros(2, state.Q_DIM, dtype=torch.float64)
+    for t in (299, 10**6, torch.tensor(10**6)):
+        k, _ = filt.gain(x, None, None, t)
+        assert k.shape == (2, state.Q_DIM, state.Q_DIM)
+        assert np.abs(k[0].numpy() - kf.K).max() <= 1e-12

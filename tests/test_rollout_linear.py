@@ -1,0 +1,108 @@
+"""RolloutLinear's deferred weight gradient against plain nn.Linear (the oracle) on a recurrent rollout."""
+
+import copy
+
+import pytest
+import torch
+from torch import nn
+
+from osdbench.rollout_linear import RolloutLinear
+
+
+@pytest.fixture(autouse=True)
+def _defer_every_layer(monkeypatch):
+    """Small test layers would take the plain path: force the deferred one."""
+    monkeypatch.setattr(RolloutLinear, "min_deferred_size", 0)
+
+
+class Recurrent(nn.Module):
+    """x_{t+1} = tanh(W2 relu(W1 [x_t, u_t])): the layers are applied at every step of a closed loop."""
+
+    def __init__(self, linear=nn.Linear):
+        super().__init__()
+        self.l1 = linear(7, 16)
+        self.l2 = linear(16, 4, bias=False)
+
+    def forward(self, u):  # u (B, T, 3)
+        x = torch.zeros(u.shape[0], 4, dtype=u.dtype)
+        out = []
+        for t in range(u.shape[1]):
+            x = torch.tanh(self.l2(torch.relu(self.l1(torch.cat([x, u[:, t]], -1)))))
+            out.append(x)
+        return torch.stack(out, 1)
+
+
+def _pair():
+    torch.manual_seed(0)
+    ref = Recurrent().double()
+    ours = Recurrent(RolloutLinear).double()
+    ours.load_state_dict(ref.state_dict())  # same keys, same parameters
+    return ref, ours
+
+
+def test_gradients_equal_plain_linear_over_a_rollout():
+    ref, ours = _pair()
+    u = torch.randn(5, 12, 3, dtype=torch.float64, requires_grad=True)
+    u2 = u.detach().clone().requires_grad_()
+    ref(u).square().sum().backward()
+    ours(u2).square().sum().backward()
+    for (name, p), q in zip(ref.named_parameters(), ours.parameters()):
+        assert q.grad is not None, name
+        assert torch.allclose(p.grad, q.grad, rtol=1e-10, atol=1e-12), name
+    assert torch.allclose(u.grad, u2.grad, rtol=1e-10, atol=1e-12)
+
+
+def test_gradients_accumulate_across_backward_calls_and_zero_grad():
+    ref, ours = _pair()
+    for _ in range(2):  # two backward passes without zero_grad: gradients add, like nn.Linear's
+        u = torch.randn(3, 6, 3, dtype=torch.float64)
+        ref(u).sum().backward()
+        ours(u).sum().backward()
+    for p, q in zip(ref.parameters(), ours.parameters()):
+        assert torch.allclose(p.grad, q.grad, rtol=1e-10, atol=1e-12)
+    ours.zero_grad()
+    ours(torch.randn(2, 3, 3, dtype=torch.float64)).sum().backward()
+    assert all(torch.isfinite(q.grad).all() for q in ours.parameters())
+
+
+def test_frozen_and_no_grad_behave_like_linear():
+    ref, ours = _pair()
+    u = torch.randn(2, 4, 3, dtype=torch.float64)
+    with torch.no_grad():
+        assert torch.equal(ref(u), ours(u))
+    frozen = copy.deepcopy(ours)
+    frozen.l1.weight.requires_grad_(False)
+    frozen(u).sum().backward()
+    assert frozen.l1.weight.grad is None and frozen.l1.bias.grad is not None
+
+
+@pytest.mark.parametrize("steps", [1, 3])
+def test_training_step_of_the_system_matches_nn_linear(steps):
+    """The whole OSDCap loss: gradients with RolloutLinear == with every layer swapped back to nn.Linear."""
+    from osdbench.config import compose
+    from osdbench.lightning_module import OSDModule
+
+    torch.manual_seed(0)
+    module = OSDModule(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"])).double()
+    plain = copy.deepcopy(module)
+    for parent in list(plain.modules()):
+        for name, child in list(parent.named_children()):
+            if isinstance(child, RolloutLinear):
+                lin = nn.Linear(child.in_features, child.out_features, bias=child.bias is not None).double()
+                lin.load_state_dict(child.state_dict())
+                setattr(parent, name, lin)
+    assert not any(isinstance(m, RolloutLinear) for m in plain.modules())
+    assert any(isinstance(m, RolloutLinear) for m in module.modules())
+    g = torch.Generator().manual_seed(1)
+    q = torch.zeros(4, steps + 4, 67, dtype=torch.float64)
+    q[..., 66], q[..., 2] = 1.0, 0.85
+    q[..., 6:66] = 0.1 * torch.randn(4, steps + 4, 60, generator=g, dtype=torch.float64)
+    batch = {"q": q, "observation": q + 0.01 * torch.randn(q.shape, generator=g, dtype=torch.float64),
+             "keypoints": module.system.fk(q).detach(), "contacts": torch.ones(4, steps + 4, 2, dtype=torch.float64)}
+    for m in (module, plain):
+        m._loss(batch)[0].backward()
+    for (name, p), (_, r) in zip(module.named_parameters(), plain.named_parameters()):
+        if r.grad is None:
+            assert p.grad is None or not p.grad.any(), name
+            continue
+        assert torch.allclose(p.grad, r.grad, rtol=1e-8, atol=1e-10), name
