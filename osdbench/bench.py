@@ -1,17 +1,32 @@
 """``osdbench bench``: timings to ``reports/bench.csv`` (median and p95 over repeats after warm-up).
 
-Rows (``name``, ``size``, ``batch``): online latency per frame (``OnlineTracker.step``, full loop) for
-each fusion filter at default and paper sizes; rigid-body priors per frame vs batch size (1, 8, 64,
-256); training throughput (frames/s, forward + backward, batch 64); evaluation throughput of the
-non-learned rows; optionally the wall time of the default ``ckf_ratios`` sweep (``--sweep``).
+Rows (``name``, ``size``, ``batch``, ``torch_threads``):
 
-Beside each network figure: the analytical floor, FLOPs and bytes of weights touched per frame, so the
-CSV shows what the measured time is against (``flops_per_frame``, ``weight_bytes_per_frame``,
-``achieved_gflops``). Targets are never asserted in tests: ``--quick`` only has to produce the CSV.
+* ``online_latency/<filter>``: ms per frame of ``OnlineTracker.step`` at batch 1 (the full loop: priors,
+  network, filter, dynamics) for each fusion filter at default and paper sizes, on one thread (the
+  target: <= 5 ms on one core) and on every core; ``online_latency_compiled/...`` with ``compile=true``
+  (``--compile``; ``setup_s`` is the compile time);
+* ``priors_M_h/threads<n>``: M(q) and h(q, qd) from Pinocchio in our coordinates, per sample vs batch
+  size (1, 8, 64, 256);
+* ``train_throughput/osdcap``: frames per second, forward + backward + optimizer step, batch 64
+  (``train_throughput_compiled`` with ``--compile``);
+* ``eval_throughput/<filter>``: frames per second of the non-learned rows;
+* ``sweep_wall/ckf_ratios`` (``--sweep``): wall time of ``osdbench sweep ablation=ckf_ratios
+  profile=default`` in a scratch directory.
+
+The analytical floor beside each network figure: ``flops_per_frame`` and ``weight_bytes_per_frame``
+of its linear layers, the machine's limits measured here on the same thread count (``peak_gflops``:
+a large float32 GEMM; ``bandwidth_gbs``: repeated reads of a buffer the size of the weights), the floor
+``floor_us = max(flops / peak, bytes / bandwidth)`` per frame and ``ratio = measured / floor``. For the
+priors the floor is Pinocchio's own ``crba`` + ``rnea`` per sample (so the ratio is our conversion
+overhead). With a previous CSV (``--baseline``, default ``reports/bench_baseline.csv`` when present)
+``reports/bench.md`` puts the two side by side. Targets are never asserted in tests: ``--quick`` only
+has to produce the CSV.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import time
@@ -23,8 +38,10 @@ import torch
 
 from osdbench.config import compose
 
+KEYS = ["name", "size", "batch", "torch_threads"]
 
-def machine() -> dict:
+
+def machine(device: str) -> dict:
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -33,21 +50,43 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-            "torch": torch.__version__, "device": "cpu"}
+    if device == "cuda":
+        device = f"cuda ({torch.cuda.get_device_name()})"
+    return {"cpu": cpu, "cores": os.cpu_count(), "torch": torch.__version__, "device": device}
 
 
-def _time(fn, repeats: int, warmup: int) -> tuple[float, float]:
+@contextlib.contextmanager
+def torch_threads(n: int):
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def _sync(device: str) -> None:
+    if device == "cuda":
+        torch.cuda.synchronize()
+
+
+def _time(fn, repeats: int, warmup: int, device: str = "cpu") -> tuple[float, float]:
+    """Median and p95 wall time of ``fn()`` in seconds."""
     for _ in range(warmup):
         fn()
+    _sync(device)
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
+        _sync(device)
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts)), float(np.percentile(ts, 95))
 
 
+# ---------------------------------------------------------------------------------------------
+# analytical floor
+# ---------------------------------------------------------------------------------------------
 def linear_flops_and_bytes(module: torch.nn.Module) -> tuple[int, int]:
     """2 * in * out FLOPs and 4 * (in * out + out) weight bytes per application of every Linear / GRU cell."""
     flops = bytes_ = 0
@@ -61,37 +100,112 @@ def linear_flops_and_bytes(module: torch.nn.Module) -> tuple[int, int]:
     return flops, bytes_
 
 
-def _system(overrides):
+class MachineLimits:
+    """Measured float32 GEMM peak and read bandwidth on the current thread count (cached)."""
+
+    def __init__(self, device: str, quick: bool):
+        self.device, self.quick = device, quick
+        self._peak: dict = {}
+        self._bw: dict = {}
+
+    def peak_gflops(self) -> float:
+        key = torch.get_num_threads()
+        if key not in self._peak:
+            n = 512 if self.quick else 2048
+            a = torch.randn(n, n, device=self.device)
+            b = torch.randn(n, n, device=self.device)
+            med, _ = _time(lambda: a @ b, 3 if self.quick else 10, 2, self.device)
+            self._peak[key] = 2 * n**3 / med / 1e9
+        return self._peak[key]
+
+    def bandwidth_gbs(self, n_bytes: int) -> float:
+        key = (torch.get_num_threads(), n_bytes)
+        if key not in self._bw:
+            x = torch.ones(max(n_bytes // 4, 1024), device=self.device)
+            med, _ = _time(lambda: x.sum(), 5 if self.quick else 30, 3, self.device)
+            self._bw[key] = x.numel() * 4 / med / 1e9
+        return self._bw[key]
+
+    def floor(self, flops: float, n_bytes: float) -> dict:
+        """Columns for a network row: per-frame FLOPs / bytes and the floor time in microseconds."""
+        peak, bw = self.peak_gflops(), self.bandwidth_gbs(int(n_bytes))
+        return {"flops_per_frame": flops, "weight_bytes_per_frame": n_bytes, "peak_gflops": peak,
+                "bandwidth_gbs": bw, "floor_us": max(flops / peak, n_bytes / bw) / 1e3}
+
+
+def _with_ratio(row: dict, us_per_frame: float) -> dict:
+    if row.get("floor_us"):
+        row["ratio"] = us_per_frame / row["floor_us"]
+        if row.get("flops_per_frame"):
+            row["achieved_gflops"] = row["flops_per_frame"] / us_per_frame / 1e3
+    return row
+
+
+# ---------------------------------------------------------------------------------------------
+# the rows
+# ---------------------------------------------------------------------------------------------
+def _system(overrides, device):
     from osdbench.system import OSDSystem
 
     torch.manual_seed(0)
-    return OSDSystem(compose(overrides)).eval()
+    return OSDSystem(compose(overrides)).eval().to(device)
 
 
-def bench_online(rows, sizes, repeats, warmup):
+def _observation(device, batch=()):
+    obs = torch.zeros(*batch, 67, device=device)
+    obs[..., 66] = 1.0
+    obs[..., 2] = 0.85
+    return obs
+
+
+def bench_online(rows, sizes, threads, repeats, warmup, limits, device, compiled=False):
     from osdbench.system import OnlineTracker
 
+    filters = ("kalmannet",) if compiled else ("kalmannet", "classical_kf", "none")
     for size in sizes:
-        for filt in ("kalmannet", "classical_kf", "none"):
-            system = _system([f"profile={size}", f"filter={filt}", "dynamics=pd_inertia_bias"])
+        for filt in filters:
+            t0 = time.perf_counter()
+            system = _system([f"profile={size}", f"filter={filt}", "dynamics=pd_inertia_bias",
+                              f"compile={str(compiled).lower()}"], device)
             tracker = OnlineTracker(system)
-            obs = torch.zeros(67)
-            obs[66] = 1.0
-            obs[2] = 0.85
-            tracker.step(obs)
-            med, p95 = _time(lambda: tracker.step(obs), repeats, warmup)
+            obs = _observation(device)
+            for _ in range(3):  # the first steps compile (compile=true)
+                tracker.step(obs)
+            setup = time.perf_counter() - t0
+            med, p95 = _time(lambda: tracker.step(obs), repeats, warmup, device)
             flops, wbytes = linear_flops_and_bytes(system)
-            rows.append({"name": f"online_latency/{filt}", "size": size, "batch": 1, "unit": "ms/frame",
-                         "median": med * 1e3, "p95": p95 * 1e3, "flops_per_frame": flops,
-                         "weight_bytes_per_frame": wbytes, "achieved_gflops": flops / med / 1e9})
+            row = {"name": f"online_latency{'_compiled' if compiled else ''}/{filt}", "size": size, "batch": 1,
+                   "torch_threads": threads, "unit": "ms/frame", "median": med * 1e3, "p95": p95 * 1e3,
+                   "setup_s": setup, **limits.floor(flops, wbytes)}
+            rows.append(_with_ratio(row, med * 1e6))
+
+
+def pinocchio_only_us(char, q_pin, v_pin, a_pin) -> float:
+    """Median microseconds per sample of the bare ``crba`` + ``rnea`` calls (the priors' floor)."""
+    import pinocchio as pin
+
+    data = char.model.createData()
+
+    def run():
+        for qp, vp, ap in zip(q_pin, v_pin, a_pin):
+            pin.crba(char.model, data, qp)
+            pin.rnea(char.model, data, qp, vp, ap)
+
+    med, _ = _time(run, 20, 3)
+    return med / len(q_pin) * 1e6
 
 
 def bench_priors(rows, batches, repeats, warmup):
+    from osdbench import state
     from osdbench.simulators.character import Character
     from osdbench.simulators.rigid_body import PriorsPool
 
     char = Character()
     rng = np.random.default_rng(0)
+    q = np.zeros((64, 67))
+    q[:, 66] = 1.0
+    q[:, 6:66] = rng.uniform(-0.5, 0.5, (64, 60))
+    floor = pinocchio_only_us(char, state.to_pinocchio_q(q), rng.normal(size=(64, 66)), rng.normal(size=(64, 66)))
     for threads in sorted({1, max(1, min(4, os.cpu_count() or 1))}):
         pool = PriorsPool(char, n_threads=threads)
         for b in batches:
@@ -100,25 +214,35 @@ def bench_priors(rows, batches, repeats, warmup):
             q[:, 6:66] = rng.uniform(-0.5, 0.5, (b, 60))
             qd = rng.normal(size=(b, 66))
             med, p95 = _time(lambda: pool.mass_and_bias(q, qd), repeats, warmup)
+            per = med / b * 1e6
             rows.append({"name": f"priors_M_h/threads{threads}", "size": "-", "batch": b,
-                         "unit": "us/sample", "median": med / b * 1e6, "p95": p95 / b * 1e6})
+                         "torch_threads": torch.get_num_threads(), "unit": "us/sample", "median": per,
+                         "p95": p95 / b * 1e6, "floor_us": floor / threads, "ratio": per / (floor / threads)})
 
 
-def bench_training(rows, sizes, repeats, warmup, window):
+def _training_batch(module, b, window, device):
+    g = torch.Generator().manual_seed(0)
+    q = torch.zeros(b, window, 67)
+    q[..., 66] = 1.0
+    q[..., 2] = 0.85
+    q[..., 6:66] = 0.1 * torch.randn(b, window, 60, generator=g)
+    batch = {"q": q, "observation": q + 0.01 * torch.randn(q.shape, generator=g),
+             "keypoints": module.system.fk(q).detach(), "contacts": torch.ones(b, window, 2)}
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+def bench_training(rows, sizes, threads, repeats, warmup, window, limits, device, compiled=False):
     from osdbench.lightning_module import OSDModule
 
     for size in sizes:
-        cfg = compose([f"profile={size}", "filter=kalmannet", "dynamics=pd_inertia_bias"])
-        module = OSDModule(cfg)
+        t0 = time.perf_counter()
+        torch.manual_seed(0)
+        cfg = compose([f"profile={size}", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                       f"compile={str(compiled).lower()}"])
+        module = OSDModule(cfg).to(device)
         opt = torch.optim.Adamax(module.parameters(), lr=1e-4)
         b = 64
-        rng = torch.Generator().manual_seed(0)
-        q = torch.zeros(b, window, 67)
-        q[..., 66] = 1.0
-        q[..., 2] = 0.85
-        q[..., 6:66] = 0.1 * torch.randn(b, window, 60, generator=rng)
-        batch = {"q": q, "observation": q + 0.01 * torch.randn(q.shape, generator=rng),
-                 "keypoints": module.system.fk(q).detach(), "contacts": torch.ones(b, window, 2)}
+        batch = _training_batch(module, b, window, device)
 
         def step():
             opt.zero_grad()
@@ -126,25 +250,27 @@ def bench_training(rows, sizes, repeats, warmup, window):
             loss.backward()
             opt.step()
 
-        med, p95 = _time(step, repeats, warmup)
+        step()  # compiles (compile=true)
+        setup = time.perf_counter() - t0
+        med, p95 = _time(step, repeats, warmup, device)
         flops, wbytes = linear_flops_and_bytes(module.system)
-        rows.append({"name": "train_throughput/osdcap", "size": size, "batch": b, "unit": "frames/s",
-                     "median": b * window / med, "p95": b * window / p95,
-                     "flops_per_frame": 3 * flops, "weight_bytes_per_frame": wbytes,
-                     "achieved_gflops": 3 * flops * b * window / med / 1e9})
+        # forward + backward ~ 3x the forward FLOPs; weights read per frame at batch b: bytes / b (x 3 passes)
+        row = {"name": f"train_throughput{'_compiled' if compiled else ''}/osdcap", "size": size, "batch": b,
+               "torch_threads": threads, "unit": "frames/s", "median": b * window / med,
+               "p95": b * window / p95, "setup_s": setup, **limits.floor(3 * flops, 3 * wbytes / b)}
+        rows.append(_with_ratio(row, med / (b * window) * 1e6))
 
 
-def bench_eval(rows, repeats, warmup, window):
+def bench_eval(rows, threads, repeats, warmup, window, device):
     for filt in ("none", "median", "gaussian", "kin_only_kf"):
-        system = _system(["profile=default", f"filter={filt}", "dynamics=none"])
-        obs = torch.zeros(64, window, 67)
-        obs[..., 66] = 1.0
-        med, p95 = _time(lambda: system.rollout(obs), repeats, warmup)
-        rows.append({"name": f"eval_throughput/{filt}", "size": "default", "batch": 64, "unit": "frames/s",
-                     "median": 64 * window / med, "p95": 64 * window / p95})
+        system = _system(["profile=default", f"filter={filt}", "dynamics=none"], device)
+        obs = _observation(device, (64, window))
+        med, p95 = _time(lambda: system.rollout(obs), repeats, warmup, device)
+        rows.append({"name": f"eval_throughput/{filt}", "size": "default", "batch": 64, "torch_threads": threads,
+                     "unit": "frames/s", "median": 64 * window / med, "p95": 64 * window / p95})
 
 
-def bench_sweep(rows):
+def bench_sweep(rows, threads):
     import subprocess
     import sys
     import tempfile
@@ -152,32 +278,102 @@ def bench_sweep(rows):
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "osdbench.cli", "sweep", "ablation=ckf_ratios", "profile=default",
-                        f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports", "--no-progress"], check=True)
+                        f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports", f"cache_dir={tmp}/cache",
+                        "--no-progress"], check=True)
         wall = time.perf_counter() - t0
-    rows.append({"name": "sweep_wall/ckf_ratios", "size": "default", "batch": "-", "unit": "s",
-                 "median": wall, "p95": wall})
+    rows.append({"name": "sweep_wall/ckf_ratios", "size": "default", "batch": "-", "torch_threads": threads,
+                 "unit": "s", "median": wall, "p95": wall})
 
 
-def main(overrides: list[str], quick: bool = False, sweep: bool = False, output: str | None = None) -> int:
+# ---------------------------------------------------------------------------------------------
+def compare(current: pd.DataFrame, baseline: pd.DataFrame) -> pd.DataFrame:
+    """Rows present in both, side by side, with the speed-up (higher is better for every unit)."""
+    cur = current.astype({k: str for k in KEYS})
+    base = baseline.astype({k: str for k in KEYS if k in baseline})
+    if "torch_threads" not in baseline:  # first bench version: one thread count for the whole file
+        base["torch_threads"] = str(baseline.get("torch_threads", pd.Series(["?"])).iloc[0])
+    merged = base[KEYS + ["unit", "median"]].merge(cur[KEYS + ["median"]], on=KEYS, suffixes=("_before", "_after"))
+    faster_is_lower = ~merged["unit"].isin(["frames/s"])
+    merged["speedup"] = np.where(faster_is_lower, merged["median_before"] / merged["median_after"],
+                                 merged["median_after"] / merged["median_before"])
+    return merged
+
+
+def write_markdown(df: pd.DataFrame, path: Path, comparison: pd.DataFrame | None, baseline_path: Path | None):
+    cols = [c for c in ["name", "size", "batch", "torch_threads", "unit", "median", "p95", "floor_us", "ratio",
+                        "setup_s"] if c in df]
+    lines = ["# osdbench bench", "", f"Machine: {df['cpu'].iloc[0]}, {df['cores'].iloc[0]} cores, torch "
+             f"{df['torch'].iloc[0]}, device {df['device'].iloc[0]}. Generated by `osdbench bench`; "
+             "median and p95 over repeats after warm-up. `floor_us`: analytical floor per frame (see "
+             "`osdbench/bench.py`); `ratio` = measured / floor.", "", _md_table(df[cols])]
+    if comparison is not None and len(comparison):
+        lines += ["", f"## Against `{baseline_path}`", "", _md_table(comparison)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _md_table(df: pd.DataFrame) -> str:
+    def fmt(v):
+        if isinstance(v, float):
+            return "" if np.isnan(v) else f"{v:.4g}"
+        return str(v)
+
+    head = "| " + " | ".join(df.columns) + " |\n|" + "---|" * len(df.columns)
+    body = ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join([head, *body])
+
+
+def main(overrides: list[str], quick: bool = False, sweep: bool = False, output: str | None = None,
+         compiled: bool = False, baseline: str | None = None) -> int:
+    from tqdm.auto import tqdm
+
+    from osdbench.runner import _device
+
     torch.set_grad_enabled(True)
     cfg = compose(overrides)
+    device = _device(cfg)
     rows: list[dict] = []
-    repeats, warmup = (5, 1) if quick else (50, 5)
+    repeats, warmup = (5, 1) if quick else (100, 10)
     sizes = ["smoke"] if quick else ["default", "paper"]
-    with torch.no_grad():
-        bench_online(rows, sizes, repeats, warmup)
-        bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)
-        bench_eval(rows, 2 if quick else 5, 1, 20 if quick else 50)
-    bench_training(rows, sizes, 2 if quick else 5, 1, 10 if quick else 50)
+    all_threads = torch.get_num_threads()
+    limits = MachineLimits(device, quick)
+    jobs = []  # (label, torch threads, gradients needed, work)
+    for n in sorted({1, all_threads}):
+        jobs.append((f"online latency, {n} thread(s)", n, False,
+                     lambda n=n: bench_online(rows, sizes, n, repeats, warmup, limits, device)))
+    if compiled:
+        jobs.append(("online latency, compiled, 1 thread", 1, False,
+                     lambda: bench_online(rows, sizes, 1, repeats, warmup, limits, device, compiled=True)))
+    jobs.append(("rigid-body priors", all_threads, False,
+                 lambda: bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)))
+    jobs.append(("evaluation throughput", all_threads, False,
+                 lambda: bench_eval(rows, all_threads, 2 if quick else 5, 1, 20 if quick else 50, device)))
+    train_args = (2 if quick else 8, 1, 10 if quick else 50, limits, device)
+    jobs.append(("training throughput", all_threads, True,
+                 lambda: bench_training(rows, sizes, all_threads, *train_args)))
+    if compiled:
+        jobs.append(("training throughput, compiled", all_threads, True,
+                     lambda: bench_training(rows, sizes, all_threads, *train_args, compiled=True)))
     if sweep:
-        bench_sweep(rows)
+        jobs.append(("ckf_ratios sweep (long)", all_threads, True, lambda: bench_sweep(rows, all_threads)))
+    bar = tqdm(jobs, desc="bench", unit="part", disable=quick)
+    for label, threads, grad, job in bar:
+        bar.set_postfix_str(label)
+        with torch_threads(threads), torch.set_grad_enabled(grad):
+            job()
     df = pd.DataFrame(rows)
-    for k, v in machine().items():
+    for k, v in machine(device).items():
         df[k] = v
     path = Path(output) if output else Path(cfg.reports_dir) / "bench.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(path, index=False, float_format="%.4g")
+    base_path = Path(baseline) if baseline else Path(cfg.reports_dir) / "bench_baseline.csv"
+    comparison = compare(df, pd.read_csv(base_path)) if base_path.exists() and base_path != path else None
+    write_markdown(df, path.with_suffix(".md"), comparison, base_path if comparison is not None else None)
     with pd.option_context("display.width", 160, "display.max_columns", 12):
-        print(df[["name", "size", "batch", "unit", "median", "p95"]].to_string(index=False))
-    print(f"wrote {path}")
+        print(df[[c for c in ["name", "size", "batch", "torch_threads", "unit", "median", "p95", "ratio"]
+                  if c in df]].to_string(index=False))
+        if comparison is not None:
+            print(f"\nagainst {base_path}:")
+            print(comparison.to_string(index=False))
+    print(f"wrote {path} and {path.with_suffix('.md')}")
     return 0

@@ -7,7 +7,7 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench data build|show|calibrate [overrides]
     osdbench character export PATH.urdf
-    osdbench bench [--quick] [--sweep]          reports/bench.csv
+    osdbench bench [--quick] [--sweep] [--compile]   reports/bench.csv + bench.md
 """
 
 from __future__ import annotations
@@ -50,6 +50,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="smoke sizes and few iterations (CI)")
     b.add_argument("--sweep", action="store_true", help="also time `sweep ablation=ckf_ratios profile=default`")
     b.add_argument("--output", default=None, help="CSV path (default reports/bench.csv)")
+    b.add_argument("--compile", action="store_true", help="also time compile=true (torch.compile; minutes)")
+    b.add_argument("--baseline", default=None,
+                   help="earlier bench CSV to compare with (default reports/bench_baseline.csv if present)")
     return p
 
 
@@ -105,7 +108,8 @@ def _dispatch(args) -> int | None:
     if cmd == "bench":
         from osdbench import bench
 
-        return bench.main(overrides, quick=args.quick, sweep=args.sweep, output=args.output)
+        return bench.main(overrides, quick=args.quick, sweep=args.sweep, output=args.output, compiled=args.compile,
+                          baseline=args.baseline)
     if cmd == "sweep":
         from osdbench import sweep
 

@@ -63,10 +63,10 @@ class OSDNet(nn.Module):
         Returns a dict: embedding (B, H), raw_kp, raw_kd (B, 66), m_bias (B, 66, 66) or None,
         contact_logit (B, 2), force (B, 2, 3), jacobian (B, 2, 66, 3).
         """
-        x = [q, qd, obs_next - q]
-        if self.feed_mass_matrix:
-            x.append(m.reshape(m.shape[0], -1))
-        e = self.trunk(torch.cat(x, -1))
+        x = torch.cat([q, qd, obs_next - q], -1)
+        # the mass matrix is a detached prior: the first layer skips its input gradient
+        tail = m.reshape(m.shape[0], -1) if self.feed_mass_matrix else None
+        e = self.trunk[1:](self.trunk[0](x, tail))
         raw = self.pd_head(e)
         ef = torch.cat([e, feet], -1)
         m_bias = None

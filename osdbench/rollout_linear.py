@@ -55,24 +55,28 @@ class _GradientTape:
 
 class _DeferredWeightGradLinear(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, x, weight, bias, tape):
-        ctx.save_for_backward(x, weight)
-        ctx.tape = tape
-        return F.linear(x, weight, bias)
+    def forward(ctx, x, tail, weight, bias, tape):
+        full = x if tail is None else torch.cat([x, tail], -1)
+        ctx.save_for_backward(full, weight)
+        ctx.tape, ctx.n_x = tape, x.shape[-1]
+        return F.linear(full, weight, bias)
 
     @staticmethod
     def backward(ctx, dy):
-        x, weight = ctx.saved_tensors
-        ctx.tape.record(x, dy)
-        dx = dy @ weight if ctx.needs_input_grad[0] else None
-        return dx, None, None, None
+        full, weight = ctx.saved_tensors
+        ctx.tape.record(full, dy)
+        dx = dy @ weight[:, : ctx.n_x] if ctx.needs_input_grad[0] else None
+        return dx, None, None, None, None
 
 
 class RolloutLinear(nn.Linear):
     """``nn.Linear`` (same parameters, same state-dict keys) with the deferred weight gradient above.
 
-    x (..., in_features) -> (..., out_features). Layers with fewer than ``min_deferred_size`` weights use
-    plain autograd (for them the per-frame bookkeeping costs more than the products it saves).
+    ``layer(x)`` or ``layer(x, constant_tail)``: x (..., n) and an optional tail (..., in_features - n)
+    that needs no gradient (e.g. the detached mass matrix), applied as ``linear(cat([x, tail]))`` but
+    without computing the input gradient of the tail. -> (..., out_features). Layers with fewer than
+    ``min_deferred_size`` weights use plain autograd (for them the per-frame bookkeeping costs more than
+    the products it saves).
     """
 
     min_deferred_size = 1 << 18
@@ -81,8 +85,10 @@ class RolloutLinear(nn.Linear):
         super().__init__(in_features, out_features, bias=bias, device=device, dtype=dtype)
         self._tape = _GradientTape(self)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, constant_tail: torch.Tensor | None = None) -> torch.Tensor:
         if (self.weight.numel() < self.min_deferred_size or not torch.is_grad_enabled()
                 or not self.weight.requires_grad or torch.compiler.is_compiling()):
-            return F.linear(x, self.weight, self.bias)
-        return _DeferredWeightGradLinear.apply(x, self.weight, self.bias, self._tape)
+            full = x if constant_tail is None else torch.cat([x, constant_tail.detach()], -1)
+            return F.linear(full, self.weight, self.bias)
+        tail = None if constant_tail is None else constant_tail.detach()
+        return _DeferredWeightGradLinear.apply(x, tail, self.weight, self.bias, self._tape)

@@ -3,7 +3,7 @@
 One frame t -> t+1 for B sequences at once (paper eq. 3-10)::
 
     q_{t+1|t}   = integrate(q_{t|t}, qd_t, dt)                                  predict (eq. 4)
-    M, h        = Pinocchio priors at (q_{t|t}, qd_t)                           (detached)
+    M, h        = Pinocchio priors at (q_{t|t}, qd_t)       (detached; after the network if it does not read M)
     OSDNet      -> PD gains, inertia bias, contacts, forces, Jacobian, embedding
     K           = filter.gain(features of eq. 5, embedding)                     (fusing filters)
     q_{t+1|t+1} = q_{t+1|t} + K (C q_hat_{t+1} - H q_{t+1|t})                   update (eq. 3)
@@ -117,7 +117,10 @@ class OSDSystem(nn.Module):
         q, qd = ls.q, ls.qd
         q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
         obs = state.align_quat_hemisphere(obs_next, q_pred)
-        m, h = dyn.mass_and_bias(q, qd)
+        host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.priors)
+        m = h = None
+        if self.net.feed_mass_matrix:
+            m, h = dyn.priors(host)
         feet = self._feet(q)
         feet_features = torch.cat([feet, (feet - ls.feet) / self.dt], -1).flatten(1)
         out = {"q_pred": q_pred}
@@ -143,6 +146,8 @@ class OSDSystem(nn.Module):
             net = self.net(q, qd, obs, feet_features, m)
             gain_state = None
             target, q_next = obs, q_pred
+        if m is None:  # the network did not need M: Pinocchio runs while a GPU works through the step so far
+            m, h = dyn.priors(host)
         kp, kd = dyn.gains(net["raw_kp"], net["raw_kd"])
         rho = torch.sigmoid(net["contact_logit"])
         if dyn.contact_jacobian == "pinocchio":

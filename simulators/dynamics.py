@@ -97,10 +97,26 @@ class PDDynamics(nn.Module):
 
     # ---- priors (detached, Pinocchio; opaque to torch.compile) ----------------------------------
     @torch.compiler.disable
+    def host_state(self, q: torch.Tensor, qd: torch.Tensor):
+        """(q (B, 67), qd (B, 66)) as float64 numpy on the host, with q's dtype and device: the one
+        device-to-host copy per step (on a GPU it waits for the kernels that produced q and qd)."""
+        return (q.detach().to("cpu", torch.float64).numpy(), qd.detach().to("cpu", torch.float64).numpy(),
+                q.dtype, q.device)
+
+    @torch.compiler.disable
+    def priors(self, host) -> tuple[torch.Tensor, torch.Tensor]:
+        """M (B, 66, 66) and h (B, 66) from Pinocchio for a :meth:`host_state`, as detached tensors like q.
+
+        Pure CPU work: called after the step's network kernels are queued, it overlaps them on a GPU.
+        """
+        q, qd, dtype, device = host
+        m, h = self.priors_pool.mass_and_bias(q, qd)
+        return (torch.from_numpy(m).to(device=device, dtype=dtype),
+                torch.from_numpy(h).to(device=device, dtype=dtype))
+
     def mass_and_bias(self, q: torch.Tensor, qd: torch.Tensor):
         """M (B, 66, 66) and h (B, 66) from Pinocchio at (q, qd), as detached tensors like q."""
-        m, h = self.priors_pool.mass_and_bias(q.detach(), qd.detach())
-        return torch.as_tensor(m, dtype=q.dtype, device=q.device), torch.as_tensor(h, dtype=q.dtype, device=q.device)
+        return self.priors(self.host_state(q, qd))
 
     @torch.compiler.disable
     def foot_jacobians(self, q: torch.Tensor) -> torch.Tensor:

@@ -12,7 +12,7 @@ configurations (numpy or torch, any float dtype; computed in float64) and return
 
 Pinocchio's free-flyer uses a LOCAL root velocity; our qd is world-frame. The conversions are all in
 ``osdbench.state`` (``matrix_from_pinocchio`` etc.). Pinocchio itself is called once per sample (one
-C++ call per algorithm); ``PriorsPool`` spreads a batch over threads with one ``Data`` per thread.
+C++ call per algorithm); ``PriorsPool`` is the batched hot path the dynamics use (one ``Data`` per thread).
 """
 
 from __future__ import annotations
@@ -115,10 +115,11 @@ def contact_jacobians(char: Character, q) -> np.ndarray:
 class PriorsPool:
     """M(q) and h(q, qd) for a batch, spread over ``n_threads`` threads (one Pinocchio Data each).
 
-    Pinocchio's bindings release the GIL inside the algorithms, so threads give real parallelism on
-    multi-core machines; with ``n_threads=1`` it is the plain loop. The hot path: two C++ calls per
-    sample (``crba``, ``rnea``) written straight into preallocated arrays, the frame conversions applied
-    blockwise to the whole batch (``osdbench.state``).
+    The hot path: two C++ calls per sample (``crba``, ``rnea``) written straight into preallocated
+    arrays, the frame conversions applied blockwise to the whole batch (``osdbench.state``). Pinocchio
+    4.1's Python bindings keep the GIL during ``crba`` (measured: a thread running ``crba`` and one
+    running torch matmuls take the sum of their times), so ``n_threads > 1`` does not run in parallel and
+    is slower (``osdbench bench``, rows ``priors_M_h/threads2``); the default is 1.
     """
 
     def __init__(self, char: Character, n_threads: int = 1):

@@ -76,6 +76,13 @@ def test_frozen_and_no_grad_behave_like_linear():
     assert frozen.l1.weight.grad is None and frozen.l1.bias.grad is not None
 
 
+class PlainLinear(nn.Linear):
+    """The oracle: nn.Linear on the concatenated input, plain autograd."""
+
+    def forward(self, x, constant_tail=None):
+        return super().forward(x if constant_tail is None else torch.cat([x, constant_tail], -1))
+
+
 @pytest.mark.parametrize("steps", [1, 3])
 def test_training_step_of_the_system_matches_nn_linear(steps):
     """The whole OSDCap loss: gradients with RolloutLinear == with every layer swapped back to nn.Linear."""
@@ -83,12 +90,13 @@ def test_training_step_of_the_system_matches_nn_linear(steps):
     from osdbench.lightning_module import OSDModule
 
     torch.manual_seed(0)
-    module = OSDModule(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"])).double()
+    module = OSDModule(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                                "model.feed_mass_matrix=true"])).double()
     plain = copy.deepcopy(module)
     for parent in list(plain.modules()):
         for name, child in list(parent.named_children()):
             if isinstance(child, RolloutLinear):
-                lin = nn.Linear(child.in_features, child.out_features, bias=child.bias is not None).double()
+                lin = PlainLinear(child.in_features, child.out_features, bias=child.bias is not None).double()
                 lin.load_state_dict(child.state_dict())
                 setattr(parent, name, lin)
     assert not any(isinstance(m, RolloutLinear) for m in plain.modules())
@@ -106,3 +114,17 @@ def test_training_step_of_the_system_matches_nn_linear(steps):
             assert p.grad is None or not p.grad.any(), name
             continue
         assert torch.allclose(p.grad, r.grad, rtol=1e-8, atol=1e-10), name
+
+
+def test_constant_tail_equals_linear_on_the_concatenation():
+    torch.manual_seed(0)
+    ours = RolloutLinear(5 + 9, 6).double()
+    ref = nn.Linear(5 + 9, 6).double()
+    ref.load_state_dict(ours.state_dict())
+    x = torch.randn(4, 5, dtype=torch.float64, requires_grad=True)
+    x2 = x.detach().clone().requires_grad_()
+    tail = torch.randn(4, 9, dtype=torch.float64)
+    ref(torch.cat([x, tail], -1)).square().sum().backward()
+    ours(x2, tail).square().sum().backward()
+    assert torch.allclose(x.grad, x2.grad) and torch.allclose(ref.weight.grad, ours.weight.grad)
+    assert torch.allclose(ref.bias.grad, ours.bias.grad)
