@@ -31,7 +31,8 @@ log = logging.getLogger("osdbench.run")
 
 @functools.lru_cache(maxsize=1)
 def git_commit() -> str:
-    """HEAD of the checkout this process started from (+ "-dirty" with uncommitted changes to tracked files).
+    """HEAD of the checkout this process started from (+ "-dirty" with uncommitted changes to tracked files
+    outside ``reports/``, which the jobs themselves rewrite).
 
     Cached at first use, so a long sweep records the code it is running, not a later HEAD.
     """
@@ -39,8 +40,9 @@ def git_commit() -> str:
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                               check=True, cwd=here).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, check=True, cwd=here).stdout.strip()
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                                text=True, check=True, cwd=here).stdout.splitlines()
+        dirty = [line for line in status if not line[3:].startswith("reports/")]  # our own outputs don't count
         return head + ("-dirty" if dirty else "")
     except Exception:  # noqa: BLE001 - not a git checkout (installed wheel)
         return "unknown"

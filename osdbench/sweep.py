@@ -42,7 +42,7 @@ def make_storage(url: str) -> RDBStorage:
     kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     return RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
-                      failed_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+                      heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
 
 
 def _extra_overrides(overrides: list[str]) -> list[str]:

@@ -128,3 +128,21 @@ def test_constant_tail_equals_linear_on_the_concatenation():
     ours(x2, tail).square().sum().backward()
     assert torch.allclose(x.grad, x2.grad) and torch.allclose(ref.weight.grad, ours.weight.grad)
     assert torch.allclose(ref.bias.grad, ours.bias.grad)
+
+
+@pytest.mark.slow
+def test_compiled_step_equals_eager():
+    """compile=true (torch.compile of the loop step) gives the eager outputs up to float32 rounding."""
+    from osdbench.config import compose
+    from osdbench.system import OSDSystem
+
+    obs = torch.zeros(3, 8, 67)
+    obs[..., 66], obs[..., 2] = 1.0, 0.85
+    obs[..., 6:66] = 0.1 * torch.randn(3, 8, 60, generator=torch.Generator().manual_seed(0))
+    outs = []
+    for compiled in ("false", "true"):
+        torch.manual_seed(0)
+        system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", f"compile={compiled}"])).eval()
+        with torch.no_grad():
+            outs.append(system.rollout(obs)["q"])
+    assert torch.allclose(outs[0], outs[1], atol=1e-5)
