@@ -82,7 +82,9 @@ class OSDSystem(nn.Module):
             self.H = nn.Parameter(torch.eye(state.Q_DIM))
             self.C = nn.Parameter(torch.eye(state.Q_DIM))
         # `compile=true`: the closed-loop step through torch.compile (Pinocchio stays outside the graph)
-        self._step = torch.compile(self._step_eager) if bool(cfg.get("compile", False)) else self._step_eager
+        # (automatic dynamic shapes: a batch-size change recompiles once, then the batch dim is symbolic)
+        self._step = (torch.compile(self._step_eager) if bool(cfg.get("compile", False))
+                      else self._step_eager)
 
     @property
     def trainable(self) -> bool:
@@ -102,7 +104,8 @@ class OSDSystem(nn.Module):
         qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
         t0 = torch.zeros((), dtype=torch.long, device=q0.device)
-        return LoopState(q0, qd0, q0, q0, self._feet(q0), gs, t0)
+        # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
+        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0)
 
     def step(self, ls: LoopState, obs_next: torch.Tensor) -> tuple[LoopState, dict]:
         """One frame of the closed loop; obs_next (B, 67) is the pre-filtered observation of frame t+1.
