@@ -19,7 +19,8 @@ of its linear layers, the machine's limits measured here on the same thread coun
 a large float32 GEMM; ``bandwidth_gbs``: repeated reads of a buffer the size of the weights), the floor
 ``floor_us = max(flops / peak, bytes / bandwidth)`` per frame and ``ratio = measured / floor``. For the
 priors the floor is Pinocchio's own ``crba`` + ``rnea`` per sample (so the ratio is our conversion
-overhead). With a previous CSV (``--baseline``, default ``reports/bench_baseline.csv`` when present)
+overhead). ``--parts online,priors`` reruns only those parts and keeps the CSV's other rows. With a
+previous CSV (``--baseline``, default ``reports/bench_baseline.csv`` when present)
 ``reports/bench.md`` puts the two side by side. Targets are never asserted in tests: ``--quick`` only
 has to produce the CSV.
 """
@@ -322,41 +323,61 @@ def _md_table(df: pd.DataFrame) -> str:
     return "\n".join([head, *body])
 
 
+PARTS = {  # part -> the row names it writes
+    "online": ("online_latency/",),
+    "compiled": ("online_latency_compiled/", "train_throughput_compiled/"),
+    "priors": ("priors_M_h/",),
+    "eval": ("eval_throughput/",),
+    "training": ("train_throughput/",),
+    "sweep": ("sweep_wall/",),
+}
+DEFAULT_PARTS = ("online", "priors", "eval", "training")
+
+
+def parse_parts(text: str | None, compiled: bool, sweep: bool) -> list[str]:
+    parts = list(DEFAULT_PARTS) if text is None else [p.strip() for p in text.split(",") if p.strip()]
+    bad = [p for p in parts if p not in PARTS]
+    if bad:
+        raise ValueError(f"bench --parts: unknown part(s) {', '.join(bad)}; valid: {', '.join(PARTS)}")
+    parts += [p for p, on in (("compiled", compiled), ("sweep", sweep)) if on and p not in parts]
+    return parts
+
+
 def main(overrides: list[str], quick: bool = False, sweep: bool = False, output: str | None = None,
-         compiled: bool = False, baseline: str | None = None) -> int:
+         compiled: bool = False, baseline: str | None = None, parts: str | None = None) -> int:
+    """Run the selected parts; with ``parts`` given, rows of the other parts already in the CSV are kept."""
     from tqdm.auto import tqdm
 
     from osdbench.runner import _device
 
     torch.set_grad_enabled(True)
     cfg = compose(overrides)
+    selected = parse_parts(parts, compiled, sweep)
     device = _device(cfg)
     rows: list[dict] = []
     repeats, warmup = (5, 1) if quick else (100, 10)
     sizes = ["smoke"] if quick else ["default", "paper"]
     all_threads = torch.get_num_threads()
     limits = MachineLimits(device, quick)
-    jobs = []  # (label, torch threads, gradients needed, work)
-    for n in sorted({1, all_threads}):
-        jobs.append((f"online latency, {n} thread(s)", n, False,
-                     lambda n=n: bench_online(rows, sizes, n, repeats, warmup, limits, device)))
-    if compiled:
-        jobs.append(("online latency, compiled, 1 thread", 1, False,
-                     lambda: bench_online(rows, sizes, 1, repeats, warmup, limits, device, compiled=True)))
-    jobs.append(("rigid-body priors", all_threads, False,
-                 lambda: bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)))
-    jobs.append(("evaluation throughput", all_threads, False,
-                 lambda: bench_eval(rows, all_threads, 2 if quick else 5, 1, 20 if quick else 50, device)))
     train_args = (2 if quick else 8, 1, 10 if quick else 50, limits, device)
-    jobs.append(("training throughput", all_threads, True,
+    jobs = []  # (part, label, torch threads, gradients needed, work)
+    for n in sorted({1, all_threads}):
+        jobs.append(("online", f"online latency, {n} thread(s)", n, False,
+                     lambda n=n: bench_online(rows, sizes, n, repeats, warmup, limits, device)))
+    jobs.append(("compiled", "online latency, compiled, 1 thread", 1, False,
+                 lambda: bench_online(rows, sizes, 1, repeats, warmup, limits, device, compiled=True)))
+    jobs.append(("priors", "rigid-body priors", all_threads, False,
+                 lambda: bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)))
+    jobs.append(("eval", "evaluation throughput", all_threads, False,
+                 lambda: bench_eval(rows, all_threads, 2 if quick else 5, 1, 20 if quick else 50, device)))
+    jobs.append(("training", "training throughput", all_threads, True,
                  lambda: bench_training(rows, sizes, all_threads, *train_args)))
-    if compiled:
-        jobs.append(("training throughput, compiled", all_threads, True,
-                     lambda: bench_training(rows, sizes, all_threads, *train_args, compiled=True)))
-    if sweep:
-        jobs.append(("ckf_ratios sweep (long)", all_threads, True, lambda: bench_sweep(rows, all_threads)))
+    jobs.append(("compiled", "training throughput, compiled", all_threads, True,
+                 lambda: bench_training(rows, sizes, all_threads, *train_args, compiled=True)))
+    jobs.append(("sweep", "ckf_ratios sweep (long)", all_threads, True, lambda: bench_sweep(rows, all_threads)))
+    jobs = [j for j in jobs if j[0] in selected]
     bar = tqdm(jobs, desc="bench", unit="part", disable=quick)
-    for label, threads, grad, job in bar:
+    for _, label, threads, grad, job in bar:
         bar.set_postfix_str(label)
         with torch_threads(threads), torch.set_grad_enabled(grad):
             job()
@@ -364,6 +385,10 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
     for k, v in machine(device).items():
         df[k] = v
     path = Path(output) if output else Path(cfg.reports_dir) / "bench.csv"
+    if parts is not None and path.exists():  # keep what this run did not redo
+        old = pd.read_csv(path)
+        redone = tuple(prefix for p in selected for prefix in PARTS[p])
+        df = pd.concat([old[~old["name"].astype(str).str.startswith(redone)], df], ignore_index=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(path, index=False, float_format="%.4g")
     base_path = Path(baseline) if baseline else Path(cfg.reports_dir) / "bench_baseline.csv"

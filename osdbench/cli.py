@@ -7,7 +7,7 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench data build|show|calibrate [overrides]
     osdbench character export PATH.urdf
-    osdbench bench [--quick] [--sweep] [--compile]   reports/bench.csv + bench.md
+    osdbench bench [--quick] [--compile] [--sweep] [--parts P,Q]   reports/bench.csv + bench.md
 """
 
 from __future__ import annotations
@@ -51,6 +51,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--sweep", action="store_true", help="also time `sweep ablation=ckf_ratios profile=default`")
     b.add_argument("--output", default=None, help="CSV path (default reports/bench.csv)")
     b.add_argument("--compile", action="store_true", help="also time compile=true (torch.compile; minutes)")
+    b.add_argument("--parts", default=None,
+                   help="comma list of online,compiled,priors,eval,training,sweep (default: the first "
+                        "four); other rows already in the CSV are kept")
     b.add_argument("--baseline", default=None,
                    help="earlier bench CSV to compare with (default reports/bench_baseline.csv if present)")
     return p
@@ -109,7 +112,7 @@ def _dispatch(args) -> int | None:
         from osdbench import bench
 
         return bench.main(overrides, quick=args.quick, sweep=args.sweep, output=args.output, compiled=args.compile,
-                          baseline=args.baseline)
+                          baseline=args.baseline, parts=args.parts)
     if cmd == "sweep":
         from osdbench import sweep
 

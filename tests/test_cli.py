@@ -75,3 +75,18 @@ def test_bench_quick_writes_a_well_formed_csv(tmp_path):
     assert main(["bench", "--quick", "--output", str(out), "--baseline", str(tmp_path / "old.csv")]) == 0
     md = (tmp_path / "bench.md").read_text()
     assert "## Against" in md and "speedup" in md
+
+
+def test_bench_parts_rerun_keeps_the_other_rows(tmp_path):
+    import pandas as pd
+
+    out = tmp_path / "bench.csv"
+    assert main(["bench", "--quick", "--parts", "priors,eval", "--output", str(out)]) == 0
+    first = pd.read_csv(out)
+    assert set(first["name"].str.split("/").str[0]) == {"priors_M_h", "eval_throughput"}
+    assert main(["bench", "--quick", "--parts", "priors", "--output", str(out)]) == 0
+    second = pd.read_csv(out)
+    assert len(second) == len(first)  # eval rows kept, priors rows replaced (not duplicated)
+    assert second[second["name"].str.startswith("eval")]["median"].tolist() == \
+        first[first["name"].str.startswith("eval")]["median"].tolist()
+    assert main(["bench", "--quick", "--parts", "nope", "--output", str(out)]) == 1
