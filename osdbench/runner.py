@@ -165,6 +165,32 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
     return result
 
 
+def load_system(run: str | Path, compile: bool = False):
+    """The trained ``OSDSystem`` of a run directory (``runs/<name>/seed<k>/``), in eval mode, on the CPU.
+
+    Built from the run's ``config.yaml`` and ``checkpoints/final.ckpt``; ``compile=True`` sets the
+    ``compile`` option (torch.compile of the loop step). For frame-by-frame use wrap it in
+    ``osdbench.system.OnlineTracker``.
+    """
+    from osdbench.system import OSDSystem
+
+    run = Path(run)
+    cfg_path, ckpt = run / "config.yaml", run / "checkpoints" / "final.ckpt"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{cfg_path}: no run config here; pass a runs/<name>/seed<k>/ directory "
+                                "written by `osdbench run` or `osdbench sweep`")
+    cfg = OmegaConf.load(cfg_path)
+    cfg.compile = bool(compile)
+    system = OSDSystem(cfg)
+    if system.trainable:
+        if not ckpt.exists():
+            raise FileNotFoundError(f"{ckpt}: this row has trained parts but no final checkpoint; run "
+                                    "`osdbench run` with the same overrides to train it")
+        state = torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"]
+        system.load_state_dict({k.removeprefix("system."): v for k, v in state.items()})
+    return system.eval()
+
+
 def format_result(result: dict) -> str:
     m = result["metrics"]
     head = (f"{result['name']} (seed {result['seed']}, {result['dataset']}, profile {result['profile']}, "

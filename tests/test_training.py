@@ -70,3 +70,32 @@ def test_loss_terms_vanish_for_perfect_prediction():
     for k in ("p_filtered", "q_filtered", "p_predicted", "q_predicted", "acc", "vel", "friction"):
         assert terms[k].abs() < 1e-5, k
     assert terms["contact"] < 1e-6
+
+
+def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):
+    """load_system(run dir) restores the trained weights: its rollout equals the trained module's."""
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.lightning_module import OSDModule
+    from osdbench.runner import load_system, run
+    from osdbench.system import OnlineTracker, OSDSystem
+
+    cfg = _cfg(tmp_path, smoke_cache)
+    res = run(cfg, progress=False, print_table=False)
+    out = tmp_path / res["name"] / "seed0"
+    system = load_system(out)
+    module = OSDModule(cfg)
+    state = torch.load(out / "checkpoints" / "final.ckpt", weights_only=False)["state_dict"]
+    module.load_state_dict(state)
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    obs = torch.as_tensor(next(iter(dm.test_dataloader()))["observation"][:2])
+    with torch.no_grad():
+        ref = module.system.eval().rollout(obs)["q"]
+        assert torch.equal(system.rollout(obs)["q"], ref)
+        again = OnlineTracker(load_system(out)).system
+        assert torch.equal(again.rollout(obs)["q"], ref)
+        torch.manual_seed(123)
+        fresh = OSDSystem(cfg).eval()  # a freshly initialised system differs: the weights were really loaded
+        assert not torch.equal(fresh.rollout(obs)["q"], ref)
+    with pytest.raises(FileNotFoundError, match="config.yaml"):
+        load_system(tmp_path / "nowhere")
