@@ -288,7 +288,7 @@ def root_rotation_np(q: np.ndarray) -> np.ndarray:
     """Our q (..., 67) -> root rotation matrices (..., 3, 3) (numpy float64; the quaternion is normalised)."""
     q = np.asarray(q, dtype=np.float64)
     quat = np.concatenate([q[..., 3:6], q[..., 66:67]], -1)
-    quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    quat = quat / np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
     x, y, z, w = np.moveaxis(quat, -1, 0)
     r = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
                   2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),

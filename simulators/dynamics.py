@@ -114,10 +114,6 @@ class PDDynamics(nn.Module):
         return (torch.from_numpy(m).to(device=device, dtype=dtype),
                 torch.from_numpy(h).to(device=device, dtype=dtype))
 
-    def mass_and_bias(self, q: torch.Tensor, qd: torch.Tensor):
-        """M (B, 66, 66) and h (B, 66) from Pinocchio at (q, qd), as detached tensors like q."""
-        return self.priors(self.host_state(q, qd))
-
     @torch.compiler.disable
     def foot_jacobians(self, q: torch.Tensor) -> torch.Tensor:
         """(B, 2, 66, 3) transposed linear Jacobians of the two 'foot' contact points (Pinocchio)."""
