@@ -51,8 +51,10 @@ def test_character_export(tmp_path, capsys):
 
 
 def test_bad_override_syntax():
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError) as err:
         compose(["filter=="])
+    msg = str(err.value)
+    assert "\n" not in msg and "unknown filter '='" in msg and "kalmannet" in msg  # one line, names the fix
 
 
 def test_bench_quick_writes_a_well_formed_csv(tmp_path):
