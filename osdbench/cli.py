@@ -5,7 +5,7 @@
     osdbench sweep ablation=X [overrides]       every row x seed of a paper table (Optuna grid, resumable)
     osdbench tune study=X [overrides]           Optuna search (TPE + Lightning pruning)
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
-    osdbench data build|show|calibrate [overrides]
+    osdbench data build|show|check|calibrate [overrides]
     osdbench character export PATH.urdf
     osdbench bench [--quick] [--compile] [--sweep] [--parts P,Q]   reports/bench.csv + bench.md
 """
@@ -39,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
     add("tune", "Optuna study from configs/study/ (best parameters to reports/tune_<study>.yaml)")
     add("report", "render Markdown / LaTeX tables and plots from reports/<ablation>.csv")
     d = sub.add_parser("data", help="build, summarise or calibrate datasets")
-    d.add_argument("action", choices=["build", "show", "calibrate", "retarget-cmu"])
+    d.add_argument("action", choices=["build", "show", "check", "calibrate", "retarget-cmu"])
     d.add_argument("--mocap-root", default="../shared/data/mocap", help="retarget-cmu: the CMU clips folder")
     d.add_argument("overrides", nargs="*")
     d.add_argument("--trials", type=int, default=60, help="calibrate: Optuna trials")

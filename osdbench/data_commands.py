@@ -1,6 +1,9 @@
-"""``osdbench data build|show|calibrate``.
+"""``osdbench data build|show|check|calibrate``.
 
 * ``build``: generate (or load) the dataset and cache it; prints sizes and build time.
+* ``check``: for a real dataset (h36m, fit3d, sportspose), read every recording its protocol expects
+  without fitting it and report per subject / action / camera what is present, missing or
+  inconsistent; exits 1 with the fix for each problem.
 * ``show``: summary table (sequences, frames, per-family counts, the observation's error metrics vs GT,
   contact-rule agreement) and a PNG of one window (GT vs observed keypoints, feet height, contacts).
 * ``calibrate``: fit the TRACE-like observation model's parameters with Optuna so the raw observation
@@ -47,6 +50,30 @@ def build(cfg) -> int:
 
     print(f"{cfg.dataset.name}: {c['sequences']} sequences, {c['frames']} frames, "
           f"{time.perf_counter() - t0:.1f}s; cache {cache_path(cfg)}")
+    return 0
+
+
+def check(cfg) -> int:
+    import pandas as pd
+
+    from osdbench.data.real import check as check_entries
+    from osdbench.registry import DATASETS
+
+    builder = DATASETS.get(cfg.dataset.name)
+    if not hasattr(builder, "entries"):
+        raise ValueError(f"`data check` reads real datasets' folders (h36m, fit3d, sportspose); "
+                         f"dataset={cfg.dataset.name} is generated or shipped: use `osdbench data show`")
+    rows, problems = check_entries(builder.entries(cfg))
+    df = pd.DataFrame(rows).fillna("")
+    print(f"dataset {cfg.dataset.name} at {cfg.dataset.root}: {len(df)} recordings expected by the protocol")
+    print(df.to_string(index=False))
+    counts = df["status"].value_counts().to_dict()
+    print("summary: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    if problems:
+        print(f"\n{len(problems)} problem(s):")
+        for p in problems:
+            print(f"- {p}")
+        return 1
     return 0
 
 
@@ -218,9 +245,11 @@ def main(action: str, overrides: list[str], trials: int = 60, mocap_root: str = 
     cfg = compose(overrides)
     if action == "retarget-cmu":
         return retarget_cmu(cfg, mocap_root)
-    torch.set_grad_enabled(False)
-    if action == "build":
-        return build(cfg)
-    if action == "show":
-        return show(cfg)
-    return calibrate(cfg, trials)
+    with torch.no_grad():  # a context, not a global switch: the caller's autograd state is left as it was
+        if action == "build":
+            return build(cfg)
+        if action == "show":
+            return show(cfg)
+        if action == "check":
+            return check(cfg)
+        return calibrate(cfg, trials)

@@ -24,7 +24,7 @@ def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_ou
     for lo in range(0, n, batch_size):
         sl = slice(lo, min(n, lo + batch_size))
         obs = tens["observation"][sl]
-        out = system.rollout(obs)
+        out = system.rollout(obs, tens["valid"][sl] if "valid" in tens else None)
         pred = system.fk(out["q"].float())
         m = compute_metrics(pred, tens["keypoints"][sl], tens["contacts"][sl], metrics)
         rows.append(pd.DataFrame({k: v.cpu().numpy() for k, v in m.items()}))

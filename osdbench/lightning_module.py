@@ -23,7 +23,7 @@ class OSDModule(L.LightningModule):
         return self.system.rollout(obs)
 
     def _loss(self, batch):
-        out = self.system.rollout(batch["observation"])
+        out = self.system.rollout(batch["observation"], batch.get("valid"))
         return osdcap_loss(out, batch, self.system.fk, self.cfg.trainer.loss, self.system.dt)
 
     def training_step(self, batch, batch_idx):

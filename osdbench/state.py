@@ -30,6 +30,7 @@ QD_DIM = 66
 
 # --- q (67) -------------------------------------------------------------------------------
 ROOT_POS = slice(0, 3)
+ROOT_HEIGHT = 2  # the root's z (world z is up)
 ROOT_QUAT_XYZ = slice(3, 6)
 JOINT_ANGLES = slice(6, 66)
 ROOT_QUAT_W = slice(66, 67)

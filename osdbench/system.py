@@ -107,15 +107,20 @@ class OSDSystem(nn.Module):
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
         return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0)
 
-    def step(self, ls: LoopState, obs_next: torch.Tensor) -> tuple[LoopState, dict]:
-        """One frame of the closed loop; obs_next (B, 67) is the pre-filtered observation of frame t+1.
+    def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
+             ) -> tuple[LoopState, dict]:
+        """One frame of the closed loop; obs_next (B, 67) is the pre-filtered observation of frame t+1,
+        valid_next (B,) 1 where it exists, 0 where it is missing (no Kalman update: the filtered state is
+        the prediction). None = all observed.
 
         Returns the new loop state and a dict of (B, ...) outputs: q, q_pred (B, 67), qdd (B, 66),
         contact_logit (B, 2), k_diag (B, 67) or None.
         """
-        return self._step(ls, obs_next)
+        if valid_next is None:
+            valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
+        return self._step(ls, obs_next, valid_next)
 
-    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor) -> tuple[LoopState, dict]:
+    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
         dyn = self.dynamics
         q, qd = ls.q, ls.qd
         q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
@@ -135,11 +140,13 @@ class OSDSystem(nn.Module):
             # a root-rotation innovation above the threshold: trust the prediction, reset the spin
             angle = state.quat_log(state.quat_mul(state.root_quat(obs_c),
                                                   state.quat_inverse(state.root_quat(q_pred)))).norm(dim=-1)
-            reset = (angle > dyn.rotation_reset)[:, None]
+            observed = valid[:, None] > 0.5
+            reset = (angle > dyn.rotation_reset)[:, None] & observed
             obs_c = torch.where(reset, state.with_root_quat(obs_c, state.root_quat(hq)), obs_c)
             innovation = obs_c - hq
             features = torch.cat([q, qd, q - ls.q_prev, q - ls.q_prior, innovation, obs_c - q], -1)
             k, gain_state = self.filter.gain(features, net["embedding"], ls.gain_state, ls.t)
+            k = k * valid[:, None, None].to(k)  # a missing observation: no update
             q_filt = state.normalize_root_quat(q_pred + (k @ innovation.unsqueeze(-1)).squeeze(-1))
             target, q_next = q_filt, q_filt
             qd = torch.where(reset, state.compose_qd(qd[:, state.QD_ROOT_LIN], torch.zeros_like(qd[:, :3]),
@@ -165,17 +172,22 @@ class OSDSystem(nn.Module):
         return new, out
 
     # ---------------------------------------------------------------------------------------
-    def rollout(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Run a whole batch of windows. obs (B, T, 67) -> dict of (B, T, ...) tensors:
-        q (output poses), and with dynamics q_pred, qdd (B, T, 66), contact_logit (B, T, 2), k_diag."""
+    def rollout(self, obs: torch.Tensor, valid: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Run a whole batch of windows. obs (B, T, 67), valid (B, T) (1 = observed; None = all) -> dict of
+        (B, T, ...) tensors: q (output poses), and with dynamics q_pred, qdd (B, T, 66), contact_logit
+        (B, T, 2), k_diag. Missing frames hold the last observed value in ``obs`` (the data schema's rule),
+        which is what the rows without fusion output or track there."""
         obs = self.filter.preprocess(obs)
         if not self.dynamics.simulates:
             return {"q": obs}
+        if valid is None:
+            valid = torch.ones(obs.shape[:2], dtype=obs.dtype, device=obs.device)
+        valid = valid.to(obs)
         ls = self.init_loop(obs[:, 0])
         q0 = ls.q[:, None]
         outs = []
         for t in range(obs.shape[1] - 1):
-            ls, o = self.step(ls, obs[:, t + 1])
+            ls, o = self.step(ls, obs[:, t + 1], valid[:, t + 1])
             outs.append(o)
         res = {}
         for key, first in outs[0].items():

@@ -131,3 +131,63 @@ def test_resample_and_windows():
     assert np.allclose(w["q"][2, 5, 0], 0.1)
     with pytest.raises(ValueError, match="lower dataset.window"):
         make_windows([r], window=80, stride=10)
+
+
+def _drifting_recording(t=60):
+    """GT walking along +x at 1 m/s (25 Hz); the observation drifts 1 cm/frame along y and floats 5 cm."""
+    q = state.identity_q(t, dtype=torch.float64).numpy()
+    q[:, 0] = 2.0 + np.arange(t) / 25.0
+    q[:, 2] = 0.9
+    obs = q.copy()
+    obs[:, 1] += 0.01 * np.arange(t)
+    obs[:, 2] += 0.05
+    kp = np.repeat(q[:, None, :3], 26, 1)
+    return Sequence(q, kp, obs, np.ones((t, 2)), 25.0, {"name": "drift"})
+
+
+def test_recording_alignment_keeps_drift_visible():
+    """Paper protocol: align the whole recording at frame 0, then cut; per-window alignment hides the drift."""
+    seq = _drifting_recording()
+    per_window = make_windows([seq], 20, 20, "window")
+    recording = make_windows([seq], 20, 20, "recording")
+    # hand-worked: window 2 starts at frame 40, where the observation has drifted 0.40 m in y
+    gap_w = recording["observation"][2, 0, 1] - recording["q"][2, 0, 1]
+    assert np.isclose(gap_w, 0.40) and np.isclose(per_window["observation"][2, 0, 1] - per_window["q"][2, 0, 1], 0)
+    assert np.isclose(recording["q"][0, 0, 0], 0) and np.isclose(recording["q"][2, 0, 0], 40 / 25.0)
+    # the observation's height is shifted to the ground truth's at frame 0 (the authors' data_gen.py)
+    assert np.allclose(recording["observation"][:, :, 2], 0.9) and np.allclose(per_window["observation"][:, :, 2], 0.95)
+    with pytest.raises(ValueError, match="dataset.align must be one of"):
+        make_windows([seq], 20, 20, "nope")
+
+
+def test_valid_mask_roundtrips_and_defaults(tmp_path):
+    seq = _drifting_recording(10)
+    seq.valid = np.array([1, 1, 0, 0, 1, 1, 1, 1, 1, 1.0])
+    save_sequences(tmp_path / "v.npz", [seq, _drifting_recording(5)])
+    a, b = load_sequences(tmp_path / "v.npz")
+    assert a.valid.tolist() == seq.valid.tolist() and b.valid.tolist() == [1.0] * 5
+    w = make_windows([a], 5, 5)
+    assert w["valid"].tolist() == [[1, 1, 0, 0, 1], [1] * 5]
+    seq.valid = np.full(10, 2.0)
+    with pytest.raises(DataError, match="field 'valid': expected a 0/1 mask"):
+        validate_sequence(seq, "x.npz")
+
+
+def test_missing_observation_means_no_kalman_update():
+    """valid = 0: the filtered state is the physics prediction (K masked); valid = 1: the observation pulls."""
+    from osdbench.config import compose
+    from osdbench.system import OSDSystem
+
+    system = OSDSystem(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1"])).eval()
+    t = 8
+    q = torch.as_tensor(_drifting_recording(t).observation, dtype=torch.float32)[None]
+    obs = q.clone()
+    obs[:, 3:, 0] += 0.3  # an observation jump the filter would follow
+    with torch.no_grad():
+        missing = torch.ones(1, t)
+        missing[:, 3:] = 0
+        out_missing = system.rollout(obs, missing)
+        out_seen = system.rollout(obs)
+    assert torch.allclose(out_missing["q"][:, 3:], out_missing["q_pred"][:, 3:], atol=1e-6)
+    assert torch.allclose(out_missing["q"][:, :3], out_seen["q"][:, :3])
+    assert (out_seen["q"][:, 3:, 0] - out_missing["q"][:, 3:, 0]).abs().min() > 0.05

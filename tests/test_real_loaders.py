@@ -1,153 +1,221 @@
-"""Real-protocol loaders on fixture files written here in the datasets' formats."""
+"""Real-protocol loaders on faithful miniature copies of the real files (tests/real_formats.py): a known
+world-frame walk goes through the datasets' forward conventions and must come back out of the loaders."""
 
-import json
-
-import h5py
 import numpy as np
 import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
+import real_formats as rf
 from osdbench import state
+from osdbench.cli import main
 from osdbench.config import compose
-from osdbench.data import real
+from osdbench.data import conventions as cv
+from osdbench.data import trace
+from osdbench.data.fit3d import fit3d
+from osdbench.data.h36m import h36m
 from osdbench.data.schema import DataError
+from osdbench.data.sportspose import sportspose
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.simulators.skeleton import Skeleton
+from osdbench.simulators.skeleton import KEYPOINT_NAMES, Skeleton
 
-# camera looking along world +y from (0, -5, 1): x_cam = x, y_cam = -z (down), z_cam = y (optical axis)
-R_WORLD_TO_CAM = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
-CAM_CENTRE = np.array([0.0, -5.0, 1.0])
+IK = "dataset.ik_iters=300"
 
 
-def test_trace_to_q_hand_case():
-    cam_trans = np.array([[0.0, 0.0, 5.0]])
-    thetas = np.zeros((1, 72))
-    q = real.trace_to_q(cam_trans, thetas, R_WORLD_TO_CAM.T, CAM_CENTRE)
-    # pelvis: origin 5 m along the optical axis plus the SMPL pelvis offset, mapped to the world
-    expect = R_WORLD_TO_CAM.T @ (np.array([0, 0, 5.0]) + real.SMPL_PELVIS) + CAM_CENTRE
-    assert np.allclose(q[0, :3], expect)
-    # zero global orient in a y-down camera: the body frame maps to world via R_cw A^T
-    r = state.quat_to_matrix(state.root_quat(torch.from_numpy(q))).numpy()[0]
-    assert np.allclose(r, R_WORLD_TO_CAM.T @ real.SMPL_TO_OURS.T, atol=1e-12)
-    assert np.allclose(q[0, state.JOINT_ANGLES], 0.0)
+@pytest.fixture(scope="module")
+def motion():
+    return rf.known_motion()
 
 
-def _gt_pose(t=30):
-    """A standing, slowly turning proxy (T, 67) and its keypoints (T, 26, 3)."""
-    q = state.identity_q(t, dtype=torch.float64)
-    yaw = torch.linspace(0, 0.5, t)
-    quat = state.quat_exp(torch.stack([torch.zeros(t), torch.zeros(t), yaw], -1).double())
-    q = state.with_root_quat(q, quat)
-    q[:, 0] = 0.3
-    q[:, 1] = 1.0
-    q[:, 2] = 0.92
-    ang = state.joint_angles(q).clone()
-    ang[:, 11, 2] = -1.2  # arms down
-    ang[:, 15, 2] = 1.2
-    q = state.compose_q(state.root_position(q), state.root_quat(q), ang)
-    kp = forward_kinematics(q, torch.from_numpy(Skeleton().offsets))
-    return q.numpy(), kp.numpy()
+def _fk(q):
+    return forward_kinematics(torch.from_numpy(q), torch.from_numpy(Skeleton().offsets)).numpy()
 
 
-def _trace_for(q: np.ndarray, r_w2c: np.ndarray, c_w: np.ndarray) -> dict:
-    """The inverse of trace_to_q: SMPL camera-frame outputs that reproduce q."""
-    qt = torch.from_numpy(q)
-    r_root = state.quat_to_matrix(state.root_quat(qt)).numpy()
-    root_cam = r_w2c @ r_root @ real.SMPL_TO_OURS  # A^T^-1 = A
-    pelvis_cam = (state.root_position(qt).numpy() - c_w) @ r_w2c.T
-    cam_trans = pelvis_cam - np.einsum("tij,j->ti", root_cam, real.SMPL_PELVIS)
-    thetas = np.zeros((len(q), 72))
-    thetas[:, :3] = Rotation.from_matrix(root_cam).as_rotvec()
-    a = real.SMPL_TO_OURS
-    ang = torch.from_numpy(q[:, state.JOINT_ANGLES].reshape(-1, 20, 3))
-    for j, name in enumerate(real.JOINT_NAMES):
-        s = real.SMPL_FOR_JOINT[name][-1]  # single-SMPL-joint mapping (thorax: put it all on spine3)
-        r = a.T @ state.euler_zxy_to_matrix(ang[:, j]).numpy() @ a
-        thetas[:, 3 * s: 3 * s + 3] = Rotation.from_matrix(r).as_rotvec()
-    return {"cam_trans": cam_trans, "smpl_thetas": thetas}
+def _check_roundtrip(seq, q50, kp50, joint_map, frames=None):
+    """Loaded sequence vs the known motion at the kept (odd 0-based) 50 Hz frames."""
+    frames = np.arange(1, len(q50), 2) if frames is None else frames
+    kp = kp50[frames]
+    assert seq.n_frames == len(frames) and seq.fps == 25.0
+    ids = joint_map.ids
+    before_ik = np.linalg.norm(seq.keypoints[:, ids] - kp[:, ids], axis=-1)
+    assert before_ik.max() < 0.005, before_ik.max()          # <= 5 mm before IK
+    after_ik = np.linalg.norm(_fk(seq.q)[:, ids] - kp[:, ids], axis=-1)
+    assert after_ik.mean() < 0.025, after_ik.mean()           # <= 25 mm after IK
+    ok = seq.valid > 0
+    obs_kp = _fk(seq.observation)
+    assert np.linalg.norm(obs_kp[ok] - kp[ok], axis=-1).max() < 1e-3  # TRACE observation = the known motion
+    return ok
 
 
-def _check_sequences(seqs, q, kp, n_expected, mapping):
-    assert len(seqs) == n_expected
-    for s in seqs:
-        assert np.allclose(s.observation[:, :3], q[:, :3], atol=1e-6)
-        assert np.allclose(np.abs((s.observation[:, 3:6] * q[:, 3:6]).sum(-1) + s.observation[:, 66] * q[:, 66]),
-                           1.0, atol=1e-6)
-        assert np.allclose(s.observation[:, state.JOINT_ANGLES], q[:, state.JOINT_ANGLES], atol=1e-6)
-        measured = sorted(mapping.values())
-        assert np.allclose(s.keypoints[:, measured], kp[:, measured], atol=1e-6)
-        assert s.contacts.shape == (len(q), 2) and s.contacts.mean() > 0.5  # standing: feet in contact
+def test_joint_maps_send_each_named_joint_to_the_same_name():
+    """Hand-written oracle: dataset joint -> our keypoint name, spine chain included."""
+    h17 = {0: "root", 1: "r_hip", 2: "r_knee", 3: "r_ankle", 4: "l_hip", 5: "l_knee", 6: "l_ankle", 7: "thorax",
+           8: "neck", 9: "head", 10: "head_top", 11: "l_shoulder", 12: "l_elbow", 13: "l_wrist", 14: "r_shoulder",
+           15: "r_elbow", 16: "r_wrist"}
+    for jm in (cv.H36M17, cv.FIT3D25):
+        got = {src[0]: KEYPOINT_NAMES[k] for k, src in zip(jm.ids, jm.sources)}
+        assert got == h17
+    h32 = {0: "root", 1: "r_hip", 3: "r_ankle", 4: "r_foot", 6: "l_hip", 11: "spine", 12: "thorax", 13: "neck",
+           14: "head", 15: "head_top", 17: "l_shoulder", 19: "l_wrist", 25: "r_shoulder", 27: "r_wrist"}
+    got32 = {src[0]: KEYPOINT_NAMES[k] for k, src in zip(cv.H36M32.ids, cv.H36M32.sources)}
+    assert all(got32[j] == name for j, name in h32.items())
+    coco = {5: "l_shoulder", 6: "r_shoulder", 9: "l_wrist", 10: "r_wrist", 11: "l_hip", 12: "r_hip",
+            15: "l_ankle", 16: "r_ankle"}
+    got_coco = {tuple(src): KEYPOINT_NAMES[k] for k, src in zip(cv.COCO17.ids, cv.COCO17.sources)}
+    assert all(got_coco[(j,)] == name for j, name in coco.items())
+    assert got_coco[(11, 12)] == "root" and got_coco[(3, 4)] == "head"
+    assert cv.COCO17.source_of("l_knee") == ["left_knee"] and cv.H36M17.source_of("thorax") == ["Spine1"]
 
 
-def test_h36m_loader_roundtrip(tmp_path):
-    q, kp = _gt_pose()
-    t = len(q)
-    pose32 = np.zeros((t, 32, 3))
-    for h, ours in real.H36M32_TO_OURS.items():
-        pose32[:, h] = kp[:, ours] * 1000.0
-    seq_dir = tmp_path / "processed" / "S9" / "Walking-1"
-    seq_dir.mkdir(parents=True)
-    cams = ["54138969", "60457274"]
-    with h5py.File(seq_dir / "annot.h5", "w") as f:
-        f["pose/3d-univ"] = np.concatenate([pose32, pose32])
-        f["camera"] = np.array([int(cams[0])] * t + [int(cams[1])] * t)
-        f["frame"] = np.concatenate([np.arange(t), np.arange(t)])
-    (tmp_path / "cameras.json").write_text(json.dumps(
-        {c: {"R": R_WORLD_TO_CAM.tolist(), "T": (CAM_CENTRE * 1000).tolist()} for c in cams}))
-    (tmp_path / "trace" / "S9").mkdir(parents=True)
-    for c in cams:
-        np.savez(tmp_path / "trace" / "S9" / f"Walking-1.{c}.npz",
-                 outputs=np.array(_trace_for(q, R_WORLD_TO_CAM, CAM_CENTRE), dtype=object))
-    cfg = compose(["dataset=h36m", f"dataset.root={tmp_path}", "dataset.ik_iters=30", "dataset.source_fps=25"])
-    seqs = real.h36m(cfg)
-    _check_sequences(seqs, q, kp, 2, real.H36M32_TO_OURS)
-    assert {s.meta["split"] for s in seqs} == {"test"} and seqs[0].meta["camera"] == cams[0]
+def test_h36m_camera_convention_matches_a_hand_case():
+    # R = Rx(a) Ry(b) Rz(c); a quarter turn about z maps world x to camera -y... checked on a point
+    r = cv.h36m_rotation([0.0, 0.0, np.pi / 2])
+    assert np.allclose(r @ [1.0, 0, 0], [0, 1.0, 0])
+    ang, centre = rf._look_at(1.0)
+    cam = cv.Camera(cv.h36m_rotation(ang), centre)
+    assert np.allclose(cam.to_camera(np.zeros(3)), [0, 0, np.linalg.norm(centre)], atol=1e-9)  # origin on the axis
+    assert np.allclose(cam.to_world(cam.to_camera(np.eye(3))), np.eye(3))
+    assert np.allclose(cv.image_rotation(1) @ [0, 1.0, 0], [-1.0, 0, 0])  # x' = -y
 
 
-def test_fit3d_and_sportspose_loaders_roundtrip(tmp_path):
-    q, kp = _gt_pose()
-    j17 = np.zeros((len(q), 17, 3))
-    for h, ours in real.H36M17_TO_OURS.items():
-        j17[:, h] = kp[:, ours]
-    j25 = np.concatenate([j17, np.zeros((len(q), 8, 3))], 1)
-    subj = tmp_path / "fit3d" / "s03"
-    (subj / "joints3d_25").mkdir(parents=True)
-    (subj / "joints3d_25" / "squat.json").write_text(json.dumps({"joints3d_25": j25.tolist()}))
-    (subj / "camera_parameters" / "50591643").mkdir(parents=True)
-    (subj / "camera_parameters" / "50591643" / "squat.json").write_text(json.dumps(
-        {"extrinsics": {"R": R_WORLD_TO_CAM.tolist(), "T": [CAM_CENTRE.tolist()]}}))
-    (tmp_path / "fit3d" / "trace" / "s03").mkdir(parents=True)
-    np.savez(tmp_path / "fit3d" / "trace" / "s03" / "squat.50591643.npz",
-             outputs=np.array(_trace_for(q, R_WORLD_TO_CAM, CAM_CENTRE), dtype=object))
-    cfg = compose(["dataset=fit3d", f"dataset.root={tmp_path / 'fit3d'}", "dataset.ik_iters=30"])
-    seqs = real.fit3d(cfg)
-    _check_sequences(seqs, q, kp, 1, real.H36M17_TO_OURS)
-    assert seqs[0].meta["split"] == "train"
+@pytest.mark.parametrize("camera_source", ["metadata", "npy"])
+def test_h36m_roundtrip_camera_frame_to_world(tmp_path, motion, camera_source):
+    q50, kp50 = motion
+    rf.write_h36m_cameras(tmp_path, ["S9"], camera_source)
+    rf.write_h36m(tmp_path, q50, kp50, missing=(21,), bystander_frames=30,
+                  trace_naming="authors" if camera_source == "npy" else "video")
+    cfg = compose(["dataset=h36m", f"dataset.root={tmp_path}", IK, "dataset.test_subjects=[S9]",
+                   "dataset.train_subjects=[]", "dataset.actions=[Walking]", "dataset.subactions=[1]"])
+    seqs = h36m(cfg)
+    assert len(seqs) == 1 and seqs[0].meta["camera"] == "60457274" and seqs[0].meta["split"] == "test"
+    ok = _check_roundtrip(seqs[0], q50, kp50, cv.H36M32)
+    # video frame 21 (0-based, kept) has no detection of the subject: invalid, holding frame 20's observation
+    row = list(np.arange(1, 80, 2)).index(21)
+    assert not ok[row] and ok.sum() == len(ok) - 1
+    assert np.abs(_fk(seqs[0].observation[row:row + 1])[0] - kp50[20]).max() < 1e-3
+    assert seqs[0].meta["trace_track"] == 1  # the subject, not the bystander (track 2)
 
-    act = tmp_path / "sp" / "S12" / "tennis"
-    act.mkdir(parents=True)
-    np.save(act / "joints3d.npy", j17)
-    (act / "camera.json").write_text(json.dumps({"R": R_WORLD_TO_CAM.tolist(), "T": CAM_CENTRE.tolist()}))
-    (tmp_path / "sp" / "trace" / "S12").mkdir(parents=True)
-    np.savez(tmp_path / "sp" / "trace" / "S12" / "tennis.npz",
-             outputs=np.array(_trace_for(q, R_WORLD_TO_CAM, CAM_CENTRE), dtype=object))
-    cfg = compose(["dataset=sportspose", f"dataset.root={tmp_path / 'sp'}", "dataset.ik_iters=30"])
-    seqs = real.sportspose(cfg)
-    _check_sequences(seqs, q, kp, 1, real.H36M17_TO_OURS)
-    assert seqs[0].meta["split"] == "test"
+
+def test_h36m_subsampled_files(tmp_path, motion):
+    q50, kp50 = motion
+    rf.write_h36m_cameras(tmp_path, ["S9"])
+    base = ["dataset=h36m", f"dataset.root={tmp_path}", IK, "dataset.test_subjects=[S9]", "dataset.train_subjects=[]",
+            "dataset.actions=[Walking]", "dataset.subactions=[1]"]
+    # every other frame: 1-based frames 1, 3, 5 = 0-based 0, 2, 4 -> kept as they are (25 Hz), with a warning
+    rf.write_h36m(tmp_path, q50, kp50, step=2)
+    seqs = h36m(compose(base))
+    _check_roundtrip(seqs[0], q50, kp50, cv.H36M32, frames=np.arange(0, 80, 2))
+    # stock h36m-fetch (every 5th / 64th frame): refused with the fix
+    rf.write_h36m(tmp_path, q50, kp50, step=5)
+    with pytest.raises(DataError, match=r"annot.h5: field 'frame': every 5th frame .* keeping every frame"):
+        h36m(compose(base))
+
+
+def test_fit3d_roundtrip_video_longer_than_mocap(tmp_path, motion):
+    q50, kp50 = motion
+    rf.write_fit3d(tmp_path, q50, kp50, extra_video_frames=12)
+    cfg = compose(["dataset=fit3d", f"dataset.root={tmp_path}", IK, "dataset.test_subjects=[s09]",
+                   "dataset.train_subjects=[]", "dataset.actions=[squat]"])
+    seqs = fit3d(cfg)
+    assert len(seqs) == 1 and seqs[0].meta["trace_rows_after_mocap"] == 12
+    assert _check_roundtrip(seqs[0], q50, kp50, cv.FIT3D25).all()
+
+
+def test_sportspose_roundtrip_coco_z_down_rotated_view(tmp_path, motion):
+    q50, kp50 = motion
+    rf.write_sportspose(tmp_path, q50, kp50)
+    overrides = ["dataset=sportspose", f"dataset.root={tmp_path}", IK, "dataset.test_subjects=[S12]",
+                 "dataset.train_subjects=[]", "dataset.recordings=[tennis0020]"]
+    cfg = compose(overrides)
+    seqs = sportspose(cfg)
+    assert len(seqs) == 1 and seqs[0].meta["action"] == "tennis"
+    assert _check_roundtrip(seqs[0], q50, kp50, cv.COCO17).all()
+    # the rotation of the view matters: ignoring it puts the observation somewhere else
+    bad = sportspose(compose(overrides + ["dataset.trace_video_rotated=false"]))
+    assert np.linalg.norm(bad[0].observation[:, :3] - seqs[0].observation[:, :3], axis=-1).mean() > 0.5
+
+
+def test_trace_reader_places_detections_and_picks_the_track(tmp_path, motion):
+    q50, _ = motion
+    cam = cv.Camera(*(lambda a, c: (cv.h36m_rotation(a), c))(*rf._look_at(0.3)))
+    path = tmp_path / "v.npz"
+    rf.write_trace(path, q50[:20], cam, missing=(3, 4), bystander_frames=20)
+    tr = trace.read_trace(path, 20)  # auto: the most detected track (the bystander's 20 beat the subject's 18)
+    assert tr.track_id == 2
+    tr = trace.read_trace(path, 20, track=1)
+    assert tr.valid.tolist() == [i not in (3, 4) for i in range(20)]
+    assert np.allclose(tr.cam_trans[3], tr.cam_trans[2]) and np.allclose(tr.cam_trans[4], tr.cam_trans[2])
+    with pytest.raises(DataError, match="no track 7"):
+        trace.read_trace(path, 20, track=7)
+    with pytest.raises(DataError, match="file not found; run TRACE"):
+        trace.read_trace(tmp_path / "x.npz", 5)
+    np.savez(tmp_path / "bad.npz", outputs=np.array({"cam_trans": np.zeros((3, 2))}, dtype=object))
+    with pytest.raises(DataError, match=r"outputs.cam_trans': expected shape \(N, 3\)"):
+        trace.read_trace(tmp_path / "bad.npz", 3)
+
+
+def test_trace_cam_trans_is_the_pelvis():
+    """Zero pose 5 m in front of a camera: the root sits at cam_trans itself (no SMPL pelvis offset)."""
+    r = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # world -> camera, looking along +y
+    cam = cv.Camera(r, [0.0, -5.0, 1.0])
+    q = trace.smpl_to_q(np.array([[0.0, 0.0, 5.0]]), np.zeros((1, 72)), cam.rotation_to_ours, cam.to_world)
+    assert np.allclose(q[0, :3], [0.0, 0.0, 1.0])
+    rot = state.quat_to_matrix(state.root_quat(torch.from_numpy(q))).numpy()[0]
+    assert np.allclose(rot, r.T @ trace.SMPL_TO_OURS.T)  # SMPL body frame seen by a y-down camera
+    # thorax: the authors' mapping uses spine3 alone, `compose` multiplies spine2 in
+    th = np.zeros((1, 72))
+    th[0, 18:21] = [0.3, 0, 0]  # spine2 (SMPL joint 6)
+    a = trace.smpl_to_q(np.ones((1, 3)), th, cam.rotation_to_ours, cam.to_world, "authors")
+    b = trace.smpl_to_q(np.ones((1, 3)), th, cam.rotation_to_ours, cam.to_world, "compose")
+    thorax = slice(6 + 9 * 3, 6 + 10 * 3)
+    assert np.allclose(a[0, thorax], 0) and not np.allclose(b[0, thorax], 0)
+    assert np.isclose(Rotation.from_matrix(state.euler_zxy_to_matrix(torch.from_numpy(b[0, thorax])).numpy())
+                      .magnitude(), 0.3)
+
+
+def test_data_build_and_check_commands(tmp_path, motion, capsys):
+    q50, kp50 = motion
+    root = tmp_path / "h36m"
+    root.mkdir()
+    rf.write_h36m_cameras(root, ["S9"])
+    rf.write_h36m(root, q50, kp50)
+    common = [f"dataset.root={root}", "dataset.ik_iters=50", "dataset.test_subjects=[S9]",
+              "dataset.train_subjects=[]", "dataset.subactions=[1]", f"cache_dir={tmp_path / 'cache'}"]
+    assert main(["data", "build", "dataset=h36m", "dataset.actions=[Walking]"] + common) == 0
+    assert "h36m: 1 sequences, 40 frames" in capsys.readouterr().out
+    assert main(["data", "check", "dataset=h36m", "dataset.actions=[Walking]"] + common) == 0
+    # a second action of the protocol is missing: check lists it and exits 1, build refuses with the hint
+    assert main(["data", "check", "dataset=h36m", "dataset.actions=[Walking,Greeting]"] + common) == 1
+    out = capsys.readouterr().out
+    assert "1 missing, 1 ok" in out and "Greeting-1/annot.h5: file not found" in out
+    assert main(["data", "build", "dataset=h36m", "dataset.actions=[Walking,Greeting]"] + common) == 1
+    assert "osdbench data check dataset=h36m" in capsys.readouterr().err
+    for name, writer, extra in (
+            ("fit3d", rf.write_fit3d, ["dataset.test_subjects=[s09]", "dataset.actions=[squat]"]),
+            ("sportspose", rf.write_sportspose, ["dataset.test_subjects=[S12]", "dataset.recordings=[tennis0020]"])):
+        r = tmp_path / name
+        r.mkdir()
+        writer(r, q50, kp50)
+        args = [f"dataset={name}", f"dataset.root={r}", "dataset.ik_iters=50", "dataset.train_subjects=[]",
+                f"cache_dir={tmp_path / 'cache'}"] + extra
+        assert main(["data", "build"] + args) == 0
+        assert main(["data", "check"] + args) == 0
 
 
 @pytest.mark.parametrize("name", ["h36m", "fit3d", "sportspose"])
 def test_missing_root_says_what_to_download(tmp_path, name):
     cfg = compose([f"dataset={name}", f"dataset.root={tmp_path / 'nowhere'}"])
     with pytest.raises(DataError, match="download"):
-        getattr(real, name)(cfg)
+        {"h36m": h36m, "fit3d": fit3d, "sportspose": sportspose}[name](cfg)
 
 
-def test_trace_file_errors(tmp_path):
-    with pytest.raises(DataError, match="file not found; run TRACE"):
-        real.load_trace(tmp_path / "x.npz")
-    np.savez(tmp_path / "bad.npz", outputs=np.array({"cam_trans": np.zeros((3, 2))}, dtype=object))
-    with pytest.raises(DataError, match=r"outputs.cam_trans': expected shape \(T, 3\)"):
-        real.load_trace(tmp_path / "bad.npz")
+def test_h36m_units_and_camera_source_errors(tmp_path, motion):
+    q50, kp50 = motion
+    (tmp_path / "processed").mkdir()
+    with pytest.raises(DataError, match="metadata.xml: file not found"):
+        h36m(compose(["dataset=h36m", f"dataset.root={tmp_path}"]))
+    rf.write_h36m_cameras(tmp_path, ["S9"])
+    rf.write_h36m(tmp_path, q50, kp50 / 1000.0)  # poses written in metres, not mm
+    with pytest.raises(DataError, match="looks like metres; expected millimetres"):
+        h36m(compose(["dataset=h36m", f"dataset.root={tmp_path}", "dataset.test_subjects=[S9]",
+                      "dataset.train_subjects=[]", "dataset.actions=[Walking]", "dataset.subactions=[1]"]))

@@ -118,10 +118,12 @@ def _limits_tensor():
 
 
 def _initial_root(target: torch.Tensor, ids: list[int]) -> torch.Tensor:
-    """Root rotation vectors (T, 3) from the hips (right axis) and the spine (up axis)."""
+    """Root rotation vectors (T, 3) from the hips (right axis) and the spine (up axis: the thorax, or the
+    shoulders' midpoint for keypoint sets without one, e.g. COCO)."""
     k = {kp: i for i, kp in enumerate(ids)}
     right = target[:, k[6]] - target[:, k[1]]
-    up = target[:, k[12]] - target[:, k[0]]
+    upper = target[:, k[12]] if 12 in k else 0.5 * (target[:, k[14]] + target[:, k[19]])
+    up = upper - target[:, k[0]]
     x = right / right.norm(dim=-1, keepdim=True)
     z = up - (up * x).sum(-1, keepdim=True) * x
     z = z / z.norm(dim=-1, keepdim=True)
@@ -133,6 +135,11 @@ def fit_clip(target: np.ndarray, ids: list[int], iters: int = 600, lr: float = 0
              smooth: float = 1.0, limit: float = 10.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Batched IK: target keypoints (T, K, 3) for keypoint ids -> (q (T, 67), keypoints (T, 26, 3),
     bone log-scales (26,), mean keypoint residual in metres)."""
+    with torch.enable_grad():  # an optimisation: needs gradients whatever the caller disabled
+        return _fit_clip(target, ids, iters, lr, smooth, limit)
+
+
+def _fit_clip(target, ids, iters, lr, smooth, limit):
     torch.manual_seed(0)
     tgt = torch.from_numpy(target)
     n = len(tgt)

@@ -10,12 +10,12 @@ from torch.utils.data import DataLoader, Dataset
 from .datasets import load_dataset, split
 from .windows import make_windows, resample
 
-FIELDS = ("q", "keypoints", "observation", "contacts")
+FIELDS = ("q", "keypoints", "observation", "contacts", "valid")
 
 
 class WindowDataset(Dataset):
     """Windows as float32 tensors; items are dicts with q (W, 67), keypoints (W, 26, 3),
-    observation (W, 67), contacts (W, 2) and ``index`` (position in this dataset)."""
+    observation (W, 67), contacts (W, 2), valid (W,) (1 = observed frame) and ``index``."""
 
     def __init__(self, arrays: dict[str, np.ndarray], names: list[str]):
         self.tensors = {k: torch.as_tensor(arrays[k], dtype=torch.float32) for k in FIELDS}
@@ -32,7 +32,7 @@ class WindowDataset(Dataset):
 
 def windows_for(seqs, cfg) -> WindowDataset:
     seqs = [resample(s, float(cfg.dataset.fps)) for s in seqs]
-    arr = make_windows(seqs, int(cfg.dataset.window), int(cfg.dataset.stride))
+    arr = make_windows(seqs, int(cfg.dataset.window), int(cfg.dataset.stride), str(cfg.dataset.get("align", "window")))
     names = [f"{seqs[i].meta.get('name', i)}@{st}" for i, st in zip(arr["seq_index"], arr["start"])]
     return WindowDataset(arr, names)
 

@@ -88,4 +88,6 @@ def summary_counts(seqs: list[Sequence]) -> dict:
 
 
 from . import cmu as _cmu  # noqa: E402,F401  (registers the ``cmu`` source)
-from . import real as _real  # noqa: E402,F401  (registers h36m, fit3d, sportspose)
+from . import fit3d as _fit3d  # noqa: E402,F401  (registers fit3d)
+from . import h36m as _h36m  # noqa: E402,F401  (registers h36m)
+from . import sportspose as _sportspose  # noqa: E402,F401  (registers sportspose)

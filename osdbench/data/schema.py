@@ -8,6 +8,9 @@ A :class:`Sequence` holds (T frames)::
     contacts     (T, 2)      foot contact labels (left, right) in {0, 1}
     fps          float > 0
     meta         dict        subject, action, camera, source, ...
+    valid        (T,)        optional: 1 where the observation exists, 0 where it is missing (the
+                             estimator lost the subject; the observation there holds the last valid value
+                             and the loop makes no Kalman update). None = every frame valid.
 
 Datasets are stored as one ``.npz`` of concatenated arrays plus ``lengths`` and a JSON ``meta`` list.
 Validation never repairs anything: a bad file raises :class:`DataError` naming the file, the field and
@@ -40,6 +43,7 @@ class Sequence:
     contacts: np.ndarray
     fps: float
     meta: dict = field(default_factory=dict)
+    valid: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -77,6 +81,12 @@ def validate_sequence(seq: Sequence, source: str = "<memory>") -> Sequence:
     contacts = _check_array(source, "contacts", seq.contacts, (2,), t)
     if not np.isin(contacts, (0, 1)).all():
         _fail(source, "contacts", "expected binary labels 0/1")
+    if seq.valid is not None:
+        valid = np.asarray(seq.valid)
+        if valid.shape != (t,):
+            _fail(source, "valid", f"expected shape ({t},), got {valid.shape}")
+        if not np.isin(valid, (0, 1)).all():
+            _fail(source, "valid", "expected a 0/1 mask of observed frames")
     for fld, arr in (("q", q), ("observation", obs)):
         norm = np.linalg.norm(np.concatenate([arr[:, state.ROOT_QUAT_XYZ], arr[:, state.ROOT_QUAT_W]], 1), axis=1)
         bad = np.flatnonzero(np.abs(norm - 1.0) > QUAT_TOLERANCE)
@@ -108,6 +118,7 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
         keypoints=np.concatenate([s.keypoints for s in sequences]).astype(np.float32),
         observation=np.concatenate([s.observation for s in sequences]).astype(np.float32),
         contacts=np.concatenate([s.contacts for s in sequences]).astype(np.uint8),
+        valid=np.concatenate([valid_mask(s) for s in sequences]).astype(np.uint8),
         lengths=np.array([s.n_frames for s in sequences], dtype=np.int64),
         fps=np.array([s.fps for s in sequences], dtype=np.float64),
         meta=np.array(json.dumps([s.meta for s in sequences])),
@@ -117,6 +128,11 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
 
 
 REQUIRED_FIELDS = ("q", "keypoints", "observation", "contacts", "lengths", "fps", "meta")
+
+
+def valid_mask(seq: Sequence) -> np.ndarray:
+    """(T,) float mask of observed frames (all ones when the sequence has none)."""
+    return np.ones(seq.n_frames) if seq.valid is None else np.asarray(seq.valid, dtype=np.float64)
 
 
 def load_sequences(path: str | Path) -> list[Sequence]:
@@ -134,7 +150,8 @@ def load_sequences(path: str | Path) -> list[Sequence]:
     arrays = {f: z[f] for f in REQUIRED_FIELDS}  # decompress each field once
     lengths = arrays["lengths"]
     total = int(lengths.sum())
-    for fld in ("q", "keypoints", "observation", "contacts"):
+    arrays["valid"] = z["valid"] if "valid" in z.files else np.ones(total, np.uint8)  # older files: all valid
+    for fld in ("q", "keypoints", "observation", "contacts", "valid"):
         if arrays[fld].shape[0] != total:
             raise DataError(f"{path}: field '{fld}': expected {total} frames (sum of 'lengths'), "
                             f"got {arrays[fld].shape[0]}")
@@ -148,6 +165,6 @@ def load_sequences(path: str | Path) -> list[Sequence]:
         sl = slice(bounds[i], bounds[i + 1])
         seq = Sequence(arrays["q"][sl].astype(np.float64), arrays["keypoints"][sl].astype(np.float64),
                        arrays["observation"][sl].astype(np.float64), arrays["contacts"][sl].astype(np.float64),
-                       float(fps[i]), meta[i])
+                       float(fps[i]), meta[i], arrays["valid"][sl].astype(np.float64))
         seqs.append(validate_sequence(seq, f"{path} (sequence {i}, {meta[i].get('name', '')})"))
     return seqs

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from osdbench import state
 
-from .schema import Sequence
+from .schema import Sequence, valid_mask
 
 
 def _resample_q(q: np.ndarray, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
@@ -27,14 +27,15 @@ def resample(seq: Sequence, fps: float) -> Sequence:
     if abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1:
         k = int(round(ratio))
         sl = slice(0, None, k)
-        return Sequence(seq.q[sl], seq.keypoints[sl], seq.observation[sl], seq.contacts[sl], fps, dict(seq.meta))
+        return Sequence(seq.q[sl], seq.keypoints[sl], seq.observation[sl], seq.contacts[sl], fps, dict(seq.meta),
+                        None if seq.valid is None else seq.valid[sl])
     src_t = np.arange(seq.n_frames) / seq.fps
     dst_t = np.arange(int(np.floor(src_t[-1] * fps)) + 1) / fps
     kp = np.stack([np.stack([np.interp(dst_t, src_t, seq.keypoints[:, j, a]) for a in range(3)], -1)
                    for j in range(seq.keypoints.shape[1])], 1)
     nearest = np.clip(np.round(dst_t * seq.fps).astype(int), 0, seq.n_frames - 1)
     return Sequence(_resample_q(seq.q, src_t, dst_t), kp, _resample_q(seq.observation, src_t, dst_t),
-                    seq.contacts[nearest], fps, dict(seq.meta))
+                    seq.contacts[nearest], fps, dict(seq.meta), None if seq.valid is None else seq.valid[nearest])
 
 
 def align_first_frame(q: np.ndarray, *points: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -49,23 +50,47 @@ def align_first_frame(q: np.ndarray, *points: np.ndarray) -> tuple[np.ndarray, .
     return (q,) + tuple(p - shift for p in points)
 
 
-def make_windows(seqs: list[Sequence], window: int, stride: int) -> dict[str, np.ndarray]:
-    """Cut windows of ``window`` frames every ``stride`` frames; each window is aligned at its first frame.
+def align_recording(seq: Sequence) -> Sequence:
+    """The paper's protocol (appendix C; the authors' ``data_gen.py``): the whole recording shifted so its
+    first frame's root is at x = y = 0 (ground truth by its own root, the observation by its own), and the
+    observation's height shifted to the ground truth's at frame 0."""
+    q, kp = align_first_frame(seq.q, seq.keypoints)
+    (obs,) = align_first_frame(seq.observation)
+    obs[:, state.ROOT_HEIGHT] += q[0, state.ROOT_HEIGHT] - obs[0, state.ROOT_HEIGHT]
+    return Sequence(q, kp, obs, seq.contacts, seq.fps, dict(seq.meta), seq.valid)
 
+
+ALIGNMENTS = ("window", "recording")
+
+
+def make_windows(seqs: list[Sequence], window: int, stride: int, align: str = "window") -> dict[str, np.ndarray]:
+    """Cut windows of ``window`` frames every ``stride`` frames.
+
+    ``align``: ``window`` aligns each window at its own first frame (ground truth by its own first-frame
+    root, the observation by its own; the height is kept); ``recording`` aligns each whole recording once
+    (:func:`align_recording`) and then cuts it, so drift over the recording stays visible.
     Returns arrays: q (N, W, 67), keypoints (N, W, 26, 3), observation (N, W, 67), contacts (N, W, 2),
-    seq_index (N,), start (N,). Ground truth is aligned by its own first-frame root, the observation by
-    its own (paper appendix C: "aligned at the origin in the first time step").
+    valid (N, W), seq_index (N,), start (N,).
     """
-    out = {k: [] for k in ("q", "keypoints", "observation", "contacts", "seq_index", "start")}
+    if align not in ALIGNMENTS:
+        raise ValueError(f"dataset.align must be one of {', '.join(ALIGNMENTS)}, got {align!r}")
+    out = {k: [] for k in ("q", "keypoints", "observation", "contacts", "valid", "seq_index", "start")}
     for i, s in enumerate(seqs):
+        if align == "recording":
+            s = align_recording(s)
+        valid = valid_mask(s)
         for st in range(0, s.n_frames - window + 1, stride):
             sl = slice(st, st + window)
-            q, kp = align_first_frame(s.q[sl], s.keypoints[sl])
-            (obs,) = align_first_frame(s.observation[sl])
+            if align == "window":
+                q, kp = align_first_frame(s.q[sl], s.keypoints[sl])
+                (obs,) = align_first_frame(s.observation[sl])
+            else:
+                q, kp, obs = s.q[sl], s.keypoints[sl], s.observation[sl]
             out["q"].append(q)
             out["keypoints"].append(kp)
             out["observation"].append(obs)
             out["contacts"].append(s.contacts[sl])
+            out["valid"].append(valid[sl])
             out["seq_index"].append(i)
             out["start"].append(st)
     if not out["q"]:
