@@ -38,6 +38,7 @@ import pandas as pd
 import torch
 
 from osdbench.config import compose
+from osdbench import outputs
 
 KEYS = ["name", "size", "batch", "torch_threads"]
 
@@ -309,7 +310,7 @@ def write_markdown(df: pd.DataFrame, path: Path, comparison: pd.DataFrame | None
              "`osdbench/bench.py`); `ratio` = measured / floor.", "", _md_table(df[cols])]
     if comparison is not None and len(comparison):
         lines += ["", f"## Against `{baseline_path}`", "", _md_table(comparison)]
-    path.write_text("\n".join(lines) + "\n")
+    outputs.write_text(path, "\n".join(lines) + "\n")
 
 
 def _md_table(df: pd.DataFrame) -> str:
@@ -384,15 +385,18 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
     df = pd.DataFrame(rows)
     for k, v in machine(device).items():
         df[k] = v
-    path = Path(output) if output else Path(cfg.reports_dir) / "bench.csv"
+    # quick figures (CI sizes, few repeats) never replace the committed bench.csv, nor compare with its baseline
+    path = Path(output) if output else Path(cfg.reports_dir) / ("bench_quick.csv" if quick else "bench.csv")
     if parts is not None and path.exists():  # keep what this run did not redo
         old = pd.read_csv(path)
         redone = tuple(prefix for p in selected for prefix in PARTS[p])
         df = pd.concat([old[~old["name"].astype(str).str.startswith(redone)], df], ignore_index=True)
     path.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(path, index=False, float_format="%.4g")
+    outputs.write_table(df, path, index=False, float_format="%.4g")
     base_path = Path(baseline) if baseline else Path(cfg.reports_dir) / "bench_baseline.csv"
-    comparison = compare(df, pd.read_csv(base_path)) if base_path.exists() and base_path != path else None
+    explicit = baseline is not None  # quick figures are compared only with a baseline the user names
+    comparison = (compare(df, pd.read_csv(base_path))
+                  if base_path.exists() and base_path != path and (explicit or not quick) else None)
     write_markdown(df, path.with_suffix(".md"), comparison, base_path if comparison is not None else None)
     with pd.option_context("display.width", 160, "display.max_columns", 12):
         print(df[[c for c in ["name", "size", "batch", "torch_threads", "unit", "median", "p95", "ratio"]

@@ -73,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _dispatch(args) or 0
     except ConfigError as e:
-        print(f"osdbench: error: {e}", file=sys.stderr)
+        for line in str(e).splitlines():  # one line per problem
+            print(f"osdbench: error: {line}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("osdbench: interrupted (completed work is kept; run the same command again to resume)",
@@ -82,9 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - user-facing errors get one line; -v shows the traceback
         from osdbench.data.schema import DataError
         from osdbench.lightning_module import NonFiniteLossError
+        from osdbench.outputs import OutputError
         from osdbench.system import ConfigurationError
 
-        if isinstance(e, (DataError, NonFiniteLossError, ConfigurationError, FileNotFoundError, ValueError)) \
+        if isinstance(e, (DataError, NonFiniteLossError, ConfigurationError, FileNotFoundError, ValueError,
+                          OutputError)) \
                 and not args.verbose:
             print(f"osdbench: error: {e}", file=sys.stderr)
             return 1

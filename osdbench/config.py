@@ -21,6 +21,15 @@ class ConfigError(ValueError):
     """A config problem the user can fix (bad override, missing option); message is one line."""
 
 
+def _last_subjects(n, k):
+    """``${last_subjects:n,k}``: the last k of n subject indices (the synthetic test split)."""
+    return OmegaConf.create(list(range(int(n) - int(k), int(n))))
+
+
+if not OmegaConf.has_resolver("last_subjects"):
+    OmegaConf.register_new_resolver("last_subjects", _last_subjects)
+
+
 def config_dir() -> Path:
     """Absolute path of the installed ``configs/`` folder (``osdbench.configs``)."""
     return Path(str(resources.files("osdbench.configs")))
@@ -72,6 +81,11 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     finally:
         GlobalHydra.instance().clear()
     OmegaConf.resolve(cfg)
+    from osdbench.config_schema import validate
+
+    problems = validate(cfg)
+    if problems:
+        raise ConfigError("\n".join(problems))
     return cfg
 
 

@@ -28,6 +28,7 @@ from osdbench.data.datasets import load_dataset, split, summary_counts
 from osdbench.data.datamodule import windows_for
 from osdbench.metrics import POSE_METRICS, compute_metrics
 from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench import outputs
 
 #: the paper's TRACE row (Table 1, Human3.6M): the calibration target
 TRACE_TARGET = {"mpjpe": 78.1, "mpjpe_g": 152.7, "mpjpe_pa": 62.5, "pck": 88.3, "grp": 125.9, "accel": 19.2}
@@ -130,7 +131,7 @@ def show(cfg) -> int:
     fig.tight_layout()
     out = Path(cfg.reports_dir) / f"data_{cfg.dataset.name}.png"
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
+    outputs.save_figure(fig, out, dpi=100)
     plt.close(fig)
     print(f"wrote {out}")
     return 0
@@ -197,7 +198,7 @@ def calibrate(cfg, trials: int = 60) -> int:
     out = Path(cfg.reports_dir)
     out.mkdir(parents=True, exist_ok=True)
     params = {k: round(float(v), 5) for k, v in best.params.items()}
-    (out / "calibration.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    outputs.write_text(out / "calibration.yaml", yaml.safe_dump(params, sort_keys=False))
     lines = ["# Observation-model calibration", "",
              f"`osdbench data calibrate --trials {trials}`: Optuna TPE, {len(study.trials)} trials in total "
              f"({time.perf_counter() - t0:.0f}s this run), objective = sum of squared relative errors to the "
@@ -208,7 +209,7 @@ def calibrate(cfg, trials: int = 60) -> int:
         lines.append(f"| {k} | {m[k]:.1f} | {v} | {m[k] / v:.2f} |")
     lines += ["", "Parameters (now the defaults in `configs/observation/trace_like.yaml`):", "", "```yaml",
               yaml.safe_dump(params, sort_keys=False).strip(), "```", ""]
-    (out / "calibration.md").write_text("\n".join(lines))
+    outputs.write_text(out / "calibration.md", "\n".join(lines))
     print("\n".join(lines))
     print(json.dumps({"best_loss": best.value}))
     return 0
@@ -236,7 +237,7 @@ def retarget_cmu(cfg, mocap_root: str) -> int:
     lines += ["", f"Asset: `{out.name}`, {out.stat().st_size / 1024:.0f} KiB."]
     rep = Path(cfg.reports_dir) / "cmu_retargeting.md"
     rep.parent.mkdir(parents=True, exist_ok=True)
-    rep.write_text("\n".join(lines) + "\n")
+    outputs.write_text(rep, "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

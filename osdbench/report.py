@@ -17,6 +17,7 @@ import pandas as pd
 
 from osdbench.config import compose, group_options
 from osdbench.metrics import HIGHER_IS_BETTER
+from osdbench import outputs
 
 log = logging.getLogger("osdbench.report")
 
@@ -75,7 +76,7 @@ def write_ablation_csv(cfg, study) -> Path:
     out = Path(cfg.reports_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{cfg.ablation.name}{csv_suffix(cfg)}.csv"
-    df.to_csv(path, index=False, float_format="%.4f")
+    outputs.write_table(df, path, index=False, float_format="%.4f")
     return path
 
 
@@ -98,7 +99,13 @@ def _metrics_of(df: pd.DataFrame) -> list[str]:
 
 def _best(df: pd.DataFrame, m: str) -> int:
     col = df[f"{m}_mean"]
+    if col.isna().all():
+        return -1
     return int(col.idxmax() if HIGHER_IS_BETTER.get(m) else col.idxmin())
+
+
+def _num(v) -> str:
+    return "n/a" if v is None or pd.isna(v) else f"{v:.1f}"
 
 
 def _fmt_params(n) -> str:
@@ -116,7 +123,7 @@ def to_markdown(df: pd.DataFrame, title: str) -> str:
     for i, r in df.iterrows():
         cells = [str(r["row"]) + ("" if r.get("online", True) else " (offline)"), _fmt_params(r["n_params"])]
         for m in metrics:
-            v = f"{r[f'{m}_mean']:.1f}" + (f" ± {r[f'{m}_std']:.1f}" if multi_seed else "")
+            v = _num(r[f"{m}_mean"]) + (f" ± {_num(r[f'{m}_std'])}" if multi_seed else "")
             if best[m] == i:
                 v = f"**{v}**"
             p = r.get(f"paper_{m}")
@@ -140,7 +147,7 @@ def to_latex(df: pd.DataFrame, title: str) -> str:
     for i, r in df.iterrows():
         cells = [str(r["row"]).replace("_", r"\_").replace("%", r"\%"), _fmt_params(r["n_params"])]
         for m in metrics:
-            v = f"{r[f'{m}_mean']:.1f}"
+            v = _num(r[f"{m}_mean"])
             cells.append(rf"\textbf{{{v}}}" if best[m] == i else v)
             p = r.get(f"paper_{m}")
             cells.append(f"{p:.1f}" if p is not None and not pd.isna(p) else "-")
@@ -168,7 +175,7 @@ def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
     axes[0][0].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    outputs.save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -220,7 +227,7 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
     fig.suptitle(f"{dm.test_set.names[0]} ({rcfg.dataset.name}, profile {rcfg.profile_name})", fontsize=9)
     fig.tight_layout()
     p = out_dir / f"{cfg.ablation.name}{csv_suffix(cfg)}_trajectory.png"
-    fig.savefig(p, dpi=110)
+    outputs.save_figure(fig, p, dpi=110)
     plt.close(fig)
     paths.append(p)
     if "k_diag" in kept:
@@ -232,20 +239,45 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
         ax.legend(fontsize=7)
         fig.tight_layout()
         p = out_dir / f"{cfg.ablation.name}{csv_suffix(cfg)}_kalman_gain.png"
-        fig.savefig(p, dpi=110)
+        outputs.save_figure(fig, p, dpi=110)
         plt.close(fig)
         paths.append(p)
     return paths
 
 
+REQUIRED_COLUMNS = ("row", "seeds", "n_params", "dataset", "profile", "git_commit")
+
+
+def read_table(csv_path: Path) -> pd.DataFrame:
+    """An ablation CSV, checked: readable, not empty, the columns the renderers use, NaN cells reported."""
+    try:
+        df = pd.read_csv(csv_path)
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"{csv_path}: empty file; rerun `osdbench sweep` for this ablation") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as e:
+        raise ValueError(f"{csv_path}: not a readable CSV ({str(e).splitlines()[0]})") from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+    if not _metrics_of(df):
+        missing.append("<metric>_mean")
+    if missing:
+        raise ValueError(f"{csv_path}: column '{missing[0]}' missing (expected {', '.join(REQUIRED_COLUMNS)} and "
+                         "<metric>_mean/_std columns, as `osdbench sweep` writes)")
+    if len(df) == 0:
+        raise ValueError(f"{csv_path}: no rows; rerun `osdbench sweep` for this ablation")
+    for m in _metrics_of(df):
+        for i in np.flatnonzero(df[f"{m}_mean"].isna().to_numpy()):
+            log.warning("%s: row %r has no value for %s (rendered as n/a)", csv_path, df["row"].iloc[i], m)
+    return df
+
+
 def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
-    df = pd.read_csv(csv_path)
+    df = read_table(csv_path)
     title = str(cfg.ablation.title)
     stem = csv_path.with_suffix("")
     md = stem.with_suffix(".md")
-    md.write_text(to_markdown(df, title))
+    outputs.write_text(md, to_markdown(df, title))
     tex = stem.with_suffix(".tex")
-    tex.write_text(to_latex(df, title))
+    outputs.write_text(tex, to_latex(df, title))
     written = [md, tex]
     if plots:
         written.append(bar_plot(df, title, stem.parent / f"{stem.name}_bars.png"))

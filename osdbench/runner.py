@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import json
 import logging
-import os
 import subprocess
 import time
 import warnings
@@ -25,6 +24,7 @@ from osdbench.data.datasets import config_hash
 from osdbench.evaluate import evaluate, summarize
 from osdbench.lightning_module import NonFiniteLossError, OSDModule
 from osdbench.model import count_parameters
+from osdbench import outputs
 
 log = logging.getLogger("osdbench.run")
 
@@ -97,6 +97,15 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
     t0 = time.perf_counter()
     try:
         trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.exists() else None)
+    except SystemExit:
+        # Lightning turns Ctrl-C into sys.exit(1) and ignores SIGINT from then on: restore both, so the
+        # CLI prints "interrupted ... run the same command again to resume" and exits 130
+        if trainer.interrupted:
+            import signal
+
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            raise KeyboardInterrupt from None
+        raise
     except NonFiniteLossError as e:
         path = ckpt_dir / "nonfinite.ckpt"
         trainer.save_checkpoint(str(path))
@@ -115,7 +124,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     out = run_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    outputs.write_text(out / "config.yaml", OmegaConf.to_yaml(cfg))
     dm = MotionDataModule(cfg)
     dm.setup()
     module = OSDModule(cfg)
@@ -135,7 +144,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
                 for f in (out / "checkpoints").glob("*.ckpt"):
                     f.unlink()  # stale checkpoints of another config must not be resumed
             train_time = train(cfg, module, dm, out, progress, callbacks)
-            meta_path.write_text(json.dumps({"hash": thash, "train_time_s": train_time}))
+            outputs.write_text(meta_path, json.dumps({"hash": thash, "train_time_s": train_time}))
     module.system.to("cpu")
     test_set, eval_name = dm.test_set, str(cfg.dataset.name)
     if cfg.get("eval_dataset"):  # e.g. train on synthetic, evaluate on the real CMU clips (out of domain)
@@ -156,10 +165,8 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),
         "metrics": summary, "config_hash": thash, "git_commit": git_commit(),
     }
-    df.to_csv(out / "per_sequence.csv", index=False)
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, out / "metrics.json")
+    outputs.write_table(df, out / "per_sequence.csv", index=False)
+    outputs.write_text(out / "metrics.json", json.dumps(result, indent=2))
     if print_table:
         print(format_result(result))
     return result

@@ -38,15 +38,58 @@ def storage_url(cfg) -> str:
     return f"sqlite:///{Path(cfg.runs_dir).resolve() / 'sweeps.db'}"
 
 
+def _storage_error(url: str, e: Exception) -> Exception:
+    """One line for a storage fault: the URL or file, what is wrong, the fix."""
+    from osdbench.config import ConfigError
+    from osdbench.outputs import OutputError
+
+    msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+    scheme = url.split(":", 1)[0]
+    where = url[len("sqlite:///"):] if url.startswith("sqlite:///") else url
+    if isinstance(e, ModuleNotFoundError) or "No module named" in msg:
+        return ConfigError(f"storage={url}: the database driver is not installed ({msg}); for PostgreSQL run "
+                           "pip install psycopg2-binary")
+    if "Can't load plugin" in msg or "Could not parse" in msg:
+        return ConfigError(f"storage={url}: unknown database URL (scheme {scheme!r}); use sqlite:///path/to/file.db "
+                           "or postgresql://user:password@host/database")
+    if "file is not a database" in msg or "malformed" in msg:
+        return OutputError(f"{where}: not a SQLite database (corrupt?); move it away to start new sweeps, or pass "
+                           "storage=sqlite:///another.db")
+    if "locked" in msg:
+        return OutputError(f"{where}: the database is locked by another process for too long; wait for it or "
+                           "stop it, then run the same command again")
+    if "readonly" in msg or "unable to open" in msg:
+        return OutputError(f"{where}: cannot open the sweep database for writing ({msg}); make runs_dir writable or "
+                           "pass runs_dir=... / storage=...")
+    return OutputError(f"storage={url}: {msg}")
+
+
 def make_storage(url: str) -> RDBStorage:
+    """The Optuna RDB storage; creating its tables races safely with other processes doing the same."""
+    from sqlalchemy.exc import SQLAlchemyError
+
     kw = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    return RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
-                      heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+    for attempt in range(5):
+        try:
+            return RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                              heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+        except (SQLAlchemyError, ImportError, ValueError) as e:
+            racing = ("already exists", "UNIQUE constraint failed", "duplicate key")
+            if any(r in str(e) for r in racing) and attempt < 4:  # another process created the schema meanwhile
+                time.sleep(0.2 * (attempt + 1))
+                continue
+            raise _storage_error(url, e) from None
+    raise AssertionError("unreachable")
+
+
+#: overrides that change where or how fast results are made, never the results: not part of a study's identity
+NOT_IDENTITY = ("ablation=", "n_workers=", "storage=", "device=", "reports_dir=", "runs_dir=", "cache_dir=",
+                "compile=", "plots=")
 
 
 def _extra_overrides(overrides: list[str]) -> list[str]:
-    return sorted(o for o in overrides if not o.startswith(("ablation=", "n_workers=", "storage=")))
+    return sorted(o for o in overrides if not o.lstrip("+~").startswith(NOT_IDENTITY))
 
 
 def study_name(cfg, overrides: list[str]) -> str:

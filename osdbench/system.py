@@ -202,27 +202,65 @@ class OSDSystem(nn.Module):
 class OnlineTracker:
     """Frame-by-frame API: ``pose = tracker.step(observation)`` with the state carried between calls.
 
-    observation: (67,) or (B, 67); returns the output pose of that frame, same shape. Offline filters
-    (median, Gaussian) are refused: they need the whole sequence.
+    observation: (67,) or (B, 67), a torch tensor or numpy array (converted to the system's dtype);
+    returns the output pose of that frame, same shape. Offline filters (median, Gaussian) are refused:
+    they need the whole sequence.
+
+    Every frame is checked: a row with a NaN/inf value or a root quaternion far from unit length
+    (|q| outside [0.5, 1.5], e.g. zero) is a **missing observation**: the last valid observation is held
+    (a neutral pose at the origin before any), the Kalman update is skipped (the physics prediction goes
+    on), and ``tracker.valid`` (B,) says which rows of the last frame were observed
+    (``step(..., return_valid=True)`` returns it too). A bad frame is never propagated into the state.
     """
+
+    QUAT_NORM_RANGE = (0.5, 1.5)
 
     def __init__(self, system: OSDSystem):
         if not system.online:
             raise ConfigurationError(f"filter={system.filter.name} is offline (whole-sequence smoothing); "
                                      "OnlineTracker needs an online filter")
         self.system = system.eval()
-        self.ls: LoopState | None = None
-        self._obs_state = None
-        self._t = -1
+        self._dtype = next((p.dtype for p in system.parameters()), torch.float32)
+        self.reset()
 
     def reset(self):
+        """Forget the sequence: the next frame starts new sequences (any batch size)."""
         self.ls = None
+        self._obs_state = None
         self._t = -1
+        self._held: torch.Tensor | None = None
+        self.valid: torch.Tensor | None = None
+
+    def _checked(self, observation) -> tuple[torch.Tensor, torch.Tensor, bool]:
+        """(B, 67) observation with bad rows replaced by the held one, (B,) validity, single-frame input."""
+        try:
+            obs = torch.as_tensor(observation)
+        except (TypeError, ValueError, RuntimeError) as e:
+            raise ValueError(f"observation: expected a (67,) or (B, 67) array of numbers ({e})") from None
+        if not (obs.is_floating_point() or obs.dtype in (torch.int32, torch.int64)):
+            raise ValueError(f"observation: expected numbers, got dtype {obs.dtype}")
+        single = obs.dim() == 1
+        obs = (obs[None] if single else obs).to(self._dtype)
+        if obs.dim() != 2 or obs.shape[-1] != state.Q_DIM:
+            raise ValueError(f"observation: expected shape ({state.Q_DIM},) or (B, {state.Q_DIM}) in the state layout "
+                             f"of osdbench/state.py, got {tuple(torch.as_tensor(observation).shape)}")
+        if self._held is not None and obs.shape[0] != self._held.shape[0]:
+            raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
+                             "mid-sequence; call tracker.reset() to start new sequences")
+        quat = torch.cat([obs[:, state.ROOT_QUAT_XYZ], obs[:, state.ROOT_QUAT_W]], -1)
+        norm = torch.nan_to_num(quat.norm(dim=-1), nan=0.0, posinf=0.0)
+        lo, hi = self.QUAT_NORM_RANGE
+        ok = torch.isfinite(obs).all(-1) & (norm > lo) & (norm < hi)
+        held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
+        clean = state.normalize_root_quat(torch.where(ok[:, None], torch.nan_to_num(obs), held))
+        obs = torch.where(ok[:, None], clean, held)
+        self._held = obs
+        return obs, ok, single
 
     @torch.no_grad()
-    def step(self, observation: torch.Tensor) -> torch.Tensor:
-        single = observation.dim() == 1
-        obs = observation[None] if single else observation
+    def step(self, observation, return_valid: bool = False):
+        obs, ok, single = self._checked(observation)
+        self.valid = ok
         sysm, filt = self.system, self.system.filter
         self._t += 1
         if self._t == 0:
@@ -236,6 +274,9 @@ class OnlineTracker:
             self.ls = sysm.init_loop(y)
             pose = self.ls.q
         else:
-            self.ls, out = sysm.step(self.ls, y)
+            self.ls, out = sysm.step(self.ls, y, ok.to(y))
             pose = out["q"]
-        return pose[0] if single else pose
+        pose = pose[0] if single else pose
+        if return_valid:
+            return pose, (ok[0] if single else ok)
+        return pose

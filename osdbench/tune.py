@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 from pathlib import Path
@@ -19,8 +20,10 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
+from osdbench import outputs
 from osdbench.config import ConfigError, compose
-from osdbench.sweep import make_storage, storage_url
+from osdbench.report import csv_suffix
+from osdbench.sweep import _extra_overrides, make_storage, storage_url
 
 log = logging.getLogger("osdbench.tune")
 
@@ -55,6 +58,20 @@ def suggest(trial: optuna.Trial, params) -> list[str]:
     return out
 
 
+def study_identity(cfg, overrides: list[str]) -> tuple[list[str], list[str], str]:
+    """(the user's overrides for each trial, the study's base overrides the user did not override, study name).
+
+    The user's overrides win over the study's (same key or group: the study's is dropped); the name covers
+    the overrides that change results, so other configurations get other studies."""
+    st = cfg.study
+    base = [o for o in overrides if not o.startswith(("study=", "study.", "storage=", "n_workers="))]
+    user_keys = {o.lstrip("+~").split("=", 1)[0] for o in base}
+    study_base = [o for o in st.base_overrides if o.lstrip("+~").split("=", 1)[0] not in user_keys]
+    extra = _extra_overrides([o for o in overrides if not o.startswith(("study=", "study."))])
+    tag = hashlib.sha256(json.dumps(extra).encode()).hexdigest()[:8]
+    return base, study_base, f"tune-{st.name}-{cfg.dataset.name}-{cfg.get('profile_name', 'default')}-{tag}"
+
+
 def main(overrides: list[str]) -> int:
     import yaml
 
@@ -62,12 +79,16 @@ def main(overrides: list[str]) -> int:
 
     cfg = compose(overrides)
     st = cfg.study
-    base = [o for o in overrides if not o.startswith(("study=", "study.", "storage=", "n_workers="))]
+    base, study_base, name = study_identity(cfg, overrides)
     held_out = validation_overrides(cfg)
     storage = make_storage(storage_url(cfg))
-    name = f"tune-{st.name}-{cfg.dataset.name}-{cfg.get('profile_name', 'default')}"
+    try:
+        n_before = len(optuna.load_study(study_name=name, storage=storage).trials)
+    except KeyError:
+        n_before = 0
+    # a resumed study continues with a fresh random stream instead of proposing its first trials again
     study = optuna.create_study(study_name=name, storage=storage, direction=str(st.direction),
-                                sampler=optuna.samplers.TPESampler(seed=int(cfg.seed)),
+                                sampler=optuna.samplers.TPESampler(seed=int(cfg.seed) + n_before),
                                 pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=1),
                                 load_if_exists=True)
 
@@ -75,7 +96,7 @@ def main(overrides: list[str]) -> int:
         from optuna_integration.pytorch_lightning import PyTorchLightningPruningCallback
 
         picked = suggest(trial, st.params)
-        rcfg = compose(base + list(st.base_overrides) + held_out + picked
+        rcfg = compose(study_base + base + held_out + picked
                        + [f"name=tune-{st.name}/trial{trial.number}", "trainer.validate=true"])
         callbacks = [PyTorchLightningPruningCallback(trial, monitor="val/loss")] if st.get("pruning") else []
         result = run(rcfg, progress=False, print_table=False, callbacks=callbacks)
@@ -93,8 +114,9 @@ def main(overrides: list[str]) -> int:
     summary = {"study": name, "objective": str(st.objective), "best_value": float(best.value),
                "best_params": {k: float(v) if isinstance(v, float) else v for k, v in best.params.items()},
                "n_trials": len(study.trials), "split": "validation subject " + held_out[1].split("=")[1]}
-    (out / f"tune_{st.name}.yaml").write_text(yaml.safe_dump(summary, sort_keys=False))
-    plot_study(study, out / f"tune_{st.name}.png")
+    stem = f"tune_{st.name}{csv_suffix(cfg)}"  # smoke / other-dataset studies never replace the default's files
+    outputs.write_text(out / f"{stem}.yaml", yaml.safe_dump(summary, sort_keys=False))
+    plot_study(study, out / f"{stem}.png")
     print(yaml.safe_dump(summary, sort_keys=False))
     return 0
 
@@ -117,6 +139,6 @@ def plot_study(study, path: Path) -> Path:
         ax.barh(list(imp)[::-1], list(imp.values())[::-1])
         ax.set(xlabel="importance (fANOVA)", title=f"{study.study_name}: parameter importance")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    outputs.save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

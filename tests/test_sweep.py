@@ -110,7 +110,7 @@ def test_tune_ckf_ratio_writes_best_params(tmp_path):
                               f"reports_dir={tmp_path}/reports", f"cache_dir={tmp_path}/cache"),
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
-    best = yaml.safe_load((tmp_path / "reports" / "tune_ckf_ratio.yaml").read_text())
+    best = yaml.safe_load((tmp_path / "reports" / "tune_ckf_ratio_smoke.yaml").read_text())
     assert 0.003 <= best["best_params"]["filter.ratio"] <= 300 and np.isfinite(best["best_value"])
     assert best["split"].startswith("validation subject")  # never the test split
-    assert (tmp_path / "reports" / "tune_ckf_ratio.png").stat().st_size > 1000
+    assert (tmp_path / "reports" / "tune_ckf_ratio_smoke.png").stat().st_size > 1000

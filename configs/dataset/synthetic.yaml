@@ -5,7 +5,8 @@ fps: 25.0
 window: 100
 stride: 100
 n_subjects: 8
-test_subjects: [6, 7]
+n_test_subjects: 2
+test_subjects: ${last_subjects:${.n_subjects},${.n_test_subjects}}   # the last ones: [6, 7]
 clips_per_family: 6          # per subject and motion family
 clip_seconds: 8.0
 families: [walk, squat, lunge, jump, arms, stand]

@@ -2,8 +2,8 @@
 # Tiny sizes for tests: a whole sweep in well under 3 minutes on CPU.
 profile_name: smoke
 dataset:
-  n_subjects: 3
-  test_subjects: [2]
+  n_subjects: 3               # synthetic only; a real dataset keeps its own subject splits
+  n_test_subjects: 1
   clips_per_family: 1
   clip_seconds: 4.0
   window: 40

@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 from osdbench.registry import DATASETS
 
 from . import observation as obs_model
-from .schema import Sequence, load_sequences, save_sequences
+from .schema import DataError, Sequence, load_sequences, save_sequences
 
 log = logging.getLogger("osdbench.data")
 
@@ -60,7 +60,10 @@ def load_dataset(cfg, rebuild: bool = False) -> list[Sequence]:
     cacheable = getattr(builder, "cacheable", name == "synthetic")
     path = cache_path(cfg)
     if cacheable and path.exists() and not rebuild:
-        return load_sequences(path)
+        try:
+            return load_sequences(path)
+        except DataError as e:
+            raise DataError(f"{e} [a damaged cache: rebuild it with +rebuild=true, or delete {path}]") from None
     t0 = time.perf_counter()
     seqs = builder(cfg)
     if cacheable:

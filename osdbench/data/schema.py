@@ -155,7 +155,12 @@ def load_sequences(path: str | Path) -> list[Sequence]:
         if arrays[fld].shape[0] != total:
             raise DataError(f"{path}: field '{fld}': expected {total} frames (sum of 'lengths'), "
                             f"got {arrays[fld].shape[0]}")
-    meta = json.loads(str(arrays["meta"]))
+    try:
+        meta = json.loads(str(arrays["meta"]))
+    except json.JSONDecodeError as e:
+        raise DataError(f"{path}: field 'meta': not valid JSON ({e.msg} at character {e.pos})") from None
+    if not isinstance(meta, list) or not all(isinstance(m, dict) for m in meta):
+        raise DataError(f"{path}: field 'meta': expected a JSON list of one object per sequence")
     fps = arrays["fps"]
     if len(meta) != len(lengths) or len(fps) != len(lengths):
         raise DataError(f"{path}: field 'meta'/'fps': expected one entry per sequence ({len(lengths)})")

@@ -1,0 +1,63 @@
+"""Safe writing of result files: atomic (a temporary file in the same folder, then a rename), never an
+empty table over an existing one, and filesystem faults reported as one line naming the path.
+
+Every writer of ``reports/`` and ``runs/`` goes through these, so a killed, failing or lesser run never
+leaves a half-written or emptied result behind.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+
+class OutputError(OSError):
+    """A result file could not be written; the message names the path and the fix."""
+
+
+def _explain(path: Path, e: OSError) -> str:
+    if e.errno == errno.ENOSPC:
+        return f"{path}: no space left on the device; free some space (nothing was replaced) and run again"
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return (f"{path}: not writable ({e.strerror}); make {path.parent} writable or choose another folder "
+                "(reports_dir=..., runs_dir=...)")
+    return f"{path}: cannot write ({e.strerror or e})"
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp_path)`` and move the result over ``path``; on any error nothing is left behind."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(_explain(path, e)) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    return atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def write_table(df, path: str | Path, **to_csv) -> Path:
+    """Write a pandas table as CSV; refuses to replace an existing table with an empty one."""
+    path = Path(path)
+    if len(df) == 0 or len(df.columns) == 0:
+        if path.exists():
+            raise OutputError(f"{path}: refusing to replace it with an empty table (the run produced no rows); "
+                              "the existing file is kept")
+        raise OutputError(f"{path}: the run produced no rows; nothing written")
+    return atomic_write(path, lambda tmp: df.to_csv(tmp, **to_csv))
+
+
+def save_figure(fig, path: str | Path, **savefig) -> Path:
+    suffix = Path(path).suffix  # matplotlib picks the format from the name: keep it on the temporary file
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format=suffix.lstrip(".") or None, **savefig))

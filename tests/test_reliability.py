@@ -1,0 +1,219 @@
+"""Nothing lost, nothing silent: bad configs, lesser runs, bad frames, storage and filesystem faults each
+give one clear line (and the right exit status), and never destroy or poison what exists."""
+
+import errno
+import multiprocessing as mp
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from osdbench import outputs, state
+from osdbench.cli import main
+from osdbench.config import ConfigError, compose
+
+
+# ---- 8, 1, 4, 5: one validation layer for the config ------------------------------------------------------
+@pytest.mark.parametrize("override, key", [
+    ("dataset.window=0", "dataset.window"), ("dataset.fps=0", "dataset.fps"), ("dataset.stride=0", "dataset.stride"),
+    ("dataset.window=abc", "dataset.window"), ("filter=classical_kf filter.ratio=abc", "filter.ratio"),
+    ("filter=classical_kf filter.ratio=nan", "filter.ratio"), ("filter=classical_kf filter.ratio=inf", "filter.ratio"),
+    ("model.hidden=-4", "model.hidden"), ("seeds=abc", "seeds"), ("seeds=[]", "seeds"), ("seeds=[0,0]", "seeds"),
+    ("trainer.lr=abc", "trainer.lr"), ("observation.burst_rate=-1", "observation.burst_rate"),
+    ("observation.jitter=-1", "observation.jitter"), ("observation.jitter=nan", "observation.jitter"),
+    ("device=tpu", "device"), ("filter=median filter.kernel=4", "filter.kernel"),
+])
+def test_bad_config_values_name_the_key_and_exit_2(override, key, capsys):
+    assert main(["config", *override.split()]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"osdbench: error: config key '{key}'") and "expected" in err[0]
+
+
+def test_every_problem_gets_its_own_line(capsys):
+    assert main(["sweep", "ablation=ckf_ratios", "seeds=[]", "dataset.window=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("osdbench: error: config key") for line in err)
+
+
+def test_profiles_keep_a_real_datasets_splits():
+    cfg = compose(["dataset=h36m", "profile=smoke"])
+    assert list(cfg.dataset.test_subjects) == ["S9", "S11"]
+    assert list(compose(["profile=smoke"]).dataset.test_subjects) == [2]
+    assert list(compose([]).dataset.test_subjects) == [6, 7]
+
+
+# ---- 1, 3, 9: outputs are never destroyed ------------------------------------------------------------------
+def test_an_empty_table_never_replaces_a_result(tmp_path):
+    path = tmp_path / "t.csv"
+    outputs.write_table(pd.DataFrame({"a": [1.0]}), path, index=False)
+    with pytest.raises(outputs.OutputError, match="refusing to replace it with an empty table"):
+        outputs.write_table(pd.DataFrame({"a": []}), path, index=False)
+    assert pd.read_csv(path)["a"].tolist() == [1.0]
+
+
+@pytest.mark.parametrize("code, message", [(errno.ENOSPC, "no space left"), (errno.EROFS, "not writable")])
+def test_filesystem_faults_name_the_path_and_leave_nothing(tmp_path, code, message):
+    path = tmp_path / "r.md"
+    path.write_text("old")
+
+    def failing(tmp):
+        tmp.write_text("half")
+        raise OSError(code, "simulated")
+
+    with pytest.raises(outputs.OutputError, match=f"{path}: {message}"):
+        outputs.atomic_write(path, failing)
+    assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["r.md"]
+
+
+def test_lesser_runs_write_suffixed_files():
+    from osdbench.report import csv_suffix
+
+    assert csv_suffix(compose(["profile=smoke"])) == "_smoke"
+    assert csv_suffix(compose([])) == ""
+
+
+# ---- 2: the online tracker survives bad frames -------------------------------------------------------------
+@pytest.mark.parametrize("filt, dyn", [("kalmannet", "pd_inertia_bias"), ("classical_kf", "pd_inertia_bias"),
+                                       ("kin_only_kf", "none")])
+def test_tracker_treats_bad_frames_as_missing(filt, dyn):
+    from osdbench.system import OnlineTracker, OSDSystem
+
+    tracker = OnlineTracker(OSDSystem(compose(["profile=smoke", f"filter={filt}", f"dynamics={dyn}"])))
+    rng = np.random.default_rng(0)
+    base = state.identity_q(1, dtype=torch.float32)[0]
+    base[2] = 0.9
+    kinds = ["nan", "inf", "zero_quat", "huge_quat", "numpy64", "good"]
+    for t in range(40):
+        kind = "nan" if t == 0 else kinds[rng.integers(len(kinds))]  # the very first frame bad too
+        x = base.clone() + 0.01 * torch.randn(67)
+        x = state.normalize_root_quat(x)
+        if kind == "nan":
+            x[rng.integers(67)] = float("nan")
+        elif kind == "inf":
+            x[rng.integers(67)] = float("inf")
+        elif kind == "zero_quat":
+            x[state.ROOT_QUAT_XYZ], x[state.ROOT_QUAT_W] = 0.0, 0.0
+        elif kind == "huge_quat":
+            x[state.ROOT_QUAT_W] = 40.0
+        frame = x.numpy().astype(np.float64) if kind == "numpy64" else x
+        pose, valid = tracker.step(frame, return_valid=True)
+        assert torch.isfinite(pose).all(), (t, kind)
+        assert bool(valid) == (kind in ("numpy64", "good")), (t, kind)
+    with pytest.raises(ValueError, match=r"expected shape \(67,\) or \(B, 67\).*got \(68,\)"):
+        tracker.step(torch.zeros(68))
+    with pytest.raises(ValueError, match="batch size changed from 1 to 2"):
+        tracker.step(torch.zeros(2, 67))
+    tracker.reset()
+    assert tracker.step(base[None].repeat(2, 1)).shape == (2, 67)
+
+
+# ---- 9, 7: storage faults and races --------------------------------------------------------------------------
+def test_storage_faults_are_one_line(tmp_path, capsys):
+    bad = tmp_path / "sweeps.db"
+    bad.write_bytes(b"this is not a database" * 100)
+    base = ["sweep", "ablation=ckf_ratios", "profile=smoke", f"runs_dir={tmp_path}", f"reports_dir={tmp_path}/r",
+            "--no-progress"]
+    assert main(base) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a SQLite database (corrupt?)" in err[0] and str(bad) in err[0]
+    assert main(base + ["storage=mysqlx://nowhere/db"]) == 2
+    assert "unknown database URL" in capsys.readouterr().err
+
+
+def _create(url, q):
+    from osdbench.sweep import make_storage
+
+    try:
+        make_storage(url)
+        q.put("ok")
+    except Exception as e:  # noqa: BLE001
+        q.put(repr(e))
+
+
+def test_two_processes_create_a_new_storage_at_once(tmp_path):
+    ctx = mp.get_context("spawn")
+    for i in range(2):
+        url = f"sqlite:///{tmp_path / f'new{i}.db'}"
+        q = ctx.Queue()
+        procs = [ctx.Process(target=_create, args=(url, q)) for _ in range(2)]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join(120)
+        assert sorted(q.get(timeout=5) for _ in procs) == ["ok", "ok"]
+
+
+# ---- 13, 6: study identity -----------------------------------------------------------------------------------
+def test_overrides_that_change_nothing_keep_the_sweep_study():
+    from osdbench.sweep import study_name
+
+    cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
+    a = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke"])
+    b = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke", "device=cpu", "reports_dir=x", "compile=true"])
+    c = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke", "trainer.lr=0.001"])
+    assert a == b != c
+
+
+def test_tune_user_overrides_win_and_name_the_study():
+    from osdbench.tune import study_identity
+
+    ov = ["study=ckf_ratio", "profile=smoke", "dynamics=pd"]
+    cfg = compose(ov)
+    base, study_base, name = study_identity(cfg, ov)
+    assert "dynamics=pd" in base and "dynamics=pd_inertia_bias" not in study_base
+    assert "filter=classical_kf" in study_base
+    assert name != study_identity(compose(ov[:2]), ov[:2])[2]
+
+
+# ---- 10: Ctrl-C -------------------------------------------------------------------------------------------------
+def test_ctrl_c_during_training_says_how_to_resume(tmp_path, monkeypatch, capsys):
+    import lightning as L
+    from lightning.pytorch.trainer.states import TrainerStatus
+
+    def interrupted_fit(self, *a, **k):  # what Lightning does on Ctrl-C: mark the state, then sys.exit(1)
+        self.state.status = TrainerStatus.INTERRUPTED
+        raise SystemExit(1)
+
+    monkeypatch.setattr(L.Trainer, "fit", interrupted_fit)
+    rc = main(["run", "profile=smoke", "filter=classical_kf", f"runs_dir={tmp_path}", f"cache_dir={tmp_path}/c"])
+    assert rc == 130 and "interrupted" in capsys.readouterr().err
+
+
+# ---- 11, 14: reports and caches that cannot be trusted ------------------------------------------------------
+def test_report_checks_its_csv(tmp_path, capsys):
+    rep = tmp_path / "reports"
+    rep.mkdir()
+    args = ["report", "ablation=ckf_ratios", f"reports_dir={rep}", "+plots=false"]
+    (rep / "ckf_ratios.csv").write_text("")
+    assert main(args) == 1 and f"{rep / 'ckf_ratios.csv'}: empty file" in capsys.readouterr().err
+    (rep / "ckf_ratios.csv").write_text("row,mpjpe_mean\nTRACE,1.0\n")
+    assert main(args) == 1 and "column 'seeds' missing" in capsys.readouterr().err
+    pd.DataFrame({"row": ["a", "b"], "seeds": ["0", "0"], "n_params": [0, 0], "dataset": "synthetic",
+                  "profile": "default", "git_commit": "x", "mpjpe_mean": [1.0, np.nan],
+                  "mpjpe_std": [0.0, np.nan]}).to_csv(rep / "ckf_ratios.csv", index=False)
+    assert main(args) == 0
+    assert "| b | - | n/a (" in (rep / "ckf_ratios.md").read_text()
+
+
+def test_damaged_cache_and_meta_say_how_to_fix(tmp_path):
+    from osdbench.data.datasets import cache_path, load_dataset
+    from osdbench.data.schema import DataError, Sequence, save_sequences
+
+    cfg = compose(["profile=smoke", f"cache_dir={tmp_path}"])
+    path = cache_path(cfg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"garbage")
+    with pytest.raises(DataError, match=r"rebuild it with \+rebuild=true"):
+        load_dataset(cfg)
+    q = state.identity_q(3, dtype=torch.float64).numpy()
+    save_sequences(tmp_path / "s.npz", [Sequence(q, np.zeros((3, 26, 3)), q, np.zeros((3, 2)), 25.0, {})])
+    z = dict(np.load(tmp_path / "s.npz"))
+    z["meta"] = np.array("{not json")
+    np.savez(tmp_path / "bad.npz", **z)
+    from osdbench.data.schema import load_sequences
+
+    with pytest.raises(DataError, match=r"bad.npz: field 'meta': not valid JSON"):
+        load_sequences(tmp_path / "bad.npz")
+    with pytest.raises(ConfigError):
+        compose(["seeds=[1,1]"])
