@@ -67,6 +67,18 @@ def _device(cfg) -> str:
     return dev
 
 
+def _checkpoint_io():
+    """Lightning's checkpoint writer through :func:`osdbench.outputs.atomic_write`: a full disk or an
+    unwritable folder leaves no truncated ``.ckpt`` and gives one line naming the path."""
+    from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+    class AtomicCheckpointIO(TorchCheckpointIO):
+        def save_checkpoint(self, checkpoint, path, storage_options=None):
+            outputs.atomic_write(path, lambda tmp: torch.save(checkpoint, tmp))
+
+    return AtomicCheckpointIO()
+
+
 def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: bool = True,
           callbacks: list | None = None) -> float:
     """Fit with Lightning; returns the training wall time in seconds."""
@@ -91,7 +103,7 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
         enable_progress_bar=progress, log_every_n_steps=int(t.log_every_n_steps),
         limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0,
         limit_val_batches=1.0 if validate else 0,
-        enable_model_summary=False,
+        enable_model_summary=False, plugins=[_checkpoint_io()],
     )
     last = ckpt_dir / "last.ckpt"
     t0 = time.perf_counter()

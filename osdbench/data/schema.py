@@ -20,7 +20,6 @@ what was expected.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,10 +109,7 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
     path = Path(path)
     for i, s in enumerate(sequences):
         validate_sequence(s, f"{path} (sequence {i})")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # per process: concurrent builders never clash
-    np.savez_compressed(
-        tmp,
+    arrays = dict(
         q=np.concatenate([s.q for s in sequences]).astype(np.float32),
         keypoints=np.concatenate([s.keypoints for s in sequences]).astype(np.float32),
         observation=np.concatenate([s.observation for s in sequences]).astype(np.float32),
@@ -123,8 +119,14 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
         fps=np.array([s.fps for s in sequences], dtype=np.float64),
         meta=np.array(json.dumps([s.meta for s in sequences])),
     )
-    tmp.replace(path)  # atomic: a killed build never leaves a half-written cache
-    return path
+    from osdbench.outputs import atomic_write
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: numpy would append .npz to the temporary name
+            np.savez_compressed(f, **arrays)
+
+    # atomic and per process: a killed or failing build (full disk) never leaves a half-written cache
+    return atomic_write(path, write)
 
 
 REQUIRED_FIELDS = ("q", "keypoints", "observation", "contacts", "lengths", "fps", "meta")
