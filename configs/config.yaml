@@ -16,6 +16,9 @@ name: ${filter.name}-${dynamics.name}
 seed: 0
 seeds: [0]
 eval_dataset: null       # evaluate on another dataset's test split (e.g. cmu) after training on `dataset`
+eval_from_frame: 1       # metrics over frames 1..T-1 of each window (the authors'); 0 scores the given frame too
+character:
+  inertia: authors       # authors: their URDF (revolute links 1e-5 kg, diag(0.1) kg m^2) | shapes: box/cylinder/sphere
 device: cpu              # cpu | cuda | auto
 compile: false           # torch.compile the closed-loop step (faster steps; ~1-2 min of compiling per process)
 runs_dir: runs

@@ -46,6 +46,8 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.ik_iters", "int", "an integer >= 0", lambda v: v >= 0),
     Rule("dataset.decimation_offset", "int", "an integer >= 0", lambda v: v >= 0),
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
+    Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),
+    Rule("character.inertia", "choice", "one of authors, shapes", choices=("authors", "shapes")),
     Rule("filter.ratio", "number", "a finite number > 0 (Q/R)", positive),
     Rule("filter.sigma", "number", "a finite number > 0", positive),
     Rule("filter.kernel", "int", "an odd integer >= 1", lambda v: v >= 1 and v % 2 == 1),

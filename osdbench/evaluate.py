@@ -10,10 +10,13 @@ from osdbench.metrics import ALL_METRICS, compute_metrics
 
 
 @torch.no_grad()
-def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_outputs: int = 0):
+def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_outputs: int = 0,
+             from_frame: int = 1):
     """Roll the system over every window of ``dataset`` (WindowDataset).
 
-    Returns (per-window DataFrame with one column per metric and a ``window`` name column,
+    Metrics are computed over frames ``from_frame`` ... T-1 (1: the authors' protocol, frame 0 is the
+    given start and scores nothing). Returns (per-window DataFrame with one column per metric and a
+    ``window`` name column,
     dict of kept outputs for the first ``keep_outputs`` windows: q, q_obs, q_gt, k_diag).
     """
     system.eval()
@@ -26,7 +29,8 @@ def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_ou
         obs = tens["observation"][sl]
         out = system.rollout(obs, tens["valid"][sl] if "valid" in tens else None)
         pred = system.fk(out["q"].float())
-        m = compute_metrics(pred, tens["keypoints"][sl], tens["contacts"][sl], metrics)
+        f = slice(int(from_frame), None)
+        m = compute_metrics(pred[:, f], tens["keypoints"][sl][:, f], tens["contacts"][sl][:, f], metrics)
         rows.append(pd.DataFrame({k: v.cpu().numpy() for k, v in m.items()}))
         if keep_outputs and lo < keep_outputs:
             take = slice(0, min(keep_outputs - lo, obs.shape[0]))

@@ -18,7 +18,9 @@ accel       mean norm of the difference of second differences, root      mm / fr
             aligned (the paper labels it mm/s^2; we report per frame^2)
 gp          ground penetration: mean depth below z = 0 of the 6 foot     mm
             contact points (0 when above)
-gd          mean |z_pred - z_gt| of the foot points during GT contact    mm
+gd          the paper's equation: per frame (1/6) sum_c rho_c |z_pred -   mm
+            z_gt| over the 6 foot points (rho_c: GT contact), averaged
+            over frames
 friction    mean movement of the foot points between frames in GT       mm / frame
             contact
 velocity    mean | |dp_pred| - |dp_gt| | over joints                     mm / frame
@@ -26,6 +28,15 @@ skating     % frames where a foot in GT contact moves > 20 mm            %
 ==========  ===========================================================  ==============
 
 Metrics use the 17 Human3.6M evaluation joints; the physics metrics use the 6 foot contact points.
+A window without any ground-truth contact has no GD or friction: NaN, left out of means (pandas skips
+NaN), rather than a 0 that would pull the mean down.
+
+Against the authors' code (``common/metrics.py`` and the commented rebuttal block of ``main.py``): their
+friction mixes an L1 and an L2 norm and adds the two feet's movements, their velocity error compares L1
+movements, and their skating counts a frame per foot; we keep the paper-text definitions above
+(Euclidean norms, per point / per joint means, a frame counts once). GD follows the paper's equation
+with the GT contact labels as rho (rows without a simulator predict no contacts). Evaluation starts at
+frame 1 of each window by default (``eval_from_frame``, the authors' loop never scores the given frame 0).
 """
 
 from __future__ import annotations
@@ -137,9 +148,16 @@ def gp(pred, gt=None):
     return depth.mean((-1, -2)) * MM
 
 
+def _nan_without(values, mask):
+    """values (B,) -> NaN where the window has no contact at all (mask (B, ...))."""
+    return torch.where(mask.flatten(1).sum(-1) > 0, values, torch.full_like(values, float("nan")))
+
+
 def gd(pred, gt, contacts):
+    """Paper equation: (1/6) sum_c rho_c |dz_c| per frame, mean over frames; NaN without contact."""
+    pc = _point_contacts(contacts)
     diff = (_feet(pred)[..., 2] - _feet(gt)[..., 2]).abs()
-    return _masked_mean(diff, _point_contacts(contacts)) * MM
+    return _nan_without((pc * diff).sum(-1).div(6.0).mean(-1) * MM, pc)
 
 
 def _foot_steps(p):
@@ -149,7 +167,7 @@ def _foot_steps(p):
 def friction(pred, gt, contacts):
     pc = _point_contacts(contacts)
     both = pc[:, 1:] * pc[:, :-1]
-    return _masked_mean(_foot_steps(pred), both) * MM
+    return _nan_without(_masked_mean(_foot_steps(pred), both) * MM, both)
 
 
 def velocity(pred, gt):

@@ -55,7 +55,7 @@ def run_dir(cfg) -> Path:
 def training_hash(cfg) -> str:
     """Hash of everything that changes the trained weights."""
     return config_hash(cfg.dataset, cfg.observation, cfg.filter, cfg.dynamics, cfg.model, cfg.trainer,
-                       {"seed": int(cfg.seed)})
+                       cfg.get("character", {}), {"seed": int(cfg.seed)})
 
 
 def _device(cfg) -> str:
@@ -167,7 +167,8 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         edm.setup()
         test_set = edm.test_set
     t0 = time.perf_counter()
-    df, _ = evaluate(module.system, test_set, batch_size=int(cfg.trainer.batch_size))
+    df, _ = evaluate(module.system, test_set, batch_size=int(cfg.trainer.batch_size),
+                     from_frame=int(cfg.get("eval_from_frame", 1)))
     eval_time = time.perf_counter() - t0
     summary = summarize(df)
     result = {

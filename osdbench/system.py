@@ -59,6 +59,8 @@ class OSDSystem(nn.Module):
         self.dt = 1.0 / float(cfg.dataset.fps)
         fcfg = OmegaConf.to_container(cfg.filter, resolve=True)
         dcfg = OmegaConf.to_container(cfg.dynamics, resolve=True)
+        if dcfg["name"] != "none":
+            dcfg["character_inertia"] = str(cfg.get("character", {}).get("inertia", "authors"))
         mcfg = cfg.model
         self.dynamics = DYNAMICS.build(dcfg)
         if fcfg["name"] == "kalmannet":

@@ -43,8 +43,27 @@ def segment_shape_placement(seg: Segment) -> pin.SE3:
     return pin.SE3(rot, center)
 
 
-def segment_inertia(seg: Segment) -> pin.Inertia:
-    """Spatial inertia of a segment about its joint frame."""
+INERTIA_CONVENTIONS = ("authors", "shapes")
+#: the authors' URDF: each revolute link of a Z-X-Y chain (and every segment) carries this rotational inertia
+AUTHORS_LINK_INERTIA = 0.1   # kg m^2, diag(0.1, 0.1, 0.1)
+AUTHORS_LINK_MASS = 1e-5     # kg, each revolute link
+
+
+def authors_link_inertia() -> pin.Inertia:
+    """One revolute link of the authors' URDF: 1e-5 kg at the joint, diag(0.1) kg m^2."""
+    return pin.Inertia(AUTHORS_LINK_MASS, np.zeros(3), AUTHORS_LINK_INERTIA * np.eye(3))
+
+
+def segment_inertia(seg: Segment, convention: str = "shapes") -> pin.Inertia:
+    """Spatial inertia of a segment about its joint frame.
+
+    ``shapes``: derived from the segment's shape (box, cylinder, sphere) and mass; ``authors``: the
+    authors' URDF convention, the mass at the segment's centre with diag(0.1) kg m^2 about it.
+    """
+    if convention == "authors":
+        return pin.Inertia(seg.mass, np.asarray(seg.center, dtype=float), AUTHORS_LINK_INERTIA * np.eye(3))
+    if convention != "shapes":
+        raise ValueError(f"character.inertia must be one of {', '.join(INERTIA_CONVENTIONS)}, got {convention!r}")
     if seg.shape == "box":
         local = pin.Inertia.FromBox(seg.mass, *seg.size)
     elif seg.shape == "cylinder":
@@ -57,9 +76,18 @@ def segment_inertia(seg: Segment) -> pin.Inertia:
 
 
 class Character:
-    """Pinocchio model (and one reusable ``data``) of the proxy character for a given skeleton."""
+    """Pinocchio model (and one reusable ``data``) of the proxy character for a given skeleton.
 
-    def __init__(self, skeleton: Skeleton | None = None):
+    ``inertia``: ``authors`` (default; the authors' URDF: every revolute link 1e-5 kg with diag(0.1)
+    kg m^2, every segment its mass at its centre with diag(0.1) kg m^2 -- the convention their torque
+    dynamics relies on: no distal body has a tiny inertia) or ``shapes`` (inertias of the segments'
+    boxes, cylinders and spheres; toes and hands ~1e-4 kg m^2).
+    """
+
+    def __init__(self, skeleton: Skeleton | None = None, inertia: str = "authors"):
+        if inertia not in INERTIA_CONVENTIONS:
+            raise ValueError(f"character.inertia must be one of {', '.join(INERTIA_CONVENTIONS)}, got {inertia!r}")
+        self.inertia = inertia
         self.skeleton = skeleton or Skeleton()
         self.model = self._build_model()
         self.data = self.model.createData()
@@ -83,10 +111,12 @@ class Character:
             placement = pin.SE3(np.eye(3), offsets[kp])
             for suffix, jtype, _ in _AXES:
                 parent_joint = model.addJoint(parent_joint, jtype(), placement, f"{name}_{suffix}")
+                if self.inertia == "authors":
+                    model.appendBodyToJoint(parent_joint, authors_link_inertia(), pin.SE3.Identity())
                 placement = pin.SE3.Identity()
             last[j] = parent_joint
         for seg in sk.segments:
-            model.appendBodyToJoint(last[seg.joint], segment_inertia(seg), pin.SE3.Identity())
+            model.appendBodyToJoint(last[seg.joint], segment_inertia(seg, self.inertia), pin.SE3.Identity())
         for k, name in enumerate(KEYPOINT_NAMES):
             j = KEYPOINT_JOINT[k]
             if j >= 0 or k == 0:  # keypoint at a joint origin (or the root)
@@ -105,21 +135,27 @@ class Character:
         segs = {s.joint: s for s in sk.segments}
         lines = ['<?xml version="1.0"?>', '<robot name="osdbench_proxy">']
 
-        def link(name: str, seg: Segment | None):
+        def inertial(inertia: pin.Inertia):
+            c = inertia.lever
+            ic = inertia.inertia  # about the centre of mass, in the link frame
+            lines.append("    <inertial>")
+            lines.append(f'      <origin xyz="{c[0]:.12g} {c[1]:.12g} {c[2]:.12g}" rpy="0 0 0"/>')
+            lines.append(f'      <mass value="{inertia.mass:.12g}"/>')
+            lines.append(
+                f'      <inertia ixx="{ic[0, 0]:.12g}" ixy="{ic[0, 1]:.12g}" ixz="{ic[0, 2]:.12g}" '
+                f'iyy="{ic[1, 1]:.12g}" iyz="{ic[1, 2]:.12g}" izz="{ic[2, 2]:.12g}"/>'
+            )
+            lines.append("    </inertial>")
+
+        def link(name: str, seg: Segment | None, revolute: bool = False):
             lines.append(f"  <link name={quoteattr(name)}>")
+            body = authors_link_inertia() if (revolute and self.inertia == "authors") else None
             if seg is not None:
-                inertia = segment_inertia(seg)
-                c = inertia.lever
-                # inertia about the centre of mass, in the link frame
-                ic = inertia.inertia
-                lines.append("    <inertial>")
-                lines.append(f'      <origin xyz="{c[0]:.9g} {c[1]:.9g} {c[2]:.9g}" rpy="0 0 0"/>')
-                lines.append(f'      <mass value="{seg.mass:.9g}"/>')
-                lines.append(
-                    f'      <inertia ixx="{ic[0, 0]:.12g}" ixy="{ic[0, 1]:.12g}" ixz="{ic[0, 2]:.12g}" '
-                    f'iyy="{ic[1, 1]:.12g}" iyz="{ic[1, 2]:.12g}" izz="{ic[2, 2]:.12g}"/>'
-                )
-                lines.append("    </inertial>")
+                s = segment_inertia(seg, self.inertia)
+                body = s if body is None else body + s
+            if body is not None:
+                inertial(body)
+            if seg is not None:
                 place = segment_shape_placement(seg)
                 rpy = pin.rpy.matrixToRpy(place.rotation)
                 t = place.translation
@@ -153,7 +189,7 @@ class Character:
             xyz = offsets[kp]
             for suffix, _, axis in _AXES:
                 child = name if suffix == "y" else f"{name}_{suffix}_link"
-                link(child, segs.get(j) if suffix == "y" else None)
+                link(child, segs.get(j) if suffix == "y" else None, revolute=True)
                 joint(f"{name}_{suffix}", "revolute", parent, child, xyz, axis)
                 parent, xyz = child, (0.0, 0.0, 0.0)
             body_link[j] = name

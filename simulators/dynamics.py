@@ -63,7 +63,8 @@ class PDDynamics(nn.Module):
                  joint_control: str = "prescribed", torque_scaling: str = "mass_matrix",
                  contact_jacobian: str = "predicted",
                  rotation_reset: float = 1.6, mass_regularization: float = 1e-4, prior_threads: int = 1,
-                 velocity_limit: float = 50.0, character: Character | None = None, name: str = "pd"):
+                 velocity_limit: float = 50.0, character: Character | None = None, character_inertia: str = "authors",
+                 name: str = "pd"):
         super().__init__()
         if contact_jacobian not in ("predicted", "pinocchio"):
             raise ValueError(f"dynamics.contact_jacobian must be 'predicted' or 'pinocchio', got {contact_jacobian!r}")
@@ -83,7 +84,7 @@ class PDDynamics(nn.Module):
         self.rotation_reset = float(rotation_reset)
         self.eps = float(mass_regularization)
         self.velocity_limit = float(velocity_limit)
-        self.character = character or Character()
+        self.character = character or Character(inertia=character_inertia)
         self.total_mass = self.character.total_mass
         self.priors_pool = PriorsPool(self.character, n_threads=prior_threads)
         group = state.tangent_group_index()

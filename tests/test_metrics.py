@@ -93,7 +93,8 @@ def test_physics_metrics_hand_cases():
         pred[0, :, k, 0] = torch.tensor([0.0, 0.03, 0.06, 0.06])  # left foot slides 30 mm twice
     m = metrics.compute_metrics(pred, gt, contacts, metrics.PHYSICS_METRICS)
     assert m["gp"].item() == pytest.approx(4.0 * 3 / 6)  # 3 of 6 points at 4 mm
-    assert m["gd"].item() == pytest.approx(4.0)  # only contact points count
+    # the paper's equation: per frame (1/6) sum_c rho_c |dz| = (3 x 4 mm) / 6, whatever the right foot does
+    assert m["gd"].item() == pytest.approx(3 * 4.0 / 6)
     assert m["friction"].item() == pytest.approx((30 + 30 + 0) / 3)
     assert m["skating"].item() == pytest.approx(100.0 * 2 / 3)
     # of the moved points only keypoint 3 (left ankle) is an evaluation joint: speeds 30, 30, 0 mm/frame
@@ -103,3 +104,20 @@ def test_physics_metrics_hand_cases():
 def test_unknown_metric():
     with pytest.raises(KeyError, match="unknown metric"):
         metrics.compute_metrics(torch.zeros(1, 3, 26, 3), torch.zeros(1, 3, 26, 3), torch.zeros(1, 3, 2), ["x"])
+
+
+def test_windows_without_contact_have_no_gd_or_friction():
+    """NaN for a window with no GT contact (left out of means), not a 0 that pulls the mean down."""
+    import pandas as pd
+
+    t = 5
+    gt = torch.zeros(2, t, 26, 3, dtype=torch.float64)
+    pred = gt.clone()
+    pred[:, :, [3, 4, 5, 8, 9, 10], 2] = 0.01
+    contacts = torch.zeros(2, t, 2, dtype=torch.float64)
+    contacts[0, :, 1] = 1.0  # window 0: right foot down; window 1: airborne throughout
+    m = metrics.compute_metrics(pred, gt, contacts, ("gd", "friction", "skating"))
+    assert m["gd"][0].item() == pytest.approx(3 * 10.0 / 6) and torch.isnan(m["gd"][1])
+    assert m["friction"][0].item() == pytest.approx(0.0) and torch.isnan(m["friction"][1])
+    assert m["skating"][1].item() == 0.0  # % of frames with skating over the whole window: defined, 0
+    assert pd.Series(m["gd"].numpy()).mean() == pytest.approx(5.0)  # the summary skips the NaN window

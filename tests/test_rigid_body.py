@@ -2,6 +2,7 @@
 
 import numpy as np
 import pinocchio as pin
+import pytest
 import torch
 
 from osdbench import state
@@ -16,7 +17,9 @@ from .conftest import random_q
 def test_model_dimensions_and_mass(character):
     assert (character.model.nq, character.model.nv) == (67, 66)
     assert abs(character.total_mass - 69.5) / 69.5 < 0.01
-    assert abs(character.total_mass - Skeleton().total_mass) < 1e-9
+    # the authors' convention adds 1e-5 kg per revolute link (60 of them); the shape convention adds nothing
+    assert abs(character.total_mass - Skeleton().total_mass - 60 * 1e-5) < 1e-9
+    assert abs(Character(inertia="shapes").total_mass - Skeleton().total_mass) < 1e-9
 
 
 def test_fk_matches_pinocchio_frames(character, rng):
@@ -122,7 +125,10 @@ def test_center_of_mass_and_contact_jacobians(character, rng):
         k = 0 if seg.joint < 0 else JOINT_KEYPOINT[seg.joint]
         c = pos[:, k] + (rot[:, k] @ torch.tensor(seg.center, dtype=torch.float64))
         total += seg.mass * c.numpy()
-    assert np.abs(com - total / character.skeleton.total_mass).max() < 1e-9
+    # the authors' convention: plus 1e-5 kg at each of the 3 revolute joints of every body joint
+    for j in range(len(JOINT_NAMES)):
+        total += 3 * 1e-5 * pos[:, JOINT_KEYPOINT[j]].numpy()
+    assert np.abs(com - total / character.total_mass).max() < 1e-9
     jac = rb.contact_jacobians(character, q)
     assert jac.shape == (n, 2, 3, 3, 66)
     qd = rng.normal(size=(n, 66))
@@ -169,3 +175,29 @@ def test_urdf_roundtrip(character, rng, tmp_path):
         m = pin.crba(model, data, q_urdf)
         m = np.triu(m) + np.triu(m, 1).T
         assert np.abs(m[np.ix_(perm, perm)] - m_ref).max() < 1e-9
+
+
+def test_authors_inertia_convention_on_the_mass_matrix():
+    """Hand-worked M(q) entries at the rest pose under the authors' URDF convention.
+
+    The head's last revolute joint (Y, the forward axis through the head joint) moves its own link
+    (1e-5 kg at the axis, diag(0.1)) and the head segment (6.64 kg at its centre c, diag(0.1)):
+    M = 0.1 + 0.1 + m (c_x^2 + c_z^2). Its first joint (Z) moves all three links and the segment.
+    """
+    from osdbench.simulators.skeleton import JOINT_NAMES
+
+    char = Character(inertia="authors")
+    head = next(s for s in Skeleton().segments if s.joint == JOINT_NAMES.index("head"))
+    c = np.asarray(head.center)
+    m = pin.crba(char.model, char.model.createData(), pin.neutral(char.model))
+    m = np.triu(m) + np.triu(m, 1).T
+    y_dof = 6 + 3 * JOINT_NAMES.index("head") + 2
+    z_dof = y_dof - 2
+    assert np.isclose(m[y_dof, y_dof], 0.2 + head.mass * (c[0] ** 2 + c[2] ** 2))
+    assert np.isclose(m[z_dof, z_dof], 0.4 + head.mass * (c[0] ** 2 + c[1] ** 2))
+    # no distal body is tiny any more: the smallest diagonal entry is at least one link's 0.1 kg m^2
+    assert np.diag(m)[6:].min() >= 0.1 and np.diag(pin.crba(Character(inertia="shapes").model,
+                                                         Character(inertia="shapes").model.createData(),
+                                                         pin.neutral(char.model)))[6:].min() < 1e-3
+    with pytest.raises(ValueError, match="character.inertia must be one of authors, shapes"):
+        Character(inertia="nope")

@@ -4,5 +4,5 @@ seed: 0
 fps: 25.0
 window: 100
 stride: 50
-align: window               # window: each window aligned at its own first frame; recording: the paper's
-                             # protocol (whole recording aligned at frame 0, then cut into windows)
+align: recording            # the paper's protocol: whole recording aligned at frame 0, then cut into windows;
+                             # window: each window aligned at its own first frame (hides drift)

@@ -11,5 +11,5 @@ clips_per_family: 6          # per subject and motion family
 clip_seconds: 8.0
 families: [walk, squat, lunge, jump, arms, stand]
 bone_scale_range: 0.08       # subject bone scale in 1 ± this
-align: window               # window: each window aligned at its own first frame; recording: the paper's
-                             # protocol (whole recording aligned at frame 0, then cut into windows)
+align: recording            # the paper's protocol: whole recording aligned at frame 0, then cut into windows;
+                             # window: each window aligned at its own first frame (hides drift)
