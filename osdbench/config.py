@@ -12,6 +12,7 @@ import re
 from importlib import resources
 from pathlib import Path
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
 
 GROUPS = ("dataset", "filter", "dynamics", "model", "trainer", "observation", "profile", "ablation", "study")
@@ -71,6 +72,10 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
         raise ConfigError(f"cannot parse override: {str(e).splitlines()[0]}") from None
     except MissingConfigException as e:
         raise ConfigError(str(e).splitlines()[0]) from None
+    except yaml.YAMLError as e:  # a config file that is not valid YAML: name the file and the line
+        mark = getattr(e, "problem_mark", None)
+        where = f"{mark.name}:{mark.line + 1}" if mark else "a config file"
+        raise ConfigError(f"{where}: not valid YAML ({getattr(e, 'problem', None) or e})") from None
     except ConfigCompositionException as e:
         msg = str(e)
         key = re.search(r"Could not override '([^']+)'", msg) or re.search(r"Key '([^']+)' is not in struct", msg)

@@ -24,7 +24,8 @@ class OSDModule(L.LightningModule):
 
     def _loss(self, batch):
         out = self.system.rollout(batch["observation"], batch.get("valid"))
-        return osdcap_loss(out, batch, self.system.fk, self.cfg.trainer.loss, self.system.dt)
+        return osdcap_loss(out, batch, self.system.fk, self.cfg.trainer.loss, self.system.dt,
+                           epoch=self.current_epoch, warmup_epochs=int(self.cfg.trainer.warmup_epochs))
 
     def training_step(self, batch, batch_idx):
         loss, terms = self._loss(batch)

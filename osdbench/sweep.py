@@ -98,8 +98,18 @@ def study_name(cfg, overrides: list[str]) -> str:
     return f"{cfg.ablation.name}-{cfg.dataset.name}-{cfg.get('profile_name', 'default')}-{tag}"
 
 
+def row_seeds(cfg, row: int) -> list[int]:
+    """The seeds of one ablation row: its own ``seeds`` list when the ablation gives one, else ``seeds``."""
+    own = cfg.ablation.rows[row].get("seeds")
+    return [int(s) for s in (own if own else cfg.seeds)]
+
+
+def all_seeds(cfg) -> list[int]:
+    return sorted({s for r in range(len(cfg.ablation.rows)) for s in row_seeds(cfg, r)})
+
+
 def grid(cfg) -> list[tuple[int, int]]:
-    return [(r, int(s)) for r in range(len(cfg.ablation.rows)) for s in cfg.seeds]
+    return [(r, s) for r in range(len(cfg.ablation.rows)) for s in row_seeds(cfg, r)]
 
 
 def _key(params: dict) -> tuple[int, int]:
@@ -142,7 +152,7 @@ def objective_factory(cfg, overrides):
 
     def objective(trial: optuna.Trial) -> float:
         row = trial.suggest_categorical("row", list(range(len(cfg.ablation.rows))))
-        seed = trial.suggest_categorical("seed", [int(s) for s in cfg.seeds])
+        seed = trial.suggest_categorical("seed", all_seeds(cfg))
         done = _trial_keys(trial.study, (TrialState.COMPLETE,)).get((row, seed))
         if done:  # another worker finished this grid point while we were starting: never run it twice
             raise optuna.TrialPruned(f"grid point {(row, seed)} already complete (trial {done[0].number})")
@@ -159,7 +169,7 @@ def load_study(cfg, overrides, create: bool = True):
     storage = make_storage(storage_url(cfg))
     name = study_name(cfg, overrides)
     rows = list(range(len(cfg.ablation.rows)))
-    sampler = optuna.samplers.GridSampler({"row": rows, "seed": [int(s) for s in cfg.seeds]}, seed=0)
+    sampler = optuna.samplers.GridSampler({"row": rows, "seed": all_seeds(cfg)}, seed=0)
     return optuna.create_study(study_name=name, storage=storage, sampler=sampler, direction="minimize",
                                load_if_exists=create)
 

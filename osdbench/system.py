@@ -49,6 +49,7 @@ class LoopState:
     feet: torch.Tensor       # foot points of q_{t|t} (B, 6, 3)
     gain_state: Any = None
     t: torch.Tensor | int = 0  # loop step, a 0-dim long tensor (a tensor so torch.compile does not specialise on it)
+    obs_lp: torch.Tensor | None = None  # the complementary low-passed observation of frame t (B, 67)
 
 
 class OSDSystem(nn.Module):
@@ -70,7 +71,9 @@ class OSDSystem(nn.Module):
             raise ConfigurationError(
                 f"filter={self.filter.name} fuses a physics prediction with the observation: it needs "
                 "dynamics=pd or dynamics=pd_inertia_bias (got dynamics=none)")
-        self.fk = ForwardKinematics(learn_bone_lengths=bool(mcfg.learn_bone_lengths))
+        # learned bone lengths belong to the rows that train (the TRACE-like rows keep the Human3.6M average)
+        trains = self.dynamics.simulates or self.filter.learned
+        self.fk = ForwardKinematics(learn_bone_lengths=bool(mcfg.learn_bone_lengths) and trains)
         self.net = None
         if self.dynamics.simulates:
             rest = state.identity_q(1, dtype=torch.float64)
@@ -79,7 +82,15 @@ class OSDSystem(nn.Module):
                               feed_mass_matrix=bool(mcfg.feed_mass_matrix),
                               inertia_bias=self.dynamics.inertia_bias,
                               inertia_bias_scale=float(mcfg.inertia_bias_scale),
-                              total_mass=self.dynamics.total_mass, rest_jacobian=rest_j)
+                              # the authors' foot forces are accelerations (vertical bias 9.81), scaled by the
+                              # mass in the dynamics; otherwise forces in newtons (bias 9.81 m_total)
+                              total_mass=1.0 if self.dynamics.force_per_unit_mass else self.dynamics.total_mass,
+                              rest_jacobian=rest_j)
+            # complementary low-pass on the observed joint angles (authors: learnable alpha, init 0.9)
+            alpha = mcfg.get("complementary_alpha", None)
+            self.comp_alpha = None if alpha is None else nn.Parameter(
+                torch.tensor(float(alpha)), requires_grad=bool(mcfg.get("complementary_learnable", True)))
+            self.observation_noise = float(mcfg.get("observation_noise", 0.0))
         if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test)
             self.H = nn.Parameter(torch.eye(state.Q_DIM))
             self.C = nn.Parameter(torch.eye(state.Q_DIM))
@@ -107,7 +118,7 @@ class OSDSystem(nn.Module):
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
         t0 = torch.zeros((), dtype=torch.long, device=q0.device)
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
-        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0)
+        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0, q0.clone())
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -122,11 +133,43 @@ class OSDSystem(nn.Module):
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
         return self._step(ls, obs_next, valid_next)
 
+    def _reset(self, obs, q, q_pred, replacement, qd, observed):
+        """Root-rotation failure of the observation: (observation, velocity) after the reset rule.
+
+        ``reset_mode: authors``: the yaw (z) component of the axis-angle between the observation's and the
+        current state's root rotation above ``rotation_reset`` -> the observation's rotation and joints
+        become ``replacement``'s and qd is zeroed. ``ours``: the rotation angle to the prediction above the
+        threshold -> the root rotation is replaced, the root spin zeroed.
+        """
+        dyn = self.dynamics
+        if dyn.reset_mode == "authors":
+            rv = state.quat_log(state.quat_mul(state.root_quat(obs), state.quat_inverse(state.root_quat(q))))
+            reset = (rv[:, 2].abs() > dyn.rotation_reset)[:, None] & observed
+            fixed = state.compose_q(state.root_position(obs), state.root_quat(replacement),
+                                    state.joint_angles(replacement))
+            return torch.where(reset, fixed, obs), torch.where(reset, torch.zeros_like(qd), qd)
+        angle = state.quat_log(state.quat_mul(state.root_quat(obs),
+                                              state.quat_inverse(state.root_quat(q_pred)))).norm(dim=-1)
+        reset = (angle > dyn.rotation_reset)[:, None] & observed
+        obs = torch.where(reset, state.with_root_quat(obs, state.root_quat(replacement)), obs)
+        qd = torch.where(reset, state.compose_qd(qd[:, state.QD_ROOT_LIN], torch.zeros_like(qd[:, :3]),
+                                                 qd[:, state.QD_JOINTS]), qd)
+        return obs, qd
+
+    def _low_pass(self, prev, obs):
+        """Complementary filter on the joint angles: (1 - a) prev + a obs; root position and rotation from obs."""
+        if self.comp_alpha is None:
+            return obs
+        a = self.comp_alpha.clamp(0.0, 1.0).to(obs)
+        ang = (1 - a) * state.joint_angles(prev) + a * state.joint_angles(obs)
+        return state.compose_q(state.root_position(obs), state.root_quat(obs), ang)
+
     def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
         dyn = self.dynamics
         q, qd = ls.q, ls.qd
         q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
         obs = state.align_quat_hemisphere(obs_next, q_pred)
+        observed = valid[:, None] > 0.5
         host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.priors)
         m = h = None
         if self.net.feed_mass_matrix:
@@ -136,28 +179,31 @@ class OSDSystem(nn.Module):
         out = {"q_pred": q_pred}
         k_diag = None
         if self.filter.fuses:
-            obs_c = state.normalize_root_quat(obs @ self.C.T.to(obs))
-            net = self.net(q, qd, obs_c, feet_features, m)
             hq = q_pred @ self.H.T.to(q_pred)
-            # a root-rotation innovation above the threshold: trust the prediction, reset the spin
-            angle = state.quat_log(state.quat_mul(state.root_quat(obs_c),
-                                                  state.quat_inverse(state.root_quat(q_pred)))).norm(dim=-1)
-            observed = valid[:, None] > 0.5
-            reset = (angle > dyn.rotation_reset)[:, None] & observed
-            obs_c = torch.where(reset, state.with_root_quat(obs_c, state.root_quat(hq)), obs_c)
+            obs, qd = self._reset(obs, q, q_pred, hq, qd, observed)
+            obs_lp = self._low_pass(ls.obs_lp, obs)
+            obs_c = obs_lp @ self.C.T.to(obs)
+            if self.training and self.observation_noise > 0:  # the authors' training noise (not on w)
+                noise = self.observation_noise * torch.randn_like(obs_c)
+                obs_c = obs_c + noise * (torch.arange(state.Q_DIM, device=obs_c.device) != state.ROOT_QUAT_W.start)
+            obs_c = state.normalize_root_quat(obs_c)
+            net = self.net(q, qd, obs_c, feet_features, m)
             innovation = obs_c - hq
             features = torch.cat([q, qd, q - ls.q_prev, q - ls.q_prior, innovation, obs_c - q], -1)
             k, gain_state = self.filter.gain(features, net["embedding"], ls.gain_state, ls.t)
             k = k * valid[:, None, None].to(k)  # a missing observation: no update
             q_filt = state.normalize_root_quat(q_pred + (k @ innovation.unsqueeze(-1)).squeeze(-1))
-            target, q_next = q_filt, q_filt
-            qd = torch.where(reset, state.compose_qd(qd[:, state.QD_ROOT_LIN], torch.zeros_like(qd[:, :3]),
-                                                     qd[:, state.QD_JOINTS]), qd)
+            start, target = q_pred, q_filt
             k_diag = torch.diagonal(k, dim1=-2, dim2=-1)
         else:
-            net = self.net(q, qd, obs, feet_features, m)
+            if dyn.reset_mode == "authors":  # the authors reset in their PD-only loop too
+                obs, qd = self._reset(obs, q, q_pred, q, qd, observed)
+            obs_lp = self._low_pass(ls.obs_lp, obs)
+            net = self.net(q, qd, obs_lp, feet_features, m)
             gain_state = None
-            target, q_next = obs, q_pred
+            # the PD tracks the (low-passed) observation: the authors' half-steps start at q_t and their end
+            # pose is the output; with fixed sub-step errors the output is the prediction q_{t+1|t}
+            start, target = (q, obs_lp) if dyn.substep_error == "reevaluate" else (q_pred, obs_lp)
         if m is None:  # the network did not need M: Pinocchio runs while a GPU works through the step so far
             m, h = dyn.priors(host)
         kp, kd = dyn.gains(net["raw_kp"], net["raw_kd"])
@@ -166,10 +212,14 @@ class OSDSystem(nn.Module):
             jac = dyn.foot_jacobians(q)
         else:
             jac = net["jacobian"]
-        lam = torch.einsum("bcdk,bck->bd", jac, rho[..., None] * net["force"])
-        qd_new, qdd = dyn.velocity_update(q_pred, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt)
+        lam = dyn.contact_force(jac, rho, net["force"])
+        qd_new, qdd, q_end = dyn.velocity_update(start, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt)
+        if self.filter.fuses:
+            q_next = q_filt
+        else:
+            q_next = q_end if dyn.substep_error == "reevaluate" else q_pred
         new = replace(ls, q=q_next, qd=qd_new, q_prev=q, q_prior=q_pred, feet=feet, gain_state=gain_state,
-                      t=ls.t + 1)
+                      t=ls.t + 1, obs_lp=obs_lp)
         out.update(q=q_next, qdd=qdd, contact_logit=net["contact_logit"], k_diag=k_diag)
         return new, out
 
@@ -254,8 +304,8 @@ class OnlineTracker:
         lo, hi = self.QUAT_NORM_RANGE
         ok = torch.isfinite(obs).all(-1) & (norm > lo) & (norm < hi)
         held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
-        clean = state.normalize_root_quat(torch.where(ok[:, None], torch.nan_to_num(obs), held))
-        obs = torch.where(ok[:, None], clean, held)
+        # valid rows pass unchanged (online results must equal the offline rollout's); bad rows are held
+        obs = torch.where(ok[:, None], torch.nan_to_num(obs), held)
         self._held = obs
         return obs, ok, single
 

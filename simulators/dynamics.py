@@ -37,7 +37,18 @@ class PDDynamics(nn.Module):
     Per frame (B batched sequences), with the PD acceleration ``a = kp * (q_target - q_pred) - kd * qd``
     (eq. 7; damping enters with a minus sign, see README):
 
-    ``joint_control: prescribed`` (default, ours) -- the joints follow ``a`` (their muscles supply the
+    ``joint_control: authors`` (default, the authors' ``main.py``) -- forward dynamics of the whole body
+    with forces per unit mass scaled by the character's mass, clamped per group after the bias::
+
+        qdd = (M^-1 + M^b) clamp(m_total (a + lam') - h),   lam' = lam - [both feet] (rho_l + rho_r) c lam
+
+    (``c`` = the learnable double-support compensation ``grf_compensation``, init 0.15; the network's foot
+    forces are accelerations, the vertical bias starting at 9.81) integrated in ``substeps`` half-steps
+    whose PD error is re-evaluated against the sub-step's integrated pose (``substep_error:
+    reevaluate``). h is evaluated at ``bias_velocity_scale`` x qd (the authors pass 0.1 qd to RBDL).
+    This needs the authors' inertia convention (``character.inertia: authors``).
+
+    ``joint_control: prescribed`` (ours, before parity) -- the joints follow ``a`` (their muscles supply the
     torque that takes), the root obeys the floating-base rows of the equation of motion (eq. 1)::
 
         M_rr qdd_r = clamp(M_rr a_r) + lam_r - h_r - M_rj a_j,      lam = sum_c J_c rho_c f_c  (eq. 8)
@@ -45,13 +56,12 @@ class PDDynamics(nn.Module):
 
     so contact forces and gravity move the body as a whole (M_rr is the 6x6 composite inertia).
 
-    ``joint_control: torque`` -- full forward dynamics as in the authors' code::
+    ``joint_control: torque`` -- full forward dynamics, the PD force alone clamped::
 
         qdd = ((M + eps I)^-1 + M^b) (clamp(S a) + lam - h),   S = M(q) or the total mass (torque_scaling)
 
-    The proxy's distal segments (toes, hands) have inertias of ~1e-4 kg m^2: with free joints, ground
-    forces and the authors' ``total_mass * tau`` scaling give accelerations of 1e3-1e6 rad/s^2 and explicit
-    integration diverges on our character, hence the default. Gains are accelerations per unit error.
+    With the shape-derived inertias (toes, hands ~1e-4 kg m^2) free joints, ground forces and a
+    ``total_mass * tau`` scaling give accelerations of 1e3-1e6 rad/s^2 and explicit integration diverges.
     Velocity: ``qd += qdd dt / substeps``, ``substeps`` times (eq. 10).
     """
 
@@ -64,7 +74,8 @@ class PDDynamics(nn.Module):
                  contact_jacobian: str = "predicted",
                  rotation_reset: float = 1.6, mass_regularization: float = 1e-4, prior_threads: int = 1,
                  velocity_limit: float = 50.0, character: Character | None = None, character_inertia: str = "authors",
-                 name: str = "pd"):
+                 grf_compensation: float = 0.15, bias_velocity_scale: float = 1.0, substep_error: str = "fixed",
+                 reset_mode: str = "ours", name: str = "pd"):
         super().__init__()
         if contact_jacobian not in ("predicted", "pinocchio"):
             raise ValueError(f"dynamics.contact_jacobian must be 'predicted' or 'pinocchio', got {contact_jacobian!r}")
@@ -77,9 +88,20 @@ class PDDynamics(nn.Module):
         if torque_scaling not in ("mass_matrix", "total_mass"):
             raise ValueError(f"dynamics.torque_scaling must be 'mass_matrix' or 'total_mass', got {torque_scaling!r}")
         self.torque_scaling = torque_scaling
-        if joint_control not in ("prescribed", "torque"):
-            raise ValueError(f"dynamics.joint_control must be 'prescribed' or 'torque', got {joint_control!r}")
+        if joint_control not in ("authors", "prescribed", "torque"):
+            raise ValueError(f"dynamics.joint_control must be authors, prescribed or torque, got {joint_control!r}")
+        if substep_error not in ("reevaluate", "fixed"):
+            raise ValueError(f"dynamics.substep_error must be 'reevaluate' or 'fixed', got {substep_error!r}")
+        if reset_mode not in ("authors", "ours"):
+            raise ValueError(f"dynamics.reset_mode must be 'authors' or 'ours', got {reset_mode!r}")
         self.joint_control = joint_control
+        self.substep_error = substep_error
+        self.reset_mode = reset_mode
+        self.bias_velocity_scale = float(bias_velocity_scale)
+        #: network foot forces are accelerations (scaled by the mass inside the clamp) in the authors' form
+        self.force_per_unit_mass = joint_control == "authors"
+        self.grf_compensation = nn.Parameter(torch.tensor(float(grf_compensation)),
+                                             requires_grad=joint_control == "authors")
         self.contact_jacobian = contact_jacobian
         self.rotation_reset = float(rotation_reset)
         self.eps = float(mass_regularization)
@@ -111,7 +133,7 @@ class PDDynamics(nn.Module):
         Pure CPU work: called after the step's network kernels are queued, it overlaps them on a GPU.
         """
         q, qd, dtype, device = host
-        m, h = self.priors_pool.mass_and_bias(q, qd)
+        m, h = self.priors_pool.mass_and_bias(q, qd * self.bias_velocity_scale)
         return (torch.from_numpy(m).to(device=device, dtype=dtype),
                 torch.from_numpy(h).to(device=device, dtype=dtype))
 
@@ -128,6 +150,17 @@ class PDDynamics(nn.Module):
         kd = self.log_kd_ceiling.exp()[self.group] * torch.sigmoid(raw_kd / self.temperature)
         return kp, kd
 
+    # ---- contacts -------------------------------------------------------------------------------
+    def contact_force(self, jac: torch.Tensor, rho: torch.Tensor, force: torch.Tensor) -> torch.Tensor:
+        """Generalized contact force (B, 66) from Jacobians (B, 2, 66, 3), contact probabilities (B, 2) and
+        foot forces (B, 2, 3) (eq. 8); the authors' form removes the double-support share ``c (rho_l +
+        rho_r)`` when both feet are down (rho > 0.5)."""
+        lam = torch.einsum("bcdk,bck->bd", jac, rho[..., None] * force)
+        if self.joint_control == "authors":
+            both = ((rho[:, :1] > 0.5) & (rho[:, 1:] > 0.5)).to(lam.dtype)
+            lam = lam - both * rho.sum(-1, keepdim=True) * self.grf_compensation.to(lam.dtype) * lam
+        return lam
+
     # ---- one velocity update ------------------------------------------------------------------
     def _clamp(self, f, part=slice(None)):
         limit = self.force_limit[part].to(f.dtype)
@@ -136,6 +169,13 @@ class PDDynamics(nn.Module):
     def acceleration(self, err, qd, kp, kd, m, h, lam, m_bias):
         """qdd (B, 66) for PD error err (B, 66) at velocity qd; m (B, 66, 66), h, lam (B, 66)."""
         a_pd = kp * err - kd * qd
+        if self.joint_control == "authors":
+            eye = torch.eye(state.QD_DIM, dtype=m.dtype, device=m.device)
+            m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + self.eps * eye))
+            if m_bias is not None:
+                m_inv = m_inv + m_bias
+            force = self._clamp(self.total_mass * (a_pd + lam) - h)
+            return (m_inv @ force.unsqueeze(-1)).squeeze(-1)
         if self.joint_control == "prescribed":
             # joints follow the PD acceleration (the muscles supply whatever torque that takes); the root
             # obeys the floating-base rows: M_rr qdd_r = clamp(M_rr a_r) + lam_r - h_r - M_rj qdd_j
@@ -158,20 +198,28 @@ class PDDynamics(nn.Module):
             m_inv = m_inv + m_bias
         return (m_inv @ (self._clamp(f_pd) + lam - h).unsqueeze(-1)).squeeze(-1)
 
-    def velocity_update(self, q_pred, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float):
-        """New velocity (B, 66) and the mean acceleration (B, 66) over the frame.
+    def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float):
+        """New velocity (B, 66), the mean acceleration (B, 66) over the frame and the pose (B, 67) the
+        sub-steps reach from ``q_start``.
 
-        q_pred, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None.
-        The PD error is fixed over the frame; damping is re-evaluated at each of ``substeps`` sub-steps.
+        q_start, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None.
+        ``substep_error: fixed`` -- the PD error of q_start is kept over the frame, damping re-evaluated per
+        sub-step; ``reevaluate`` (the authors' half-steps) -- after each sub-step the pose is integrated by
+        dt / substeps with the new velocity and the next error is taken against it.
         """
-        err = state.difference(q_target, q_pred)
+        err = state.difference(q_target, q_start)
+        q_s = q_start
         qdd_sum = torch.zeros_like(qd)
         h_step = dt / self.substeps
-        for _ in range(self.substeps):
+        for i in range(self.substeps):
+            if self.substep_error == "reevaluate" and i > 0:
+                err = state.difference(q_target, q_s)
             qdd = self.acceleration(err, qd, kp, kd, m, h, lam, m_bias)
             qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
+            if self.substep_error == "reevaluate":
+                q_s = state.integrate(q_s, qd, h_step, self.quat_mode)
             qdd_sum = qdd_sum + qdd
-        return qd, qdd_sum / self.substeps
+        return qd, qdd_sum / self.substeps, q_s
 
 
 @DYNAMICS.register("pd_inertia_bias")

@@ -81,6 +81,7 @@ def test_kalmannet_initial_gain_diagonal():
     from osdbench.model import GAIN_FEATURES
 
     f = FILTERS.build({"name": "kalmannet", "feature_dim": GAIN_FEATURES, "embedding_dim": 16, "gru_size": 8})
+    f.eval()  # dropout (training only) off: the gain used at inference
     h = f.init_gain_state(4, "cpu", torch.float32)
     k, _ = f.gain(torch.randn(4, GAIN_FEATURES), torch.randn(4, 16), h, 0)
     assert k.shape == (4, 67, 67)

@@ -44,32 +44,58 @@ def test_nan_loss_names_step_and_term_and_keeps_checkpoint(tmp_path, smoke_cache
 
     real = lm.osdcap_loss
 
-    def poisoned(out, batch, fk, w, dt=1.0):
-        total, terms = real(out, batch, fk, w, dt)
-        terms["friction"] = terms["friction"] * float("nan")
-        return total + terms["friction"], terms
+    def poisoned(out, batch, fk, w, dt=1.0, **kw):
+        total, terms = real(out, batch, fk, w, dt, **kw)
+        terms["contact"] = terms["contact"] * float("nan")
+        return total + terms["contact"], terms
 
     monkeypatch.setattr(lm, "osdcap_loss", poisoned)
-    with pytest.raises(lm.NonFiniteLossError, match=r"epoch 0, step 0 .*term 'friction' = nan.*nonfinite.ckpt"):
+    with pytest.raises(lm.NonFiniteLossError, match=r"epoch 0, step 0 .*term 'contact' = nan.*nonfinite.ckpt"):
         run(_cfg(tmp_path, smoke_cache), progress=False, print_table=False)
     assert list(tmp_path.rglob("nonfinite.ckpt"))
 
 
-def test_loss_terms_vanish_for_perfect_prediction():
+@pytest.mark.parametrize("form", ["paper", "authors"])
+def test_loss_terms_vanish_for_perfect_prediction(form):
     from osdbench.losses import osdcap_loss
     from osdbench.simulators.kinematics import ForwardKinematics
 
-    cfg = compose(["profile=smoke"])
+    cfg = compose(["profile=smoke", f"trainer.loss.form={form}"])
     fk = ForwardKinematics()
     q = torch.zeros(2, 6, 67)
     q[..., 66] = 1.0
     q[..., 2] = torch.linspace(0.8, 0.9, 6)
     batch = {"q": q, "keypoints": fk(q), "contacts": torch.zeros(2, 6, 2)}
-    out = {"q": q, "q_pred": q, "qdd": torch.zeros(2, 6, 66), "contact_logit": torch.full((2, 6, 2), -30.0)}
-    total, terms = osdcap_loss(out, batch, fk, cfg.trainer.loss, 0.04)
-    for k in ("p_filtered", "q_filtered", "p_predicted", "q_predicted", "acc", "vel", "friction"):
+    out = {"q": q, "q_pred": q, "qdd": torch.zeros(2, 6, 66), "contact_logit": torch.full((2, 6, 2), -30.0),
+           "k_diag": torch.zeros(2, 6, 67)}
+    total, terms = osdcap_loss(out, batch, fk, cfg.trainer.loss, 0.04, epoch=9, warmup_epochs=1)
+    names = {"paper": ("p_filtered", "q_filtered", "p_predicted", "q_predicted", "acc", "vel", "friction"),
+             "authors": ("p_filtered", "t_filtered", "p_predicted", "t_predicted", "velocity")}[form]
+    assert set(names) <= set(terms)
+    for k in names:
         assert terms[k].abs() < 1e-5, k
     assert terms["contact"] < 1e-6
+
+
+def test_authors_loss_hand_case():
+    """One frame off by 1 cm in root x for one sample of two: L_t = 0.01 / B, L_p = 0 (root-relative)."""
+    from osdbench.losses import authors_loss
+    from osdbench.simulators.kinematics import ForwardKinematics
+
+    cfg = compose(["profile=smoke"])
+    fk = ForwardKinematics()
+    q = torch.zeros(2, 4, 67)
+    q[..., 66] = 1.0
+    q[..., 2] = 0.9
+    off = q.clone()
+    off[0, 2, 0] += 0.01
+    batch = {"q": q, "keypoints": fk(q), "contacts": torch.zeros(2, 4, 2)}
+    out = {"q": off, "q_pred": q, "contact_logit": torch.full((2, 4, 2), -30.0)}
+    total, terms = authors_loss(out, batch, fk, cfg.trainer.loss, epoch=0, warmup_epochs=1)
+    assert terms["t_filtered"].item() == pytest.approx(0.01 / 2) and terms["p_filtered"].item() < 1e-6
+    # PD-only rows: no prediction terms; the weighted sum is s * (5 L_t + 0.5 BCE + 1.0 L_v)
+    expect = 1.6 * (5 * 0.01 / 2 + 0.5 * terms["contact"].item() + 1.0 * terms["velocity"].item())
+    assert total.item() == pytest.approx(expect, rel=1e-5) and "t_predicted" not in terms
 
 
 def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):

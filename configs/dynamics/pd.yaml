@@ -1,20 +1,28 @@
 # Meta-PD controller (eq. 7) + forward dynamics (eq. 1) with M^-1 from Pinocchio; contact forces (eq. 8).
+# Defaults: the authors' loop (main.py, common/utils.py, common/networks.py); see simulators/dynamics.py.
 name: pd
 inertia_bias: false
-substeps: 2                    # velocity update in sub-steps of dt/substeps (authors' code: 2 half-steps)
-quat_mode: exp                 # root rotation integration: exp | linear (appendix E)
-# PD gains = ceiling * sigmoid(x / T), per group translation / rotation / joints. With
-# torque_scaling=mass_matrix they are accelerations per unit error (1/s^2, 1/s): 900 = 1/dt^2 at 30 Hz.
-# The paper's [30, 14, 1.9] / [1.5, 0.1, 0.05] belong to torque_scaling=total_mass (authors' code).
-kp_ceiling: [900.0, 900.0, 900.0]
-kd_ceiling: [60.0, 60.0, 60.0]
-gain_temperature: 1.0          # gains = ceiling * sigmoid(x / T)
+joint_control: authors         # authors: qdd = (M^-1 + M^b) clamp(m_total (PD + lam') - h) | prescribed (ours before
+                               # parity: joints follow the PD acceleration, root by floating-base rows) | torque
+substeps: 2                    # the authors' two half-steps (dt/2)
+substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed
+quat_mode: linear              # root rotation integration: linear q + 0.5 (w x q) dt, normalised (authors) | exp
+# PD gains = ceiling * sigmoid(x / T), per group translation / rotation / joints, ceilings learnable. The
+# authors' code initialises [25, 12, 1.6] / [1.5, 0.1, 0.05] (the paper's text says kp [30, 14, 1.9]).
+# With joint_control=prescribed the gains are accelerations per unit error: use [900]*3 / [60]*3.
+kp_ceiling: [25.0, 12.0, 1.6]
+kd_ceiling: [1.5, 0.1, 0.05]
+gain_temperature: 1.0
 learn_ceilings: true
-force_clamp: [1500.0, 500.0, 100.0]   # per group, on the scaled PD force (authors' code values)
-joint_control: prescribed       # prescribed (ours: joints follow the PD, root by floating-base dynamics) | torque
-torque_scaling: mass_matrix      # with joint_control=torque: mass_matrix | total_mass (authors code)
-velocity_limit: 50.0           # |qd| clamp (m/s, rad/s), a safety net against divergence
+force_clamp: [1500.0, 500.0, 100.0]   # per group: root translation / rotation / joints (authors)
+torque_scaling: mass_matrix    # joint_control=torque only: mass_matrix | total_mass
+grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors)
+bias_velocity_scale: 0.1       # h(q, s qd): the authors evaluate Coriolis/centrifugal terms at 0.1 qd
+reset_mode: authors            # authors: |yaw of the root innovation vs q_t| > rotation_reset -> the observation's
+                               # rotation and joints replaced by the prediction, qd zeroed | ours: rotation angle
+                               # vs the prediction, root rotation replaced, root spin zeroed
+rotation_reset: 1.6            # rad
+velocity_limit: 50.0           # |qd| clamp (m/s, rad/s), a safety net against divergence (not in the authors')
 contact_jacobian: predicted    # predicted (paper) | pinocchio (exact foot Jacobians)
-rotation_reset: 1.6            # rad: larger root-rotation innovation -> use the prediction, reset qd
-mass_regularization: 1.0e-4    # added to diag(M) before inversion (Euler chains are singular at gimbal lock)
+mass_regularization: 1.0e-4    # added to diag(M) before inversion (the authors invert M as is)
 prior_threads: 1               # threads for the Pinocchio priors

@@ -13,6 +13,10 @@ precision: 32
 deterministic: true
 log_every_n_steps: 10
 loss:
+  form: authors         # authors: main.py's L1 sums (weights below) | paper: eq. 11-13 with omega1..omega8
+  authors_weights: [0.5, 5.0, 0.5, 5.0, 0.5, 1.0]   # keypoints, translation (filtered); the same (predicted);
+                                                    # contacts; velocity (after the warm-up epochs)
+  authors_scale: 1.6
   w_p_filtered: 0.5     # omega1
   w_q_filtered: 0.1     # omega2
   w_p_predicted: 0.7    # omega3
