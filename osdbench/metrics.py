@@ -25,6 +25,9 @@ friction    mean movement of the foot points between frames in GT       mm / fra
             contact
 velocity    mean | |dp_pred| - |dp_gt| | over joints                     mm / frame
 skating     % frames where a foot in GT contact moves > 20 mm            %
+foot_float  mean signed z_pred - z_gt of the foot points during GT       mm
+            contact (> 0: the feet float, < 0: they sink; not a paper
+            metric)
 ==========  ===========================================================  ==============
 
 Metrics use the 17 Human3.6M evaluation joints; the physics metrics use the 6 foot contact points.
@@ -50,7 +53,7 @@ FOOT_POINTS = [k for foot in CONTACT_KEYPOINTS for k in foot]  # 6 points, left 
 MM = 1000.0
 
 POSE_METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "pck", "cps", "grp", "accel")
-PHYSICS_METRICS = ("gp", "gd", "friction", "velocity", "skating")
+PHYSICS_METRICS = ("gp", "gd", "friction", "velocity", "skating", "foot_float")
 ALL_METRICS = POSE_METRICS + PHYSICS_METRICS
 #: direction of "better" per metric, used to bold the best value in reports
 HIGHER_IS_BETTER = {"pck": True, "cps": True}
@@ -160,6 +163,13 @@ def gd(pred, gt, contacts):
     return _nan_without((pc * diff).sum(-1).div(6.0).mean(-1) * MM, pc)
 
 
+def foot_float(pred, gt, contacts):
+    """Mean signed height of the foot points over the ground truth's during GT contact; NaN without contact."""
+    pc = _point_contacts(contacts)
+    dz = _feet(pred)[..., 2] - _feet(gt)[..., 2]
+    return _nan_without(_masked_mean(dz, pc) * MM, pc)
+
+
 def _foot_steps(p):
     return (_feet(p)[:, 1:] - _feet(p)[:, :-1]).norm(dim=-1)  # (B, T-1, 6)
 
@@ -191,7 +201,7 @@ def compute_metrics(pred: torch.Tensor, gt: torch.Tensor, contacts: torch.Tensor
     contacts = contacts.double()
     fns = {"mpjpe": mpjpe, "mpjpe_g": mpjpe_g, "mpjpe_pa": mpjpe_pa, "pck": pck, "cps": cps, "grp": grp,
            "accel": accel, "gp": gp, "velocity": velocity}
-    with_contacts = {"gd": gd, "friction": friction, "skating": skating}
+    with_contacts = {"gd": gd, "friction": friction, "skating": skating, "foot_float": foot_float}
     out = {}
     for n in names:
         if n in fns:

@@ -16,17 +16,19 @@ import numpy as np
 import pandas as pd
 
 from osdbench.config import compose, group_options
-from osdbench.metrics import HIGHER_IS_BETTER
 from osdbench import outputs
+from osdbench.metrics import HIGHER_IS_BETTER
+
+SIGNED = {"foot_float"}  # metrics whose best value is the one nearest 0
 
 log = logging.getLogger("osdbench.report")
 
 UNITS = {"mpjpe": "mm", "mpjpe_g": "mm", "mpjpe_pa": "mm", "pck": "%", "cps": "mm", "grp": "mm",
          "accel": "mm/frame²", "gp": "mm", "gd": "mm", "friction": "mm/frame", "velocity": "mm/frame",
-         "skating": "%"}
+         "skating": "%", "foot_float": "mm"}
 LABELS = {"mpjpe": "MPJPE", "mpjpe_g": "MPJPE-G", "mpjpe_pa": "MPJPE-PA", "pck": "PCK", "cps": "CPS",
           "grp": "GRP", "accel": "Accel", "gp": "GP", "gd": "GD", "friction": "Friction",
-          "velocity": "Velocity", "skating": "Foot-skating"}
+          "velocity": "Velocity", "skating": "Foot-skating", "foot_float": "Foot height in contact"}
 
 
 def paper_values(cfg, row) -> dict:
@@ -98,7 +100,7 @@ def _metrics_of(df: pd.DataFrame) -> list[str]:
 
 
 def _best(df: pd.DataFrame, m: str) -> int:
-    col = df[f"{m}_mean"]
+    col = df[f"{m}_mean"].abs() if m in SIGNED else df[f"{m}_mean"]  # signed metrics: best is nearest 0
     if col.isna().all():
         return -1
     return int(col.idxmax() if HIGHER_IS_BETTER.get(m) else col.idxmin())

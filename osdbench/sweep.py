@@ -46,7 +46,7 @@ def _storage_error(url: str, e: Exception) -> Exception:
     msg = str(e).splitlines()[0] if str(e) else type(e).__name__
     scheme = url.split(":", 1)[0]
     where = url[len("sqlite:///"):] if url.startswith("sqlite:///") else url
-    if isinstance(e, ModuleNotFoundError) or "No module named" in msg:
+    if isinstance(e, ModuleNotFoundError) or "No module named" in msg or "Failed to import DB access" in msg:
         return ConfigError(f"storage={url}: the database driver is not installed ({msg}); for PostgreSQL run "
                            "pip install psycopg2-binary")
     if "Can't load plugin" in msg or "Could not parse" in msg:
@@ -222,7 +222,7 @@ def main(overrides: list[str], progress: bool = True) -> int:
     n_new = ensure_grid(study, cfg)
     done, running, left = progress_counts(study, cfg)
     print(f"sweep {study.study_name}: {len(grid(cfg))} trials ({len(cfg.ablation.rows)} rows x "
-          f"{len(cfg.seeds)} seeds), {done} done, {n_new} newly queued; storage {storage_url(cfg)}")
+          f"{len(all_seeds(cfg))} seeds), {done} done, {n_new} newly queued; storage {storage_url(cfg)}")
     n_workers = max(1, int(cfg.n_workers))
     if n_workers == 1:  # in this process: a kill stops everything, the next run resumes
         bar = tqdm(total=len(grid(cfg)), initial=done, desc=cfg.ablation.name, disable=not progress, unit="trial")

@@ -97,6 +97,7 @@ def test_physics_metrics_hand_cases():
     assert m["gd"].item() == pytest.approx(3 * 4.0 / 6)
     assert m["friction"].item() == pytest.approx((30 + 30 + 0) / 3)
     assert m["skating"].item() == pytest.approx(100.0 * 2 / 3)
+    assert m["foot_float"].item() == pytest.approx(-4.0)  # the left foot (in contact) sinks 4 mm
     # of the moved points only keypoint 3 (left ankle) is an evaluation joint: speeds 30, 30, 0 mm/frame
     assert m["velocity"].item() == pytest.approx((30 + 30 + 0) / 3 / 17)
 

@@ -201,3 +201,39 @@ def test_authors_inertia_convention_on_the_mass_matrix():
                                                          pin.neutral(char.model)))[6:].min() < 1e-3
     with pytest.raises(ValueError, match="character.inertia must be one of authors, shapes"):
         Character(inertia="nope")
+
+
+def test_authors_dynamics_fall_like_pinocchio_aba():
+    """joint_control=authors, no PD, no contact, at rest: qdd = M^-1 clamp(-h) = Pinocchio's forward
+    dynamics (ABA) under gravity; at the identity root rotation and zero velocity the frames coincide."""
+    from osdbench.simulators.dynamics import PDDynamics
+
+    dyn = PDDynamics(joint_control="authors", mass_regularization=0.0)
+    q = state.identity_q(1, dtype=torch.float64)
+    q[0, 2] = 0.9
+    qd = torch.zeros(1, 66, dtype=torch.float64)
+    m, h = dyn.priors(dyn.host_state(q, qd))
+    zero = torch.zeros(1, 66, dtype=torch.float64)
+    qdd = dyn.acceleration(zero, qd, zero, zero, m, h, zero, None)
+    model = dyn.character.model
+    expect = pin.aba(model, model.createData(), state.to_pinocchio_q(q.numpy())[0], np.zeros(66), np.zeros(66))
+    assert np.allclose(qdd.numpy()[0], expect, atol=1e-8)
+    assert np.isclose(qdd[0, 2].item(), -9.81, atol=1e-6)  # the free body falls at g
+
+
+def test_untrained_authors_loop_stays_bounded_on_the_smoke_set():
+    """The untrained system with the authors' dynamics (defaults) over smoke windows: finite, no blow-up."""
+    from osdbench.config import compose
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.system import OSDSystem
+
+    cfg = compose(["profile=smoke"])
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    system = OSDSystem(cfg).eval()
+    obs = dm.test_set.tensors["observation"][:8]
+    with torch.no_grad():
+        out = system.rollout(obs)
+    assert torch.isfinite(out["q"]).all() and torch.isfinite(out["qdd"]).all()
+    drift = (out["q"][..., :3] - obs[..., :3]).norm(dim=-1).max()
+    assert drift < 0.5, drift  # the root stays within half a metre of the observation over the window

@@ -1,7 +1,7 @@
 # Table 5 of the paper: physics-based metrics of the kinematics input and OSDCap.
 name: physics_metrics
 title: "Table 5: physics-based metrics"
-metrics: [gp, gd, friction, velocity, skating]
+metrics: [gp, gd, friction, velocity, skating, foot_float]
 rows:
   - name: TRACE
     overrides: [filter=none, dynamics=none]
