@@ -124,8 +124,9 @@ def to_markdown(df: pd.DataFrame, title: str) -> str:
     best = {m: _best(df, m) for m in metrics}
     for i, r in df.iterrows():
         cells = [str(r["row"]) + ("" if r.get("online", True) else " (offline)"), _fmt_params(r["n_params"])]
+        row_multi = " " in str(r["seeds"])  # a one-seed row has no spread to show
         for m in metrics:
-            v = _num(r[f"{m}_mean"]) + (f" ± {_num(r[f'{m}_std'])}" if multi_seed else "")
+            v = _num(r[f"{m}_mean"]) + (f" ± {_num(r[f'{m}_std'])}" if multi_seed and row_multi else "")
             if best[m] == i:
                 v = f"**{v}**"
             p = r.get(f"paper_{m}")
@@ -133,8 +134,11 @@ def to_markdown(df: pd.DataFrame, title: str) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     r0 = df.iloc[0]
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(df["git_commit"].astype(str)))
-    lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {r0['seeds']}, commit(s) "
-              f"{commits}. In parentheses: the paper's number (Human3.6M / its dataset), not ours. "
+    seed_sets = list(dict.fromkeys(df["seeds"].astype(str)))
+    seeds = seed_sets[0] if len(seed_sets) == 1 else "per row (" + " / ".join(seed_sets) + ")"
+    lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {seeds}, commit(s) "
+              f"{commits}. Mean ± std over seeds where a row has several. In parentheses: the paper's number "
+              "(Human3.6M / its dataset), not ours. "
               "Bold: best of ours per column. Accel is mm/frame² (the paper labels it mm/s²)."]
     return "\n".join(lines) + "\n"
 

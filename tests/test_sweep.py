@@ -114,3 +114,16 @@ def test_tune_ckf_ratio_writes_best_params(tmp_path):
     assert 0.003 <= best["best_params"]["filter.ratio"] <= 300 and np.isfinite(best["best_value"])
     assert best["split"].startswith("validation subject")  # never the test split
     assert (tmp_path / "reports" / "tune_ckf_ratio_smoke.png").stat().st_size > 1000
+
+
+def test_rows_can_carry_their_own_seeds():
+    """parity.yaml gives its first and last steps 3 seeds and the others the sweep's seeds."""
+    from osdbench.config import compose
+    from osdbench.sweep import all_seeds, grid
+
+    cfg = compose(["ablation=parity"])
+    g = grid(cfg)
+    n_rows = len(cfg.ablation.rows)
+    assert len(g) == n_rows + 4 * 2 and all_seeds(cfg) == [0, 1, 2]
+    assert [s for r, s in g if r == 0] == [0, 1, 2] and [s for r, s in g if r == 2] == [0]
+    assert len(grid(compose(["ablation=parity", "seeds=[5]"]))) == len(g)  # own seeds stay; the rest take 5

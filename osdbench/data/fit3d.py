@@ -23,12 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from osdbench.registry import DATASETS
-
 from . import conventions as cv
-from .real import Entry, RawRecording, check_units, load_entries, require_dir, split_of
+from .real import Entry, RawRecording, check_units, register, require_dir, split_of
 from .schema import DataError
-from .trace import find_trace, read_trace, smpl_to_q
+from .trace import find_trace, trace_observation
 
 
 def _json(path: Path) -> dict:
@@ -84,9 +82,7 @@ def entries(cfg) -> list[Entry]:
                 trace = find_trace(d.trace_patterns, root=root, trace_root=d.trace_root, subject=subject,
                                    action=action, camera=cam)
                 n = len(pts)
-                tr = read_trace(trace, n, d.trace_track)
-                q_hat = smpl_to_q(tr.cam_trans, tr.thetas, camera.rotation_to_ours, camera.to_world,
-                                  str(d.trace_thorax))
+                q_hat, tr = trace_observation(trace, n, camera, d)
                 return RawRecording(pts @ to_ours.T, cv.FIT3D25, q_hat, tr.valid, np.arange(n), float(d.source_fps), gt,
                                     dict(meta, trace_file=str(trace), trace_track=tr.track_id,
                                          trace_rows_after_mocap=tr.n_rows_beyond))
@@ -95,10 +91,4 @@ def entries(cfg) -> list[Entry]:
     return out
 
 
-@DATASETS.register("fit3d")
-def fit3d(cfg):
-    return load_entries(entries(cfg), cfg, "fit3d")
-
-
-fit3d.cacheable = True
-fit3d.entries = entries
+fit3d = register("fit3d", entries)

@@ -26,12 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from osdbench.registry import DATASETS
-
 from . import conventions as cv
-from .real import Entry, RawRecording, check_units, load_entries, require_dir, split_of
+from .real import Entry, RawRecording, check_units, register, require_dir, split_of
 from .schema import DataError
-from .trace import find_trace, read_trace, smpl_to_q
+from .trace import find_trace, trace_observation
 
 CAMERAS = ("54138969", "55011271", "58860488", "60457274")
 W0_SUBJECTS = 11                                 # metadata.xml lists S1 ... S11
@@ -177,9 +175,7 @@ def entries(cfg) -> list[Entry]:
                         trace = find_trace(d.trace_patterns, root=root, trace_root=d.trace_root, subject=subject,
                                            action=action, subaction=sub, camera=cam,
                                            video=cams.video(subject, action, sub, cam))
-                        tr = read_trace(trace, int(frames.max()) + 1, d.trace_track)
-                        q_hat = smpl_to_q(tr.cam_trans, tr.thetas, camera.rotation_to_ours, camera.to_world,
-                                          str(d.trace_thorax))
+                        q_hat, tr = trace_observation(trace, int(frames.max()) + 1, camera, d)
                         return RawRecording(camera.to_world(pose_c), cv.H36M32, q_hat[frames], tr.valid[frames],
                                             frames, float(d.source_fps), adir / "annot.h5",
                                             dict(meta, trace_file=str(trace), trace_track=tr.track_id))
@@ -188,10 +184,4 @@ def entries(cfg) -> list[Entry]:
     return out
 
 
-@DATASETS.register("h36m")
-def h36m(cfg):
-    return load_entries(entries(cfg), cfg, "h36m")
-
-
-h36m.cacheable = True
-h36m.entries = entries
+h36m = register("h36m", entries)

@@ -159,6 +159,19 @@ def load_entries(entries: list[Entry], cfg, dataset: str) -> list[Sequence]:
     return seqs
 
 
+def register(name: str, entries_of: Callable[[object], list[Entry]]):
+    """Register a real dataset source ``name`` built from its protocol's entries (cached, checkable)."""
+    from osdbench.registry import DATASETS
+
+    def build(cfg) -> list[Sequence]:
+        return load_entries(entries_of(cfg), cfg, name)
+
+    build.cacheable = True
+    build.entries = entries_of
+    build.__doc__ = f"The {name} dataset (see osdbench/data/{name}.py)."
+    return DATASETS.register(name)(build)
+
+
 def check(entries: list[Entry]) -> tuple[list[dict], list[str]]:
     """Read every expected recording without fitting it: (rows for a table, problems with their fixes)."""
     rows, problems = [], []

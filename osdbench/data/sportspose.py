@@ -27,12 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from osdbench.registry import DATASETS
-
 from . import conventions as cv
-from .real import Entry, RawRecording, check_units, load_entries, require_dir, split_of
+from .real import Entry, RawRecording, check_units, register, require_dir, split_of
 from .schema import DataError
-from .trace import find_trace, read_trace, smpl_to_q
+from .trace import find_trace, trace_observation
 
 
 def _pickle(path: Path) -> dict:
@@ -105,9 +103,7 @@ def entries(cfg) -> list[Entry]:
                 trace = find_trace(d.trace_patterns, root=root, trace_root=d.trace_root, session=d.session,
                                    subject=subject, recording=rec, activity=activity, camera=cam, index=number)
                 n = len(pts)
-                tr = read_trace(trace, n, d.trace_track)
-                q_hat = smpl_to_q(tr.cam_trans, tr.thetas, camera.rotation_to_ours, camera.to_world,
-                                  str(d.trace_thorax))
+                q_hat, tr = trace_observation(trace, n, camera, d)
                 world = pts @ cv.up_rotation("-z").T
                 return RawRecording(world, cv.COCO17, q_hat, tr.valid, np.arange(n), float(d.source_fps), gt,
                                     dict(meta, trace_file=str(trace), trace_track=tr.track_id))
@@ -116,10 +112,4 @@ def entries(cfg) -> list[Entry]:
     return out
 
 
-@DATASETS.register("sportspose")
-def sportspose(cfg):
-    return load_entries(entries(cfg), cfg, "sportspose")
-
-
-sportspose.cacheable = True
-sportspose.entries = entries
+sportspose = register("sportspose", entries)

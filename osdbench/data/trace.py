@@ -174,6 +174,14 @@ def smpl_to_q(cam_trans: np.ndarray, thetas: np.ndarray, rot_to_ours: np.ndarray
     return state.compose_q(torch.from_numpy(pelvis_world), quat, torch.from_numpy(angles)).numpy()
 
 
+def trace_observation(path: Path, n_frames: int, camera, d) -> tuple[np.ndarray, TraceTrack]:
+    """A TRACE file seen by ``camera`` (``conventions.Camera``) -> (q-hat (F, 67) in our world, the track);
+    ``d`` is the dataset config (``trace_track``, ``trace_thorax``)."""
+    tr = read_trace(path, n_frames, d.trace_track)
+    q_hat = smpl_to_q(tr.cam_trans, tr.thetas, camera.rotation_to_ours, camera.to_world, str(d.trace_thorax))
+    return q_hat, tr
+
+
 def find_trace(patterns, **fields) -> Path:
     """The first existing file among ``patterns`` (format strings over ``fields``); DataError listing the
     paths tried when none exists."""
