@@ -108,6 +108,7 @@ def test_training_step_of_the_system_matches_nn_linear(steps):
     batch = {"q": q, "observation": q + 0.01 * torch.randn(q.shape, generator=g, dtype=torch.float64),
              "keypoints": module.system.fk(q).detach(), "contacts": torch.ones(4, steps + 4, 2, dtype=torch.float64)}
     for m in (module, plain):
+        torch.manual_seed(2)  # the same dropout masks and training noise for both (the layers draw none)
         m._loss(batch)[0].backward()
     for (name, p), (_, r) in zip(module.named_parameters(), plain.named_parameters()):
         if r.grad is None:
