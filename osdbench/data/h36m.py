@@ -42,7 +42,7 @@ class H36MCameras:
     """Per subject x camera extrinsics from ``metadata.xml`` or ``camera_h36m.npy``; video names from the
     former's ``<mapping>`` when present."""
 
-    def __init__(self, root: Path, metadata: Path, camera_npy: Path):
+    def __init__(self, metadata: Path, camera_npy: Path):
         self.extrinsics: dict[tuple[str, str], cv.Camera] = {}
         self.video_prefix: dict[tuple[str, int, int], str] = {}
         if metadata.exists():
@@ -156,7 +156,7 @@ def entries(cfg) -> list[Entry]:
                        "with h36m-fetch and set dataset.root (or OSDBENCH_H36M_ROOT) to the folder holding "
                        "processed/ and metadata.xml")
     proc = require_dir(root / "processed", "processed/ folder", "run h36m-fetch's process_all.py in dataset.root")
-    cams = H36MCameras(root, Path(d.metadata), Path(d.camera_npy))
+    cams = H36MCameras(Path(d.metadata), Path(d.camera_npy))
     out = []
     for subject in [str(s) for s in list(d.train_subjects) + list(d.test_subjects)]:
         split = split_of(subject, cfg)

@@ -50,7 +50,6 @@ SMPL_FOR_JOINT = {"l_hip": [1], "l_knee": [4], "l_ankle": [7], "l_foot": [10], "
                   "l_shoulder": [16], "l_elbow": [18], "l_wrist": [20], "r_collar": [14], "r_shoulder": [17],
                   "r_elbow": [19], "r_wrist": [21], "neck": [12], "head": [15]}
 THORAX_COMPOSED = [6, 9]
-READ_KEYS = ("cam_trans", "smpl_thetas")
 
 
 @dataclass
