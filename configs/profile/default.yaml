@@ -11,5 +11,6 @@ model:
 trainer:
   max_epochs: 4
   batch_size: 32
-  warmup_epochs: 1
+  warmup_epochs: 2   # lr x 1/2 in epoch 0 (the authors ramp over 5 of 15 epochs); 1 would mean no warm-up, and
+                     # without it the authors' loss diverged (OSDCap 526 mm at 2 threads; 55.7 mm with this)
   milestones: [3]
