@@ -91,6 +91,9 @@ class OSDSystem(nn.Module):
             self.comp_alpha = None if alpha is None else nn.Parameter(
                 torch.tensor(float(alpha)), requires_grad=bool(mcfg.get("complementary_learnable", True)))
             self.observation_noise = float(mcfg.get("observation_noise", 0.0))
+            noise_mask = torch.ones(state.Q_DIM)
+            noise_mask[state.ROOT_QUAT_W] = 0.0  # the authors leave the quaternion's w noise-free
+            self.register_buffer("noise_mask", noise_mask, persistent=False)
         if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test)
             self.H = nn.Parameter(torch.eye(state.Q_DIM))
             self.C = nn.Parameter(torch.eye(state.Q_DIM))
@@ -184,8 +187,7 @@ class OSDSystem(nn.Module):
             obs_lp = self._low_pass(ls.obs_lp, obs)
             obs_c = obs_lp @ self.C.T.to(obs)
             if self.training and self.observation_noise > 0:  # the authors' training noise (not on w)
-                noise = self.observation_noise * torch.randn_like(obs_c)
-                obs_c = obs_c + noise * (torch.arange(state.Q_DIM, device=obs_c.device) != state.ROOT_QUAT_W.start)
+                obs_c = obs_c + self.observation_noise * torch.randn_like(obs_c) * self.noise_mask.to(obs_c)
             obs_c = state.normalize_root_quat(obs_c)
             net = self.net(q, qd, obs_c, feet_features, m)
             innovation = obs_c - hq
