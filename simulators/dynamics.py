@@ -166,14 +166,21 @@ class PDDynamics(nn.Module):
         limit = self.force_limit[part].to(f.dtype)
         return torch.maximum(torch.minimum(f, limit), -limit)
 
-    def acceleration(self, err, qd, kp, kd, m, h, lam, m_bias):
-        """qdd (B, 66) for PD error err (B, 66) at velocity qd; m (B, 66, 66), h, lam (B, 66)."""
+    def inverse_inertia(self, m, m_bias):
+        """(M + eps I)^-1 + M^b (B, 66, 66) for the full forward-dynamics forms; None for ``prescribed``."""
+        if self.joint_control == "prescribed":
+            return None
+        eye = torch.eye(state.QD_DIM, dtype=m.dtype, device=m.device)
+        m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + self.eps * eye))
+        return m_inv if m_bias is None else m_inv + m_bias
+
+    def acceleration(self, err, qd, kp, kd, m, h, lam, m_bias, m_inv=None):
+        """qdd (B, 66) for PD error err (B, 66) at velocity qd; m (B, 66, 66), h, lam (B, 66); m_inv from
+        :meth:`inverse_inertia` (computed here when not given)."""
         a_pd = kp * err - kd * qd
+        if m_inv is None:
+            m_inv = self.inverse_inertia(m, m_bias)
         if self.joint_control == "authors":
-            eye = torch.eye(state.QD_DIM, dtype=m.dtype, device=m.device)
-            m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + self.eps * eye))
-            if m_bias is not None:
-                m_inv = m_inv + m_bias
             force = self._clamp(self.total_mass * (a_pd + lam) - h)
             return (m_inv @ force.unsqueeze(-1)).squeeze(-1)
         if self.joint_control == "prescribed":
@@ -192,10 +199,6 @@ class PDDynamics(nn.Module):
             f_pd = (m @ a_pd.unsqueeze(-1)).squeeze(-1)
         else:
             f_pd = self.total_mass * a_pd
-        eye = torch.eye(state.QD_DIM, dtype=m.dtype, device=m.device)
-        m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + self.eps * eye))
-        if m_bias is not None:
-            m_inv = m_inv + m_bias
         return (m_inv @ (self._clamp(f_pd) + lam - h).unsqueeze(-1)).squeeze(-1)
 
     def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float):
@@ -208,13 +211,14 @@ class PDDynamics(nn.Module):
         dt / substeps with the new velocity and the next error is taken against it.
         """
         err = state.difference(q_target, q_start)
+        m_inv = self.inverse_inertia(m, m_bias)  # M is fixed over the frame: invert it once
         q_s = q_start
         qdd_sum = torch.zeros_like(qd)
         h_step = dt / self.substeps
         for i in range(self.substeps):
             if self.substep_error == "reevaluate" and i > 0:
                 err = state.difference(q_target, q_s)
-            qdd = self.acceleration(err, qd, kp, kd, m, h, lam, m_bias)
+            qdd = self.acceleration(err, qd, kp, kd, m, h, lam, m_bias, m_inv)
             qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
             if self.substep_error == "reevaluate":
                 q_s = state.integrate(q_s, qd, h_step, self.quat_mode)
