@@ -49,7 +49,8 @@ class Filter(nn.Module):
     def init_gain_state(self, batch: int, device, dtype):
         return None
 
-    def gain(self, features: torch.Tensor, embedding: torch.Tensor | None, s, t: int):
+    def gain(self, features: torch.Tensor, embedding: torch.Tensor | None, s, t: int,
+             mass_matrix: torch.Tensor | None = None):
         raise TypeError(f"filter {self.name!r} does not fuse simulation and observation")
 
 

@@ -1,7 +1,7 @@
 """``kalmannet``: the learned Kalman gain (KalmanNet-style GRU, paper eq. 5 and appendix A).
 
-The GRU reads the state features plus the four difference features (evolution, update, innovation,
-observation); a linear layer on [GRU output, OSDNet state embedding] outputs a full 67 x 67 gain,
+The GRU reads the input of ``osdbench/features.py`` (``filter.gain_input``: the authors' [state vector,
+(mass matrix), four differences] or the compact [q, qd, four differences]); a linear layer on [GRU output, OSDNet state embedding] outputs a full 67 x 67 gain,
 with its bias initialised so that diag(K) = ``init_diag`` (0.5 in the paper) and off-diagonals 0, its
 weights at ``init_weight_std``; in training ``dropout`` (the authors' p = 0.9) acts on its input.
 """
@@ -26,6 +26,7 @@ class KalmanNetGain(Filter):
 
     def __init__(self, feature_dim: int, embedding_dim: int, gru_size: int = 128, init_diag: float = 0.5,
                  init_weight_std: float = 1e-3, dropout: float = 0.9, online: bool = True):
+        """feature_dim: the gain input's length, the mass matrix included when the GRU reads it."""
         super().__init__()
         d = state.Q_DIM
         self.input = nn.Sequential(RolloutLinear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())
@@ -40,8 +41,11 @@ class KalmanNetGain(Filter):
     def init_gain_state(self, batch: int, device, dtype):
         return torch.zeros(batch, self.gru_size, device=device, dtype=dtype)
 
-    def gain(self, features: torch.Tensor, embedding: torch.Tensor, h: torch.Tensor, t: int):
-        """features (B, F), embedding (B, E), hidden (B, G) -> K (B, 67, 67), hidden."""
-        h = self.gru(self.input(features), h)
+    def gain(self, features: torch.Tensor, embedding: torch.Tensor, h: torch.Tensor, t: int,
+             mass_matrix: torch.Tensor | None = None):
+        """features (B, F), embedding (B, E), hidden (B, G), mass_matrix (B, 66, 66) or None (a detached
+        input after the features: its input gradient is skipped) -> K (B, 67, 67), hidden."""
+        tail = None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1)
+        h = self.gru(self.input[1:](self.input[0](features, tail)), h)
         k = self.out(self.dropout(torch.cat([h, embedding], -1))).view(-1, state.Q_DIM, state.Q_DIM)
         return k, h

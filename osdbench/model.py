@@ -1,7 +1,8 @@
 """OSDNet (paper Section 3.2 and appendix A): the state-embedding trunk and the physics heads.
 
-Trunk: ``n_layers`` x (Linear -> LayerNorm -> LeakyReLU) of width ``hidden`` over the state features
-[q_t (67), qd_t (66), C q_hat_{t+1} - q_t (67), optionally M(q_t) flattened (66^2)]. Heads on the embedding:
+Trunk: ``n_layers`` x (Linear -> LayerNorm -> LeakyReLU) of width ``hidden`` over the state vector of
+``osdbench/features.py`` (``model.state_input``: the authors' 349 values or the compact 200), optionally
+followed by M(q_t) flattened (66^2). Heads on the embedding:
 PD gains (2 x 66), inertia bias (66 x 66, symmetrised, only with ``pd_inertia_bias``), contact
 probabilities (2) and foot forces (2 x 3) from [embedding, feet positions and velocities (36)], and the
 contact Jacobians (2 x 66 x 3). The Kalman-gain module (``filters/kalmannet.py``) reads the same embedding.
@@ -16,8 +17,6 @@ from osdbench import state
 from osdbench.rollout_linear import RolloutLinear
 
 N_FEET_FEATURES = 36  # 6 foot points x (position, velocity) x 3
-STATE_FEATURES = state.Q_DIM + state.QD_DIM  # q_t, qd_t
-GAIN_FEATURES = STATE_FEATURES + 4 * state.Q_DIM  # + evolution, update, innovation, observation (eq. 5)
 
 
 def mlp(n_in: int, hidden: int, n_layers: int) -> nn.Sequential:
@@ -28,14 +27,15 @@ def mlp(n_in: int, hidden: int, n_layers: int) -> nn.Sequential:
 
 
 class OSDNet(nn.Module):
-    def __init__(self, hidden: int = 512, n_layers: int = 3, feed_mass_matrix: bool = True,
+    def __init__(self, state_dim: int, hidden: int = 512, n_layers: int = 3, feed_mass_matrix: bool = True,
                  inertia_bias: bool = True, inertia_bias_scale: float = 0.01, total_mass: float = 69.89,
                  rest_jacobian: torch.Tensor | None = None):
-        """rest_jacobian: (2, 66, 3) transposed foot Jacobians at the rest pose, to initialise the
+        """state_dim: length of the state vector (``features.state_vector_dim``);
+        rest_jacobian: (2, 66, 3) transposed foot Jacobians at the rest pose, to initialise the
         Jacobian head's bias (so initial contact forces act on the root as forces should)."""
         super().__init__()
         self.feed_mass_matrix = feed_mass_matrix
-        n_in = STATE_FEATURES + state.Q_DIM + (state.QD_DIM**2 if feed_mass_matrix else 0)
+        n_in = state_dim + (state.QD_DIM**2 if feed_mass_matrix else 0)
         self.trunk = mlp(n_in, hidden, n_layers)
         self.pd_head = RolloutLinear(hidden, 2 * state.QD_DIM)
         self.inertia_head = RolloutLinear(hidden, state.QD_DIM**2) if inertia_bias else None
@@ -57,13 +57,12 @@ class OSDNet(nn.Module):
             else:
                 self.jacobian_head.bias.zero_()
 
-    def forward(self, q, qd, obs_next, feet, m=None):
-        """q (B, 67), qd (B, 66), obs_next (B, 67) (already C-adapted), feet (B, 36), m (B, 66, 66).
+    def forward(self, x, feet, m=None):
+        """x: the state vector (B, state_dim), feet (B, 36), m (B, 66, 66) (read when ``feed_mass_matrix``).
 
         Returns a dict: embedding (B, H), raw_kp, raw_kd (B, 66), m_bias (B, 66, 66) or None,
         contact_logit (B, 2), force (B, 2, 3), jacobian (B, 2, 66, 3).
         """
-        x = torch.cat([q, qd, obs_next - q], -1)
         # the mass matrix is a detached prior: the first layer skips its input gradient
         tail = m.reshape(m.shape[0], -1) if self.feed_mass_matrix else None
         e = self.trunk[1:](self.trunk[0](x, tail))

@@ -270,6 +270,38 @@ def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     )
 
 
+
+def product_difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
+    """Difference (..., 67) in the q layout, as the authors' innovation (``get_pose_diff``): position and
+    joint-angle differences, and at the quaternion slots the quaternion ``quat_to * quat_from^-1`` with
+    w >= 0 (x, y, z at the root-rotation slots, w at the last). Zero motion gives w = 1, not 0.
+    """
+    dquat = quat_mul(root_quat(q_to), quat_inverse(root_quat(q_from)))
+    dquat = torch.where(dquat[..., 3:4] < 0, -dquat, dquat)
+    return compose_q(root_position(q_to) - root_position(q_from), dquat,
+                     q_to[..., JOINT_ANGLES] - q_from[..., JOINT_ANGLES])
+
+
+def product_error(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
+    """(..., 66) :func:`product_difference` without its w slot (the authors' ``get_pose_error``): the
+    rotation part is the difference quaternion's vector part, sin(angle / 2) * axis."""
+    d = product_difference(q_to, q_from)
+    return compose_qd(d[..., ROOT_POS], d[..., ROOT_QUAT_XYZ], d[..., JOINT_ANGLES])
+
+
+def product_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) moved by a correction ``delta`` (..., 67) in the layout of :func:`product_difference`
+    (the authors' ``Kalman_update``): positions and joint angles add; the root quaternion becomes
+    ``normalize(quat + 0.5 * dquat * quat)`` with dquat = delta's quaternion slots, not normalised.
+
+    With K = k I and a small rotation error of angle a, the rotation moves by k a / (2 + k) (the
+    linear form moves it by about k a): the authors' update trusts an observed root rotation less.
+    """
+    quat = root_quat(q)
+    new_quat = quat_normalize(quat + 0.5 * quat_mul(root_quat(delta), quat))
+    return compose_q(root_position(q) + root_position(delta), new_quat,
+                     q[..., JOINT_ANGLES] + delta[..., JOINT_ANGLES])
+
 # =========================================================================================
 # Pinocchio boundary (numpy, float64). Pinocchio: q = [xyz, qx, qy, qz, qw, joints], v LOCAL.
 # =========================================================================================

@@ -24,8 +24,8 @@ from torch import nn
 
 import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
-from osdbench import state
-from osdbench.model import GAIN_FEATURES, OSDNet
+from osdbench import features, state
+from osdbench.model import OSDNet
 from osdbench.registry import DYNAMICS, FILTERS
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.simulators.rigid_body import contact_jacobians
@@ -50,6 +50,9 @@ class LoopState:
     gain_state: Any = None
     t: torch.Tensor | int = 0  # loop step, a 0-dim long tensor (a tensor so torch.compile does not specialise on it)
     obs_lp: torch.Tensor | None = None  # the complementary low-passed observation of frame t (B, 67)
+    contacts: torch.Tensor | None = None         # contact probabilities of the last step (B, 2)
+    last_obs_diff: torch.Tensor | None = None    # observation - q of the last step (B, 67) (authors' gain input)
+    last_innovation: torch.Tensor | None = None  # innovation of the last step (B, 67)
 
 
 class OSDSystem(nn.Module):
@@ -64,8 +67,19 @@ class OSDSystem(nn.Module):
             dcfg["character_inertia"] = str(cfg.get("character", {}).get("inertia", "authors"))
         mcfg = cfg.model
         self.dynamics = DYNAMICS.build(dcfg)
+        # what the networks read (osdbench/features.py) and how the innovation is formed and applied
+        self.state_input = features.check_form(str(mcfg.get("state_input", "authors")), "model.state_input")
+        self.gain_input = features.check_form(str(fcfg.pop("gain_input", "authors")), "filter.gain_input")
+        self.innovation = str(fcfg.pop("innovation", "product"))
+        if self.innovation not in ("product", "linear"):
+            raise ConfigurationError(f"filter.innovation must be product or linear, got {self.innovation!r}")
+        state_dim = features.state_vector_dim(self.state_input)
+        #: the GRU reads the mass matrix with the authors' gain input when the trunk does
+        self.gain_reads_mass = self.gain_input == "authors" and bool(mcfg.feed_mass_matrix)
         if fcfg["name"] == "kalmannet":
-            fcfg.update(feature_dim=GAIN_FEATURES, embedding_dim=int(mcfg.hidden), gru_size=int(mcfg.gru_size))
+            fdim = features.gain_input_dim(self.gain_input, state_dim)
+            fdim += state.QD_DIM ** 2 if self.gain_reads_mass else 0
+            fcfg.update(feature_dim=fdim, embedding_dim=int(mcfg.hidden), gru_size=int(mcfg.gru_size))
         self.filter = FILTERS.build(fcfg)
         if self.filter.fuses and not self.dynamics.simulates:
             raise ConfigurationError(
@@ -78,7 +92,7 @@ class OSDSystem(nn.Module):
         if self.dynamics.simulates:
             rest = state.identity_q(1, dtype=torch.float64)
             rest_j = torch.as_tensor(contact_jacobians(self.dynamics.character, rest)[0, :, 1]).transpose(-1, -2)
-            self.net = OSDNet(hidden=int(mcfg.hidden), n_layers=int(mcfg.n_layers),
+            self.net = OSDNet(state_dim, hidden=int(mcfg.hidden), n_layers=int(mcfg.n_layers),
                               feed_mass_matrix=bool(mcfg.feed_mass_matrix),
                               inertia_bias=self.dynamics.inertia_bias,
                               inertia_bias_scale=float(mcfg.inertia_bias_scale),
@@ -120,8 +134,11 @@ class OSDSystem(nn.Module):
         qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
         t0 = torch.zeros((), dtype=torch.long, device=q0.device)
+        zeros = q0.new_zeros(q0.shape[0], state.Q_DIM)
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
-        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0, q0.clone())
+        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0, q0.clone(),
+                         contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
+                         last_innovation=zeros.clone())
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -174,13 +191,21 @@ class OSDSystem(nn.Module):
         obs = state.align_quat_hemisphere(obs_next, q_pred)
         observed = valid[:, None] > 0.5
         host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.priors)
-        m = h = None
-        if self.net.feed_mass_matrix:
+        authors_state = self.state_input == "authors"
+        m = h = com = None
+        if authors_state:  # the state vector carries the centre of mass (and M when fed)
+            m, h, com = dyn.priors_with_com(host)
+        elif self.net.feed_mass_matrix:
             m, h = dyn.priors(host)
-        feet = self._feet(q)
+        m_in = m if self.net.feed_mass_matrix else None
+        keypoints = self.fk(q) if authors_state else None
+        feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(q)
         feet_features = torch.cat([feet, (feet - ls.feet) / self.dt], -1).flatten(1)
+        # the authors' state vector reads the observation and velocity as they arrive (before reset, low-pass)
+        obs_raw, qd_raw = obs, qd
         out = {"q_pred": q_pred}
         k_diag = None
+        obs_diff, innov_feat = ls.last_obs_diff, ls.last_innovation
         if self.filter.fuses:
             hq = q_pred @ self.H.T.to(q_pred)
             obs, qd = self._reset(obs, q, q_pred, hq, qd, observed)
@@ -189,19 +214,30 @@ class OSDSystem(nn.Module):
             if self.training and self.observation_noise > 0:  # the authors' training noise (not on w)
                 obs_c = obs_c + self.observation_noise * torch.randn_like(obs_c) * self.noise_mask.to(obs_c)
             obs_c = state.normalize_root_quat(obs_c)
-            net = self.net(q, qd, obs_c, feet_features, m)
-            innovation = obs_c - hq
-            features = torch.cat([q, qd, q - ls.q_prev, q - ls.q_prior, innovation, obs_c - q], -1)
-            k, gain_state = self.filter.gain(features, net["embedding"], ls.gain_state, ls.t)
+            x = (features.state_vector("authors", q, qd_raw, obs_raw, keypoints, ls.contacts, com) if authors_state
+                 else features.state_vector("compact", q, qd, obs_c))
+            net = self.net(x, feet_features, m_in)
+            obs_diff, innov_feat = features.observation_differences(self.gain_input, obs_c, q, hq)
+            gain_in = features.gain_input(self.gain_input, x, q, qd, ls.q_prev, ls.q_prior, obs_diff, innov_feat,
+                                          ls.last_obs_diff, ls.last_innovation)
+            k, gain_state = self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
+                                             mass_matrix=m if self.gain_reads_mass else None)
             k = k * valid[:, None, None].to(k)  # a missing observation: no update
-            q_filt = state.normalize_root_quat(q_pred + (k @ innovation.unsqueeze(-1)).squeeze(-1))
+            if self.innovation == "product":  # the authors' quaternion-product innovation and update
+                innovation = innov_feat if self.gain_input == "authors" else state.product_difference(obs_c, hq)
+                q_filt = state.product_update(q_pred, (k @ innovation.unsqueeze(-1)).squeeze(-1))
+            else:
+                innovation = obs_c - hq
+                q_filt = state.normalize_root_quat(q_pred + (k @ innovation.unsqueeze(-1)).squeeze(-1))
             start, target = q_pred, q_filt
             k_diag = torch.diagonal(k, dim1=-2, dim2=-1)
         else:
             if dyn.reset_mode == "authors":  # the authors reset in their PD-only loop too
                 obs, qd = self._reset(obs, q, q_pred, q, qd, observed)
             obs_lp = self._low_pass(ls.obs_lp, obs)
-            net = self.net(q, qd, obs_lp, feet_features, m)
+            x = (features.state_vector("authors", q, qd_raw, obs_raw, keypoints, ls.contacts, com) if authors_state
+                 else features.state_vector("compact", q, qd, obs_lp))
+            net = self.net(x, feet_features, m_in)
             gain_state = None
             # the PD tracks the (low-passed) observation: the authors' half-steps start at q_t and their end
             # pose is the output; with fixed sub-step errors the output is the prediction q_{t+1|t}
@@ -221,7 +257,7 @@ class OSDSystem(nn.Module):
         else:
             q_next = q_end if dyn.substep_error == "reevaluate" else q_pred
         new = replace(ls, q=q_next, qd=qd_new, q_prev=q, q_prior=q_pred, feet=feet, gain_state=gain_state,
-                      t=ls.t + 1, obs_lp=obs_lp)
+                      t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innov_feat)
         out.update(q=q_next, qdd=qdd, contact_logit=net["contact_logit"], k_diag=k_diag)
         return new, out
 

@@ -132,10 +132,15 @@ class PDDynamics(nn.Module):
 
         Pure CPU work: called after the step's network kernels are queued, it overlaps them on a GPU.
         """
+        m, h, _ = self.priors_with_com(host)
+        return m, h
+
+    @torch.compiler.disable
+    def priors_with_com(self, host) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`priors` and the world centre of mass (B, 3), from the same Pinocchio pass."""
         q, qd, dtype, device = host
-        m, h = self.priors_pool.mass_and_bias(q, qd * self.bias_velocity_scale)
-        return (torch.from_numpy(m).to(device=device, dtype=dtype),
-                torch.from_numpy(h).to(device=device, dtype=dtype))
+        out = self.priors_pool.mass_bias_and_com(q, qd * self.bias_velocity_scale)
+        return tuple(torch.from_numpy(x).to(device=device, dtype=dtype) for x in out)
 
     @torch.compiler.disable
     def foot_jacobians(self, q: torch.Tensor) -> torch.Tensor:

@@ -133,11 +133,14 @@ class PriorsPool:
         m0 = pin.crba(char.model, self._datas[0], q0)
         self._crba_full = bool(np.allclose(m0, m0.T))
 
-    def _work(self, i: int, q_pin, v_pin, c, m_out, h_out, lo: int, hi: int):
+    def _work(self, i: int, q_pin, v_pin, c, m_out, h_out, com_out, lo: int, hi: int):
         model, data = self.char.model, self._datas[i]
         crba, rnea = pin.crba, pin.rnea
+        ycrb = data.Ycrb
         for b in range(lo, hi):
             m_out[b] = crba(model, data, q_pin[b])
+            # the composite inertia of the whole tree below the root joint, in the root frame (LOCAL crba)
+            com_out[b] = ycrb[1].lever
             h_out[b] = rnea(model, data, q_pin[b], v_pin[b], c[b])
         if not self._crba_full:
             m = m_out[lo:hi]
@@ -145,6 +148,12 @@ class PriorsPool:
 
     def mass_and_bias(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(M (B, 66, 66), h (B, 66)) in our coordinates."""
+        m, h, _ = self.mass_bias_and_com(q, qd)
+        return m, h
+
+    def mass_bias_and_com(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M (B, 66, 66), h (B, 66), world centre of mass (B, 3)) in our coordinates; the centre of mass
+        comes from the same ``crba`` pass (its composite inertia), at no extra Pinocchio call."""
         q, qd = _batched(q, qd)
         n = q.shape[0]
         r = state.root_rotation_np(q)
@@ -153,12 +162,14 @@ class PriorsPool:
         c = state.pinocchio_acceleration_offset(v_pin)
         m_pin = np.empty((n, state.QD_DIM, state.QD_DIM))
         h_pin = np.empty((n, state.QD_DIM))
+        com_root = np.empty((n, 3))
         if self._pool is None or n < 2 * self.n_threads:
-            self._work(0, q_pin, v_pin, c, m_pin, h_pin, 0, n)
+            self._work(0, q_pin, v_pin, c, m_pin, h_pin, com_root, 0, n)
         else:
             bounds = np.linspace(0, n, self.n_threads + 1).astype(int)
-            futs = [self._pool.submit(self._work, i, q_pin, v_pin, c, m_pin, h_pin, bounds[i], bounds[i + 1])
+            futs = [self._pool.submit(self._work, i, q_pin, v_pin, c, m_pin, h_pin, com_root, bounds[i], bounds[i + 1])
                     for i in range(self.n_threads)]
             for f in futs:
                 f.result()
-        return state.matrix_from_pinocchio(q, m_pin, r, out=m_pin), state.force_from_pinocchio(q, h_pin, r)
+        com = q[:, state.ROOT_POS] + np.einsum("bij,bj->bi", r, com_root)
+        return state.matrix_from_pinocchio(q, m_pin, r, out=m_pin), state.force_from_pinocchio(q, h_pin, r), com

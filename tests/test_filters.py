@@ -78,12 +78,11 @@ def test_gaussian_and_median_match_scipy(rng):
 
 
 def test_kalmannet_initial_gain_diagonal():
-    from osdbench.model import GAIN_FEATURES
-
-    f = FILTERS.build({"name": "kalmannet", "feature_dim": GAIN_FEATURES, "embedding_dim": 16, "gru_size": 8})
+    n_features = 349 + 4 * 67  # the authors' gain input (osdbench/features.py)
+    f = FILTERS.build({"name": "kalmannet", "feature_dim": n_features, "embedding_dim": 16, "gru_size": 8})
     f.eval()  # dropout (training only) off: the gain used at inference
     h = f.init_gain_state(4, "cpu", torch.float32)
-    k, _ = f.gain(torch.randn(4, GAIN_FEATURES), torch.randn(4, 16), h, 0)
+    k, _ = f.gain(torch.randn(4, n_features), torch.randn(4, 16), h, 0)
     assert k.shape == (4, 67, 67)
     assert torch.allclose(torch.diagonal(k, dim1=-2, dim2=-1), torch.full((4, 67), 0.5), atol=0.05)
     off = k - torch.diag_embed(torch.diagonal(k, dim1=-2, dim2=-1))

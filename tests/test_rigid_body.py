@@ -150,9 +150,11 @@ def test_com_of_rest_pose_is_between_the_hips(character):
 def test_priors_pool_matches_serial(character, rng):
     q = random_q(rng, 16)
     qd = rng.normal(size=(16, 66))
-    m, h = rb.PriorsPool(character, n_threads=2).mass_and_bias(q, qd)
+    m, h, com = rb.PriorsPool(character, n_threads=2).mass_bias_and_com(q, qd)
     assert np.allclose(m, rb.mass_matrix(character, q), atol=1e-12)
     assert np.allclose(h, rb.nonlinear_effects(character, q, qd), atol=1e-12)
+    # the centre of mass read from crba's composite inertia equals Pinocchio's centerOfMass
+    assert np.allclose(com, rb.center_of_mass(character, q), atol=1e-12)
 
 
 def test_urdf_roundtrip(character, rng, tmp_path):

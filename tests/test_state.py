@@ -131,3 +131,35 @@ def test_blockwise_pinocchio_conversions_equal_the_explicit_transform(rng):
     assert np.allclose(state.to_pinocchio_v(q, qd), (t @ qd[..., None])[..., 0])
     v = state.to_pinocchio_v(q, qd)
     assert np.allclose(state.pinocchio_acceleration_offset(v)[:, :3], -np.cross(v[:, 3:6], v[:, 0:3]))
+
+
+def test_product_difference_and_update_against_scipy(rng):
+    """The authors' innovation (quaternion product, w >= 0) and Kalman update (quat + 0.5 dquat * quat)."""
+    n = 30
+    a, b = _quats(rng, n), _quats(rng, n)
+    q_to = state.compose_q(torch.from_numpy(rng.normal(size=(n, 3))), torch.from_numpy(a),
+                           torch.from_numpy(rng.normal(size=(n, 60))))
+    q_from = state.compose_q(torch.from_numpy(rng.normal(size=(n, 3))), torch.from_numpy(b),
+                             torch.from_numpy(rng.normal(size=(n, 60))))
+    d = state.product_difference(q_to, q_from)
+    ref = (Rotation.from_quat(a) * Rotation.from_quat(b).inv()).as_quat()
+    ref = np.where(ref[:, 3:] < 0, -ref, ref)
+    assert np.allclose(state.root_quat(d).numpy(), ref, atol=1e-12)
+    assert torch.allclose(d[..., state.ROOT_POS], q_to[..., state.ROOT_POS] - q_from[..., state.ROOT_POS])
+    e = state.product_error(q_to, q_from)
+    assert e.shape == (n, 66) and np.allclose(e[:, state.QD_ROOT_ANG].numpy(), ref[:, :3], atol=1e-12)
+    # a full correction (delta = the difference) lands on the target rotation: quat + 0.5 dq quat with
+    # dq = (v, w) is proportional to quat + 0.5 * (target - ...) -- hand-worked: for quat = identity and
+    # dq = rotation by angle a about z, the result is the rotation by 2 atan(0.5 sin(a/2) / (1 + 0.5 cos(a/2)))
+    ident = state.identity_q(1)
+    angle = 0.7
+    target = state.with_root_quat(ident, torch.tensor([[0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)]]))
+    moved = state.product_update(ident, state.product_difference(target, ident))
+    got = 2 * np.arctan2(moved[0, 5].item(), moved[0, 66].item())
+    want = 2 * np.arctan(0.5 * np.sin(angle / 2) / (1 + 0.5 * np.cos(angle / 2)))
+    assert abs(got - want) < 1e-12
+    # no correction leaves q unchanged; positions and joint angles add
+    assert torch.allclose(state.product_update(q_to, torch.zeros_like(q_to)), state.normalize_root_quat(q_to))
+    step = torch.from_numpy(rng.normal(size=(n, 67)))
+    out = state.product_update(q_to, step)
+    assert torch.allclose(out[..., state.JOINT_ANGLES], q_to[..., state.JOINT_ANGLES] + step[..., state.JOINT_ANGLES])

@@ -2,3 +2,4 @@
 name: classical_kf
 online: true
 ratio: 1.0
+innovation: product  # product: the authors' quaternion-product innovation and update | linear: raw 67-vector

@@ -1,0 +1,46 @@
+"""The networks' inputs (osdbench/features.py) against the authors' sizes and hand-built cases."""
+
+import torch
+
+from osdbench import features, state
+from osdbench.config import compose
+from osdbench.system import OSDSystem
+
+
+def test_authors_state_vector_has_the_authors_size():
+    # main.py: OSDNet(in_dim=349); the trunk adds M (66^2), the GRU 4 x 67 differences on top
+    assert features.state_vector_dim("authors") == 349
+    assert features.gain_input_dim("authors", 349) == 349 + 268
+    assert features.state_vector_dim("compact") == 200
+
+
+def test_authors_gain_input_reads_last_frames_innovation():
+    b = 3
+    q = state.identity_q(b, dtype=torch.float64)
+    obs = q.clone()
+    obs[:, state.ROOT_POS] = torch.tensor([0.1, 0.0, 0.0], dtype=torch.float64)
+    x = features.state_vector("authors", q, torch.zeros(b, 66, dtype=torch.float64), obs,
+                              torch.zeros(b, 26, 3, dtype=torch.float64), torch.zeros(b, 2, dtype=torch.float64),
+                              torch.zeros(b, 3, dtype=torch.float64))
+    now_diff, now_innov = features.observation_differences("authors", obs, q, q)
+    last = torch.full((b, 67), 7.0, dtype=torch.float64)
+    g = features.gain_input("authors", x, q, q, q, q, now_diff, now_innov, last, last)
+    assert g.shape == (b, 349 + 268)
+    # the two observation features are last frame's, not this frame's
+    assert torch.equal(g[:, 349:349 + 134], torch.full((b, 134), 7.0, dtype=torch.float64))
+    # this frame's observation reaches the GRU through the state vector (pose error: 0.1 m in x)
+    err = x[:, 78 + 67 + 66 + 67: 78 + 67 + 66 + 67 + 66]
+    assert torch.allclose(err[:, 0], torch.full((b,), 0.1, dtype=torch.float64))
+    # zero motion in the product form: the w slot of the evolution difference is 1
+    assert torch.allclose(g[:, -67 - 1], torch.ones(b, dtype=torch.float64))
+
+
+def test_both_forms_build_and_step(smoke_windows):
+    obs = torch.as_tensor(smoke_windows[:2, :6]).float()
+    for over in (["model.state_input=authors", "filter.gain_input=authors", "filter.innovation=product"],
+                 ["model.state_input=compact", "filter.gain_input=compact", "filter.innovation=linear"],
+                 ["model.state_input=compact", "filter.gain_input=authors", "filter.innovation=product"]):
+        sysm = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias", *over])).eval()
+        with torch.no_grad():
+            out = sysm.rollout(obs)
+        assert out["q"].shape == obs.shape and torch.isfinite(out["q"]).all(), over
