@@ -1,14 +1,19 @@
 """``osdbench run``: train one ablation row if needed, evaluate it on the test split, write results.
 
 Writes ``runs/<name>/seed<k>/``: ``config.yaml``, ``metrics.json`` (mean/std per metric, parameter
-count, training time, config hash), ``per_sequence.csv`` (one row per test window), CSV logs and
-checkpoints (``checkpoints/final.ckpt`` is reused when the training config is unchanged).
+count, training time, config hash, code version), ``per_sequence.csv`` (one row per test window), CSV
+logs and checkpoints. Trained weights are reused when the training config *and* the code version are
+unchanged: from the run's own ``checkpoints/final.ckpt``, or from ``runs/trained/`` where another row or
+ablation trained the same config (``weights_from`` in ``metrics.json`` says so).
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
+import os
+import shutil
 import logging
 import subprocess
 import time
@@ -48,6 +53,23 @@ def git_commit() -> str:
         return "unknown"
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """What results depend on besides the config: :func:`git_commit`, and for a dirty checkout a hash of
+    its uncommitted changes (tracked files outside ``reports/``). Trained weights are reused, and a sweep's
+    trials resumed, only under the same code version; "unknown" outside a git checkout."""
+    commit = git_commit()
+    if not commit.endswith("-dirty"):
+        return commit
+    here = Path(__file__).resolve().parent
+    try:
+        diff = subprocess.run(["git", "diff", "HEAD", "--", ".", ":(exclude)reports"], capture_output=True,
+                              check=True, cwd=here.parent).stdout
+    except Exception:  # noqa: BLE001
+        return commit
+    return f"{commit}-{hashlib.sha256(diff).hexdigest()[:8]}"
+
+
 def run_dir(cfg) -> Path:
     return Path(cfg.runs_dir) / str(cfg.name) / f"seed{int(cfg.seed)}"
 
@@ -56,6 +78,29 @@ def training_hash(cfg) -> str:
     """Hash of everything that changes the trained weights."""
     return config_hash(cfg.dataset, cfg.observation, cfg.filter, cfg.dynamics, cfg.model, cfg.trainer,
                        cfg.get("character", {}), {"seed": int(cfg.seed)})
+
+
+def trained_store(cfg, thash: str) -> Path | None:
+    """``runs/trained/<training hash>-<code version>/``: the trained weights of one training config under
+    one code version, shared by every row of every ablation that trains the same thing (Tables 3, 4 and 5
+    all train OSDCap on the default config: it is trained once per seed). None outside a git checkout."""
+    version = code_version()
+    if version == "unknown":
+        return None
+    tag = hashlib.sha256(version.encode()).hexdigest()[:8]
+    return Path(cfg.runs_dir) / "trained" / f"{thash}-{tag}"
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    """dst becomes src's content, atomically (a hard link where the filesystem allows, else a copy)."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(src, tmp)
+    except OSError:
+        shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
 
 
 def _device(cfg) -> str:
@@ -145,18 +190,32 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
     final = out / "checkpoints" / "final.ckpt"
     meta_path = out / "train.json"
     train_time = 0.0
+    version = code_version()
+    reused_from = None
     if module.system.trainable and not bool(cfg.get("eval_only", False)):
         prev = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-        if final.exists() and prev.get("hash") == thash:
+        same = prev.get("hash") == thash and prev.get("code_version") == version
+        store = trained_store(cfg, thash)
+        shared = store / "final.ckpt" if store is not None else None
+        if not (final.exists() and same) and shared is not None and shared.exists() and not callbacks:
+            _link_or_copy(shared, final)  # another row (or ablation) trained exactly this already
+            prev = json.loads((store / "train.json").read_text())
+            outputs.write_text(meta_path, json.dumps(prev))
+            reused_from, same = str(store), True
+        if final.exists() and same:
             module.load_state_dict(torch.load(final, map_location="cpu", weights_only=False)["state_dict"])
             train_time = float(prev.get("train_time_s", 0.0))
-            log.info("reusing trained weights %s", final)
+            log.info("reusing trained weights %s", reused_from or final)
         else:
-            if prev.get("hash") != thash and (out / "checkpoints").exists():
+            if not same and (out / "checkpoints").exists():
                 for f in (out / "checkpoints").glob("*.ckpt"):
-                    f.unlink()  # stale checkpoints of another config must not be resumed
+                    f.unlink()  # stale checkpoints of another config or code version must not be resumed
             train_time = train(cfg, module, dm, out, progress, callbacks)
-            outputs.write_text(meta_path, json.dumps({"hash": thash, "train_time_s": train_time}))
+            meta = {"hash": thash, "code_version": version, "train_time_s": train_time}
+            outputs.write_text(meta_path, json.dumps(meta))
+            if shared is not None:
+                _link_or_copy(final, shared)
+                outputs.write_text(store / "train.json", json.dumps(meta))
     module.system.to("cpu")
     test_set, eval_name = dm.test_set, str(cfg.dataset.name)
     if cfg.get("eval_dataset"):  # e.g. train on synthetic, evaluate on the real CMU clips (out of domain)
@@ -177,6 +236,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         "dynamics": str(cfg.dynamics.name), "online": bool(module.system.online), "n_params": n_params,
         "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),
         "metrics": summary, "config_hash": thash, "git_commit": git_commit(),
+        "code_version": version, "weights_from": reused_from,
     }
     outputs.write_table(df, out / "per_sequence.csv", index=False)
     outputs.write_text(out / "metrics.json", json.dumps(result, indent=2))

@@ -4,7 +4,8 @@
   to share one sweep across machines. Its name encodes ablation, dataset, profile and the extra overrides.
 * The grid (rows x seeds) is enqueued once; workers pop WAITING trials atomically, so N workers (processes
   via ``n_workers=N``, or machines running the same command) split the work.
-* Completed trials are never rerun. A killed worker leaves its trial RUNNING; its heartbeat stops, Optuna
+* The study name includes the code version (commit, plus a hash of uncommitted changes): results of
+  older code are never reported as this code's. Completed trials are never rerun. A killed worker leaves its trial RUNNING; its heartbeat stops, Optuna
   marks it FAILED after the grace period and ``RetryHeartbeatStaleTrialCallback`` re-enqueues it, so running the
   same command again finishes the remaining trials (``kill -9`` included).
 * When the grid is complete, ``reports/<ablation>.csv`` is written from the stored trials (pandas).
@@ -93,8 +94,13 @@ def _extra_overrides(overrides: list[str]) -> list[str]:
 
 
 def study_name(cfg, overrides: list[str]) -> str:
+    """``<ablation>-<dataset>-<profile>-<tag>``; the tag hashes the extra overrides and the code version
+    (:func:`osdbench.runner.code_version`): after a code change the same command starts a new study
+    instead of reporting trials that older code made."""
+    from osdbench.runner import code_version
+
     extra = _extra_overrides(overrides)
-    tag = hashlib.sha256(json.dumps(extra).encode()).hexdigest()[:8]
+    tag = hashlib.sha256(json.dumps([extra, code_version()]).encode()).hexdigest()[:8]
     return f"{cfg.ablation.name}-{cfg.dataset.name}-{cfg.get('profile_name', 'default')}-{tag}"
 
 

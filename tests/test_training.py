@@ -30,6 +30,33 @@ def test_run_is_deterministic_and_writes_results(tmp_path, smoke_cache):
     assert c["metrics"] == a["metrics"]
 
 
+def test_rows_that_train_the_same_thing_share_the_weights(tmp_path, smoke_cache, monkeypatch):
+    from osdbench import runner
+
+    a = runner.run(_cfg(tmp_path, smoke_cache, "name=table3/osdcap"), progress=False, print_table=False)
+    calls, real_train = [], runner.train
+    monkeypatch.setattr(runner, "train", lambda *a, **k: calls.append(1) or real_train(*a, **k))
+    # another ablation's row with the same training config: no training, the same numbers
+    b = runner.run(_cfg(tmp_path, smoke_cache, "name=table5/osdcap"), progress=False, print_table=False)
+    assert calls == [] and b["metrics"] == a["metrics"] and b["weights_from"]
+    assert b["train_time_s"] == a["train_time_s"]
+    # other code (a new commit or other uncommitted changes): trained again, in both places
+    monkeypatch.setattr(runner, "code_version", lambda: "0000000")
+    runner.run(_cfg(tmp_path, smoke_cache, "name=table5/osdcap"), progress=False, print_table=False)
+    runner.run(_cfg(tmp_path, smoke_cache, "name=table4/osdcap"), progress=False, print_table=False)
+    assert len(calls) == 1  # table4 then reuses what table5 trained under the new version
+
+
+def test_sweep_study_changes_with_the_code_version(monkeypatch):
+    from osdbench import runner
+    from osdbench.sweep import study_name
+
+    cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
+    a = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke"])
+    monkeypatch.setattr(runner, "code_version", lambda: "0000000")
+    assert study_name(cfg, ["ablation=ckf_ratios", "profile=smoke"]) != a
+
+
 def test_non_learned_rows_do_not_train(tmp_path, smoke_cache):
     from osdbench.runner import run
 
