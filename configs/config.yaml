@@ -10,6 +10,7 @@ defaults:
   - profile: default
   - optional ablation: null
   - optional study: null
+  - optional launcher: null   # local | slurm: sweep workers as submitit jobs (osdbench/launch.py)
 
 # run name (runs/<name>/); derived from the components unless set
 name: ${filter.name}-${dynamics.name}
@@ -26,4 +27,6 @@ reports_dir: reports
 cache_dir: ${oc.env:OSDBENCH_CACHE,.cache/osdbench}
 # sweeps and studies: Optuna RDB storage (SQLite file by default; a postgresql:// URL to share across machines)
 storage: null
-n_workers: 1             # worker processes for `osdbench sweep`
+n_workers: auto          # worker processes for `osdbench sweep`: auto = one per usable core (1 torch thread each)
+threads: auto            # torch threads of `osdbench run`: auto = 1 (the loop's per-frame ops gain nothing from more)
+logger: csv              # csv | tensorboard | mlflow: where Lightning writes training metrics (runs/<name>/seed<k>/)

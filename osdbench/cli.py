@@ -3,6 +3,7 @@
     osdbench config [overrides]                 print the resolved config
     osdbench run [overrides]                    train if needed, evaluate, write runs/<name>/seed<k>/
     osdbench sweep ablation=X [overrides]       every row x seed of a paper table (Optuna grid, resumable)
+    osdbench sweep ablation=X ... --status      its progress, from the storage (any machine)
     osdbench tune study=X [overrides]           Optuna search (TPE + Lightning pruning)
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench data build|show|check|calibrate [overrides]
@@ -36,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     add("run", "train one row if needed, evaluate it, write runs/<name>/seed<k>/")
     sw = add("sweep", "run every row x seed of an ablation table as an Optuna study (resumable)")
     sw.add_argument("--no-progress", action="store_true", help="no progress display")
+    sw.add_argument("--status", action="store_true",
+                    help="print the sweep's progress from its storage (running trials' epoch and step) and exit")
     add("tune", "Optuna study from configs/study/ (best parameters to reports/tune_<study>.yaml)")
     add("report", "render Markdown / LaTeX tables and plots from reports/<ablation>.csv")
     d = sub.add_parser("data", help="build, summarise or calibrate datasets")
@@ -124,7 +127,7 @@ def _dispatch(args) -> int | None:
 
             raise ConfigError(f"sweep needs ablation=<name>; valid ablation choices: "
                               f"{', '.join(group_options('ablation'))}")
-        return sweep.main(overrides, progress=not args.no_progress)
+        return sweep.main(overrides, progress=not args.no_progress, show_status=args.status)
     if cmd == "tune":
         from osdbench import tune
 
@@ -142,8 +145,11 @@ def _dispatch(args) -> int | None:
         print(to_yaml(cfg), end="")
         return 0
     if cmd == "run":
-        from osdbench.runner import run
+        import torch
 
+        from osdbench.runner import resolve_threads, run
+
+        torch.set_num_threads(resolve_threads(cfg))
         run(cfg)
         return 0
     raise ConfigError(f"unknown command {cmd!r}")

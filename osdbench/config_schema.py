@@ -17,7 +17,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 @dataclass(frozen=True)
 class Rule:
     key: str
-    kind: str                                   # int | number | bool | choice | int_list | number_list
+    kind: str                                   # int | number | bool | choice | int_list | number_list | workers
     allowed: str                                # the range, as the message says it
     ok: Callable[[Any], bool] = lambda v: True
     choices: tuple = ()
@@ -33,7 +33,13 @@ RULES: tuple[Rule, ...] = (
          lambda v: len(v) > 0 and len(set(v)) == len(v)),
     Rule("device", "choice", "one of cpu, cuda, auto", choices=("cpu", "cuda", "auto")),
     Rule("compile", "bool", "true or false"),
-    Rule("n_workers", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("n_workers", "workers", "auto or an integer >= 1"),
+    Rule("threads", "workers", "auto or an integer >= 1"),
+    Rule("logger", "choice", "one of csv, tensorboard, mlflow", choices=("csv", "tensorboard", "mlflow")),
+    Rule("launcher.name", "choice", "one of local, slurm", choices=("local", "slurm")),
+    Rule("launcher.workers", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("launcher.timeout_min", "int", "an integer >= 1 (minutes)", lambda v: v >= 1),
+    Rule("launcher.cpus_per_task", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.fps", "number", "a number > 0", positive),
     Rule("dataset.window", "int", "an integer >= 2", lambda v: v >= 2),
     Rule("dataset.stride", "int", "an integer >= 1", lambda v: v >= 1),
@@ -95,6 +101,8 @@ def _typed(kind: str, v: Any) -> tuple[bool, Any]:
 
 
 def _check(rule: Rule, v: Any) -> bool:
+    if rule.kind == "workers":
+        return v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and v >= 1)
     if rule.kind == "choice":
         return v in rule.choices
     if rule.kind in ("int_list", "number_list"):

@@ -57,7 +57,12 @@ def git_commit() -> str:
 def code_version() -> str:
     """What results depend on besides the config: :func:`git_commit`, and for a dirty checkout a hash of
     its uncommitted changes (tracked files outside ``reports/``). Trained weights are reused, and a sweep's
-    trials resumed, only under the same code version; "unknown" outside a git checkout."""
+    trials resumed, only under the same code version; "unknown" outside a git checkout.
+
+    A sweep pins it for its workers and jobs in ``OSDBENCH_CODE_VERSION`` (they must all name one study)."""
+    pinned = os.environ.get("OSDBENCH_CODE_VERSION")
+    if pinned:
+        return pinned
     commit = git_commit()
     if not commit.endswith("-dirty"):
         return commit
@@ -103,6 +108,50 @@ def _link_or_copy(src: Path, dst: Path) -> None:
     os.replace(tmp, dst)
 
 
+#: logger= -> (Lightning logger class path, the package it needs, the extra that installs it)
+LOGGERS = {"csv": ("lightning.pytorch.loggers.CSVLogger", None, None),
+           "tensorboard": ("lightning.pytorch.loggers.TensorBoardLogger", "tensorboard", "tracking"),
+           "mlflow": ("lightning.pytorch.loggers.MLFlowLogger", "mlflow", "tracking")}
+
+
+def make_logger(cfg, out: Path):
+    """The Lightning logger of ``cfg.logger``: ``csv`` -> ``<run>/logs/metrics.csv``; ``tensorboard`` ->
+    event files in ``<run>/tensorboard/`` (``tensorboard --logdir runs``); ``mlflow`` -> :func:`mlflow_uri`
+    (experiment = the run's name, run = seed<k>). A missing package is one line naming the extra to install."""
+    import importlib.util
+
+    from osdbench.config import ConfigError
+
+    kind = str(cfg.get("logger", "csv"))
+    if kind not in LOGGERS:
+        raise ConfigError(f"logger must be one of {', '.join(LOGGERS)}, got {kind!r}")
+    _, package, extra = LOGGERS[kind]
+    if package and importlib.util.find_spec(package) is None:
+        raise ConfigError(f'logger={kind} needs the {package} package: pip install -e ".[{extra}]"')
+    from lightning.pytorch import loggers
+
+    if kind == "tensorboard":
+        return loggers.TensorBoardLogger(str(out), name="tensorboard", version="", default_hp_metric=False)
+    if kind == "mlflow":
+        return loggers.MLFlowLogger(experiment_name=str(cfg.name), run_name=f"seed{int(cfg.seed)}",
+                                    tracking_uri=mlflow_uri(cfg))
+    return loggers.CSVLogger(str(out), name="logs", version="")
+
+
+def mlflow_uri(cfg) -> str:
+    """MLflow's tracking store for ``logger=mlflow``: ``sqlite:///<runs_dir>/mlflow.db`` (MLflow 3 has put its
+    file store in maintenance mode), viewed with ``mlflow ui --backend-store-uri sqlite:///runs/mlflow.db``."""
+    Path(cfg.runs_dir).mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{(Path(cfg.runs_dir) / 'mlflow.db').resolve()}"
+
+
+def resolve_threads(cfg) -> int:
+    """``threads``: auto = 1 (one frame of the loop is hundreds of small ops: a second thread only adds
+    synchronisation -- measured in the README's Performance section), or the integer given."""
+    n = cfg.get("threads", "auto")
+    return 1 if str(n) == "auto" else int(n)
+
+
 def _device(cfg) -> str:
     dev = str(cfg.device)
     if dev == "auto":
@@ -125,11 +174,11 @@ def _checkpoint_io():
 
 
 def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: bool = True,
-          callbacks: list | None = None) -> float:
-    """Fit with Lightning; returns the training wall time in seconds."""
+          callbacks: list | None = None, observers: list | None = None) -> float:
+    """Fit with Lightning; returns the training wall time in seconds. ``callbacks`` may steer training
+    (pruning: they turn validation on); ``observers`` only watch it (progress reports)."""
     import lightning as L
     from lightning.pytorch.callbacks import ModelCheckpoint
-    from lightning.pytorch.loggers import CSVLogger
 
     for name in ("lightning.pytorch", "lightning.fabric", "lightning.pytorch.utilities.rank_zero"):
         logging.getLogger(name).setLevel(logging.WARNING)  # Lightning resets these to INFO on import
@@ -138,13 +187,13 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
     ckpt_cb = [ModelCheckpoint(dirpath=ckpt_dir, filename="epoch{epoch}", save_last=True,
                                  auto_insert_metric_name=False)]
     callbacks_extra = list(callbacks or [])
-    callbacks = ckpt_cb + callbacks_extra
+    callbacks = ckpt_cb + callbacks_extra + list(observers or [])
     validate = bool(t.get("validate", False)) or bool(callbacks_extra)
     dev = _device(cfg)
     trainer = L.Trainer(
         max_epochs=int(t.max_epochs), accelerator="gpu" if dev == "cuda" else "cpu", devices=1,
         gradient_clip_val=float(t.grad_clip), deterministic=bool(t.deterministic),
-        logger=CSVLogger(str(out), name="logs", version=""), callbacks=callbacks,
+        logger=make_logger(cfg, out), callbacks=callbacks,
         enable_progress_bar=progress, log_every_n_steps=int(t.log_every_n_steps),
         limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0,
         limit_val_batches=1.0 if validate else 0,
@@ -172,8 +221,12 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
     return elapsed
 
 
-def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | None = None) -> dict:
-    """Train (when the row has learnable parts and no matching checkpoint) and evaluate one row."""
+def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | None = None,
+        on_progress=None) -> dict:
+    """Train (when the row has learnable parts and no matching checkpoint) and evaluate one row.
+
+    ``on_progress(dict)``, when given, hears the training's epoch and step (:class:`osdbench.progress.
+    TrialProgress`) and ``{"phase": "evaluating"}`` before the evaluation."""
     import lightning as L
 
     warnings.filterwarnings("ignore", ".*does not have many workers.*")
@@ -210,13 +263,20 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
             if not same and (out / "checkpoints").exists():
                 for f in (out / "checkpoints").glob("*.ckpt"):
                     f.unlink()  # stale checkpoints of another config or code version must not be resumed
-            train_time = train(cfg, module, dm, out, progress, callbacks)
+            observers = []
+            if on_progress is not None:
+                from osdbench.progress import TrialProgress
+
+                observers.append(TrialProgress(on_progress))
+            train_time = train(cfg, module, dm, out, progress, callbacks, observers)
             meta = {"hash": thash, "code_version": version, "train_time_s": train_time}
             outputs.write_text(meta_path, json.dumps(meta))
             if shared is not None:
                 _link_or_copy(final, shared)
                 outputs.write_text(store / "train.json", json.dumps(meta))
     module.system.to("cpu")
+    if on_progress is not None:
+        on_progress({"phase": "evaluating"})
     test_set, eval_name = dm.test_set, str(cfg.dataset.name)
     if cfg.get("eval_dataset"):  # e.g. train on synthetic, evaluate on the real CMU clips (out of domain)
         eval_name = str(cfg.eval_dataset)

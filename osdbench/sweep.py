@@ -49,7 +49,7 @@ def _storage_error(url: str, e: Exception) -> Exception:
     where = url[len("sqlite:///"):] if url.startswith("sqlite:///") else url
     if isinstance(e, ModuleNotFoundError) or "No module named" in msg or "Failed to import DB access" in msg:
         return ConfigError(f"storage={url}: the database driver is not installed ({msg}); for PostgreSQL run "
-                           "pip install psycopg2-binary")
+                           "pip install -e \".[postgres]\" (or pip install \"psycopg[binary]\")")
     if "Can't load plugin" in msg or "Could not parse" in msg:
         return ConfigError(f"storage={url}: unknown database URL (scheme {scheme!r}); use sqlite:///path/to/file.db "
                            "or postgresql://user:password@host/database")
@@ -86,7 +86,7 @@ def make_storage(url: str) -> RDBStorage:
 
 #: overrides that change where or how fast results are made, never the results: not part of a study's identity
 NOT_IDENTITY = ("ablation=", "n_workers=", "storage=", "device=", "reports_dir=", "runs_dir=", "cache_dir=",
-                "compile=", "plots=")
+                "compile=", "plots=", "launcher=", "launcher.", "logger=", "threads=")
 
 
 def _extra_overrides(overrides: list[str]) -> list[str]:
@@ -145,7 +145,7 @@ def ensure_grid(study, cfg) -> int:
 def row_config(cfg, overrides: list[str], row: int, seed: int):
     r = cfg.ablation.rows[row]
     name = f"{cfg.ablation.name}-{cfg.get('profile_name', 'default')}/{slug(r.name)}"
-    base = [o for o in overrides if not o.startswith(("n_workers=", "storage="))]
+    base = [o for o in overrides if not o.startswith(("n_workers=", "storage=", "launcher=", "launcher."))]
     return compose(base + list(r.overrides) + [f"seed={seed}", f"name={name}"])
 
 
@@ -162,8 +162,19 @@ def objective_factory(cfg, overrides):
         done = _trial_keys(trial.study, (TrialState.COMPLETE,)).get((row, seed))
         if done:  # another worker finished this grid point while we were starting: never run it twice
             raise optuna.TrialPruned(f"grid point {(row, seed)} already complete (trial {done[0].number})")
+        # two queued copies of one point (a heartbeat retry racing a restarted sweep's enqueue) can be popped by
+        # two workers: both are RUNNING when they get here, and only the one that started first (then the lower
+        # number) runs it; a stale first one is failed by its heartbeat and retried later
+        running = _trial_keys(trial.study, (TrialState.RUNNING,)).get((row, seed), [])
+        mine = next((t for t in running if t.number == trial.number), None)
+        me = (mine.datetime_start, trial.number) if mine is not None and mine.datetime_start else None
+        first = [t.number for t in running if t.number != trial.number and me is not None and t.datetime_start
+                 and (t.datetime_start, t.number) < me]
+        if first:
+            raise optuna.TrialPruned(f"grid point {(row, seed)} is being run by trial {first[0]}")
         rcfg = row_config(cfg, overrides, row, seed)
-        result = run(rcfg, progress=False, print_table=False)
+        result = run(rcfg, progress=False, print_table=False,
+                     on_progress=lambda p: trial.set_user_attr("progress", p))
         trial.set_user_attr("result", json.dumps(result))
         trial.set_user_attr("row_name", str(cfg.ablation.rows[row].name))
         return float(result["metrics"]["mpjpe"]["mean"])
@@ -171,16 +182,54 @@ def objective_factory(cfg, overrides):
     return objective
 
 
-def load_study(cfg, overrides, create: bool = True):
+def load_study(cfg, overrides):
+    """The sweep's study (created on first use)."""
     storage = make_storage(storage_url(cfg))
     name = study_name(cfg, overrides)
     rows = list(range(len(cfg.ablation.rows)))
     sampler = optuna.samplers.GridSampler({"row": rows, "seed": all_seeds(cfg)}, seed=0)
     return optuna.create_study(study_name=name, storage=storage, sampler=sampler, direction="minimize",
-                               load_if_exists=create)
+                               load_if_exists=True)
 
 
-def worker(overrides: list[str], quiet: bool = True, on_progress=None) -> None:
+#: a live trial records its first heartbeat within milliseconds of being popped; one without any heartbeat
+#: this long after its start lost its worker in between (Optuna's fail_stale_trials skips such trials)
+ORPHAN_S = 60
+
+
+def fail_orphaned_trials(study) -> int:
+    """Fail and re-enqueue RUNNING trials that never recorded a heartbeat and started over ``ORPHAN_S`` ago
+    (their worker was killed between popping the trial and its first heartbeat; without this the grid
+    would wait for them forever). Returns how many. Reads Optuna's heartbeat table (RDB storages only)."""
+    import datetime
+
+    storage = study._storage
+    storage = getattr(storage, "_backend", storage)  # a cached storage wraps the RDB one
+    if not isinstance(storage, RDBStorage):
+        return 0
+    from optuna.storages._rdb import models
+
+    import os
+
+    wait_s = float(os.environ.get("OSDBENCH_ORPHAN_S", ORPHAN_S))  # tests shorten it
+    cutoff = datetime.datetime.now() - datetime.timedelta(seconds=wait_s)
+    session = storage.scoped_session()
+    try:
+        beaten = {tid for (tid,) in session.query(models.TrialHeartbeatModel.trial_id)}
+        orphans = [t for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+                   if t._trial_id not in beaten and t.datetime_start is not None and t.datetime_start < cutoff]
+    finally:
+        session.close()
+    retry = RetryHeartbeatStaleTrialCallback(max_retry=3)
+    for t in orphans:
+        if storage.set_trial_state_values(t._trial_id, TrialState.FAIL):
+            retry(study, storage.get_trial(t._trial_id))
+            log.warning("trial %d never sent a heartbeat (its worker died as it started): failed and re-queued",
+                        t.number)
+    return len(orphans)
+
+
+def worker(overrides: list[str], quiet: bool = True) -> None:
     """Pop and run WAITING trials until the grid is complete (waits for other workers' trials)."""
     optuna.logging.set_verbosity(optuna.logging.WARNING if quiet else optuna.logging.INFO)
     logging.getLogger("osdbench").setLevel(logging.WARNING)
@@ -195,12 +244,11 @@ def worker(overrides: list[str], quiet: bool = True, on_progress=None) -> None:
         with warnings.catch_warnings():  # experimental API since Optuna 2.9, stable in practice
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             optuna.storages.fail_stale_trials(study)  # killed workers' trials -> FAILED -> re-enqueued
+        fail_orphaned_trials(study)
         waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
         complete = _trial_keys(study, (TrialState.COMPLETE,))
         if len(complete) >= total:
             return
-        if on_progress:
-            on_progress()
         if waiting:
             study.optimize(objective, n_trials=1, catch=())
             continue
@@ -209,8 +257,68 @@ def worker(overrides: list[str], quiet: bool = True, on_progress=None) -> None:
         time.sleep(HEARTBEAT_S)  # other workers' trials are running (or a killed one awaits its grace)
 
 
+def single_thread() -> None:
+    """One torch (and OpenMP / MKL) thread in this process: a sweep runs one worker per core, and this
+    loop's small per-frame ops gain nothing from a second thread while two would oversubscribe the cores."""
+    import os
+
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def die_with_parent() -> None:
+    """Linux: this worker process is killed when the sweep that spawned it dies (``kill -9`` of the sweep
+    included), so no orphaned worker trains on; its running trial is retried when the sweep is resumed."""
+    import os
+    import signal
+
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: workers finish their trial and then find the grid done
+        return
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _worker_entry(overrides):
+    die_with_parent()
+    single_thread()
     worker(overrides)
+
+
+def worker_job(overrides: list[str]) -> int:
+    """What a launcher job runs (``osdbench/launch.py``): one single-threaded worker; the job that finds
+    the grid complete writes the table. Returns how many grid points are complete."""
+    single_thread()
+    worker(overrides)
+    cfg = compose(overrides)
+    study = load_study(cfg, overrides)
+    done, _, _ = progress_counts(study, cfg)
+    if done == len(grid(cfg)):
+        _finish(cfg, study)
+    return done
+
+
+def usable_cores() -> int:
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def resolve_workers(cfg, left: int) -> int:
+    """``n_workers``: an integer, or ``auto`` = one worker per usable core; never more than the grid
+    points left to run (at least 1)."""
+    n = cfg.get("n_workers", "auto")
+    n = usable_cores() if str(n) == "auto" else int(n)
+    return max(1, min(n, max(1, left)))
 
 
 def progress_counts(study, cfg) -> tuple[int, int, int]:
@@ -220,48 +328,145 @@ def progress_counts(study, cfg) -> tuple[int, int, int]:
     return done, running, total - done - running
 
 
-def main(overrides: list[str], progress: bool = True) -> int:
-    from tqdm import tqdm
+class ProgressBar:
+    """The sweep's bar: completed trials, and for each running trial its row, seed, epoch and step (from the
+    storage, so workers in other processes or on other machines show too), and an ETA."""
 
+    def __init__(self, study, cfg, workers: int, enabled: bool):
+        from tqdm import tqdm
+
+        self.study, self.cfg, self.workers = study, cfg, workers
+        self.rows = [str(r.name) for r in cfg.ablation.rows]
+        done, _, _ = progress_counts(study, cfg)
+        self.bar = tqdm(total=len(grid(cfg)), initial=done, desc=cfg.ablation.name, disable=not enabled,
+                        unit="trial", dynamic_ncols=True)
+
+    def update(self) -> None:
+        from osdbench.progress import describe, eta_seconds, format_eta
+
+        if self.bar.disable:
+            return
+        d, r, left = progress_counts(self.study, self.cfg)
+        running = [describe(t, self.rows) for t in self.study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))]
+        eta = format_eta(eta_seconds(self.study, grid(self.cfg), self.workers))
+        self.bar.n = d
+        self.bar.set_postfix_str(f"running {r}" + (f" [{'; '.join(running)}]" if running else "")
+                                 + f", left {left}, {eta}")
+        self.bar.refresh()
+
+    def close(self) -> None:
+        self.update()
+        self.bar.close()
+
+
+def status(overrides: list[str]) -> int:
+    """``osdbench sweep ablation=X ... --status``: the grid's progress from the storage; starts nothing."""
+    from osdbench.progress import describe, eta_seconds, format_eta
+
+    cfg = compose(overrides)
+    storage = make_storage(storage_url(cfg))
+    name = study_name(cfg, overrides)
+    if name not in optuna.get_all_study_names(storage):
+        print(f"sweep {name}: not started (storage {storage_url(cfg)})")
+        return 1
+    study = optuna.load_study(study_name=name, storage=storage)
+    d, r, waiting = progress_counts(study, cfg)
+    failed = len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,)))
+    total = len(grid(cfg))
+    print(f"sweep {name}: {d}/{total} done, {r} running, {waiting} to run, {failed} failed attempts; "
+          f"{format_eta(eta_seconds(study, grid(cfg), max(1, r)))} at {max(1, r)} worker(s)")
+    rows = [str(x.name) for x in cfg.ablation.rows]
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        print(f"  running  {describe(t, rows)}")
+    return 0
+
+
+def main(overrides: list[str], progress: bool = True, show_status: bool = False) -> int:
+    if show_status:
+        return status(overrides)
+    import os
+
+    from osdbench.runner import code_version
+
+    os.environ["OSDBENCH_CODE_VERSION"] = code_version()  # every worker and job of this sweep: one study
     cfg = compose(overrides)
     study = load_study(cfg, overrides)
     n_new = ensure_grid(study, cfg)
     done, running, left = progress_counts(study, cfg)
     print(f"sweep {study.study_name}: {len(grid(cfg))} trials ({len(cfg.ablation.rows)} rows x "
           f"{len(all_seeds(cfg))} seeds), {done} done, {n_new} newly queued; storage {storage_url(cfg)}")
-    n_workers = max(1, int(cfg.n_workers))
-    if n_workers == 1:  # in this process: a kill stops everything, the next run resumes
-        bar = tqdm(total=len(grid(cfg)), initial=done, desc=cfg.ablation.name, disable=not progress, unit="trial")
-
-        def update():
-            d, r, left = progress_counts(study, cfg)
-            bar.n = d
-            bar.set_postfix_str(f"running {r}, left {left}")
-            bar.refresh()
-
-        worker(overrides, on_progress=update)
-        update()
-        bar.close()
-        return _finish(cfg, study)
+    if cfg.get("launcher") is not None:
+        return _launch(cfg, overrides, study, progress)
+    n_workers = resolve_workers(cfg, left + running)
+    if done < len(grid(cfg)):
+        print(f"{n_workers} worker process(es), 1 torch thread each ({usable_cores()} usable cores)", flush=True)
+    bar = ProgressBar(study, cfg, n_workers, progress)
     from osdbench.data.datasets import load_dataset
 
-    load_dataset(cfg)  # build the dataset cache once, before the workers start
+    load_dataset(cfg)  # build the dataset cache once, before any worker starts
+    if n_workers == 1:  # in this process (a kill stops everything; the next run resumes); the bar on a thread
+        import threading
+
+        stop = threading.Event()
+
+        def refresh():
+            while not stop.wait(2.0):
+                bar.update()
+
+        th = threading.Thread(target=refresh, daemon=True)
+        th.start()
+        single_thread()
+        try:
+            worker(overrides)
+        finally:
+            stop.set()
+            th.join(timeout=5)
+        bar.close()
+        return _finish(cfg, study)
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=_worker_entry, args=(list(overrides),), daemon=False) for _ in range(n_workers)]
     for p in procs:
         p.start()
-    bar = tqdm(total=len(grid(cfg)), initial=done, desc=cfg.ablation.name, disable=not progress, unit="trial")
     try:
         while any(p.is_alive() for p in procs):
             time.sleep(1.0)
-            d, r, left = progress_counts(study, cfg)
-            bar.n = d
-            bar.set_postfix_str(f"running {r}, left {left}")
-            bar.refresh()
+            bar.update()
     finally:
         for p in procs:
             p.join(timeout=0.1)
     bar.close()
+    return _finish(cfg, study)
+
+
+def _launch(cfg, overrides, study, progress: bool) -> int:
+    """Submit the workers through submitit (``osdbench/launch.py``); wait for local jobs, return at once for
+    SLURM (follow with ``--status``; the last job writes the table)."""
+    from osdbench import launch
+    from osdbench.data.datasets import load_dataset
+
+    warning = launch.shared_storage_warning(cfg, storage_url(cfg))
+    if warning:
+        print(warning, flush=True)
+    load_dataset(cfg)  # the cache is built once here, not by every job
+    jobs = launch.submit(cfg, overrides)
+    ids = ", ".join(str(j.job_id) for j in jobs)
+    print(f"submitted {len(jobs)} {cfg.launcher.name} job(s): {ids} (logs in {cfg.launcher.folder}/<job id>/)",
+          flush=True)
+    if str(cfg.launcher.name) == "slurm":
+        print("follow it with the same command and --status; the job that completes the grid writes the table")
+        return 0
+    bar = ProgressBar(study, cfg, len(jobs), progress)
+    while not all(j.done() for j in jobs):
+        time.sleep(1.0)
+        bar.update()
+    bar.close()
+    for j in jobs:
+        if j.state not in ("DONE", "FINISHED", "COMPLETED"):
+            try:
+                j.result()
+            except Exception as e:  # noqa: BLE001 - report the job's own error line
+                print(f"job {j.job_id} failed: {str(e).strip().splitlines()[-1] if str(e).strip() else e}",
+                      flush=True)
     return _finish(cfg, study)
 
 
