@@ -12,7 +12,10 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
   (``train_throughput_compiled`` with ``--compile``);
 * ``eval_throughput/<filter>``: frames per second of the non-learned rows;
 * ``sweep_wall/ckf_ratios`` (``--sweep``): wall time of ``osdbench sweep ablation=ckf_ratios
-  profile=default`` in a scratch directory.
+  profile=default`` in a scratch directory;
+* ``sweep_throughput/n_workers=1|auto`` (``--parts throughput``): trials per hour of the same sweep with
+  short trainings (4 batches per epoch, one seed: 8 trials, 6 of them trained), one worker against one
+  per core -- the scale-out figure, start-up costs included.
 
 The analytical floor beside each network figure: ``flops_per_frame`` and ``weight_bytes_per_frame``
 of its linear layers, the machine's limits measured here on the same thread count (``peak_gflops``:
@@ -287,6 +290,32 @@ def bench_sweep(rows, threads):
                  "unit": "s", "median": wall, "p95": wall})
 
 
+def bench_sweep_throughput(rows, quick: bool):
+    """Trials per hour of a short ckf_ratios sweep at n_workers=1 and auto (fresh scratch directories)."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from osdbench.sweep import usable_cores
+
+    short = ["profile=smoke", "trainer.limit_train_batches=2"] if quick else [
+        "profile=default", "trainer.limit_train_batches=4"]
+    for workers in ("1", "auto"):
+        with tempfile.TemporaryDirectory() as tmp:
+            args = [sys.executable, "-m", "osdbench.cli", "sweep", "ablation=ckf_ratios", *short, "seeds=[0]",
+                    f"n_workers={workers}", f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports",
+                    f"cache_dir={tmp}/cache", "--no-progress"]
+            build = [sys.executable, "-m", "osdbench.cli", "data", "build", *short, f"cache_dir={tmp}/cache"]
+            subprocess.run(build, check=True, capture_output=True)  # the dataset cache outside the timing
+            t0 = time.perf_counter()
+            subprocess.run(args, check=True, capture_output=True)
+            wall = time.perf_counter() - t0
+        n = usable_cores() if workers == "auto" else 1
+        rows.append({"name": f"sweep_throughput/n_workers={workers}", "size": short[0].split("=")[1], "batch": "-",
+                     "torch_threads": 1, "unit": "trials/h", "median": 8 * 3600 / wall, "p95": 8 * 3600 / wall,
+                     "setup_s": wall, "workers": n})
+
+
 # ---------------------------------------------------------------------------------------------
 def compare(current: pd.DataFrame, baseline: pd.DataFrame) -> pd.DataFrame:
     """Rows present in both, side by side, with the speed-up (higher is better for every unit)."""
@@ -331,6 +360,7 @@ PARTS = {  # part -> the row names it writes
     "eval": ("eval_throughput/",),
     "training": ("train_throughput/",),
     "sweep": ("sweep_wall/",),
+    "throughput": ("sweep_throughput/",),
 }
 DEFAULT_PARTS = ("online", "priors", "eval", "training")
 
@@ -376,6 +406,8 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
     jobs.append(("compiled", "training throughput, compiled", all_threads, True,
                  lambda: bench_training(rows, sizes, all_threads, *train_args, compiled=True)))
     jobs.append(("sweep", "ckf_ratios sweep (long)", all_threads, True, lambda: bench_sweep(rows, all_threads)))
+    jobs.append(("throughput", "sweep throughput, 1 worker and one per core", 1, True,
+                 lambda: bench_sweep_throughput(rows, quick)))
     jobs = [j for j in jobs if j[0] in selected]
     bar = tqdm(jobs, desc="bench", unit="part", disable=quick)
     for _, label, threads, grad, job in bar:

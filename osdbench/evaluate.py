@@ -17,7 +17,8 @@ def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_ou
     Metrics are computed over frames ``from_frame`` ... T-1 (1: the authors' protocol, frame 0 is the
     given start and scores nothing). Returns (per-window DataFrame with one column per metric and a
     ``window`` name column,
-    dict of kept outputs for the first ``keep_outputs`` windows: q, q_obs, q_gt, k_diag).
+    dict of kept outputs for the first ``keep_outputs`` windows: q, q_obs, q_gt (B, T, 67), k_diag,
+    p, p_gt (B, T, 26, 3) predicted and ground-truth keypoints, contacts (B, T, 2)).
     """
     system.eval()
     rows = []
@@ -35,7 +36,8 @@ def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_ou
         if keep_outputs and lo < keep_outputs:
             take = slice(0, min(keep_outputs - lo, obs.shape[0]))
             for key, val in (("q", out["q"]), ("q_obs", obs), ("q_gt", tens["q"][sl]),
-                             ("k_diag", out.get("k_diag"))):
+                             ("k_diag", out.get("k_diag")), ("p", pred), ("p_gt", tens["keypoints"][sl]),
+                             ("contacts", tens["contacts"][sl])):
                 if val is not None:
                     kept.setdefault(key, []).append(val[take].cpu().numpy())
     df = pd.concat(rows, ignore_index=True)

@@ -56,13 +56,23 @@ def gain_input_dim(form: str, state_dim: int) -> int:
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
 
 
+def product_differences(*pairs: tuple[torch.Tensor, torch.Tensor]) -> list[torch.Tensor]:
+    """:func:`osdbench.state.product_difference` of several (to, from) pairs of (B, 67) in one batched call
+    (one frame needs five: a step is hundreds of small ops, so fewer and larger ones are faster)."""
+    d = state.product_difference(torch.stack([a for a, _ in pairs]), torch.stack([b for _, b in pairs]))
+    return list(d.unbind(0))
+
+
 def state_vector(form: str, q: torch.Tensor, qd: torch.Tensor, obs: torch.Tensor,
                  keypoints: torch.Tensor | None = None, contacts: torch.Tensor | None = None,
-                 com: torch.Tensor | None = None) -> torch.Tensor:
+                 com: torch.Tensor | None = None, obs_difference: torch.Tensor | None = None) -> torch.Tensor:
     """(B, state_vector_dim) from q_t (B, 67), qd_t (B, 66), the observation of frame t+1 (B, 67) and, for
-    the authors' form, keypoints of q_t (B, 26, 3), last contacts (B, 2) and centre of mass (B, 3)."""
+    the authors' form, keypoints of q_t (B, 26, 3), last contacts (B, 2), centre of mass (B, 3) and
+    optionally ``product_difference(obs, q)`` (B, 67) when already computed."""
     if form == "authors":
-        return torch.cat([keypoints.flatten(1), q, qd, obs, state.product_error(obs, q), contacts, com], -1)
+        d = state.product_difference(obs, q) if obs_difference is None else obs_difference
+        pose_error = state.compose_qd(state.root_position(d), state.root_quat(d)[..., :3], d[..., state.JOINT_ANGLES])
+        return torch.cat([keypoints.flatten(1), q, qd, obs, pose_error, contacts, com], -1)
     return torch.cat([q, qd, obs - q], -1)
 
 
@@ -75,11 +85,13 @@ def observation_differences(form: str, obs: torch.Tensor, q: torch.Tensor, predi
 
 def gain_input(form: str, state_vec: torch.Tensor, q: torch.Tensor, qd: torch.Tensor, q_prev: torch.Tensor,
                q_prior: torch.Tensor, obs_diff: torch.Tensor, innovation: torch.Tensor,
-               last_obs_diff: torch.Tensor | None = None, last_innovation: torch.Tensor | None = None
-               ) -> torch.Tensor:
+               last_obs_diff: torch.Tensor | None = None, last_innovation: torch.Tensor | None = None,
+               evolution: torch.Tensor | None = None, update: torch.Tensor | None = None) -> torch.Tensor:
     """(B, gain_input_dim) for the GRU. q_prev = q_{t-1|t-1}, q_prior = q_{t|t-1} (B, 67); obs_diff and
-    innovation of this frame (B, 67); the authors' form reads last frame's (``last_*``) instead."""
+    innovation of this frame (B, 67); the authors' form reads last frame's (``last_*``) instead, and the
+    product differences q - q_prev (``evolution``) and q - q_prior (``update``) when already computed."""
     if form == "authors":
-        return torch.cat([state_vec, last_obs_diff, last_innovation, state.product_difference(q, q_prev),
-                          state.product_difference(q, q_prior)], -1)
+        if evolution is None or update is None:
+            evolution, update = product_differences((q, q_prev), (q, q_prior))
+        return torch.cat([state_vec, last_obs_diff, last_innovation, evolution, update], -1)
     return torch.cat([q, qd, q - q_prev, q - q_prior, innovation, obs_diff], -1)

@@ -57,10 +57,16 @@ def describe(t, row_names: list[str]) -> str:
 
 
 def eta_seconds(study, grid_points: list[tuple[int, int]], workers: int) -> float | None:
-    """Remaining time: each grid point not yet complete costs its row's mean completed duration (the mean of
-    all completed trials for rows with none yet), spread over ``workers``; a running trial counts half."""
+    """Remaining time: each grid point not yet complete costs its row's mean completed duration; a row with
+    none yet costs the longest known (a completed row's mean or a running trial's time so far: untrained rows
+    finish in a second and must not make a trained row look cheap); spread over ``workers``; a running trial
+    counts half."""
+    import datetime
+
     done: dict[int, list[float]] = {}
     complete, running = set(), set()
+    elapsed = [0.0]
+    now = datetime.datetime.now()
     for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING)):
         p = _params(t)
         if "row" not in p:
@@ -72,15 +78,17 @@ def eta_seconds(study, grid_points: list[tuple[int, int]], workers: int) -> floa
                 done.setdefault(key[0], []).append((t.datetime_complete - t.datetime_start).total_seconds())
         else:
             running.add(key)
-    durations = [d for ds in done.values() for d in ds]
-    if not durations:
+            if t.datetime_start:
+                elapsed.append((now - t.datetime_start).total_seconds())
+    if not done:
         return None
-    overall = sum(durations) / len(durations)
+    means = {row: sum(ds) / len(ds) for row, ds in done.items()}
+    unknown = max([*means.values(), *elapsed])
     left = 0.0
     for row, seed in grid_points:
         if (row, seed) in complete:
             continue
-        cost = sum(done[row]) / len(done[row]) if row in done else overall
+        cost = means.get(row, unknown)
         left += cost * (0.5 if (row, seed) in running else 1.0)
     return left / max(1, workers)
 

@@ -217,7 +217,15 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
     dt = 1.0 / float(rcfg.dataset.fps)
     t = np.arange(kept["q"].shape[1]) * dt
     paths = []
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    # the lowest point of the left foot: the observation's by the average skeleton (the TRACE rows' FK)
+    from osdbench.simulators.kinematics import ForwardKinematics
+    from osdbench.simulators.skeleton import CONTACT_KEYPOINTS
+
+    left = list(CONTACT_KEYPOINTS[0])
+    foot = {"q_gt": kept["p_gt"][0][:, left, 2].min(-1), "q": kept["p"][0][:, left, 2].min(-1),
+            "q_obs": ForwardKinematics()(torch.from_numpy(kept["q_obs"][0]).float())[:, left, 2].min(-1)[0].numpy()}
+    stance = kept["contacts"][0][:, 0] > 0.5
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
     for key, lab, col in (("q_gt", "ground truth", "tab:red"), ("q_obs", "observation", "tab:purple"),
                           ("q", "OSDCap (ours)", "tab:cyan")):
         q = torch.from_numpy(kept[key][0]).double()
@@ -225,10 +233,19 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
         axes[0].plot(root[:, 0], root[:, 1], label=lab, color=col)
         axes[1].plot(t, root[:, 2], color=col)
         axes[2].plot(t, state.joint_angles(q)[:, 1, 1].numpy(), color=col)  # left knee flexion
+        axes[3].plot(t, foot[key], color=col)
+    axes[3].fill_between(t, 0, 1, where=stance, transform=axes[3].get_xaxis_transform(), color="0.9",
+                         label="GT contact")
+    gap = {k: 1000 * float(np.mean(foot[k][stance] - foot["q_gt"][stance])) if stance.any() else float("nan")
+           for k in ("q", "q_obs")}
     axes[0].set(title="root path (top view) [m]", xlabel="x", ylabel="y")
     axes[0].axis("equal")
     axes[1].set(title="root height [m]", xlabel="time [s]")
     axes[2].set(title="left knee flexion [rad]", xlabel="time [s]")
+    axes[3].set(title=f"left foot, lowest point [m]\nduring contact vs GT: OSDCap {gap['q']:+.0f} mm, "
+                      f"obs. {gap['q_obs']:+.0f} mm", xlabel="time [s]")
+    axes[3].title.set_fontsize(8.5)
+    axes[3].legend(fontsize=7, loc="upper right")
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{dm.test_set.names[0]} ({rcfg.dataset.name}, profile {rcfg.profile_name})", fontsize=9)
     fig.tight_layout()

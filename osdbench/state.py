@@ -203,25 +203,23 @@ def matrix_to_quat(m: torch.Tensor) -> torch.Tensor:
 # =========================================================================================
 # Euler ZXY (each joint: revolute Z, then X, then Y, intrinsic)
 # =========================================================================================
-def _axis_rotation(angle: torch.Tensor, axis: int) -> torch.Tensor:
-    c, s = torch.cos(angle), torch.sin(angle)
-    o, z = torch.ones_like(angle), torch.zeros_like(angle)
-    if axis == 0:
-        rows = [o, z, z, z, c, -s, z, s, c]
-    elif axis == 1:
-        rows = [c, z, s, z, o, z, -s, z, c]
-    else:
-        rows = [c, -s, z, s, c, z, z, z, o]
-    return torch.stack(rows, -1).reshape(*angle.shape, 3, 3)
-
-
 def euler_zxy_to_matrix(angles: torch.Tensor) -> torch.Tensor:
-    """Euler angles (..., 3) = (z, x, y) -> R = Rz(z) @ Rx(x) @ Ry(y), (..., 3, 3)."""
-    return (
-        _axis_rotation(angles[..., 0], 2)
-        @ _axis_rotation(angles[..., 1], 0)
-        @ _axis_rotation(angles[..., 2], 1)
-    )
+    """Euler angles (..., 3) = (a, b, c) about (z, x, y) -> R = Rz(a) @ Rx(b) @ Ry(c), (..., 3, 3).
+
+    The product written out (one cos, one sin, one stack: forward kinematics calls this every frame)::
+
+        [[ca cc - sa sb sc, -sa cb, ca sc + sa sb cc],
+         [sa cc + ca sb sc,  ca cb, sa sc - ca sb cc],
+         [-cb sc,            sb,    cb cc           ]]
+    """
+    c, s = torch.cos(angles), torch.sin(angles)
+    ca, cb, cc = c.unbind(-1)
+    sa, sb, sc = s.unbind(-1)
+    sb_sc, sb_cc = sb * sc, sb * cc
+    rows = [ca * cc - sa * sb_sc, -sa * cb, ca * sc + sa * sb_cc,
+            sa * cc + ca * sb_sc, ca * cb, sa * sc - ca * sb_cc,
+            -cb * sc, sb, cb * cc]
+    return torch.stack(rows, -1).reshape(*angles.shape[:-1], 3, 3)
 
 
 def matrix_to_euler_zxy(m: torch.Tensor) -> torch.Tensor:

@@ -214,12 +214,19 @@ class OSDSystem(nn.Module):
             if self.training and self.observation_noise > 0:  # the authors' training noise (not on w)
                 obs_c = obs_c + self.observation_noise * torch.randn_like(obs_c) * self.noise_mask.to(obs_c)
             obs_c = state.normalize_root_quat(obs_c)
-            x = (features.state_vector("authors", q, qd_raw, obs_raw, keypoints, ls.contacts, com) if authors_state
-                 else features.state_vector("compact", q, qd, obs_c))
+            raw_diff = evolution = update = None
+            if self.gain_input == "authors":  # the frame's five product differences in one batched call
+                pairs = [(obs_c, q), (obs_c, hq), (q, ls.q_prev), (q, ls.q_prior)]
+                obs_diff, innov_feat, evolution, update, *rest = features.product_differences(
+                    *pairs, *([(obs_raw, q)] if authors_state else []))
+                raw_diff = rest[0] if rest else None
+            else:
+                obs_diff, innov_feat = features.observation_differences("compact", obs_c, q, hq)
+            x = (features.state_vector("authors", q, qd_raw, obs_raw, keypoints, ls.contacts, com, raw_diff)
+                 if authors_state else features.state_vector("compact", q, qd, obs_c))
             net = self.net(x, feet_features, m_in)
-            obs_diff, innov_feat = features.observation_differences(self.gain_input, obs_c, q, hq)
             gain_in = features.gain_input(self.gain_input, x, q, qd, ls.q_prev, ls.q_prior, obs_diff, innov_feat,
-                                          ls.last_obs_diff, ls.last_innovation)
+                                          ls.last_obs_diff, ls.last_innovation, evolution, update)
             k, gain_state = self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
                                              mass_matrix=m if self.gain_reads_mass else None)
             k = k * valid[:, None, None].to(k)  # a missing observation: no update

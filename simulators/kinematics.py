@@ -26,9 +26,12 @@ def _plan(keypoints: tuple[int, ...] | None):
 
 
 def _make_plan(keypoints: tuple[int, ...] | None):
-    """Levels of the tree restricted to the ancestors of ``keypoints`` (all when None).
+    """The tree level by level, restricted to the ancestors of ``keypoints`` (all when None).
 
-    Returns (joints used, [(level keypoints, parents, index into the used joints' rotations + identity)]).
+    Every parent of a depth-d keypoint has depth d - 1, so each level reads its parents from the previous
+    level's tensors by one index. Returns (joints used, [(level keypoints, parent positions in the previous
+    level (long), index into the used joints' rotations + identity (long))], output order (long): where each
+    requested keypoint sits in the concatenation [root, level 1, level 2, ...]).
     """
     needed = set(range(N_KEYPOINTS)) if keypoints is None else set()
     for k in keypoints or ():
@@ -40,47 +43,50 @@ def _make_plan(keypoints: tuple[int, ...] | None):
         depth[k] = depth[KEYPOINT_PARENTS[k]] + 1
     joints = sorted({KEYPOINT_JOINT[k] for k in needed if KEYPOINT_JOINT[k] >= 0})
     slot = {j: i for i, j in enumerate(joints)}
-    levels = []
+    levels, previous, flat = [], [0], [0]
     for d in range(1, max(depth) + 1):
         level = [k for k in sorted(needed) if depth[k] == d]
         if level:
-            levels.append((level, [KEYPOINT_PARENTS[k] for k in level],
-                           [slot.get(KEYPOINT_JOINT[k], len(joints)) for k in level]))
-    return joints, levels
+            levels.append((level, torch.tensor([previous.index(KEYPOINT_PARENTS[k]) for k in level]),
+                           torch.tensor([slot.get(KEYPOINT_JOINT[k], len(joints)) for k in level])))
+            previous = level
+            flat += level
+    ids = range(N_KEYPOINTS) if keypoints is None else keypoints
+    return joints, levels, torch.tensor([flat.index(k) for k in ids])
 
 
 def forward_kinematics(q: torch.Tensor, offsets: torch.Tensor, return_rotations: bool = False,
                        keypoints: tuple[int, ...] | None = None):
     """Keypoint positions (..., 26, 3) for configurations q (..., 67) and bone offsets (26, 3) or (..., 26, 3).
 
-    Processes the tree level by level (all keypoints of one depth in one batched op). ``keypoints``
-    (a tuple of indices) restricts the work to their ancestors and returns (..., len(keypoints), 3).
-    With ``return_rotations`` also returns the world rotation of each keypoint's frame (..., K, 3, 3).
+    Processes the tree level by level (all keypoints of one depth in one batched op, their parents read
+    from the previous level by one index). ``keypoints`` (a tuple of indices) restricts the work to their
+    ancestors and returns (..., len(keypoints), 3). With ``return_rotations`` also returns the world
+    rotation of each keypoint's frame (..., K, 3, 3).
     """
-    joints, levels = _plan(None if keypoints is None else tuple(keypoints))
+    joints, levels, order = _plan(None if keypoints is None else tuple(keypoints))
     batch = q.shape[:-1]
+    dev = q.device
     offsets = offsets.to(q.dtype).expand(*batch, N_KEYPOINTS, 3)
     angles = state.joint_angles(q)
     if len(joints) < angles.shape[-2]:
         angles = angles[..., joints, :]
     local = state.euler_zxy_to_matrix(angles)  # (..., J, 3, 3) and the identity for joint-less keypoints
-    local = torch.cat([local, torch.eye(3, dtype=q.dtype, device=q.device).expand(*batch, 1, 3, 3)], -3)
-    pos = [None] * N_KEYPOINTS
-    rot = [None] * N_KEYPOINTS
-    pos[0] = state.root_position(q)
-    rot[0] = state.quat_to_matrix(state.root_quat(q))
+    local = torch.cat([local, torch.eye(3, dtype=q.dtype, device=dev).expand(*batch, 1, 3, 3)], -3)
+    p = state.root_position(q)[..., None, :]                  # (..., 1, 3): level 0, the root
+    r = state.quat_to_matrix(state.root_quat(q))[..., None, :, :]
+    ps, rs = [p], [r]
     for level, parents, slots in levels:
-        r_par = torch.stack([rot[p] for p in parents], -3)  # (..., L, 3, 3)
-        p_par = torch.stack([pos[p] for p in parents], -2)  # (..., L, 3)
-        p_new = p_par + (r_par @ offsets[..., level, :, None]).squeeze(-1)
-        r_new = r_par @ local[..., slots, :, :]
-        for i, k in enumerate(level):
-            pos[k] = p_new[..., i, :]
-            rot[k] = r_new[..., i, :, :]
-    ids = range(N_KEYPOINTS) if keypoints is None else keypoints
-    positions = torch.stack([pos[k] for k in ids], -2)
+        parents, slots = parents.to(dev), slots.to(dev)
+        r_par = r.index_select(-3, parents)                   # (..., L, 3, 3)
+        p = p.index_select(-2, parents) + (r_par @ offsets[..., level, :, None]).squeeze(-1)
+        r = r_par @ local.index_select(-3, slots)
+        ps.append(p)
+        rs.append(r)
+    order = order.to(dev)
+    positions = torch.cat(ps, -2).index_select(-2, order)
     if return_rotations:
-        return positions, torch.stack([rot[k] for k in ids], -3)
+        return positions, torch.cat(rs, -3).index_select(-3, order)
     return positions
 
 
