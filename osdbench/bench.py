@@ -6,6 +6,8 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
   network, filter, dynamics) for each fusion filter at default and paper sizes, on one thread (the
   target: <= 5 ms on one core) and on every core; ``online_latency_compiled/...`` with ``compile=true``
   (``--compile``; ``setup_s`` is the compile time);
+* ``online_step_part/<part>`` (``--parts parts``): one KalmanNet step split into network, priors, fk,
+  dynamics and the rest (mean over repeats, batch 1, 1 thread);
 * ``priors_M_h/threads<n>``: M(q) and h(q, qd) from Pinocchio in our coordinates, per sample vs batch
   size (1, 8, 64, 256);
 * ``train_throughput/osdcap``: frames per second, forward + backward + optimizer step, batch 64
@@ -185,6 +187,60 @@ def bench_online(rows, sizes, threads, repeats, warmup, limits, device, compiled
             rows.append(_with_ratio(row, med * 1e6))
 
 
+#: (part, object attribute path, method): the components of one online step timed by ``bench_step_parts``
+STEP_PARTS = (("network", "net", "forward"), ("network", "filter", "gain"),
+              ("priors", "dynamics", "priors_with_com"),  # ``priors`` calls it: wrapping both would count twice
+              ("priors", "dynamics", "host_state"), ("fk", "fk", "forward"),
+              ("dynamics", "dynamics", "velocity_update"))
+
+
+def bench_step_parts(rows, sizes, repeats, warmup, device):
+    """Where one online step's time goes (batch 1, 1 thread, KalmanNet): the wall time inside the network
+    (OSDNet + gain), the priors (host copy + Pinocchio), forward kinematics and the dynamics' velocity
+    update, each by wrapping the component's method with a timer; ``rest`` is the step minus those (state
+    helpers, reset, filter update, features, module overhead). Wrapping adds ~1 us per call."""
+    from osdbench.system import OnlineTracker
+
+    for size in sizes:
+        system = _system([f"profile={size}", "filter=kalmannet", "dynamics=pd_inertia_bias"], device)
+        tracker = OnlineTracker(system)
+        obs = _observation(device)
+        spent = {part: 0.0 for part, _, _ in STEP_PARTS}
+        originals = []
+        for part, attr, meth in STEP_PARTS:
+            owner = getattr(system, attr)
+            fn = getattr(owner, meth)
+
+            def timed(*a, _fn=fn, _part=part, **k):
+                t0 = time.perf_counter()
+                try:
+                    return _fn(*a, **k)
+                finally:
+                    spent[_part] += time.perf_counter() - t0
+
+            originals.append((owner, meth, fn))
+            setattr(owner, meth, timed)
+        try:
+            for _ in range(warmup):
+                tracker.step(obs)
+            for k in spent:
+                spent[k] = 0.0
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                tracker.step(obs)
+            total = (time.perf_counter() - t0) / repeats
+        finally:
+            for owner, meth, _ in originals:
+                if meth in vars(owner):
+                    delattr(owner, meth)
+        parts = {k: v / repeats for k, v in spent.items()}
+        parts["rest"] = total - sum(parts.values())
+        parts["step"] = total
+        for part, sec in parts.items():
+            rows.append({"name": f"online_step_part/{part}", "size": size, "batch": 1, "torch_threads": 1,
+                         "unit": "ms/frame", "median": sec * 1e3, "p95": float("nan")})
+
+
 def pinocchio_only_us(char, q_pin, v_pin, a_pin) -> float:
     """Median microseconds per sample of the bare ``crba`` + ``rnea`` calls (the priors' floor)."""
     import pinocchio as pin
@@ -361,8 +417,9 @@ PARTS = {  # part -> the row names it writes
     "training": ("train_throughput/",),
     "sweep": ("sweep_wall/",),
     "throughput": ("sweep_throughput/",),
+    "parts": ("online_step_part/",),
 }
-DEFAULT_PARTS = ("online", "priors", "eval", "training")
+DEFAULT_PARTS = ("online", "parts", "priors", "eval", "training")
 
 
 def parse_parts(text: str | None, compiled: bool, sweep: bool) -> list[str]:
@@ -395,6 +452,8 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
     for n in sorted({1, all_threads}):
         jobs.append(("online", f"online latency, {n} thread(s)", n, False,
                      lambda n=n: bench_online(rows, sizes, n, repeats, warmup, limits, device)))
+    jobs.append(("parts", "online step split into its parts, 1 thread", 1, False,
+                 lambda: bench_step_parts(rows, sizes, repeats * 3, warmup, device)))
     jobs.append(("compiled", "online latency, compiled, 1 thread", 1, False,
                  lambda: bench_online(rows, sizes, 1, repeats, warmup, limits, device, compiled=True)))
     jobs.append(("priors", "rigid-body priors", all_threads, False,

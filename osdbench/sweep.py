@@ -65,6 +65,28 @@ def _storage_error(url: str, e: Exception) -> Exception:
     return OutputError(f"storage={url}: {msg}")
 
 
+def _immediate_transactions(engine) -> None:
+    """SQLite transactions that take the write lock when they begin (``BEGIN IMMEDIATE``).
+
+    Optuna claims a WAITING trial by reading its state and writing RUNNING in one transaction, relying on
+    ``SELECT ... FOR UPDATE``, which SQLite ignores: under pysqlite's deferred transactions two processes
+    both read WAITING and both claim the trial (measured: 4 processes popping 200 queued trials got 223),
+    and two workers then train the same row into the same run folder. With the lock taken at BEGIN the
+    read-then-write is serialised. (SQLAlchemy's documented recipe for pysqlite transactions; PostgreSQL
+    honours FOR UPDATE and needs nothing.)"""
+    from sqlalchemy import event
+
+    @event.listens_for(engine, "connect")
+    def _no_implicit_begin(dbapi_connection, record):
+        dbapi_connection.isolation_level = None  # SQLAlchemy's "begin" event below emits BEGIN itself
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(connection):
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+    engine.dispose()  # connections opened while creating the schema predate the listeners
+
+
 def make_storage(url: str) -> RDBStorage:
     """The Optuna RDB storage; creating its tables races safely with other processes doing the same."""
     from sqlalchemy.exc import SQLAlchemyError
@@ -73,8 +95,11 @@ def make_storage(url: str) -> RDBStorage:
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     for attempt in range(5):
         try:
-            return RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
-                              heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+            storage = RDBStorage(url, engine_kwargs=kw, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                                 heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+            if url.startswith("sqlite"):
+                _immediate_transactions(storage.engine)
+            return storage
         except (SQLAlchemyError, ImportError, ValueError) as e:
             racing = ("already exists", "UNIQUE constraint failed", "duplicate key")
             if any(r in str(e) for r in racing) and attempt < 4:  # another process created the schema meanwhile

@@ -197,3 +197,36 @@ def test_mlflow_logger_writes_a_run_mlflow_reads(tmp_path, smoke_cache):
     exp = client.get_experiment_by_name(r["name"])
     runs = client.search_runs([exp.experiment_id])
     assert len(runs) == 1 and any(k.startswith("train/loss") for k in runs[0].data.metrics), runs[0].data.metrics
+
+
+def _pop_all(url, queue):
+    from osdbench.sweep import make_storage
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    study = optuna.load_study(study_name="race", storage=make_storage(url))
+    got = []
+    while (trial_id := study._pop_waiting_trial_id()) is not None:
+        got.append(trial_id)
+    queue.put(got)
+
+
+def test_concurrent_workers_never_claim_one_queued_trial_twice(tmp_path):
+    """Optuna claims a WAITING trial with SELECT ... FOR UPDATE, which SQLite ignores; without immediate
+    transactions, 4 processes popping 200 queued trials claimed 223 (measured)."""
+    import multiprocessing as mp
+
+    from osdbench.sweep import make_storage
+
+    url = f"sqlite:///{tmp_path / 'race.db'}"
+    study = optuna.create_study(study_name="race", storage=make_storage(url))
+    for i in range(200):
+        study.enqueue_trial({"x": i})
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    procs = [ctx.Process(target=_pop_all, args=(url, queue)) for _ in range(4)]
+    for p in procs:
+        p.start()
+    got = [t for _ in procs for t in queue.get(timeout=120)]
+    for p in procs:
+        p.join(timeout=30)
+    assert len(got) == 200 and len(set(got)) == 200
