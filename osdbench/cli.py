@@ -55,8 +55,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--output", default=None, help="CSV path (default reports/bench.csv)")
     b.add_argument("--compile", action="store_true", help="also time compile=true (torch.compile; minutes)")
     b.add_argument("--parts", default=None,
-                   help="comma list of online,compiled,priors,eval,training,sweep (default: the first "
-                        "four); other rows already in the CSV are kept")
+                   help="comma list of online,parts,compiled,priors,eval,training,sweep,throughput (default: "
+                        "online,parts,priors,eval,training); other rows already in the CSV are kept")
     b.add_argument("--baseline", default=None,
                    help="earlier bench CSV to compare with (default reports/bench_baseline.csv if present)")
     return p
