@@ -15,7 +15,8 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-GROUPS = ("dataset", "filter", "dynamics", "model", "trainer", "observation", "profile", "ablation", "study")
+GROUPS = ("dataset", "filter", "dynamics", "model", "trainer", "observation", "profile", "ablation", "study",
+          "launcher")
 
 
 class ConfigError(ValueError):
@@ -48,7 +49,7 @@ def _check_group_overrides(overrides: list[str]) -> None:
         if not m or m.group(1) not in GROUPS:
             continue
         group, option = m.group(1), m.group(2)
-        if option in ("null", "") and group in ("ablation", "study"):
+        if option in ("null", "") and group in ("ablation", "study", "launcher"):
             continue
         options = group_options(group)
         if option not in options:

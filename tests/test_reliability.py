@@ -23,6 +23,9 @@ from osdbench.config import ConfigError, compose
     ("trainer.lr=abc", "trainer.lr"), ("observation.burst_rate=-1", "observation.burst_rate"),
     ("observation.jitter=-1", "observation.jitter"), ("observation.jitter=nan", "observation.jitter"),
     ("device=tpu", "device"), ("filter=median filter.kernel=4", "filter.kernel"),
+    ("n_workers=0", "n_workers"), ("n_workers=many", "n_workers"), ("threads=0", "threads"), ("logger=wandb", "logger"),
+    ("launcher=slurm launcher.workers=0", "launcher.workers"), ("model.state_input=full", "model.state_input"),
+    ("filter.innovation=quat", "filter.innovation"),
 ])
 def test_bad_config_values_name_the_key_and_exit_2(override, key, capsys):
     assert main(["config", *override.split()]) == 2

@@ -99,6 +99,9 @@ CASES = [
     Case("fit3d root missing", ["data", "check", "dataset=fit3d", "dataset.root=nowhere"], 1, r"download Fit3D"),
     # commands
     Case("sweep without ablation", ["sweep"], 2, r"sweep needs ablation="),
+    Case("unknown launcher", ["config", "launcher=nope"], 2, r"valid launcher choices: local, slurm"),
+    Case("zero workers", ["config", "n_workers=0"], 2, r"expected auto or an integer >= 1"),
+    Case("unknown logger", ["config", "logger=wandb"], 2, r"one of csv, tensorboard, mlflow"),
     Case("tune without study", ["tune"], 2, r"tune needs study="),
     Case("bench unknown part", ["bench", "--quick", "--parts", "nope", "--output", "b.csv"], 1, r"nope"),
     Case("unknown option", ["run", "--nope"], 2, r"unrecognized arguments"),
