@@ -104,18 +104,17 @@ def identity_q(*batch: int, dtype=torch.float64, device=None) -> torch.Tensor:
 # quaternions (x, y, z, w), real part last
 # =========================================================================================
 def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product a * b of (..., 4) quaternions (x, y, z, w)."""
-    ax, ay, az, aw = a.unbind(-1)
-    bx, by, bz, bw = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        dim=-1,
-    )
+    """Hamilton product a * b of (..., 4) quaternions (x, y, z, w), leading dims broadcast.
+
+    In vector form, v = a_w b_v + b_w a_v + a_v x b_v and w = a_w b_w - a_v . b_v (a handful of ops
+    instead of sixteen scalar products: the loop calls this several times per frame).
+    """
+    av, aw = a[..., :3], a[..., 3:]
+    bv, bw = b[..., :3], b[..., 3:]
+    av, bv = torch.broadcast_tensors(av, bv)
+    v = aw * bv + bw * av + torch.linalg.cross(av, bv, dim=-1)
+    w = aw * bw - (av * bv).sum(-1, keepdim=True)
+    return torch.cat([v, w], -1)
 
 
 def quat_conjugate(q: torch.Tensor) -> torch.Tensor:
