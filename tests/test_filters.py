@@ -89,8 +89,40 @@ def test_kalmannet_initial_gain_diagonal():
     assert off.abs().max() < 0.05
 
 
+def test_one_euro_matches_the_reference_package(rng):
+    one_euro_ref = pytest.importorskip("OneEuroFilter").OneEuroFilter
+    t_len, fps = 60, 25.0
+    walk = np.cumsum(rng.normal(scale=0.05, size=(2, t_len, 67)), 1)
+    walk[..., 3:6] *= 0.01  # small root rotations: no hemisphere flips along the sequence
+    obs = torch.from_numpy(walk)
+    obs[..., 66] = 1.0
+    filt = FILTERS.build({"name": "one_euro", "fps": fps, "min_cutoff": 0.8, "beta": 0.3, "d_cutoff": 1.2})
+    ours = filt.preprocess(obs).numpy()
+    for b, coord in ((0, 0), (1, 2), (0, 10), (1, 40)):  # root position and joint angles (not renormalised)
+        ref = one_euro_ref(freq=fps, mincutoff=0.8, beta=0.3, dcutoff=1.2)
+        want = [ref(float(v)) for v in walk[b, :, coord]]
+        assert np.allclose(ours[b, :, coord], want, atol=1e-12), (b, coord)
+
+
+def test_savgol_keeps_polynomials_and_matches_scipy(rng):
+    from scipy.signal import savgol_filter
+
+    t = np.arange(30, dtype=float)
+    obs = torch.zeros(1, 30, 67, dtype=torch.float64)
+    obs[..., 66] = 1.0
+    obs[0, :, 10] = torch.from_numpy(0.01 * t**2 - 0.2 * t + 1.0)  # degree 2: passes a window-9, order-2 fit
+    noisy = obs.clone()
+    noisy[0, :, 20] = torch.from_numpy(rng.normal(size=30))
+    y = FILTERS.build({"name": "savgol", "window": 9, "order": 2}).preprocess(noisy).numpy()
+    assert np.allclose(y[0, :, 10], obs[0, :, 10].numpy(), atol=1e-10)
+    assert np.allclose(y[0, :, 20], savgol_filter(noisy[0, :, 20].numpy(), 9, 2, mode="interp"), atol=1e-12)
+    short = FILTERS.build({"name": "savgol", "window": 9, "order": 2}).preprocess(noisy[:, :5])
+    assert short.shape == (1, 5, 67) and torch.isfinite(short).all()
+
+
 ONLINE_ROWS = [
     ["filter=none", "dynamics=none"],
+    ["filter=one_euro", "dynamics=none"],
     ["filter=kin_only_kf", "dynamics=none"],
     ["filter=none", "dynamics=pd_inertia_bias"],
     ["filter=classical_kf", "dynamics=pd_inertia_bias"],
