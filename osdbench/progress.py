@@ -38,13 +38,18 @@ class TrialProgress(L.Callback):
         self._send(trainer, trainer.num_training_batches)
 
 
-def _params(t) -> dict:
-    return t.params or t.system_attrs.get("fixed_params", {})
+def grid_params(t) -> dict:
+    """A sweep trial's {"row", "seed"}: its enqueued fixed parameters (complete from the start), else what
+    it has suggested so far -- a running trial suggests "row" a moment before "seed", so callers must not
+    assume both ({} when either is missing)."""
+    p = t.system_attrs.get("fixed_params") or t.params
+    return p if "row" in p and "seed" in p else {}
+
 
 
 def describe(t, row_names: list[str]) -> str:
     """One running trial as "OSDCap s1: epoch 2/4, step 13/27" (or "... evaluating" / "... starting")."""
-    p = _params(t)
+    p = grid_params(t)
     name = row_names[int(p["row"])] if "row" in p and int(p["row"]) < len(row_names) else f"trial {t.number}"
     head = f"{name} s{p.get('seed', '?')}"
     prog = t.user_attrs.get("progress")
@@ -68,7 +73,7 @@ def eta_seconds(study, grid_points: list[tuple[int, int]], workers: int) -> floa
     elapsed = [0.0]
     now = datetime.datetime.now()
     for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING)):
-        p = _params(t)
+        p = grid_params(t)
         if "row" not in p:
             continue
         key = (int(p["row"]), int(p["seed"]))

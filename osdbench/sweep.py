@@ -149,9 +149,11 @@ def _key(params: dict) -> tuple[int, int]:
 
 def _trial_keys(study, states) -> dict[tuple[int, int], list]:
     out: dict = {}
+    from osdbench.progress import grid_params
+
     for t in study.get_trials(deepcopy=False, states=states):
-        if "row" in t.params or "row" in t.system_attrs.get("fixed_params", {}):
-            params = t.params or t.system_attrs["fixed_params"]
+        params = grid_params(t)
+        if params:
             out.setdefault(_key(params), []).append(t)
     return out
 

@@ -230,3 +230,18 @@ def test_concurrent_workers_never_claim_one_queued_trial_twice(tmp_path):
     for p in procs:
         p.join(timeout=30)
     assert len(got) == 200 and len(set(got)) == 200
+
+
+def test_a_trial_between_its_row_and_seed_suggestions_is_not_a_grid_point(tmp_path):
+    """Another process reads the study while a fresh trial has suggested "row" but not yet "seed"."""
+    from osdbench.progress import grid_params
+    from osdbench.sweep import _trial_keys
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}")
+    trial = study.ask()
+    trial.suggest_categorical("row", [0, 1])
+    running = study.get_trials(states=(TrialState.RUNNING,))[0]
+    assert grid_params(running) == {}
+    assert _trial_keys(study, (TrialState.RUNNING,)) == {}
+    trial.suggest_categorical("seed", [0])
+    assert list(_trial_keys(study, (TrialState.RUNNING,))) == [(trial.params["row"], 0)]
