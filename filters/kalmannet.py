@@ -1,7 +1,8 @@
 """``kalmannet``: the learned Kalman gain (KalmanNet-style GRU, paper eq. 5 and appendix A).
 
 The GRU reads the input of ``osdbench/features.py`` (``filter.gain_input``: the authors' [state vector,
-(mass matrix), four differences] or the compact [q, qd, four differences]); a linear layer on [GRU output, OSDNet state embedding] outputs a full 67 x 67 gain,
+(mass matrix), four differences] or the compact [q, qd, four differences]); a linear layer on
+[GRU output, OSDNet state embedding] outputs a full 67 x 67 gain,
 with its bias initialised so that diag(K) = ``init_diag`` (0.5 in the paper) and off-diagonals 0, its
 weights at ``init_weight_std``; in training ``dropout`` (the authors' p = 0.9) acts on its input.
 """

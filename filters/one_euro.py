@@ -37,7 +37,8 @@ class OneEuroFilter(Filter):
                 raise ValueError(f"filter.{key} must be > 0, got {v}")
         if beta < 0:
             raise ValueError(f"filter.beta must be >= 0, got {beta}")
-        self.fps, self.min_cutoff, self.beta, self.d_cutoff = float(fps), float(min_cutoff), float(beta), float(d_cutoff)
+        self.fps, self.min_cutoff = float(fps), float(min_cutoff)
+        self.beta, self.d_cutoff = float(beta), float(d_cutoff)
 
     def _alpha(self, cutoff):
         return 1.0 / (1.0 + self.fps / (2 * math.pi * cutoff))

@@ -206,7 +206,7 @@ def bench_step_parts(rows, sizes, repeats, warmup, device):
         tracker = OnlineTracker(system)
         obs = _observation(device)
         spent = {part: 0.0 for part, _, _ in STEP_PARTS}
-        originals = []
+        patched = []  # (object, method name): the instance attributes that shadow the class's methods
         for part, attr, meth in STEP_PARTS:
             owner = getattr(system, attr)
             fn = getattr(owner, meth)
@@ -218,7 +218,7 @@ def bench_step_parts(rows, sizes, repeats, warmup, device):
                 finally:
                     spent[_part] += time.perf_counter() - t0
 
-            originals.append((owner, meth, fn))
+            patched.append((owner, meth))
             setattr(owner, meth, timed)
         try:
             for _ in range(warmup):
@@ -230,7 +230,7 @@ def bench_step_parts(rows, sizes, repeats, warmup, device):
                 tracker.step(obs)
             total = (time.perf_counter() - t0) / repeats
         finally:
-            for owner, meth, _ in originals:
+            for owner, meth in patched:
                 if meth in vars(owner):
                     delattr(owner, meth)
         parts = {k: v / repeats for k, v in spent.items()}
@@ -356,20 +356,20 @@ def bench_sweep_throughput(rows, quick: bool):
 
     short = ["profile=smoke", "trainer.limit_train_batches=2"] if quick else [
         "profile=default", "trainer.limit_train_batches=4"]
-    for workers in ("1", "auto"):
-        with tempfile.TemporaryDirectory() as tmp:
-            args = [sys.executable, "-m", "osdbench.cli", "sweep", "ablation=ckf_ratios", *short, "seeds=[0]",
-                    f"n_workers={workers}", f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports",
-                    f"cache_dir={tmp}/cache", "--no-progress"]
-            build = [sys.executable, "-m", "osdbench.cli", "data", "build", *short, f"cache_dir={tmp}/cache"]
-            subprocess.run(build, check=True, capture_output=True)  # the dataset cache outside the timing
-            t0 = time.perf_counter()
-            subprocess.run(args, check=True, capture_output=True)
-            wall = time.perf_counter() - t0
-        n = usable_cores() if workers == "auto" else 1
-        rows.append({"name": f"sweep_throughput/n_workers={workers}", "size": short[0].split("=")[1], "batch": "-",
-                     "torch_threads": 1, "unit": "trials/h", "median": 8 * 3600 / wall, "p95": 8 * 3600 / wall,
-                     "setup_s": wall, "workers": n})
+    with tempfile.TemporaryDirectory() as cache:  # the dataset cache, built once, outside the timing
+        cli = [sys.executable, "-m", "osdbench.cli"]
+        subprocess.run([*cli, "data", "build", *short, f"cache_dir={cache}"], check=True, capture_output=True)
+        for workers in ("1", "auto"):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                subprocess.run([*cli, "sweep", "ablation=ckf_ratios", *short, "seeds=[0]", f"n_workers={workers}",
+                                f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports", f"cache_dir={cache}",
+                                "--no-progress"], check=True, capture_output=True)
+                wall = time.perf_counter() - t0
+            n = usable_cores() if workers == "auto" else 1
+            rows.append({"name": f"sweep_throughput/n_workers={workers}", "size": short[0].split("=")[1],
+                         "batch": "-", "torch_threads": 1, "unit": "trials/h", "median": 8 * 3600 / wall,
+                         "p95": 8 * 3600 / wall, "setup_s": wall, "workers": n})
 
 
 # ---------------------------------------------------------------------------------------------

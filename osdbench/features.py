@@ -70,8 +70,7 @@ def state_vector(form: str, q: torch.Tensor, qd: torch.Tensor, obs: torch.Tensor
     the authors' form, keypoints of q_t (B, 26, 3), last contacts (B, 2), centre of mass (B, 3) and
     optionally ``product_difference(obs, q)`` (B, 67) when already computed."""
     if form == "authors":
-        d = state.product_difference(obs, q) if obs_difference is None else obs_difference
-        pose_error = state.compose_qd(state.root_position(d), state.root_quat(d)[..., :3], d[..., state.JOINT_ANGLES])
+        pose_error = state.product_error(obs, q) if obs_difference is None else state.without_w(obs_difference)
         return torch.cat([keypoints.flatten(1), q, qd, obs, pose_error, contacts, com], -1)
     return torch.cat([q, qd, obs - q], -1)
 

@@ -108,10 +108,8 @@ def _link_or_copy(src: Path, dst: Path) -> None:
     os.replace(tmp, dst)
 
 
-#: logger= -> (Lightning logger class path, the package it needs, the extra that installs it)
-LOGGERS = {"csv": ("lightning.pytorch.loggers.CSVLogger", None, None),
-           "tensorboard": ("lightning.pytorch.loggers.TensorBoardLogger", "tensorboard", "tracking"),
-           "mlflow": ("lightning.pytorch.loggers.MLFlowLogger", "mlflow", "tracking")}
+#: logger= -> (the package its Lightning logger needs, the extra that installs it)
+LOGGERS = {"csv": (None, None), "tensorboard": ("tensorboard", "tracking"), "mlflow": ("mlflow", "tracking")}
 
 
 def make_logger(cfg, out: Path):
@@ -125,7 +123,7 @@ def make_logger(cfg, out: Path):
     kind = str(cfg.get("logger", "csv"))
     if kind not in LOGGERS:
         raise ConfigError(f"logger must be one of {', '.join(LOGGERS)}, got {kind!r}")
-    _, package, extra = LOGGERS[kind]
+    package, extra = LOGGERS[kind]
     if package and importlib.util.find_spec(package) is None:
         raise ConfigError(f'logger={kind} needs the {package} package: pip install -e ".[{extra}]"')
     from lightning.pytorch import loggers

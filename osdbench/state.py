@@ -279,11 +279,15 @@ def product_difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor
                      q_to[..., JOINT_ANGLES] - q_from[..., JOINT_ANGLES])
 
 
-def product_error(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
-    """(..., 66) :func:`product_difference` without its w slot (the authors' ``get_pose_error``): the
-    rotation part is the difference quaternion's vector part, sin(angle / 2) * axis."""
-    d = product_difference(q_to, q_from)
+def without_w(d: torch.Tensor) -> torch.Tensor:
+    """A :func:`product_difference` (..., 67) without its w slot (..., 66): the rotation part becomes the
+    difference quaternion's vector part, sin(angle / 2) * axis."""
     return compose_qd(d[..., ROOT_POS], d[..., ROOT_QUAT_XYZ], d[..., JOINT_ANGLES])
+
+
+def product_error(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
+    """(..., 66) the authors' pose error (``get_pose_error``): :func:`product_difference` without w."""
+    return without_w(product_difference(q_to, q_from))
 
 
 def product_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:

@@ -5,7 +5,8 @@
 * The grid (rows x seeds) is enqueued once; workers pop WAITING trials atomically, so N workers (processes
   via ``n_workers=N``, or machines running the same command) split the work.
 * The study name includes the code version (commit, plus a hash of uncommitted changes): results of
-  older code are never reported as this code's. Completed trials are never rerun. A killed worker leaves its trial RUNNING; its heartbeat stops, Optuna
+  older code are never reported as this code's. Completed trials are never rerun. A killed worker leaves
+  its trial RUNNING; its heartbeat stops, Optuna
   marks it FAILED after the grace period and ``RetryHeartbeatStaleTrialCallback`` re-enqueues it, so running the
   same command again finishes the remaining trials (``kill -9`` included).
 * When the grid is complete, ``reports/<ablation>.csv`` is written from the stored trials (pandas).
@@ -13,10 +14,15 @@
 
 from __future__ import annotations
 
+import ctypes
+import datetime
 import hashlib
 import json
 import logging
 import multiprocessing as mp
+import os
+import signal
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -193,10 +199,8 @@ def objective_factory(cfg, overrides):
         # two workers: both are RUNNING when they get here, and only the one that started first (then the lower
         # number) runs it; a stale first one is failed by its heartbeat and retried later
         running = _trial_keys(trial.study, (TrialState.RUNNING,)).get((row, seed), [])
-        mine = next((t for t in running if t.number == trial.number), None)
-        me = (mine.datetime_start, trial.number) if mine is not None and mine.datetime_start else None
-        first = [t.number for t in running if t.number != trial.number and me is not None and t.datetime_start
-                 and (t.datetime_start, t.number) < me]
+        me = (trial.datetime_start, trial.number)  # a RUNNING trial always has its start time
+        first = [t.number for t in running if t.number != trial.number and (t.datetime_start, t.number) < me]
         if first:
             raise optuna.TrialPruned(f"grid point {(row, seed)} is being run by trial {first[0]}")
         rcfg = row_config(cfg, overrides, row, seed)
@@ -228,15 +232,12 @@ def fail_orphaned_trials(study) -> int:
     """Fail and re-enqueue RUNNING trials that never recorded a heartbeat and started over ``ORPHAN_S`` ago
     (their worker was killed between popping the trial and its first heartbeat; without this the grid
     would wait for them forever). Returns how many. Reads Optuna's heartbeat table (RDB storages only)."""
-    import datetime
 
     storage = study._storage
     storage = getattr(storage, "_backend", storage)  # a cached storage wraps the RDB one
     if not isinstance(storage, RDBStorage):
         return 0
     from optuna.storages._rdb import models
-
-    import os
 
     wait_s = float(os.environ.get("OSDBENCH_ORPHAN_S", ORPHAN_S))  # tests shorten it
     cutoff = datetime.datetime.now() - datetime.timedelta(seconds=wait_s)
@@ -287,8 +288,6 @@ def worker(overrides: list[str], quiet: bool = True) -> None:
 def single_thread() -> None:
     """One torch (and OpenMP / MKL) thread in this process: a sweep runs one worker per core, and this
     loop's small per-frame ops gain nothing from a second thread while two would oversubscribe the cores."""
-    import os
-
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
     import torch
@@ -299,12 +298,7 @@ def single_thread() -> None:
 def die_with_parent() -> None:
     """Linux: this worker process is killed when the sweep that spawned it dies (``kill -9`` of the sweep
     included), so no orphaned worker trains on; its running trial is retried when the sweep is resumed."""
-    import os
-    import signal
-
     try:
-        import ctypes
-
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):  # not Linux: workers finish their trial and then find the grid done
         return
@@ -332,7 +326,6 @@ def worker_job(overrides: list[str]) -> int:
 
 
 def usable_cores() -> int:
-    import os
 
     try:
         return len(os.sched_getaffinity(0))
@@ -411,8 +404,7 @@ def status(overrides: list[str]) -> int:
 def main(overrides: list[str], progress: bool = True, show_status: bool = False) -> int:
     if show_status:
         return status(overrides)
-    import os
-
+    from osdbench.data.datasets import load_dataset
     from osdbench.runner import code_version
 
     os.environ["OSDBENCH_CODE_VERSION"] = code_version()  # every worker and job of this sweep: one study
@@ -422,18 +414,15 @@ def main(overrides: list[str], progress: bool = True, show_status: bool = False)
     done, running, left = progress_counts(study, cfg)
     print(f"sweep {study.study_name}: {len(grid(cfg))} trials ({len(cfg.ablation.rows)} rows x "
           f"{len(all_seeds(cfg))} seeds), {done} done, {n_new} newly queued; storage {storage_url(cfg)}")
+    if done == len(grid(cfg)):  # nothing to run: no dataset, no workers
+        return _finish(cfg, study)
     if cfg.get("launcher") is not None:
         return _launch(cfg, overrides, study, progress)
     n_workers = resolve_workers(cfg, left + running)
-    if done < len(grid(cfg)):
-        print(f"{n_workers} worker process(es), 1 torch thread each ({usable_cores()} usable cores)", flush=True)
+    print(f"{n_workers} worker process(es), 1 torch thread each ({usable_cores()} usable cores)", flush=True)
     bar = ProgressBar(study, cfg, n_workers, progress)
-    from osdbench.data.datasets import load_dataset
-
     load_dataset(cfg)  # build the dataset cache once, before any worker starts
     if n_workers == 1:  # in this process (a kill stops everything; the next run resumes); the bar on a thread
-        import threading
-
         stop = threading.Event()
 
         def refresh():

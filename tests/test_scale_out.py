@@ -50,7 +50,8 @@ def postgres_url(tmp_path):
     server.cleanup()
 
 
-def test_two_sweep_processes_share_a_postgresql_study_through_a_kill_9(tmp_path, postgres_url, uninterrupted):
+def test_two_sweep_processes_share_a_postgresql_study_through_a_kill_9(tmp_path, postgres_url,
+                                                                       uninterrupted):  # noqa: F811
     """Two `osdbench sweep` processes against one PostgreSQL database, as two machines would; one is killed
     with -9 mid-trial and restarted. Every grid point completes exactly once; the table equals SQLite's."""
     args = _sweep_args(tmp_path, [f"storage='{postgres_url}'", "n_workers=1"])
@@ -116,7 +117,7 @@ def test_missing_postgres_driver_is_one_line(monkeypatch):
 
 
 # ---- 3: submitit ------------------------------------------------------------------------------------------------
-def test_local_submitit_jobs_complete_one_grid(tmp_path, uninterrupted):
+def test_local_submitit_jobs_complete_one_grid(tmp_path, uninterrupted):  # noqa: F811
     pytest.importorskip("submitit")
     out = subprocess.run(_cli(*_sweep_args(tmp_path, ["launcher=local", "launcher.workers=2"])),
                          capture_output=True, text=True, timeout=900, env={**os.environ, "OMP_NUM_THREADS": "1"})
