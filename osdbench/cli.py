@@ -6,6 +6,7 @@
     osdbench sweep ablation=X ... --status      its progress, from the storage (any machine)
     osdbench tune study=X [overrides]           Optuna search (TPE + Lightning pruning)
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
+    osdbench report validity [eval_dataset=cmu] reports/validity.{csv,md,png}: ours vs the paper, relative to TRACE
     osdbench data build|show|check|calibrate [overrides]
     osdbench character export PATH.urdf
     osdbench bench [--quick] [--compile] [--sweep] [--parts P,Q]   reports/bench.csv + bench.md
@@ -45,7 +46,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("action", choices=["build", "show", "check", "calibrate", "retarget-cmu"])
     d.add_argument("--mocap-root", default="../shared/data/mocap", help="retarget-cmu: the CMU clips folder")
     d.add_argument("overrides", nargs="*")
-    d.add_argument("--trials", type=int, default=60, help="calibrate: Optuna trials")
+    d.add_argument("--trials", type=int, default=300, help="calibrate: stage-1 Optuna trials (observation only)")
+    d.add_argument("--learned-trials", type=int, default=0,
+                   help="calibrate: stage-2 grid points (each trains cKF 1/1 once, minutes on 2 cores)")
     c = sub.add_parser("character", help="the proxy character")
     c.add_argument("action", choices=["export", "info"])
     c.add_argument("path", nargs="?", default="proxy.urdf")
@@ -113,7 +116,8 @@ def _dispatch(args) -> int | None:
     if cmd == "data":
         from osdbench import data_commands
 
-        return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root)
+        return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root,
+                                  learned_trials=args.learned_trials)
     if cmd == "bench":
         from osdbench import bench
 

@@ -47,7 +47,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.n_subjects", "int", "an integer >= 2", lambda v: v >= 2),
     Rule("dataset.clips_per_family", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.clip_seconds", "number", "a number > 0", positive),
-    Rule("dataset.bone_scale_range", "number", "a number in [0, 0.5)", lambda v: 0 <= v < 0.5),
+    Rule("dataset.bone_scale_sd", "number", "a number in [0, 0.2)", lambda v: 0 <= v < 0.2),
     Rule("dataset.source_fps", "number", "a number > 0", positive),
     Rule("dataset.ik_iters", "int", "an integer >= 0", lambda v: v >= 0),
     Rule("dataset.decimation_offset", "int", "an integer >= 0", lambda v: v >= 0),

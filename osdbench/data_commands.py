@@ -6,42 +6,27 @@
   inconsistent; exits 1 with the fix for each problem.
 * ``show``: summary table (sequences, frames, per-family counts, the observation's error metrics vs GT,
   contact-rule agreement) and a PNG of one window (GT vs observed keypoints, feet height, contacts).
-* ``calibrate``: fit the TRACE-like observation model's parameters with Optuna so the raw observation
-  scored against GT on the synthetic test split matches the paper's TRACE row; writes
-  ``reports/calibration.md`` and ``reports/calibration.yaml`` (paste its values into
+* ``calibrate``: fit the TRACE-like observation model to the paper's TRACE rows (Tables 1 and 5) and,
+  with ``--learned-trials``, its systematic share to cKF 1/1 of Table 4 (:mod:`osdbench.calibration`);
+  writes ``reports/calibration.md`` and ``reports/calibration.yaml`` (paste its values into
   ``configs/observation/trace_like.yaml`` to make them the defaults).
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 from osdbench.config import compose
 from osdbench.data.contacts import contact_labels
 from osdbench.data.datasets import load_dataset, split, summary_counts
 from osdbench.data.datamodule import windows_for
-from osdbench.metrics import POSE_METRICS, compute_metrics
 from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench.calibration import observation_metrics
 from osdbench import outputs
-
-#: the paper's TRACE row (Table 1, Human3.6M): the calibration target
-TRACE_TARGET = {"mpjpe": 78.1, "mpjpe_g": 152.7, "mpjpe_pa": 62.5, "pck": 88.3, "grp": 125.9, "accel": 19.2}
-
-
-def observation_metrics(windows) -> dict[str, float]:
-    """Raw-observation metrics (means) of a WindowDataset, with the proxy's default bone lengths."""
-    fk = ForwardKinematics()
-    t = windows.tensors
-    pred = fk(t["observation"])
-    m = compute_metrics(pred, t["keypoints"], t["contacts"], POSE_METRICS)
-    return {k: float(v.mean()) for k, v in m.items()}
-
 
 def build(cfg) -> int:
     t0 = time.perf_counter()
@@ -137,84 +122,6 @@ def show(cfg) -> int:
     return 0
 
 
-CALIBRATED = ("jitter", "root_jitter", "depth_drift", "lateral_drift", "pose_bias", "burst_rate",
-              "burst_magnitude", "float_height", "root_rot_noise", "root_flip_rate")
-RANGES = {"jitter": (0.001, 0.05), "root_jitter": (0.0005, 0.03), "depth_drift": (0.02, 0.5),
-          "lateral_drift": (0.005, 0.2), "pose_bias": (0.01, 0.2), "burst_rate": (0.02, 1.0),
-          "burst_magnitude": (0.05, 0.8), "float_height": (0.0, 0.08), "root_rot_noise": (0.002, 0.12),
-          "root_flip_rate": (0.0, 0.1)}
-
-
-def calibrate(cfg, trials: int = 60) -> int:
-    """Optuna fit of the observation parameters to the paper's TRACE row on the synthetic test split."""
-    import optuna
-    import yaml
-
-    from osdbench.data import observation as obs_model
-    from osdbench.data.schema import Sequence
-    from osdbench.data.synthetic import GENERATION_FPS, generate_clip
-
-    if cfg.dataset.name != "synthetic":
-        raise ValueError("calibration runs on dataset=synthetic (the dataset the observation model serves)")
-    dcfg = cfg.dataset
-    rng = np.random.default_rng(int(dcfg.seed) + 999)  # a calibration set separate from the benchmark's
-    clips = []
-    for _subject in range(4):
-        scale = 1.0 + rng.uniform(-1, 1) * float(dcfg.bone_scale_range)
-        for fam in dcfg.families:
-            for _ in range(2):
-                crng = np.random.default_rng(rng.integers(1 << 62))
-                q, kp, c, _ = generate_clip(fam, crng, scale, float(dcfg.clip_seconds))
-                clips.append((q, kp, c, int(crng.integers(1 << 62))))
-    base = OmegaConf.to_container(cfg.observation, resolve=True)
-
-    def score(params) -> tuple[float, dict]:
-        ocfg = dict(base, **params)
-        seqs = []
-        for q, kp, c, seed in clips:
-            q_hat, _ = obs_model.observe(q, np.random.default_rng(seed), GENERATION_FPS, ocfg)
-            seqs.append(Sequence(q, kp, q_hat, c, GENERATION_FPS, {}))
-        m = observation_metrics(windows_for(seqs, cfg))
-        loss = sum(((m[k] - v) / v) ** 2 for k, v in TRACE_TARGET.items())
-        return loss, m
-
-    def objective(trial):
-        params = {k: trial.suggest_float(k, *RANGES[k], log=RANGES[k][0] > 0) for k in CALIBRATED}
-        loss, m = score(params)
-        trial.set_user_attr("metrics", m)
-        return loss
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    Path(cfg.runs_dir).mkdir(parents=True, exist_ok=True)
-    storage = f"sqlite:///{Path(cfg.runs_dir).resolve() / 'calibration.db'}"
-    study = optuna.create_study(study_name="observation-calibration", storage=storage, direction="minimize",
-                                sampler=optuna.samplers.TPESampler(seed=0), load_if_exists=True)
-    if len(study.trials) == 0:
-        study.enqueue_trial({k: float(base[k]) for k in CALIBRATED})  # start from the current defaults
-    t0 = time.perf_counter()
-    study.optimize(objective, n_trials=trials, show_progress_bar=True)
-    best = study.best_trial
-    m = best.user_attrs["metrics"]
-    out = Path(cfg.reports_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    params = {k: round(float(v), 5) for k, v in best.params.items()}
-    outputs.write_text(out / "calibration.yaml", yaml.safe_dump(params, sort_keys=False))
-    lines = ["# Observation-model calibration", "",
-             f"`osdbench data calibrate --trials {trials}`: Optuna TPE, {len(study.trials)} trials in total "
-             f"({time.perf_counter() - t0:.0f}s this run), objective = sum of squared relative errors to the "
-             "paper's TRACE row (Table 1), on a calibration set of 4 synthetic subjects x 6 families x 2 clips "
-             "(separate seeds from the benchmark), 25 Hz windows as in the benchmark.", "",
-             "| metric | raw observation (calibrated) | paper TRACE | ratio |", "|---|---|---|---|"]
-    for k, v in TRACE_TARGET.items():
-        lines.append(f"| {k} | {m[k]:.1f} | {v} | {m[k] / v:.2f} |")
-    lines += ["", "Parameters (now the defaults in `configs/observation/trace_like.yaml`):", "", "```yaml",
-              yaml.safe_dump(params, sort_keys=False).strip(), "```", ""]
-    outputs.write_text(out / "calibration.md", "\n".join(lines))
-    print("\n".join(lines))
-    print(json.dumps({"best_loss": best.value}))
-    return 0
-
-
 def retarget_cmu(cfg, mocap_root: str) -> int:
     import shutil
 
@@ -242,7 +149,8 @@ def retarget_cmu(cfg, mocap_root: str) -> int:
     return 0
 
 
-def main(action: str, overrides: list[str], trials: int = 60, mocap_root: str = "../shared/data/mocap") -> int:
+def main(action: str, overrides: list[str], trials: int = 300, mocap_root: str = "../shared/data/mocap",
+         learned_trials: int = 0) -> int:
     cfg = compose(overrides)
     if action == "retarget-cmu":
         return retarget_cmu(cfg, mocap_root)
@@ -253,4 +161,6 @@ def main(action: str, overrides: list[str], trials: int = 60, mocap_root: str = 
             return show(cfg)
         if action == "check":
             return check(cfg)
-        return calibrate(cfg, trials)
+    from osdbench.calibration import calibrate
+
+    return calibrate(cfg, overrides, trials, learned_trials)

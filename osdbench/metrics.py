@@ -24,7 +24,8 @@ gd          the paper's equation: per frame (1/6) sum_c rho_c |z_pred -   mm
 friction    mean movement of the foot points between frames in GT       mm / frame
             contact
 velocity    mean | |dp_pred| - |dp_gt| | over joints                     mm / frame
-skating     % frames where a foot in GT contact moves > 20 mm            %
+skating     % frames where a foot in GT contact moves > 20 mm (a foot's   %
+            movement: the mean of its 3 points' steps, as the authors)
 foot_float  mean signed z_pred - z_gt of the foot points during GT       mm
             contact (> 0: the feet float, < 0: they sink; not a paper
             metric)
@@ -37,8 +38,9 @@ NaN), rather than a 0 that would pull the mean down.
 Against the authors' code (``common/metrics.py`` and the commented rebuttal block of ``main.py``): their
 friction mixes an L1 and an L2 norm and adds the two feet's movements, their velocity error compares L1
 movements, and their skating counts a frame per foot; we keep the paper-text definitions above
-(Euclidean norms, per point / per joint means, a frame counts once). GD follows the paper's equation
-with the GT contact labels as rho (rows without a simulator predict no contacts). Evaluation starts at
+(Euclidean norms, per point / per joint means, a frame counts once). A foot's movement for skating is the
+mean of its three points' steps, as theirs (until this version: the largest of the three). GD follows the
+paper's equation with the GT contact labels as rho (rows without a simulator predict no contacts). Evaluation starts at
 frame 1 of each window by default (``eval_from_frame``, the authors' loop never scores the given frame 0).
 """
 
@@ -188,7 +190,7 @@ def velocity(pred, gt):
 
 def skating(pred, gt, contacts, threshold_mm: float = 20.0):
     both = contacts[:, 1:] * contacts[:, :-1]  # (B, T-1, 2)
-    foot_move = _foot_steps(pred).reshape(*both.shape, 3).amax(-1) * MM  # (B, T-1, 2)
+    foot_move = _foot_steps(pred).reshape(*both.shape, 3).mean(-1) * MM  # (B, T-1, 2): mean of its 3 points
     skate = ((foot_move > threshold_mm).to(both.dtype) * both).amax(-1)
     return skate.mean(-1) * 100.0
 

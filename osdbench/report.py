@@ -47,7 +47,10 @@ def ablation_frame(cfg, results: dict[int, list[dict]]) -> pd.DataFrame:
         if not runs:
             continue
         rec = {"row": row.name, "n_params": int(runs[0]["n_params"]),
-               "online": bool(runs[0]["online"]), "train_time_s": float(np.mean([r["train_time_s"] for r in runs]))}
+               "online": bool(runs[0]["online"]), "train_time_s": float(np.mean([r["train_time_s"] for r in runs])),
+               # batched evaluation time per test frame (batch = trainer.batch_size windows, the worker's threads)
+               "cost_us_per_frame": float(np.mean([1e6 * r.get("eval_time_s", np.nan) / max(1, r.get(
+                   "n_test_windows", 1) * int(cfg.dataset.window)) for r in runs]))}
         paper = paper_values(cfg, row)
         for m in cfg.ablation.metrics:
             vals = np.array([r["metrics"][m]["mean"] for r in runs])
@@ -83,12 +86,15 @@ def write_ablation_csv(cfg, study) -> Path:
 
 
 def csv_suffix(cfg) -> str:
-    """``reports/<ablation>.csv`` for the synthetic default profile; other datasets/profiles get a suffix."""
+    """``reports/<ablation>.csv`` for the synthetic default profile; other datasets, profiles and evaluation
+    datasets get a suffix (``_fit3d``, ``_paper``, ``_eval-cmu``)."""
     parts = []
     if str(cfg.dataset.name) != "synthetic":
         parts.append(str(cfg.dataset.name))
     if str(cfg.get("profile_name", "default")) != "default":
         parts.append(str(cfg.profile_name))
+    if cfg.get("eval_dataset"):  # trained on cfg.dataset, tested on another: never the in-domain table
+        parts.append(f"eval-{cfg.eval_dataset}")
     return "".join(f"_{p}" for p in parts)
 
 
@@ -116,14 +122,18 @@ def _fmt_params(n) -> str:
     return f"{n / 1e6:.2f}M" if n >= 1e5 else f"{int(n):,}"
 
 
-def to_markdown(df: pd.DataFrame, title: str) -> str:
+def to_markdown(df: pd.DataFrame, title: str, cost: bool = False) -> str:
     metrics = _metrics_of(df)
     multi_seed = df["seeds"].astype(str).str.contains(" ").any()
-    head = ["row", "#params"] + [f"{LABELS.get(m, m)} [{UNITS.get(m, '')}] (paper)" for m in metrics]
+    cost = cost and "cost_us_per_frame" in df.columns
+    head = ["row", "#params"] + (["online", "cost [µs/frame]"] if cost else []) + [
+        f"{LABELS.get(m, m)} [{UNITS.get(m, '')}] (paper)" for m in metrics]
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     best = {m: _best(df, m) for m in metrics}
     for i, r in df.iterrows():
         cells = [str(r["row"]) + ("" if r.get("online", True) else " (offline)"), _fmt_params(r["n_params"])]
+        if cost:
+            cells += ["yes" if r.get("online", True) else "no", f"{r['cost_us_per_frame']:.1f}"]
         row_multi = " " in str(r["seeds"])  # a one-seed row has no spread to show
         for m in metrics:
             v = _num(r[f"{m}_mean"]) + (f" ± {_num(r[f'{m}_std'])}" if multi_seed and row_multi else "")
@@ -139,7 +149,9 @@ def to_markdown(df: pd.DataFrame, title: str) -> str:
     lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {seeds}, commit(s) "
               f"{commits}. Mean ± std over seeds where a row has several. In parentheses: the paper's number "
               "(Human3.6M / its dataset), not ours. "
-              "Bold: best of ours per column. Accel is mm/frame² (the paper labels it mm/s²)."]
+              "Bold: best of ours per column. Accel is mm/frame² (the paper labels it mm/s²)."
+              + (" Cost: the batched evaluation's wall time per test frame (batches of trainer.batch_size "
+                 "windows, the sweep worker's threads; filter, dynamics and network together)." if cost else "")]
     return "\n".join(lines) + "\n"
 
 
@@ -298,7 +310,7 @@ def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
     title = str(cfg.ablation.title)
     stem = csv_path.with_suffix("")
     md = stem.with_suffix(".md")
-    outputs.write_text(md, to_markdown(df, title))
+    outputs.write_text(md, to_markdown(df, title, cost=bool(cfg.ablation.get("cost_column", False))))
     tex = stem.with_suffix(".tex")
     outputs.write_text(tex, to_latex(df, title))
     written = [md, tex]
@@ -312,6 +324,10 @@ def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
 
 
 def main(overrides: list[str]) -> int:
+    if overrides and overrides[0] == "validity":  # `osdbench report validity [overrides]`
+        from osdbench import validity
+
+        return validity.main(compose(overrides[1:]))
     names = [o.split("=", 1)[1] for o in overrides if o.startswith("ablation=")]
     rest = [o for o in overrides if not o.startswith("ablation=")]
     names = names or group_options("ablation")

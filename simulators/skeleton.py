@@ -168,6 +168,10 @@ class Skeleton:
     def scaled(cls, scale: float) -> "Skeleton":
         return cls({k: v * scale for k, v in DEFAULT_BONE_LENGTHS.items()})
 
+    def overall_scale(self) -> float:
+        """Sum of the bone lengths over the default skeleton's (1.0 for the average body)."""
+        return float(sum(self.bone_lengths.values()) / sum(DEFAULT_BONE_LENGTHS.values()))
+
     @property
     def offsets(self) -> np.ndarray:
         """(26, 3) keypoint offsets from their parent keypoint, parent frame, metres."""

@@ -183,3 +183,30 @@ def test_classical_kf_gain_far_beyond_the_recorded_schedule():
         k, _ = filt.gain(x, None, None, t)
         assert k.shape == (2, state.Q_DIM, state.Q_DIM)
         assert np.abs(k[0].numpy() - kf.K).max() <= 1e-12
+
+
+def test_rts_matches_filterpy_smoother_per_coordinate(rng):
+    from filterpy.common import Q_discrete_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    rest = torch.zeros(2, 30, 67, dtype=torch.float64)
+    rest[..., 66] = 1.0
+    noisy = torch.from_numpy(rng.normal(size=(2, 30, 67)) * 0.01) + rest
+    y = FILTERS.build({"name": "rts", "process_noise": 0.5, "measurement_noise": 2.0}).preprocess(noisy).numpy()
+    z = noisy[1, :, 40].numpy()
+    kf = KalmanFilter(dim_x=2, dim_z=1)  # the oracle: filterpy step by step, then its own rts_smoother
+    kf.F, kf.H = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[1.0, 0.0]])
+    kf.Q, kf.R = Q_discrete_white_noise(dim=2, dt=1.0, var=0.5), np.array([[2.0]])
+    kf.x, kf.P = np.array([[z[0]], [0.0]]), np.diag([2.0, 20.0])
+    xs, ps = [kf.x.copy()], [kf.P.copy()]
+    for zt in z[1:]:
+        kf.predict()
+        kf.update(np.array([[zt]]))
+        xs.append(kf.x.copy())
+        ps.append(kf.P.copy())
+    expected = kf.rts_smoother(np.array(xs), np.array(ps))[0][:, 0, 0]
+    np.testing.assert_allclose(y[1, :, 40], expected, atol=1e-10)
+    still = rest[:1].clone()
+    still[0, :, 0] = 0.7  # a constant passes unchanged (the prior's zero velocity agrees with it)
+    out = FILTERS.build({"name": "rts"}).preprocess(still)
+    np.testing.assert_allclose(out[0, :, 0].numpy(), 0.7, atol=1e-12)

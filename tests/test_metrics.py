@@ -97,6 +97,9 @@ def test_physics_metrics_hand_cases():
     assert m["gd"].item() == pytest.approx(3 * 4.0 / 6)
     assert m["friction"].item() == pytest.approx((30 + 30 + 0) / 3)
     assert m["skating"].item() == pytest.approx(100.0 * 2 / 3)
+    pred[0, :, 3, 0] = 0.0  # now only the ankle stays put: the foot's mean step is 20 mm, not above 20 mm
+    assert metrics.compute_metrics(pred, gt, contacts, ("skating",))["skating"].item() == 0.0
+    pred[0, :, 3, 0] = torch.tensor([0.0, 0.03, 0.06, 0.06])
     assert m["foot_float"].item() == pytest.approx(-4.0)  # the left foot (in contact) sinks 4 mm
     # of the moved points only keypoint 3 (left ankle) is an evaluation joint: speeds 30, 30, 0 mm/frame
     assert m["velocity"].item() == pytest.approx((30 + 30 + 0) / 3 / 17)

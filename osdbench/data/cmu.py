@@ -225,7 +225,8 @@ def cmu(cfg) -> list[Sequence]:
     seqs = load_sequences(path)
     rng = np.random.default_rng(int(cfg.dataset.seed))
     for s in seqs:
-        s.observation, cam = obs_model.observe(s.q, np.random.default_rng(rng.integers(1 << 62)), s.fps, ocfg)
+        s.observation, cam = obs_model.observe(s.q, np.random.default_rng(rng.integers(1 << 62)), s.fps, ocfg,
+                                               keypoints=s.keypoints)
         s.meta.update(cam, split="test")
     return seqs
 

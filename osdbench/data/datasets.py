@@ -41,7 +41,7 @@ def synthetic(cfg) -> list[Sequence]:
     test_subjects = set(int(s) for s in cfg.dataset.test_subjects)
 
     def observe(q, kp, rng, skeleton, fps):
-        q_hat, cam = obs_model.observe(q, rng, fps, obs_cfg)
+        q_hat, cam = obs_model.observe(q, rng, fps, obs_cfg, keypoints=kp, bone_scale=skeleton.overall_scale())
         observe.meta.append(cam)
         return q_hat
 

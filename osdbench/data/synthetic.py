@@ -361,6 +361,11 @@ def generate_clip(family: str, rng: np.random.Generator, bone_scale: float = 1.0
     return q, kp, contacts, skeleton
 
 
+def subject_scale(rng: np.random.Generator, sd: float) -> float:
+    """A subject's bone scale: 1 + sd x a standard normal clipped to +-2.5 (adult stature: SD about 4 %)."""
+    return 1.0 + float(np.clip(rng.normal(), -2.5, 2.5)) * sd
+
+
 def generate_sequences(cfg, observe) -> list[Sequence]:
     """All synthetic sequences for a dataset config (``n_subjects`` x families x ``clips_per_family``).
 
@@ -370,7 +375,7 @@ def generate_sequences(cfg, observe) -> list[Sequence]:
     seqs = []
     for subject in range(int(cfg.n_subjects)):
         srng = np.random.default_rng(root.integers(1 << 62))
-        scale = 1.0 + srng.uniform(-1, 1) * float(cfg.bone_scale_range)
+        scale = subject_scale(srng, float(cfg.bone_scale_sd))
         for family in cfg.families:
             for k in range(int(cfg.clips_per_family)):
                 crng = np.random.default_rng(srng.integers(1 << 62))
