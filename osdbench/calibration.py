@@ -18,6 +18,7 @@ Parameters not fitted are chosen and say why in :data:`CHOSEN`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -28,11 +29,13 @@ from omegaconf import OmegaConf
 from osdbench import outputs
 
 #: the paper's TRACE rows, the calibration targets: Table 1 (Human3.6M) and Table 5; with the weight each
-#: squared relative error gets (GP's value is small: 1 mm off is 40 %, so it weighs a quarter)
+#: squared relative error gets. Table 1 weighs most: the validity targets hold the TRACE row to +-10 % of it,
+#: and at equal weights the fit gave up 11-24 % of MPJPE, PA and Accel for Table 5's GD and skating (the
+#: observation's foot heights and foot steps grow with its pose error); GP's value is small (1 mm = 40 %)
 TARGETS = {"mpjpe": (78.1, 1.0), "mpjpe_g": (152.7, 1.0), "mpjpe_pa": (62.5, 1.0), "pck": (88.3, 1.0),
            "cps": (169.1, 1.0), "grp": (125.9, 1.0), "accel": (19.2, 1.0),
-           "gp": (2.6, 0.25), "gd": (12.5, 1.0), "friction": (31.5, 0.0), "velocity": (22.4, 0.0),
-           "skating": (37.0, 1.0)}
+           "gp": (2.6, 0.1), "gd": (12.5, 0.3), "friction": (31.5, 0.0), "velocity": (22.4, 0.0),
+           "skating": (37.0, 0.3)}
 #: why a paper metric has weight 0 (reported beside the others, not fitted)
 NOT_TARGETS = {"friction": "our definition is the paper text's (mean point movement); the paper's number comes "
                            "from the authors' code, which sums the ankle and foot points' movements",
@@ -56,6 +59,8 @@ CHOSEN = {
                                  "the raw observation's averages, so it is not fitted"),
 }
 LEARNED_GRID = (0.0, 0.3, 0.55, 0.8)
+#: bump when calibration_clips changes what it generates
+CALIBRATION_SET_VERSION = 2
 
 
 def split_pose_error(pose_error: float, share: float) -> dict[str, float]:
@@ -92,17 +97,16 @@ def objective_value(m: dict[str, float]) -> float:
 def calibration_clips(dcfg):
     """4 subjects x families x 2 clips, from a generator separate from the benchmark's: [(q, kp, contacts,
     bone scale, observation seed)]."""
-    from osdbench.data.synthetic import generate_clip, subject_scale
+    from osdbench.data.synthetic import generate_clip, subject_scales
 
     rng = np.random.default_rng(int(dcfg.seed) + 999)
     clips = []
-    for _subject in range(4):
-        scale = subject_scale(rng, float(dcfg.bone_scale_sd))
+    for scale in subject_scales(4, float(dcfg.bone_scale_sd)):  # stratified, as the benchmark's subjects
         for fam in dcfg.families:
             for _ in range(2):
                 crng = np.random.default_rng(rng.integers(1 << 62))
                 q, kp, c, _ = generate_clip(fam, crng, scale, float(dcfg.clip_seconds))
-                clips.append((q, kp, c, scale, int(crng.integers(1 << 62))))
+                clips.append((q, kp, c, float(scale), int(crng.integers(1 << 62))))
     return clips
 
 
@@ -145,7 +149,10 @@ def fit_observation(cfg, trials: int, share: float, progress: bool = True):
         return objective_value(m)
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(study_name=f"observation-calibration-share{share:.3f}", storage=_storage(cfg),
+    # a new objective or calibration set is a new study (old trials were scored on something else)
+    weights = hashlib.sha256(json.dumps([TARGETS, CALIBRATION_SET_VERSION, OmegaConf.to_container(
+        cfg.dataset, resolve=True)], sort_keys=True).encode()).hexdigest()[:6]
+    study = optuna.create_study(study_name=f"observation-calibration-share{share:.3f}-{weights}", storage=_storage(cfg),
                                 direction="minimize", sampler=optuna.samplers.TPESampler(seed=0, multivariate=True),
                                 load_if_exists=True)
     if len(study.trials) == 0:  # start from the current defaults
@@ -180,6 +187,11 @@ def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progr
 
     def objective(trial):
         share = trial.suggest_categorical("share", grid)
+        taken = [t for t in trial.study.get_trials(deepcopy=False, states=(
+            optuna.trial.TrialState.RUNNING, optuna.trial.TrialState.COMPLETE))
+            if t.number != trial.number and t.params.get("share") == share]
+        if taken:  # another process (calibrations may run side by side) has this grid point
+            raise optuna.TrialPruned(f"share {share} is trial {taken[0].number}'s")
         rcfg = config_for(share)
         res = runner.run(rcfg, progress=progress, print_table=False)
         from osdbench.data.datamodule import MotionDataModule

@@ -9,7 +9,7 @@ import torch
 from osdbench import state
 from osdbench.calibration import TARGETS, objective_value, split_pose_error, systematic_share
 from osdbench.data import observation as obs
-from osdbench.data.synthetic import generate_clip, subject_scale
+from osdbench.data.synthetic import generate_clip, subject_scales
 from osdbench.simulators.kinematics import forward_kinematics
 from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, Skeleton
 
@@ -102,11 +102,15 @@ def test_occlusion_picks_the_limb_turned_away_from_the_camera():
     assert right_cam == {"l_leg", "l_arm"} and left_cam == {"r_leg", "r_arm"}
 
 
-def test_subject_scale_has_the_configured_spread_and_is_clipped():
-    rng = np.random.default_rng(0)
-    s = np.array([subject_scale(rng, 0.04) for _ in range(20000)])
-    assert abs(s.mean() - 1.0) < 0.002 and abs(s.std() - 0.04) < 0.002
-    assert s.min() >= 1 - 2.5 * 0.04 - 1e-12 and s.max() <= 1 + 2.5 * 0.04 + 1e-12
+def test_subject_scales_are_stratified_and_the_test_split_spans_the_spread():
+    from scipy.stats import norm
+
+    s = subject_scales(8, 0.04, test_subjects=[6, 7], rng=np.random.default_rng(3))
+    np.testing.assert_allclose(s[[6, 7]], 1 + 0.04 * norm.ppf([0.25, 0.75]), atol=1e-12)  # -0.67, +0.67 SD
+    z6 = norm.ppf((np.arange(6) + 0.5) / 6)  # hand-worked: the training subjects' 6 quantiles
+    np.testing.assert_allclose(np.sort(s[:6]), 1 + 0.04 * z6, atol=1e-12)
+    big = subject_scales(4000, 0.04)
+    assert abs(big.mean() - 1.0) < 1e-9 and abs(big.std() - 0.04) < 0.001
 
 
 def test_pose_error_split_keeps_the_total_and_inverts():

@@ -24,7 +24,7 @@ def _grid_points(url: str) -> list[tuple[int, int]]:
 
 
 def _table(tmp) -> pd.DataFrame:
-    return pd.read_csv(Path(tmp) / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s"])
+    return pd.read_csv(Path(tmp) / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s", "cost_us_per_frame"])
 
 
 # ---- 1: cores ---------------------------------------------------------------------------------------------------

@@ -90,8 +90,8 @@ def test_sweep_resumes_after_kill_9(tmp_path, uninterrupted):
     after = _completed(tmp_path)
     assert sorted(after) == [(r, 0) for r in range(8)]  # every grid point exactly once
     assert set(before) <= set(after)
-    a = pd.read_csv(tmp_path / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s"])
-    b = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s"])
+    a = pd.read_csv(tmp_path / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s", "cost_us_per_frame"])
+    b = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s", "cost_us_per_frame"])
     pd.testing.assert_frame_equal(a, b)
 
 

@@ -361,9 +361,25 @@ def generate_clip(family: str, rng: np.random.Generator, bone_scale: float = 1.0
     return q, kp, contacts, skeleton
 
 
-def subject_scale(rng: np.random.Generator, sd: float) -> float:
-    """A subject's bone scale: 1 + sd x a standard normal clipped to +-2.5 (adult stature: SD about 4 %)."""
-    return 1.0 + float(np.clip(rng.normal(), -2.5, 2.5)) * sd
+def _quantile_scales(n: int, sd: float) -> np.ndarray:
+    from scipy.stats import norm
+
+    return 1.0 + sd * norm.ppf((np.arange(n) + 0.5) / n)
+
+
+def subject_scales(n_subjects: int, sd: float, test_subjects=(), rng: np.random.Generator | None = None) -> np.ndarray:
+    """Bone scales (n_subjects,) of adults (stature SD about 4 %), stratified so a handful of subjects still
+    spans the spread: the test subjects are 1 + sd z at the normal quantiles z = Phi^-1((j + 1/2) / k) of
+    their own number k (2 test subjects: z = -0.67 and +0.67, one shorter and one taller than average,
+    never two short ones by chance), the training subjects likewise for theirs, shuffled by ``rng``."""
+    test = sorted(t for t in set(test_subjects) if 0 <= t < n_subjects)
+    train = [s for s in range(n_subjects) if s not in test]
+    scales = np.empty(n_subjects)
+    if test:
+        scales[test] = _quantile_scales(len(test), sd)
+    if train:
+        scales[train] = _quantile_scales(len(train), sd)[(rng or np.random.default_rng(0)).permutation(len(train))]
+    return scales
 
 
 def generate_sequences(cfg, observe) -> list[Sequence]:
@@ -372,10 +388,12 @@ def generate_sequences(cfg, observe) -> list[Sequence]:
     ``observe(q, keypoints, rng, skeleton, fps) -> observation (T, 67)`` adds the kinematics-input noise.
     """
     root = np.random.default_rng(int(cfg.seed))
+    scales = subject_scales(int(cfg.n_subjects), float(cfg.bone_scale_sd), [int(s) for s in cfg.get(
+        "test_subjects", [])], np.random.default_rng(int(cfg.seed) + 1))
     seqs = []
     for subject in range(int(cfg.n_subjects)):
         srng = np.random.default_rng(root.integers(1 << 62))
-        scale = subject_scale(srng, float(cfg.bone_scale_sd))
+        scale = float(scales[subject])
         for family in cfg.families:
             for k in range(int(cfg.clips_per_family)):
                 crng = np.random.default_rng(srng.integers(1 << 62))
