@@ -176,6 +176,32 @@ def to_latex(df: pd.DataFrame, title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def curve_plot(cfg, df: pd.DataFrame, path: Path) -> Path:
+    """Metric against a row parameter, one line per group: the ablation's ``curve`` ({x_label, metrics}) and
+    each row's ``group`` and ``x`` (e.g. the dropout ablation: MPJPE against the missing fraction)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curve = cfg.ablation.curve
+    spec = {str(r.name): (str(r.group), float(r.x)) for r in cfg.ablation.rows}
+    d = df.assign(group=[spec[str(n)][0] for n in df["row"]], x=[spec[str(n)][1] for n in df["row"]])
+    metrics = [m for m in curve.metrics if f"{m}_mean" in d.columns]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 3.2), squeeze=False)
+    for ax, m in zip(axes[0], metrics):
+        for g, dd in d.groupby("group", sort=False):
+            dd = dd.sort_values("x")
+            ax.errorbar(dd["x"], dd[f"{m}_mean"], yerr=dd[f"{m}_std"], marker="o", capsize=3, label=g)
+        ax.set(title=f"{LABELS.get(m, m)} [{UNITS.get(m, '')}]", xlabel=str(curve.x_label))
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(str(cfg.ablation.title), fontsize=10)
+    fig.tight_layout()
+    outputs.save_figure(fig, path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
     import matplotlib
 
@@ -316,6 +342,8 @@ def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
     written = [md, tex]
     if plots:
         written.append(bar_plot(df, title, stem.parent / f"{stem.name}_bars.png"))
+        if cfg.ablation.get("curve"):
+            written.append(curve_plot(cfg, df, stem.parent / f"{stem.name}.png"))
         try:
             written += trajectory_plots(cfg, stem.parent)
         except Exception as e:  # noqa: BLE001 - a missing/old checkpoint must not block the tables

@@ -49,3 +49,7 @@ def smoke_windows(smoke_cache):
     dm = MotionDataModule(compose(["profile=smoke", f"cache_dir={smoke_cache}"]))
     dm.setup()
     return dm.test_set.tensors["observation"]
+
+
+#: columns of an ablation CSV that are wall times (they differ between otherwise identical runs)
+TIMING_COLUMNS = ["train_time_s", "cost_us_per_frame"]

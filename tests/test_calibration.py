@@ -213,3 +213,41 @@ def test_foot_snap_plants_grounded_feet_and_leaves_airborne_ones():
             np.testing.assert_allclose(after[high], before[high], atol=1e-3)  # a foot in the air is left alone
     moved = np.abs(planted - noisy)
     assert moved[:, :6].max() == 0 and moved[:, 6 + 3 * 8:66].max() == 0  # only the legs' angles change
+
+
+def test_dropout_mask_rate_bursts_and_held_observation(squat):
+    q, kp = squat
+    rng = np.random.default_rng(4)
+    valid = obs.dropout_mask(rng, 2000, 25.0, 0.25, 5)
+    assert valid[0] == 1 and abs((1 - valid[1:]).mean() - 0.25) < 0.01
+    edges = np.diff(np.r_[0, (valid == 0).astype(int), 0])
+    gaps = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)  # lengths of the runs of missing frames
+    assert 3 < gaps.mean() < 12  # bursts, not scattered frames
+    cfg = {**QUIET, "jitter": 0.01, "dropout_rate": 0.3, "dropout_burst": 4}
+    q_hat, meta = obs.observe(q, np.random.default_rng(0), 50.0, cfg)
+    v = meta["valid"]
+    for t in np.flatnonzero(v == 0):  # a missing frame shows the last observed frame's observation
+        last = np.flatnonzero(v[:t] == 1)[-1]
+        np.testing.assert_array_equal(q_hat[t], q_hat[last])
+    clean, meta0 = obs.observe(q, np.random.default_rng(0), 50.0, {**cfg, "dropout_rate": 0.0})
+    assert "valid" not in meta0
+    np.testing.assert_array_equal(q_hat[v == 1], clean[v == 1])  # dropout draws after everything else
+
+
+def test_curve_plot_and_cost_column_render_from_a_csv(tmp_path):
+    from osdbench import report
+    from osdbench.config import compose
+
+    cfg = compose(["ablation=dropout", f"reports_dir={tmp_path}"])
+    rows = [str(r.name) for r in cfg.ablation.rows]
+    df = pd.DataFrame({"row": rows, "n_params": 0, "online": True, "cost_us_per_frame": 12.5, "seeds": "0 1",
+                       "dataset": "synthetic", "profile": "default", "git_commit": "abc"})
+    for m in cfg.ablation.metrics:
+        df[f"{m}_mean"], df[f"{m}_std"], df[f"paper_{m}"] = np.arange(len(rows), dtype=float), 0.1, np.nan
+    path = tmp_path / "dropout.csv"
+    df.to_csv(path, index=False)
+    written = report.render(cfg, path)
+    assert (tmp_path / "dropout.png").stat().st_size > 1000 and tmp_path / "dropout.png" in written
+    assert "cost [µs/frame]" not in (tmp_path / "dropout.md").read_text()  # only where the ablation asks
+    md = report.to_markdown(df, "t", cost=True)
+    assert "| online | cost [µs/frame] |" in md and "| yes | 12.5 |" in md

@@ -15,6 +15,8 @@ from optuna.trial import TrialState
 from osdbench.config import compose
 from test_sweep import TINY, _cli, _sweep_args, uninterrupted  # noqa: F401  (the module fixture)
 
+from .conftest import TIMING_COLUMNS
+
 
 def _grid_points(url: str) -> list[tuple[int, int]]:
     names = optuna.get_all_study_names(url)
@@ -24,7 +26,7 @@ def _grid_points(url: str) -> list[tuple[int, int]]:
 
 
 def _table(tmp) -> pd.DataFrame:
-    return pd.read_csv(Path(tmp) / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s", "cost_us_per_frame"])
+    return pd.read_csv(Path(tmp) / "reports" / "ckf_ratios_smoke.csv").drop(columns=TIMING_COLUMNS)
 
 
 # ---- 1: cores ---------------------------------------------------------------------------------------------------

@@ -13,6 +13,8 @@ import pandas as pd
 import pytest
 from optuna.trial import TrialState
 
+from .conftest import TIMING_COLUMNS
+
 # a tiny but complete sweep: smoke profile, short windows, two training batches
 TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
 
@@ -90,8 +92,8 @@ def test_sweep_resumes_after_kill_9(tmp_path, uninterrupted):
     after = _completed(tmp_path)
     assert sorted(after) == [(r, 0) for r in range(8)]  # every grid point exactly once
     assert set(before) <= set(after)
-    a = pd.read_csv(tmp_path / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s", "cost_us_per_frame"])
-    b = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke.csv").drop(columns=["train_time_s", "cost_us_per_frame"])
+    a = pd.read_csv(tmp_path / "reports" / "ckf_ratios_smoke.csv").drop(columns=TIMING_COLUMNS)
+    b = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke.csv").drop(columns=TIMING_COLUMNS)
     pd.testing.assert_frame_equal(a, b)
 
 

@@ -30,3 +30,6 @@ ground_snap: 0.2629             # share of the lowest foot point's height error 
 ground_snap_timescale: 0.3      # s, smoothing of that correction
 depth_pose_error: 0.14022       # rad, slowly varying bone swing toward/away from the camera (keeps the 2D image)
 foot_snap: 0.78045              # share of each grounded foot's height error removed by its leg's angles
+# missing frames (0 by default; the dropout ablation sweeps them)
+dropout_rate: 0.0               # fraction of frames without an observation (held last value, valid = 0)
+dropout_burst: 5                # frames at 25 Hz, mean length of a gap

@@ -227,6 +227,7 @@ def cmu(cfg) -> list[Sequence]:
     for s in seqs:
         s.observation, cam = obs_model.observe(s.q, np.random.default_rng(rng.integers(1 << 62)), s.fps, ocfg,
                                                keypoints=s.keypoints)
+        s.valid = cam.pop("valid", None)
         s.meta.update(cam, split="test")
     return seqs
 

@@ -48,6 +48,7 @@ def synthetic(cfg) -> list[Sequence]:
     observe.meta = []
     seqs = generate_sequences(cfg.dataset, observe)
     for s, cam in zip(seqs, observe.meta):
+        s.valid = cam.pop("valid", None)  # frames the observation model dropped (held last value)
         s.meta.update(cam)
         s.meta["split"] = "test" if s.meta["subject"] in test_subjects else "train"
     return seqs

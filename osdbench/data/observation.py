@@ -29,7 +29,12 @@ random
   (``pose_bias``) and along the camera's depth (``depth_pose_error``: each bone swings toward or away from
   the camera about the axis that keeps its image, the ambiguity a single view leaves);
 * bursts of ~10 frames of large, correlated errors on one limb chain (self-occlusion);
-* root-rotation noise and occasional root-rotation failures (a wrong heading for a few frames).
+* root-rotation noise and occasional root-rotation failures (a wrong heading for a few frames);
+
+missing frames
+* ``dropout_rate`` of the frames lost in bursts of ``dropout_burst`` frames (:func:`dropout_mask`): there the
+  observation holds the last observed value and the sequence's ``valid`` mask is 0, as the real loaders
+  mark TRACE's missing detections; the loop then predicts without a Kalman update.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from scipy.spatial.transform import Rotation
 
 from osdbench import state
 from osdbench.simulators.kinematics import forward_kinematics
+from osdbench.data.schema import held_source
 from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, JOINT_KEYPOINT, JOINT_NAMES, KEYPOINT_PARENTS, Skeleton
 
 CHAINS = {
@@ -57,7 +63,7 @@ _FOOT_POINTS = [k for foot in CONTACT_KEYPOINTS for k in foot]
 SYSTEMATIC_DEFAULTS = {"definition_offset": 0.0, "definition_seed": 0, "mean_pose_shrinkage": 0.0,
                        "motion_lag": 0.0, "depth_scale_gain": 0.0, "depth_jitter": 0.0,
                        "occluded_limb_share": 0.0, "ground_snap": 0.0, "ground_snap_timescale": 0.3,
-                       "depth_pose_error": 0.0, "foot_snap": 0.0}
+                       "depth_pose_error": 0.0, "foot_snap": 0.0, "dropout_rate": 0.0, "dropout_burst": 5}
 
 
 def mean_pose() -> np.ndarray:
@@ -179,6 +185,22 @@ def plant_feet(q_hat: np.ndarray, gt_keypoints: np.ndarray, share: float, offset
     return q_hat
 
 
+def dropout_mask(rng: np.random.Generator, n_frames: int, fps: float, rate: float, burst_frames: float) -> np.ndarray:
+    """(T,) float 0/1 mask of observed frames: the estimator loses the subject in bursts of mean length
+    ``burst_frames`` (at 25 Hz, geometric lengths) covering about ``rate`` of the frames; frame 0 is always
+    observed (the loop starts from it). No random draw at all when ``rate`` is 0."""
+    valid = np.ones(n_frames)
+    if rate <= 0 or n_frames < 2:
+        return valid
+    mean_len = max(1.0, float(burst_frames) * fps / 25.0)
+    target = int(round(min(rate, 0.95) * (n_frames - 1)))
+    while (valid[1:] == 0).sum() < target:
+        start = int(rng.integers(1, n_frames))
+        length = int(rng.geometric(1.0 / mean_len))
+        valid[start: start + length] = 0.0
+    return valid
+
+
 def _occluded_chain(quat_xyzw: np.ndarray, root: np.ndarray, cam_pos: np.ndarray, rng) -> str:
     """The leg or arm on the side of the body turned away from the camera at one frame."""
     right = Rotation.from_quat(quat_xyzw).apply([1.0, 0.0, 0.0])  # the body's +x points to its right
@@ -276,4 +298,9 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
         q_hat = plant_feet(q_hat, keypoints, cfg["foot_snap"], average)
     floating = cfg["float_height"] * (1.0 + 0.5 * smooth_noise(rng, (t,), 2.0 * fps))
     q_hat[:, state.ROOT_HEIGHT] += np.abs(floating)
-    return q_hat, {"camera_position": cam_pos.tolist(), "camera_axis": axis.tolist()}
+    meta = {"camera_position": cam_pos.tolist(), "camera_axis": axis.tolist()}
+    if cfg["dropout_rate"] > 0:
+        valid = dropout_mask(rng, t, fps, cfg["dropout_rate"], cfg["dropout_burst"])
+        q_hat = q_hat[held_source(valid)]
+        meta["valid"] = valid
+    return q_hat, meta

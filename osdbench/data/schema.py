@@ -132,6 +132,17 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
 REQUIRED_FIELDS = ("q", "keypoints", "observation", "contacts", "lengths", "fps", "meta")
 
 
+def held_source(valid: np.ndarray) -> np.ndarray:
+    """(T,) index of the frame whose observation each frame shows when missing frames hold the last valid
+    one (frames before the first valid one show the first valid one). valid (T,) bool / 0-1."""
+    valid = np.asarray(valid) > 0.5
+    if not valid.any():
+        raise ValueError("no valid frame to hold")
+    src = np.maximum.accumulate(np.where(valid, np.arange(len(valid)), -1))
+    src[src < 0] = int(np.flatnonzero(valid)[0])
+    return src
+
+
 def valid_mask(seq: Sequence) -> np.ndarray:
     """(T,) float mask of observed frames (all ones when the sequence has none)."""
     return np.ones(seq.n_frames) if seq.valid is None else np.asarray(seq.valid, dtype=np.float64)

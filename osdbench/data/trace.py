@@ -37,7 +37,7 @@ from scipy.spatial.transform import Rotation
 from osdbench import state
 from osdbench.simulators.skeleton import JOINT_NAMES
 
-from .schema import DataError
+from .schema import DataError, held_source
 
 log = logging.getLogger("osdbench.data")
 
@@ -131,13 +131,12 @@ def read_trace(path: Path, n_frames: int, track: str | int = "auto") -> TraceTra
     rows = np.flatnonzero((tid == chosen) & inside)
     rows = rows[np.lexsort((-conf[rows], frame[rows]))]  # by frame, most confident first
     rows = rows[np.concatenate([[True], np.diff(frame[rows]) > 0])] if rows.size else rows
+    if not rows.size:
+        raise DataError(f"{path}: field 'outputs.reorganize_idx': track {chosen} has no detection inside the "
+                        f"recording's {n_frames} frames; check the TRACE file belongs to this recording")
     valid = np.zeros(n_frames, bool)
     valid[frame[rows]] = True
-    # hold the last detection over missing frames (the first detection before it)
-    src = np.where(valid, np.arange(n_frames), -1)
-    src = np.maximum.accumulate(src)
-    first = int(frame[rows].min())
-    src[src < 0] = first
+    src = held_source(valid)  # hold the last detection over missing frames (the first detection before it)
     placed_cam = np.zeros((n_frames, 3))
     placed_th = np.zeros((n_frames, 72))
     placed_cam[frame[rows]] = cam[rows]
