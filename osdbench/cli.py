@@ -8,6 +8,7 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench report validity [eval_dataset=cmu] reports/validity.{csv,md,png}: ours vs the paper, relative to TRACE
     osdbench data build|show|check|calibrate [overrides]
+    osdbench refine RUN_DIR INPUT -o OUTPUT [--fps F] [--up-axis A]   a trained row over your own sequence
     osdbench character export PATH.urdf
     osdbench bench [--quick] [--compile] [--sweep] [--parts P,Q]   reports/bench.csv + bench.md
 """
@@ -49,6 +50,15 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--trials", type=int, default=300, help="calibrate: stage-1 Optuna trials (observation only)")
     d.add_argument("--learned-trials", type=int, default=0,
                    help="calibrate: stage-2 grid points (each trains cKF 1/1 once, minutes on 2 cores)")
+    r = sub.add_parser("refine", help="run a trained row over your own sequence (npz + BVH + PNG)",
+                       description="Refine a TRACE .npz, or a .npz/.npy of states (T, 67) or Human3.6M joints "
+                       "(T, 17, 3), with a trained run: writes OUTPUT.npz, OUTPUT.bvh, OUTPUT.png.")
+    r.add_argument("run_dir", help="a trained run: runs/<name>/seed<k>/ (config.yaml + checkpoints/final.ckpt)")
+    r.add_argument("input", help="the sequence to refine (.npz or .npy)")
+    r.add_argument("-o", "--output", required=True, help="output path stem (OUTPUT.npz, .bvh, .png)")
+    r.add_argument("--fps", type=float, default=25.0, help="frame rate of the input (default 25)")
+    r.add_argument("--up-axis", default="z", help="the input's up direction: z (ours), y, -z, or -y (an image "
+                   "camera frame, e.g. TRACE's)")
     c = sub.add_parser("character", help="the proxy character")
     c.add_argument("action", choices=["export", "info"])
     c.add_argument("path", nargs="?", default="proxy.urdf")
@@ -118,6 +128,10 @@ def _dispatch(args) -> int | None:
 
         return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root,
                                   learned_trials=args.learned_trials)
+    if cmd == "refine":
+        from osdbench import refine
+
+        return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis)
     if cmd == "bench":
         from osdbench import bench
 

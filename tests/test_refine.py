@@ -1,0 +1,81 @@
+"""``osdbench refine``: input formats and their errors, and the BVH read back by bvhio (an independent FK)."""
+
+import numpy as np
+import pytest
+import torch
+
+from osdbench import refine
+from osdbench.data.schema import DataError
+from osdbench.data.synthetic import generate_clip
+from osdbench.simulators.kinematics import forward_kinematics
+from osdbench.simulators.skeleton import KEYPOINT_NAMES, Skeleton
+
+
+def test_bvh_reads_back_with_bvhio_to_the_same_joint_positions(tmp_path):
+    import bvhio
+
+    q, _kp, _c, sk = generate_clip("jump", np.random.default_rng(1), 1.04, seconds=1.0)
+    offsets = Skeleton.scaled(1.04).offsets
+    path = refine.write_bvh(tmp_path / "m.bvh", q, offsets, 50.0)
+    ours = forward_kinematics(torch.from_numpy(q), torch.from_numpy(offsets)).numpy()
+    want = ours @ refine.TO_BVH.T * 100.0  # Y up, centimetres
+    root = bvhio.readAsHierarchy(str(path))
+    joints = {j[0].Name: j[0] for j in root.layout()}
+    assert len(root.Keyframes) == len(q)
+    named = [k for k, n in enumerate(KEYPOINT_NAMES) if n in joints]  # every keypoint but the 5 end sites
+    assert len(named) == 21
+    worst = 0.0
+    for f in range(0, len(q), 7):
+        root.loadPose(f)
+        got = np.array([np.asarray(joints[KEYPOINT_NAMES[k]].PositionWorld, dtype=float) for k in named])
+        worst = max(worst, float(np.abs(got - want[f, named]).max()))
+    assert worst < 0.1  # cm: 1 mm
+
+
+def test_read_input_formats_and_errors(tmp_path):
+    q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(2), 1.0, seconds=1.0)
+    np.save(tmp_path / "states.npy", q)
+    arr, kind, _ = refine.read_input(tmp_path / "states.npy", "z")
+    assert kind == "states" and arr.shape == q.shape
+    joints = kp[:, [0, 1, 2, 3, 6, 7, 8, 12, 23, 24, 25, 14, 15, 16, 19, 20, 21]]
+    y_up = joints[..., [0, 2, 1]] * np.array([1.0, 1.0, -1.0])  # (x, z, -y): a y-up frame
+    np.savez(tmp_path / "joints.npz", joints3d=y_up)
+    arr, kind, _ = refine.read_input(tmp_path / "joints.npz", "y")
+    assert kind == "joints"
+    np.testing.assert_allclose(arr, joints, atol=1e-12)  # back in our z-up frame
+    np.save(tmp_path / "bad.npy", np.zeros((10, 12, 3)))
+    with pytest.raises(DataError, match=r"bad.npy: field 'array': shape \(10, 12, 3\)"):
+        refine.read_input(tmp_path / "bad.npy", "z")
+    (tmp_path / "x.csv").write_text("1,2\n")
+    with pytest.raises(DataError, match="unknown format '.csv'"):
+        refine.read_input(tmp_path / "x.csv", "z")
+    np.savez(tmp_path / "two.npz", a=q, b=q)
+    with pytest.raises(DataError, match="no array named"):
+        refine.read_input(tmp_path / "two.npz", "z")
+    with pytest.raises(ValueError, match="--up-axis must be one of"):
+        refine.read_input(tmp_path / "states.npy", "w")
+
+
+def test_refine_end_to_end_with_a_row_without_training(tmp_path):
+    """A Gaussian-smoothing row (nothing to train) over a noisy clip: the three files, the frame count at the
+    row's rate, a too-short input refused."""
+    from osdbench.config import compose
+    from osdbench import outputs
+    from omegaconf import OmegaConf
+
+    run = tmp_path / "run"
+    run.mkdir()
+    outputs.write_text(run / "config.yaml", OmegaConf.to_yaml(compose(["filter=gaussian", "dynamics=none"])))
+    q, _kp, _c, _sk = generate_clip("squat", np.random.default_rng(3), 1.0, seconds=2.0)  # 50 Hz
+    noisy = q.copy()
+    noisy[:, 6:66] += np.random.default_rng(0).normal(scale=0.05, size=(len(q), 60))
+    np.savez(tmp_path / "in.npz", q=noisy)
+    res = refine.refine(run, tmp_path / "in.npz", tmp_path / "out", fps=50.0)
+    assert res["frames"] == 50 and res["fps"] == 25.0  # 2 s at the row's 25 Hz
+    z = np.load(res["npz"])
+    assert z["q"].shape == (50, 67) and z["keypoints"].shape == (50, 26, 3)
+    assert np.abs(np.diff(z["q"][:, 6:66], 2, 0)).mean() < np.abs(np.diff(z["observation"][:, 6:66], 2, 0)).mean()
+    assert res["bvh"].stat().st_size > 1000 and res["png"].stat().st_size > 1000
+    np.savez(tmp_path / "short.npz", q=noisy[:8])
+    with pytest.raises(DataError, match="at least 10"):
+        refine.refine(run, tmp_path / "short.npz", tmp_path / "o2", fps=50.0)
