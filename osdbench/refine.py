@@ -11,7 +11,8 @@ Inputs (``read_input``):
 
 The sequence is resampled from ``--fps`` to the row's rate, placed on the ground (the 5th percentile of
 its lowest foot point at z = 0) and aligned at frame 0 as the benchmark's recordings are; the outputs are
-shifted back. Writes ``OUTPUT.npz`` (refined ``q`` (T, 67), ``keypoints`` (T, 26, 3), the ``observation``
+shifted back horizontally and stay on that ground (the ``observation`` saved beside them is the grounded
+input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67), ``keypoints`` (T, 26, 3), the ``observation``
 it read, ``fps``), ``OUTPUT.bvh`` (the proxy character, Y up, centimetres, Z-X-Y Euler channels as our
 joints: Blender and ``bvhio`` read it) and ``OUTPUT.png`` (observation vs refined: root path, lowest foot
 point height).
@@ -213,11 +214,13 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
         q_ref = out["q"][0].double()
         kp_ref = fk(q_ref.float()).double().numpy()
         kp_obs = fk(torch.from_numpy(obs).float()).double().numpy()
+    # back to the input's horizontal placement; heights stay on the refined ground (z = 0: the physics' plane)
+    back = np.r_[shift[:2], 0.0]
     q_ref = q_ref.numpy().copy()
-    q_ref[:, state.ROOT_POS] += shift
-    obs[:, state.ROOT_POS] += shift
-    kp_ref += shift
-    kp_obs += shift
+    q_ref[:, state.ROOT_POS] += back
+    obs[:, state.ROOT_POS] += back
+    kp_ref += back
+    kp_obs += back
     base = Path(output)
     base = base.with_suffix("") if base.suffix in (".npz", ".bvh", ".png") else base
     base.parent.mkdir(parents=True, exist_ok=True)
