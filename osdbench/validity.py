@@ -124,19 +124,29 @@ def scatter(rel: pd.DataFrame, path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from matplotlib.ticker import NullFormatter
+
+    rel = rel[np.isfinite(rel["paper_rel"]) & np.isfinite(rel["ours_rel"])]
     fig, ax = plt.subplots(figsize=(6.5, 6))
-    for m, d in rel.groupby("metric", sort=False):
+    colors = plt.get_cmap("tab20").colors
+    for i, (m, d) in enumerate(rel.groupby("metric", sort=False)):
         for role, marker in (("held out", "o"), ("target", "*")):
             dd = d[d["role"] == role]
             if len(dd):
-                ax.scatter(dd["paper_rel"], dd["ours_rel"], marker=marker, s=90 if role == "target" else 30,
-                           label=f"{m}" + (" (target)" if role == "target" else ""), alpha=0.8)
+                ax.scatter(dd["paper_rel"], dd["ours_rel"], marker=marker, s=160 if role == "target" else 30,
+                           color=colors[(2 * i) % 20 + (i // 10) % 2], edgecolor="k" if role == "target" else None,
+                           label=f"{m}" + (" (target)" if role == "target" else ""), alpha=0.85)
     lo = float(np.nanmin(np.r_[rel["ours_rel"], rel["paper_rel"], 0.3]))
     hi = float(np.nanmax(np.r_[rel["ours_rel"], rel["paper_rel"], 1.2]))
     ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="ours = paper")
     ax.fill_between([lo, hi], [lo - 0.05, hi - 0.05], [lo + 0.05, hi + 0.05], color="gray", alpha=0.15,
                     label="±0.05")
     ax.set(xlabel="paper: row / TRACE", ylabel="ours: row / TRACE", title=title, xscale="log", yscale="log")
+    ticks = [t for t in (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0) if lo / 1.5 <= t <= hi * 1.5]
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_minor_formatter(NullFormatter())
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.set_yticks(ticks, [f"{t:g}" for t in ticks])
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     outputs.save_figure(fig, path, dpi=110)
