@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from optuna.trial import TrialState
 
-from .conftest import TIMING_COLUMNS
+from tests.conftest import TIMING_COLUMNS
 
 # a tiny but complete sweep: smoke profile, short windows, two training batches
 TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
