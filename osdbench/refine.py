@@ -27,27 +27,16 @@ import torch
 from omegaconf import OmegaConf
 
 from osdbench import outputs, state
+from osdbench.data.conventions import up_rotation
 from osdbench.data.schema import DataError
-from osdbench.simulators.skeleton import (CONTACT_KEYPOINTS, EVAL_KEYPOINTS, KEYPOINT_JOINT, KEYPOINT_NAMES,
-                                          KEYPOINT_PARENTS, N_KEYPOINTS)
+from osdbench.metrics import FOOT_POINTS
+from osdbench.simulators.skeleton import EVAL_KEYPOINTS, KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
 MIN_FRAMES = 10
 STATE_KEYS = ("q", "states")
 JOINT_KEYS = ("joints3d", "joints", "keypoints")
-#: extra up axes for camera frames (image y points down)
-UP_EXTRA = {"-y": np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])}  # (x, y_down, z) -> (x, z, -y)
 #: our world (z up, y forward) -> BVH (Y up, facing +Z), the inverse of the CMU reader's map (a proper rotation)
 TO_BVH = np.array([[-1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]])
-FOOT_POINTS = [k for foot in CONTACT_KEYPOINTS for k in foot]
-
-
-def up_to_ours(up: str) -> np.ndarray:
-    from osdbench.data.conventions import UP_TO_OURS
-
-    table = {**UP_TO_OURS, **UP_EXTRA}
-    if up not in table:
-        raise ValueError(f"--up-axis must be one of {', '.join(sorted(table))}, got {up!r}")
-    return table[up]
 
 
 def _array_of(path: Path, z) -> tuple[str, np.ndarray]:
@@ -73,12 +62,11 @@ def read_input(path: str | Path, up_axis: str) -> tuple[np.ndarray, str, np.ndar
         z = np.load(path, allow_pickle=True)
     except Exception as e:  # noqa: BLE001
         raise DataError(f"{path}: not a readable numpy file ({e})") from None
-    rot = up_to_ours(up_axis)
+    rot = up_rotation(up_axis, "--up-axis")
     if path.suffix == ".npz" and "outputs" in z.keys():
-        from osdbench.data.trace import _column, _outputs, read_trace, smpl_to_q
+        from osdbench.data.trace import read_trace, smpl_to_q, video_frames
 
-        frames = _column(path, _outputs(path), "reorganize_idx", None, np.int64)
-        tr = read_trace(path, int(frames.max()) + 1)
+        tr = read_trace(path, video_frames(path))
         q = smpl_to_q(tr.cam_trans, tr.thetas, rot, lambda p: p @ rot.T)
         return q, "trace", tr.valid.astype(np.float64)
     field, arr = ("array", z) if path.suffix == ".npy" else _array_of(path, z)

@@ -166,12 +166,13 @@ UP_TO_OURS = {
     "z": np.eye(3),
     "y": np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]),   # (x, y_up, z) -> (x, -z, y)
     "-z": np.diag([-1.0, 1.0, -1.0]),                          # (x, y, z_down) -> (-x, y, -z)
+    "-y": np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]),  # (x, y_down, z) -> (x, z, -y): an image camera
 }
 
 
-def up_rotation(up: str) -> np.ndarray:
+def up_rotation(up: str, option: str = "dataset.up_axis") -> np.ndarray:
     if up not in UP_TO_OURS:
-        raise ValueError(f"dataset.up_axis must be one of {sorted(UP_TO_OURS)}, got {up!r}")
+        raise ValueError(f"{option} must be one of {', '.join(sorted(UP_TO_OURS))}, got {up!r}")
     return UP_TO_OURS[up]
 
 

@@ -48,6 +48,7 @@ from scipy.spatial.transform import Rotation
 from osdbench import state
 from osdbench.simulators.kinematics import forward_kinematics
 from osdbench.data.schema import held_source
+from osdbench.metrics import FOOT_POINTS
 from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, JOINT_KEYPOINT, JOINT_NAMES, KEYPOINT_PARENTS, Skeleton
 
 CHAINS = {
@@ -58,7 +59,6 @@ CHAINS = {
     "torso": ["spine", "thorax", "neck", "head"],
 }
 _JIDX = {n: i for i, n in enumerate(JOINT_NAMES)}
-_FOOT_POINTS = [k for foot in CONTACT_KEYPOINTS for k in foot]
 #: keys of the observation config every version of the model needs (older configs lack the systematic ones)
 SYSTEMATIC_DEFAULTS = {"definition_offset": 0.0, "definition_seed": 0, "mean_pose_shrinkage": 0.0,
                        "motion_lag": 0.0, "depth_scale_gain": 0.0, "depth_jitter": 0.0,
@@ -120,7 +120,7 @@ def camera_pose(rng: np.random.Generator, target: np.ndarray, distance, height):
 def _lowest_foot(q: np.ndarray, offsets: torch.Tensor) -> np.ndarray:
     """(T,) height of the lowest of the 6 foot contact points of q (T, 67) under ``offsets``."""
     kp = forward_kinematics(torch.from_numpy(q), offsets).numpy()
-    return kp[:, _FOOT_POINTS, 2].min(-1)
+    return kp[:, FOOT_POINTS, 2].min(-1)
 
 
 _CHILDREN = [[c for c, par in enumerate(KEYPOINT_PARENTS) if par == k] for k in range(len(KEYPOINT_PARENTS))]
@@ -287,7 +287,7 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
     if cfg["ground_snap"] > 0:
         if keypoints is None:
             keypoints = forward_kinematics(qt, average).numpy()
-        err = _lowest_foot(q_hat, average) - keypoints[:, _FOOT_POINTS, 2].min(-1)
+        err = _lowest_foot(q_hat, average) - keypoints[:, FOOT_POINTS, 2].min(-1)
         sigma = cfg["ground_snap_timescale"] * fps
         if sigma > 0.5:
             err = gaussian_filter1d(err, sigma=sigma, mode="nearest")

@@ -96,6 +96,12 @@ def _column(path: Path, outputs: dict, key: str, width: int | None, dtype=np.flo
     return arr
 
 
+def video_frames(path: Path) -> int:
+    """Number of video frames a TRACE file covers (its last ``reorganize_idx`` + 1), for a video without
+    ground truth to fix the count."""
+    return int(_column(path, _outputs(path), "reorganize_idx", None, np.int64).max()) + 1
+
+
 def read_trace(path: Path, n_frames: int, track: str | int = "auto") -> TraceTrack:
     """Place one tracked person's TRACE rows on ``n_frames`` video frames (see the module docstring)."""
     path = Path(path)
