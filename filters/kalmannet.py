@@ -9,12 +9,15 @@ weights at ``init_weight_std``; in training ``dropout`` (the authors' p = 0.9) a
 
 from __future__ import annotations
 
+from itertools import islice
+
 import torch
 from torch import nn
 
 from osdbench import state
 from osdbench.registry import FILTERS
 from osdbench.rollout_linear import RolloutLinear
+from osdbench.symmetric_fold import SymmetricTail, folding
 
 from .base import Filter
 
@@ -26,8 +29,10 @@ class KalmanNetGain(Filter):
     learned = True
 
     def __init__(self, feature_dim: int, embedding_dim: int, gru_size: int = 128, init_diag: float = 0.5,
-                 init_weight_std: float = 1e-3, dropout: float = 0.9, online: bool = True):
-        """feature_dim: the gain input's length, the mass matrix included when the GRU reads it."""
+                 init_weight_std: float = 1e-3, dropout: float = 0.9, online: bool = True,
+                 reads_mass_matrix: bool = False):
+        """feature_dim: the gain input's length, the mass matrix (its last 66^2 values) included when the
+        GRU reads it (``reads_mass_matrix``, set by the system)."""
         super().__init__()
         d = state.Q_DIM
         self.input = nn.Sequential(RolloutLinear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())
@@ -38,6 +43,12 @@ class KalmanNetGain(Filter):
         with torch.no_grad():
             self.out.bias.copy_((init_diag * torch.eye(d)).flatten())
         self.gru_size = gru_size
+        self.reads_mass_matrix = bool(reads_mass_matrix)
+        self._mass_tail = SymmetricTail(state.QD_DIM)  # inference: M's symmetry halves its weights
+
+    def symmetric_folds(self):
+        """(fold, layer) pairs for :func:`osdbench.symmetric_fold.refresh` (used when the GRU reads M)."""
+        return [(self._mass_tail, self.input[0])] if self.reads_mass_matrix else []
 
     def init_gain_state(self, batch: int, device, dtype):
         return torch.zeros(batch, self.gru_size, device=device, dtype=dtype)
@@ -46,7 +57,12 @@ class KalmanNetGain(Filter):
              mass_matrix: torch.Tensor | None = None):
         """features (B, F), embedding (B, E), hidden (B, G), mass_matrix (B, 66, 66) or None (a detached
         input after the features: its input gradient is skipped) -> K (B, 67, 67), hidden."""
-        tail = None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1)
-        h = self.gru(self.input[1:](self.input[0](features, tail)), h)
+        if mass_matrix is not None and folding(self._mass_tail):
+            first = self._mass_tail(self.input[0], features, mass_matrix)
+        else:
+            first = self.input[0](features, None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1))
+        for layer in islice(self.input, 1, None):  # not ``input[1:]``: that builds a new Sequential per call
+            first = layer(first)
+        h = self.gru(first, h)
         k = self.out(self.dropout(torch.cat([h, embedding], -1))).view(-1, state.Q_DIM, state.Q_DIM)
         return k, h

@@ -10,11 +10,14 @@ contact Jacobians (2 x 66 x 3). The Kalman-gain module (``filters/kalmannet.py``
 
 from __future__ import annotations
 
+from itertools import islice
+
 import torch
 from torch import nn
 
 from osdbench import state
 from osdbench.rollout_linear import RolloutLinear
+from osdbench.symmetric_fold import SymmetricTail, SymmetrisedOutput, folding
 
 N_FEET_FEATURES = 36  # 6 foot points x (position, velocity) x 3
 
@@ -45,6 +48,9 @@ class OSDNet(nn.Module):
         self.force_head = nn.Sequential(RolloutLinear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
                                         RolloutLinear(hidden, 6))
         self.jacobian_head = RolloutLinear(hidden, 2 * state.QD_DIM * 3)
+        # inference (no autograd): M's and the inertia bias's symmetry halves their weights (symmetric_fold.py)
+        self._mass_tail = SymmetricTail(state.QD_DIM)
+        self._inertia_sym = SymmetrisedOutput(state.QD_DIM)
         with torch.no_grad():
             if self.inertia_head is not None:
                 self.inertia_head.weight.mul_(1e-3)
@@ -57,21 +63,33 @@ class OSDNet(nn.Module):
             else:
                 self.jacobian_head.bias.zero_()
 
+    def symmetric_folds(self):
+        """(fold, layer) pairs for :func:`osdbench.symmetric_fold.refresh`."""
+        folds = [(self._mass_tail, self.trunk[0])] if self.feed_mass_matrix else []
+        return folds + ([(self._inertia_sym, self.inertia_head)] if self.inertia_head is not None else [])
+
     def forward(self, x, feet, m=None):
         """x: the state vector (B, state_dim), feet (B, 36), m (B, 66, 66) (read when ``feed_mass_matrix``).
 
         Returns a dict: embedding (B, H), raw_kp, raw_kd (B, 66), m_bias (B, 66, 66) or None,
         contact_logit (B, 2), force (B, 2, 3), jacobian (B, 2, 66, 3).
         """
-        # the mass matrix is a detached prior: the first layer skips its input gradient
-        tail = m.reshape(m.shape[0], -1) if self.feed_mass_matrix else None
-        e = self.trunk[1:](self.trunk[0](x, tail))
+        if self.feed_mass_matrix and folding(self._mass_tail):
+            first = self._mass_tail(self.trunk[0], x, m)
+        else:  # the mass matrix is a detached prior: the first layer skips its input gradient
+            first = self.trunk[0](x, m.reshape(m.shape[0], -1) if self.feed_mass_matrix else None)
+        e = first
+        for layer in islice(self.trunk, 1, None):  # not ``trunk[1:]``: that builds a new Sequential per call
+            e = layer(e)
         raw = self.pd_head(e)
         ef = torch.cat([e, feet], -1)
         m_bias = None
         if self.inertia_head is not None:
-            base = self.inertia_head(e).view(-1, state.QD_DIM, state.QD_DIM)
-            m_bias = self.inertia_bias_scale * (base + base.transpose(-1, -2))
+            if folding(self._inertia_sym):
+                m_bias = self.inertia_bias_scale * self._inertia_sym(self.inertia_head, e)
+            else:
+                base = self.inertia_head(e).view(-1, state.QD_DIM, state.QD_DIM)
+                m_bias = self.inertia_bias_scale * (base + base.transpose(-1, -2))
         return {
             "embedding": e,
             "raw_kp": raw[:, : state.QD_DIM],

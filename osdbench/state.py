@@ -41,6 +41,28 @@ QD_ROOT_ANG = slice(3, 6)
 QD_JOINTS = slice(6, 66)
 QD_ROOT = slice(0, 6)  # the six unactuated root coordinates (linear, angular)
 
+#: where the root quaternion (x, y, z, w) sits in q: one ``index_select`` instead of two slices and a cat
+#: (the loop reads it ~20 times a frame; at batch 1 every dispatched op costs microseconds)
+_ROOT_QUAT_INDEX = torch.tensor([3, 4, 5, 66])
+
+
+def constant_like(t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """A constant tensor on ``like``'s device (and, when floating, in its dtype): ``t`` itself when it already
+    matches, otherwise converted once and cached (no per-call copy). The cache holds the source tensor too,
+    so an id reused after the source is freed cannot return a stale conversion."""
+    dtype = like.dtype if t.is_floating_point() else t.dtype
+    if t.device == like.device and t.dtype == dtype:
+        return t
+    key = (id(t), like.device, dtype)
+    hit = _CONVERTED.get(key)
+    if hit is None or hit[0] is not t:
+        hit = _CONVERTED[key] = (t, t.to(device=like.device, dtype=dtype))
+    return hit[1]
+
+
+_CONVERTED: dict = {}
+
+
 def tangent_group_index(device=None) -> torch.Tensor:
     """(66,) long tensor: 0 for root translation, 1 for root rotation, 2 for joint coordinates."""
     idx = torch.full((QD_DIM,), 2, dtype=torch.long, device=device)
@@ -59,7 +81,7 @@ def root_position(q: torch.Tensor) -> torch.Tensor:
 
 def root_quat(q: torch.Tensor) -> torch.Tensor:
     """(..., 67) -> (..., 4) root quaternion (x, y, z, w)."""
-    return torch.cat([q[..., ROOT_QUAT_XYZ], q[..., ROOT_QUAT_W]], dim=-1)
+    return q.index_select(-1, constant_like(_ROOT_QUAT_INDEX, q))
 
 
 def joint_angles(q: torch.Tensor) -> torch.Tensor:
@@ -67,15 +89,22 @@ def joint_angles(q: torch.Tensor) -> torch.Tensor:
     return q[..., JOINT_ANGLES].reshape(*q.shape[:-1], N_JOINTS, 3)
 
 
+#: q from [position (3) | quaternion x, y, z, w (4) | joint angles (60)]: w moves from slot 6 to the end
+_COMPOSE_Q_INDEX = torch.tensor([0, 1, 2, 3, 4, 5, *range(7, 67), 6])
+
+
 def compose_q(pos: torch.Tensor, quat: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
-    """Build q (..., 67) from root position (..., 3), quaternion xyzw (..., 4), joint angles (..., 20, 3)."""
+    """Build q (..., 67) from root position (..., 3), quaternion xyzw (..., 4), joint angles (..., 20, 3) or
+    (..., 60). (One cat and one constant permutation.)"""
     angles = angles.reshape(*angles.shape[:-2], N_JOINTS * 3) if angles.shape[-1] == 3 else angles
-    return torch.cat([pos, quat[..., :3], angles, quat[..., 3:4]], dim=-1)
+    return torch.cat([pos, quat, angles], dim=-1).index_select(-1, constant_like(_COMPOSE_Q_INDEX, pos))
 
 
 def with_root_quat(q: torch.Tensor, quat: torch.Tensor) -> torch.Tensor:
-    """q (..., 67) with its root quaternion replaced by ``quat`` (..., 4)."""
-    return compose_q(root_position(q), quat, q[..., JOINT_ANGLES])
+    """q (..., 67) with its root quaternion replaced by ``quat`` (..., 4) (one ``index_copy``)."""
+    if quat.shape[:-1] != q.shape[:-1] or quat.dtype != q.dtype:
+        return compose_q(root_position(q), quat, q[..., JOINT_ANGLES])
+    return q.index_copy(-1, constant_like(_ROOT_QUAT_INDEX, q), quat)
 
 
 def normalize_root_quat(q: torch.Tensor) -> torch.Tensor:
@@ -103,23 +132,32 @@ def identity_q(*batch: int, dtype=torch.float64, device=None) -> torch.Tensor:
 # =========================================================================================
 # quaternions (x, y, z, w), real part last
 # =========================================================================================
+#: a * b = L(a) b with the left-multiplication matrix L(a) (4, 4) of a = (x, y, z, w), gathered from
+#: [a, -a] (indices 0-3 = x, y, z, w; 4-7 = their negatives) row by row
+_QUAT_LEFT_INDEX = torch.tensor([3, 6, 1, 0,    # x:  w bx - z by + y bz + x bw
+                                 2, 3, 4, 1,    # y:  z bx + w by - x bz + y bw
+                                 5, 0, 3, 2,    # z: -y bx + x by + w bz + z bw
+                                 4, 5, 6, 3])   # w: -x bx - y by - z bz + w bw
+
+
 def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Hamilton product a * b of (..., 4) quaternions (x, y, z, w), leading dims broadcast.
 
-    In vector form, v = a_w b_v + b_w a_v + a_v x b_v and w = a_w b_w - a_v . b_v (a handful of ops
-    instead of sixteen scalar products: the loop calls this several times per frame).
+    As the matrix-vector product ``L(a) b`` with L(a) gathered from [a, -a] by one index (seven dispatched
+    ops instead of fourteen: the loop calls this eight times per frame)::
+
+        v = a_w b_v + b_w a_v + a_v x b_v,   w = a_w b_w - a_v . b_v
     """
-    av, aw = a[..., :3], a[..., 3:]
-    bv, bw = b[..., :3], b[..., 3:]
-    av, bv = torch.broadcast_tensors(av, bv)
-    v = aw * bv + bw * av + torch.linalg.cross(av, bv, dim=-1)
-    w = aw * bw - (av * bv).sum(-1, keepdim=True)
-    return torch.cat([v, w], -1)
+    left = torch.cat([a, -a], -1).index_select(-1, constant_like(_QUAT_LEFT_INDEX, a))
+    return (left.unflatten(-1, (4, 4)) * b.unsqueeze(-2)).sum(-1)
+
+
+_CONJUGATE_SIGNS = torch.tensor([-1.0, -1.0, -1.0, 1.0])
 
 
 def quat_conjugate(q: torch.Tensor) -> torch.Tensor:
     """(..., 4) conjugate; equals the inverse for unit quaternions."""
-    return torch.cat([-q[..., :3], q[..., 3:]], dim=-1)
+    return q * constant_like(_CONJUGATE_SIGNS, q)
 
 
 def quat_inverse(q: torch.Tensor) -> torch.Tensor:
@@ -163,17 +201,35 @@ def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return v + w * t + torch.cross(u, t, dim=-1)
 
 
+def _quat_matrix_map() -> torch.Tensor:
+    """(16, 9): vec(R) = vec(u u^T) @ A for a unit quaternion u = (x, y, z, w); every entry of R is linear in
+    the products u_i u_j (the diagonal uses 1 = x^2 + y^2 + z^2 + w^2)."""
+    x, y, z, w = range(4)
+    entries = [  # (row, col) of R -> [(coefficient, i, j)] with R[row, col] = sum c u_i u_j
+        [(1, w, w), (1, x, x), (-1, y, y), (-1, z, z)], [(2, x, y), (-2, z, w)], [(2, x, z), (2, y, w)],
+        [(2, x, y), (2, z, w)], [(1, w, w), (-1, x, x), (1, y, y), (-1, z, z)], [(2, y, z), (-2, x, w)],
+        [(2, x, z), (-2, y, w)], [(2, y, z), (2, x, w)], [(1, w, w), (-1, x, x), (-1, y, y), (1, z, z)],
+    ]
+    a = torch.zeros(16, 9)
+    for col, terms in enumerate(entries):
+        for c, i, j in terms:
+            a[4 * i + j, col] += c
+    return a
+
+
+_QUAT_MATRIX_MAP = _quat_matrix_map()
+
+
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
-    """Unit quaternion (..., 4) xyzw -> rotation matrix (..., 3, 3)."""
-    x, y, z, w = quat_normalize(q).unbind(-1)
-    return torch.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-        ],
-        dim=-1,
-    ).reshape(*q.shape[:-1], 3, 3)
+    """Quaternion (..., 4) xyzw (normalised here) -> rotation matrix (..., 3, 3).
+
+    One outer product and one constant (16, 9) map (:func:`_quat_matrix_map`) instead of thirty scalar ops::
+
+        R = (w^2 - v.v) I + 2 v v^T + 2 w [v]x
+    """
+    u = quat_normalize(q)
+    outer = (u.unsqueeze(-1) * u.unsqueeze(-2)).flatten(-2)
+    return (outer @ constant_like(_QUAT_MATRIX_MAP, u)).unflatten(-1, (3, 3))
 
 
 def matrix_to_quat(m: torch.Tensor) -> torch.Tensor:
@@ -202,23 +258,29 @@ def matrix_to_quat(m: torch.Tensor) -> torch.Tensor:
 # =========================================================================================
 # Euler ZXY (each joint: revolute Z, then X, then Y, intrinsic)
 # =========================================================================================
+#: the three elementary rotations Rz(a), Rx(b), Ry(c) (3 x 3 each, row-major) gathered from
+#: [cos (a, b, c) | sin (a, b, c) | -sin (a, b, c) | 0 | 1] (indices 0-2, 3-5, 6-8, 9, 10)
+_EULER_ZXY_INDEX = torch.tensor([0, 6, 9, 3, 0, 9, 9, 9, 10,    # Rz(a) = [[ca, -sa, 0], [sa, ca, 0], [0, 0, 1]]
+                                 10, 9, 9, 9, 1, 7, 9, 4, 1,    # Rx(b) = [[1, 0, 0], [0, cb, -sb], [0, sb, cb]]
+                                 2, 9, 5, 9, 10, 9, 8, 9, 2])   # Ry(c) = [[cc, 0, sc], [0, 1, 0], [-sc, 0, cc]]
+_ZERO_ONE = torch.tensor([0.0, 1.0])
+
+
 def euler_zxy_to_matrix(angles: torch.Tensor) -> torch.Tensor:
     """Euler angles (..., 3) = (a, b, c) about (z, x, y) -> R = Rz(a) @ Rx(b) @ Ry(c), (..., 3, 3).
 
-    The product written out (one cos, one sin, one stack: forward kinematics calls this every frame)::
+    The three factors are gathered from one [cos, sin, -sin, 0, 1] tensor by a constant index and multiplied
+    in two batched 3 x 3 products (forward kinematics calls this every frame; a dozen dispatched ops)::
 
-        [[ca cc - sa sb sc, -sa cb, ca sc + sa sb cc],
-         [sa cc + ca sb sc,  ca cb, sa sc - ca sb cc],
-         [-cb sc,            sb,    cb cc           ]]
+        R = [[ca cc - sa sb sc, -sa cb, ca sc + sa sb cc],
+             [sa cc + ca sb sc,  ca cb, sa sc - ca sb cc],
+             [-cb sc,            sb,    cb cc           ]]
     """
     c, s = torch.cos(angles), torch.sin(angles)
-    ca, cb, cc = c.unbind(-1)
-    sa, sb, sc = s.unbind(-1)
-    sb_sc, sb_cc = sb * sc, sb * cc
-    rows = [ca * cc - sa * sb_sc, -sa * cb, ca * sc + sa * sb_cc,
-            sa * cc + ca * sb_sc, ca * cb, sa * sc - ca * sb_cc,
-            -cb * sc, sb, cb * cc]
-    return torch.stack(rows, -1).reshape(*angles.shape[:-1], 3, 3)
+    table = torch.cat([c, s, -s, constant_like(_ZERO_ONE, c).expand(*c.shape[:-1], 2)], -1)
+    factors = table.index_select(-1, constant_like(_EULER_ZXY_INDEX, c)).view(-1, 3, 3, 3)
+    r = torch.bmm(torch.bmm(factors[:, 0], factors[:, 1]), factors[:, 2])
+    return r.view(*angles.shape[:-1], 3, 3)
 
 
 def matrix_to_euler_zxy(m: torch.Tensor) -> torch.Tensor:
@@ -236,30 +298,40 @@ def matrix_to_euler_zxy(m: torch.Tensor) -> torch.Tensor:
 # =========================================================================================
 # integration and differences on the configuration manifold
 # =========================================================================================
+#: [qd (66) | 0] -> the q layout (67): root velocity and joint rates at their slots, 0 at the quaternion's
+_QD_TO_Q_INDEX = torch.tensor([0, 1, 2, 66, 66, 66, *range(6, 66), 66])
+#: [qd (66) | 0] -> the angular velocity as a pure quaternion (wx, wy, wz, 0)
+_OMEGA_QUAT_INDEX = torch.tensor([3, 4, 5, 66])
+
+
 def integrate(q: torch.Tensor, qd: torch.Tensor, dt: float, quat_mode: str = "exp") -> torch.Tensor:
     """q (..., 67) advanced by velocity qd (..., 66) over dt.
 
     ``quat_mode="exp"``: exact rotation ``exp(omega dt) * quat``; ``"linear"``: the paper's first-order
-    ``quat + 0.5 (omega * quat) dt`` followed by normalisation (appendix E).
+    ``quat + 0.5 (omega * quat) dt`` followed by normalisation (appendix E). Position and joint angles
+    advance in one product with qd scattered into the q layout.
     """
-    lin, ang, rates = split_qd(qd)
+    qd = torch.broadcast_to(qd, (*q.shape[:-1], QD_DIM))
+    padded = torch.nn.functional.pad(qd, (0, 1))
+    moved = q + padded.index_select(-1, constant_like(_QD_TO_Q_INDEX, qd)) * dt
     quat = root_quat(q)
     if quat_mode == "exp":
-        new_quat = quat_mul(quat_exp(ang * dt), quat)
+        new_quat = quat_mul(quat_exp(qd[..., QD_ROOT_ANG] * dt), quat)
     elif quat_mode == "linear":
-        omega = torch.cat([ang, torch.zeros_like(ang[..., :1])], -1)
-        new_quat = quat_normalize(quat + 0.5 * quat_mul(omega, quat) * dt)
+        omega = padded.index_select(-1, constant_like(_OMEGA_QUAT_INDEX, qd))
+        new_quat = quat_normalize(quat + (0.5 * dt) * quat_mul(omega, quat))
     else:
         raise ValueError(f"quat_mode must be 'exp' or 'linear', got {quat_mode!r}")
-    return compose_q(root_position(q) + lin * dt, new_quat, q[..., JOINT_ANGLES] + rates * dt)
+    return with_root_quat(moved, new_quat)
 
 
 def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     """Tangent difference (..., 66) such that ``integrate(q_from, difference(q_to, q_from), 1) == q_to``.
 
-    The root rotation part is the world-frame rotation vector of ``quat_to * quat_from^-1`` (appendix E).
+    The root rotation part is the world-frame rotation vector of ``quat_to * quat_from^-1`` (appendix E);
+    the product with the conjugate is normalised, which divides out |quat_from|^2 as the inverse would.
     """
-    dquat = quat_mul(root_quat(q_to), quat_inverse(root_quat(q_from)))
+    dquat = quat_mul(root_quat(q_to), quat_conjugate(root_quat(q_from)))
     return compose_qd(
         root_position(q_to) - root_position(q_from),
         quat_log(quat_normalize(dquat)),
@@ -319,15 +391,17 @@ def from_pinocchio_q(q_pin: np.ndarray) -> np.ndarray:
 
 
 def root_rotation_np(q: np.ndarray) -> np.ndarray:
-    """Our q (..., 67) -> root rotation matrices (..., 3, 3) (numpy float64; the quaternion is normalised)."""
+    """Our q (..., 67) -> root rotation matrices (..., 3, 3) (numpy float64; the quaternion is normalised).
+    The same outer-product map as :func:`quat_to_matrix` (a few numpy calls: this runs every frame)."""
     q = np.asarray(q, dtype=np.float64)
-    quat = np.concatenate([q[..., 3:6], q[..., 66:67]], -1)
+    quat = q[..., _ROOT_QUAT_INDEX_NP]
     quat = quat / np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
-    x, y, z, w = np.moveaxis(quat, -1, 0)
-    r = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                  2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-                  2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)
-    return r.reshape(*q.shape[:-1], 3, 3)
+    outer = (quat[..., :, None] * quat[..., None, :]).reshape(*q.shape[:-1], 16)
+    return (outer @ _QUAT_MATRIX_MAP_NP).reshape(*q.shape[:-1], 3, 3)
+
+
+_ROOT_QUAT_INDEX_NP = _ROOT_QUAT_INDEX.numpy()
+_QUAT_MATRIX_MAP_NP = _QUAT_MATRIX_MAP.double().numpy()
 
 
 def _root_block(r: np.ndarray) -> np.ndarray:

@@ -24,10 +24,11 @@ from torch import nn
 
 import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
-from osdbench import features, state
+from osdbench import features, state, symmetric_fold
 from osdbench.model import OSDNet
 from osdbench.registry import DYNAMICS, FILTERS
 from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench.simulators.dynamics import matvec
 from osdbench.simulators.rigid_body import contact_jacobians
 from osdbench.simulators.skeleton import CONTACT_KEYPOINTS
 
@@ -79,7 +80,8 @@ class OSDSystem(nn.Module):
         if fcfg["name"] == "kalmannet":
             fdim = features.gain_input_dim(self.gain_input, state_dim)
             fdim += state.QD_DIM ** 2 if self.gain_reads_mass else 0
-            fcfg.update(feature_dim=fdim, embedding_dim=int(mcfg.hidden), gru_size=int(mcfg.gru_size))
+            fcfg.update(feature_dim=fdim, embedding_dim=int(mcfg.hidden), gru_size=int(mcfg.gru_size),
+                        reads_mass_matrix=self.gain_reads_mass)
         self.filter = FILTERS.build(fcfg)
         if self.filter.fuses and not self.dynamics.simulates:
             raise ConfigurationError(
@@ -124,6 +126,11 @@ class OSDSystem(nn.Module):
     def online(self) -> bool:
         return self.filter.online
 
+    @property
+    def compiled(self) -> bool:
+        """True when the step runs through torch.compile (``compile=true``)."""
+        return self._step is not self._step_eager
+
     # ---------------------------------------------------------------------------------------
     def _feet(self, q: torch.Tensor) -> torch.Tensor:
         return self.fk(q, FOOT_POINTS)
@@ -151,6 +158,8 @@ class OSDSystem(nn.Module):
         """
         if valid_next is None:
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
+        if self.compiled and not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
+            symmetric_fold.refresh(self)
         return self._step(ls, obs_next, valid_next)
 
     def _reset(self, obs, q, q_pred, replacement, qd, observed):
@@ -232,10 +241,10 @@ class OSDSystem(nn.Module):
             k = k * valid[:, None, None].to(k)  # a missing observation: no update
             if self.innovation == "product":  # the authors' quaternion-product innovation and update
                 innovation = innov_feat if self.gain_input == "authors" else state.product_difference(obs_c, hq)
-                q_filt = state.product_update(q_pred, (k @ innovation.unsqueeze(-1)).squeeze(-1))
+                q_filt = state.product_update(q_pred, matvec(k, innovation))
             else:
                 innovation = obs_c - hq
-                q_filt = state.normalize_root_quat(q_pred + (k @ innovation.unsqueeze(-1)).squeeze(-1))
+                q_filt = state.normalize_root_quat(q_pred + matvec(k, innovation))
             start, target = q_pred, q_filt
             k_diag = torch.diagonal(k, dim1=-2, dim2=-1)
         else:
@@ -344,8 +353,7 @@ class OnlineTracker:
         if self._held is not None and obs.shape[0] != self._held.shape[0]:
             raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
                              "mid-sequence; call tracker.reset() to start new sequences")
-        quat = torch.cat([obs[:, state.ROOT_QUAT_XYZ], obs[:, state.ROOT_QUAT_W]], -1)
-        norm = torch.nan_to_num(quat.norm(dim=-1), nan=0.0, posinf=0.0)
+        norm = torch.nan_to_num(state.root_quat(obs).norm(dim=-1), nan=0.0, posinf=0.0)
         lo, hi = self.QUAT_NORM_RANGE
         ok = torch.isfinite(obs).all(-1) & (norm > lo) & (norm < hi)
         held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
@@ -354,8 +362,13 @@ class OnlineTracker:
         self._held = obs
         return obs, ok, single
 
-    @torch.no_grad()
     def step(self, observation, return_valid: bool = False):
+        # inference mode skips autograd's view and version bookkeeping (~0.25 ms a frame at batch 1); a
+        # compiled step runs under no_grad instead (dynamo's guards reject inference tensors' key set)
+        with torch.no_grad() if self.system.compiled else torch.inference_mode():
+            return self._step(observation, return_valid)
+
+    def _step(self, observation, return_valid: bool):
         obs, ok, single = self._checked(observation)
         self.valid = ok
         sysm, filt = self.system, self.system.filter

@@ -19,6 +19,12 @@ from .character import Character
 from .rigid_body import PriorsPool, contact_jacobians
 
 
+def matvec(a: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """(..., n, m) matrices times (..., m) vectors -> (..., n), as a broadcast product and sum (three
+    dispatched ops; ``(a @ x[..., None])[..., 0]`` takes twice as many at batch 1)."""
+    return (a * x.unsqueeze(-2)).sum(-1)
+
+
 @DYNAMICS.register("none")
 class NoDynamics(nn.Module):
     """Kinematics-only rows: no simulation."""
@@ -115,6 +121,7 @@ class PDDynamics(nn.Module):
                                            requires_grad=learn_ceilings)
         self.log_kd_ceiling = nn.Parameter(torch.log(torch.tensor(list(kd_ceiling), dtype=torch.float32)),
                                            requires_grad=learn_ceilings)
+        self._regularizer = self.eps * torch.eye(state.QD_DIM)  # eps I, added to M before inversion
         self.register_buffer("force_limit", torch.tensor(list(force_clamp), dtype=torch.float32)[group],
                              persistent=False)
 
@@ -151,32 +158,36 @@ class PDDynamics(nn.Module):
     # ---- gains --------------------------------------------------------------------------------
     def gains(self, raw_kp: torch.Tensor, raw_kd: torch.Tensor):
         """Raw head outputs (B, 66) each -> kp, kd (B, 66): ``ceiling_group * sigmoid(x / T)``."""
-        kp = self.log_kp_ceiling.exp()[self.group] * torch.sigmoid(raw_kp / self.temperature)
-        kd = self.log_kd_ceiling.exp()[self.group] * torch.sigmoid(raw_kd / self.temperature)
-        return kp, kd
+        ceilings = torch.stack([self.log_kp_ceiling, self.log_kd_ceiling]).exp().index_select(-1, self.group)
+        raw = torch.stack([raw_kp, raw_kd])
+        gains = ceilings[:, None].to(raw) * torch.sigmoid(raw if self.temperature == 1.0 else raw / self.temperature)
+        return gains[0], gains[1]
 
     # ---- contacts -------------------------------------------------------------------------------
     def contact_force(self, jac: torch.Tensor, rho: torch.Tensor, force: torch.Tensor) -> torch.Tensor:
         """Generalized contact force (B, 66) from Jacobians (B, 2, 66, 3), contact probabilities (B, 2) and
         foot forces (B, 2, 3) (eq. 8); the authors' form removes the double-support share ``c (rho_l +
         rho_r)`` when both feet are down (rho > 0.5)."""
-        lam = torch.einsum("bcdk,bck->bd", jac, rho[..., None] * force)
+        # sum over feet c and axes k of J[b, c, d, k] rho[b, c] f[b, c, k] (a broadcast product: at batch 1 fewer
+        # dispatched ops than einsum's permute / reshape / bmm)
+        lam = (jac * (rho.unsqueeze(-1) * force).unsqueeze(-2)).sum((1, 3))
         if self.joint_control == "authors":
-            both = ((rho[:, :1] > 0.5) & (rho[:, 1:] > 0.5)).to(lam.dtype)
-            lam = lam - both * rho.sum(-1, keepdim=True) * self.grf_compensation.to(lam.dtype) * lam
+            both = (rho > 0.5).all(-1, keepdim=True).to(lam.dtype)
+            lam = lam * (1.0 - both * rho.sum(-1, keepdim=True) * self.grf_compensation.to(lam.dtype))
         return lam
 
     # ---- one velocity update ------------------------------------------------------------------
     def _clamp(self, f, part=slice(None)):
-        limit = self.force_limit[part].to(f.dtype)
-        return torch.maximum(torch.minimum(f, limit), -limit)
+        limit = state.constant_like(self.force_limit, f)
+        if part != slice(None):
+            limit = limit[part]
+        return f.clamp(-limit, limit)
 
     def inverse_inertia(self, m, m_bias):
         """(M + eps I)^-1 + M^b (B, 66, 66) for the full forward-dynamics forms; None for ``prescribed``."""
         if self.joint_control == "prescribed":
             return None
-        eye = torch.eye(state.QD_DIM, dtype=m.dtype, device=m.device)
-        m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + self.eps * eye))
+        m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + state.constant_like(self._regularizer, m)))
         return m_inv if m_bias is None else m_inv + m_bias
 
     def acceleration(self, err, qd, kp, kd, m, h, lam, m_bias, m_inv=None):
@@ -187,7 +198,7 @@ class PDDynamics(nn.Module):
             m_inv = self.inverse_inertia(m, m_bias)
         if self.joint_control == "authors":
             force = self._clamp(self.total_mass * (a_pd + lam) - h)
-            return (m_inv @ force.unsqueeze(-1)).squeeze(-1)
+            return matvec(m_inv, force)
         if self.joint_control == "prescribed":
             # joints follow the PD acceleration (the muscles supply whatever torque that takes); the root
             # obeys the floating-base rows: M_rr qdd_r = clamp(M_rr a_r) + lam_r - h_r - M_rj qdd_j

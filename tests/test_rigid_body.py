@@ -239,3 +239,15 @@ def test_untrained_authors_loop_stays_bounded_on_the_smoke_set():
     assert torch.isfinite(out["q"]).all() and torch.isfinite(out["qdd"]).all()
     drift = (out["q"][..., :3] - obs[..., :3]).norm(dim=-1).max()
     assert drift < 0.5, drift  # the root stays within half a metre of the observation over the window
+
+
+def test_fk_rotations_match_pinocchio_frames(character, rng):
+    """return_rotations: each keypoint frame's world rotation, against Pinocchio's oMf."""
+    q = random_q(rng, 6, angle=np.pi)
+    _, rot = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets),
+                                return_rotations=True)
+    data = character.model.createData()
+    for b in range(len(q)):
+        pin.framesForwardKinematics(character.model, data, state.to_pinocchio_q(q[b]))
+        ref = np.stack([data.oMf[fid].rotation for fid in character.keypoint_frame_ids])
+        assert np.abs(rot[b].numpy() - ref).max() <= 1e-12

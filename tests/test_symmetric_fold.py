@@ -1,0 +1,75 @@
+"""Folded inference weights of layers that read or write a symmetric matrix, against the unfolded layer."""
+
+import pytest
+import torch
+
+from osdbench import symmetric_fold as sf
+from osdbench.config import compose
+from osdbench.system import OSDSystem
+
+
+def _symmetric(b, n, g):
+    a = torch.randn(b, n, n, generator=g, dtype=torch.float64)
+    return a + a.transpose(-1, -2)
+
+
+def test_triangle_indices_hand_worked():
+    upper, lower, full = sf.triangle_indices(3)
+    # pairs (0,0) (0,1) (0,2) (1,1) (1,2) (2,2) in row-major vec order
+    assert upper.tolist() == [0, 1, 2, 4, 5, 8]
+    assert lower.tolist() == [0, 3, 6, 4, 7, 8]
+    assert full.tolist() == [0, 1, 2, 1, 3, 4, 2, 4, 5]
+
+
+def test_folded_input_columns_equal_the_full_product():
+    g = torch.Generator().manual_seed(0)
+    w = torch.randn(5, 16, generator=g, dtype=torch.float64)
+    s = _symmetric(3, 4, g)
+    full = s.flatten(1) @ w.T
+    folded = sf.upper_triangle(s) @ sf.fold_input_columns(w, 4).T
+    assert torch.allclose(folded, full, atol=1e-12)
+
+
+def test_symmetrised_output_equals_base_plus_transpose():
+    g = torch.Generator().manual_seed(1)
+    layer = torch.nn.Linear(7, 25).double()
+    e = torch.randn(3, 7, generator=g, dtype=torch.float64)
+    base = layer(e).view(3, 5, 5)
+    with torch.no_grad():
+        ours = sf.SymmetrisedOutput(5)(layer, e)
+    assert torch.allclose(ours, base + base.transpose(-1, -2), atol=1e-12)
+
+
+def test_tail_cache_follows_in_place_weight_updates():
+    """An optimizer step changes the weight in place: the next inference must use the new values."""
+    g = torch.Generator().manual_seed(2)
+    layer = torch.nn.Linear(3 + 16, 4).double()
+    tail = sf.SymmetricTail(4)
+    x = torch.randn(2, 3, generator=g, dtype=torch.float64)
+    s = _symmetric(2, 4, g)
+    with torch.no_grad():
+        tail(layer, x, s)
+        layer.weight.mul_(2.0)
+        ours = tail(layer, x, s)
+        ref = layer(torch.cat([x, s.flatten(1)], -1))
+    assert torch.allclose(ours, ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("feed", [True, False])
+def test_system_rollout_without_autograd_equals_the_autograd_one(feed):
+    """The folded path (no autograd: tracker, evaluation) gives the training path's outputs."""
+    torch.manual_seed(0)
+    system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                                f"model.feed_mass_matrix={str(feed).lower()}"])).double().eval()
+    with torch.no_grad():  # the inertia head's near-zero init would hide a wrong fold: make it matter
+        system.net.inertia_head.weight.normal_()
+    g = torch.Generator().manual_seed(3)
+    obs = torch.zeros(2, 6, 67, dtype=torch.float64)
+    obs[..., 66], obs[..., 2] = 1.0, 0.9
+    obs[..., 6:66] = 0.2 * torch.randn(2, 6, 60, generator=g, dtype=torch.float64)
+    with torch.enable_grad():
+        ref = system.rollout(obs)
+    with torch.no_grad():
+        ours = system.rollout(obs)
+    for key in ("q", "qdd", "contact_logit"):
+        assert torch.allclose(ours[key], ref[key], rtol=1e-9, atol=1e-9), key
