@@ -7,7 +7,13 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
   target: <= 5 ms on one core) and on every core; ``online_latency_compiled/...`` with ``compile=true``
   (``--compile``; ``setup_s`` is the compile time);
 * ``online_step_part/<part>`` (``--parts parts``): one KalmanNet step split into network, priors, fk,
-  dynamics and the rest (mean over repeats, batch 1, 1 thread);
+  dynamics and the rest, and ``non_network`` = the step minus the network (mean over repeats, batch 1,
+  1 thread);
+* ``network_precision/<format>`` (``--parts precision``): the paper-size network's linear layers (folded
+  as the inference step reads them) one after another at batch 1, 1 thread, weights in float32 / float16 /
+  bfloat16 / int8 (weight-only, per-row scales), floor = those bytes at the measured bandwidth;
+  ``precision_mpjpe/<format>`` (with ``--precision-run RUN_DIR``): that trained run's test MPJPE with its
+  linear weights rounded to each format (``delta_mm`` against float32);
 * ``priors_M_h/threads<n>``: M(q) and h(q, qd) from Pinocchio in our coordinates, per sample vs batch
   size (1, 8, 64, 256);
 * ``train_throughput/osdcap``: frames per second, forward + backward + optimizer step, batch 64
@@ -94,13 +100,28 @@ def _time(fn, repeats: int, warmup: int, device: str = "cpu") -> tuple[float, fl
 # ---------------------------------------------------------------------------------------------
 # analytical floor
 # ---------------------------------------------------------------------------------------------
-def linear_flops_and_bytes(module: torch.nn.Module) -> tuple[int, int]:
-    """2 * in * out FLOPs and 4 * (in * out + out) weight bytes per application of every Linear / GRU cell."""
+def linear_flops_and_bytes(module: torch.nn.Module, inference: bool = True) -> tuple[int, int]:
+    """2 * in * out FLOPs and 4 * (in * out + out) weight bytes per application of every Linear / GRU cell.
+
+    ``inference``: the layers with a symmetric fold (``symmetric_folds()``, osdbench/symmetric_fold.py)
+    count at their folded size, which is what a step outside autograd reads. (FLOPs: one multiply-add per
+    weight and bias entry.)"""
+    from osdbench.symmetric_fold import SymmetricTail, weight_bytes
+
+    folded = {}
+    if inference:
+        for m in module.modules():
+            for fold, layer in getattr(m, "symmetric_folds", lambda: ())():
+                folded[id(layer)] = ({"tail": fold.n} if isinstance(fold, SymmetricTail)
+                                     else {"symmetrised_out": fold.n})
     flops = bytes_ = 0
     for m in module.modules():
         if isinstance(m, torch.nn.Linear):
-            flops += 2 * m.in_features * m.out_features
-            bytes_ += 4 * (m.weight.numel() + (m.bias.numel() if m.bias is not None else 0))
+            b = weight_bytes(m.in_features, m.out_features, **folded.get(id(m), {}))
+            if m.bias is None:
+                b -= 4 * m.out_features
+            bytes_ += b
+            flops += 2 * (b // 4)  # one multiply-add per weight
         elif isinstance(m, torch.nn.GRUCell):
             flops += 2 * 3 * m.hidden_size * (m.input_size + m.hidden_size)
             bytes_ += 4 * sum(p.numel() for p in m.parameters())
@@ -235,10 +256,100 @@ def bench_step_parts(rows, sizes, repeats, warmup, device):
                     delattr(owner, meth)
         parts = {k: v / repeats for k, v in spent.items()}
         parts["rest"] = total - sum(parts.values())
+        parts["non_network"] = total - parts["network"]  # the issue's <= 1 ms target: priors + fk + dynamics + rest
         parts["step"] = total
         for part, sec in parts.items():
             rows.append({"name": f"online_step_part/{part}", "size": size, "batch": 1, "torch_threads": 1,
                          "unit": "ms/frame", "median": sec * 1e3, "p95": float("nan")})
+
+
+PRECISIONS = ("float32", "float16", "bfloat16", "int8")
+
+
+def inference_linears(system) -> list[tuple[torch.Tensor, torch.Tensor | None]]:
+    """(weight (out, in), bias) of every linear layer a step outside autograd applies, folded where the
+    layer has a symmetric fold (the GRU cell excluded: its 128-wide weights are 0.4 MB of the 29)."""
+    from osdbench import symmetric_fold
+
+    symmetric_fold.refresh(system)
+    folded = {id(layer): fold._cache.value for m in system.modules()
+              for fold, layer in getattr(m, "symmetric_folds", lambda: ())()}
+    return [folded.get(id(m), (m.weight.detach(), None if m.bias is None else m.bias.detach()))
+            for m in system.modules() if isinstance(m, torch.nn.Linear)]
+
+
+def quantized_linear(weight: torch.Tensor, bias: torch.Tensor | None, fmt: str):
+    """A batch-1 ``x -> W x + b`` with the weight stored in ``fmt`` (float32/16, bfloat16: cast; int8:
+    symmetric per-output-row scales, ``torch._weight_int8pack_mm``), input and output float32; and the
+    weight as the format rounds it, in float32 (for the accuracy check)."""
+    if fmt == "int8":
+        scale = (weight.abs().amax(1) / 127.0).clamp_min(1e-12)
+        w8 = torch.round(weight / scale[:, None]).clamp(-127, 127).to(torch.int8)
+        rounded = w8.float() * scale[:, None]
+
+        def apply(x):
+            y = torch._weight_int8pack_mm(x, w8, scale)
+            return y if bias is None else y + bias
+        return apply, rounded
+    dtype = getattr(torch, fmt)
+    w, b = weight.to(dtype).contiguous(), None if bias is None else bias.to(dtype)
+    if fmt == "float32":
+        return (lambda x: torch.nn.functional.linear(x, w, b)), weight
+    return (lambda x: torch.nn.functional.linear(x.to(dtype), w, b).float()), w.float()
+
+
+def bench_precision(rows, repeats, warmup, limits, run: str | None):
+    """The paper-size network's linear layers, one after another at batch 1 on one thread, with the weights
+    in each of :data:`PRECISIONS` (floor: those bytes at the measured bandwidth); with a trained ``run``,
+    the MPJPE of its test split with every linear weight rounded to each format."""
+    system = _system(["profile=paper", "filter=kalmannet", "dynamics=pd_inertia_bias"], "cpu")
+    layers = inference_linears(system)
+    for fmt in PRECISIONS:
+        try:
+            chain = [(quantized_linear(w, b, fmt)[0], torch.randn(1, w.shape[1])) for w, b in layers]
+            chain[0][0](chain[0][1])
+        except (RuntimeError, NotImplementedError) as e:  # a CPU build without that kernel
+            print(f"bench: {fmt} weights unavailable here ({e})")
+            continue
+        med, p95 = _time(lambda: [f(x) for f, x in chain], repeats, warmup)
+        itemsize = {"float32": 4, "float16": 2, "bfloat16": 2, "int8": 1}[fmt]
+        n_bytes = sum(w.numel() * itemsize for w, _ in layers)
+        row = {"name": f"network_precision/{fmt}", "size": "paper", "batch": 1, "torch_threads": 1,
+               "unit": "ms/frame", "median": med * 1e3, "p95": p95 * 1e3,
+               **limits.floor(sum(2 * w.numel() for w, _ in layers), n_bytes)}
+        rows.append(_with_ratio(row, med * 1e6))
+    if run:
+        rows.extend(precision_accuracy(run))
+
+
+def precision_accuracy(run: str) -> list[dict]:
+    """MPJPE (mm) of a trained run's test split with its linear weights as each format rounds them."""
+    from omegaconf import OmegaConf
+
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.evaluate import evaluate
+    from osdbench.runner import load_system
+
+    system = load_system(run)
+    cfg = OmegaConf.load(Path(run) / "config.yaml")
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    linears = [m for m in system.modules() if isinstance(m, torch.nn.Linear)]
+    originals = [m.weight.detach().clone() for m in linears]
+    out, reference = [], None
+    for fmt in PRECISIONS:
+        with torch.no_grad():
+            for m, w in zip(linears, originals):
+                m.weight.copy_(quantized_linear(w, None, fmt)[1])
+        mpjpe = float(evaluate(system, dm.test_set, metrics=("mpjpe",))[0]["mpjpe"].mean())
+        reference = mpjpe if reference is None else reference
+        out.append({"name": f"precision_mpjpe/{fmt}", "size": str(cfg.get("profile_name", "?")), "batch": 64,
+                    "torch_threads": torch.get_num_threads(), "unit": "mm", "median": mpjpe, "p95": float("nan"),
+                    "delta_mm": mpjpe - reference, "run": str(run)})
+    with torch.no_grad():
+        for m, w in zip(linears, originals):
+            m.weight.copy_(w)
+    return out
 
 
 def pinocchio_only_us(char, q_pin, v_pin, a_pin) -> float:
@@ -386,13 +497,38 @@ def compare(current: pd.DataFrame, baseline: pd.DataFrame) -> pd.DataFrame:
     return merged
 
 
+#: (row name, size, target ms) of issue 16 (paper-size KalmanNet, batch 1, one thread, median)
+TARGETS = (("online_latency/kalmannet", "paper", 3.0), ("online_latency_compiled/kalmannet", "paper", 2.5),
+           ("online_latency/kalmannet", "default", 1.5), ("online_step_part/non_network", "paper", 1.0),
+           ("online_step_part/non_network", "default", 1.0))
+
+
+def targets_table(df: pd.DataFrame) -> pd.DataFrame:
+    """The latency targets beside this run's figures (rows at one thread)."""
+    out = []
+    for name, size, target in TARGETS:
+        hit = df[(df["name"] == name) & (df["size"].astype(str) == size) & (df["torch_threads"].astype(str) == "1")]
+        if len(hit):
+            r = hit.iloc[0]
+            out.append({"row": name, "size": size, "target_ms": target, "measured_ms": float(r["median"]),
+                        "floor_ms": float(r["floor_us"]) / 1e3 if "floor_us" in r and pd.notna(r["floor_us"]) else np.nan,
+                        "met": bool(r["median"] <= target), "cpu": r["cpu"]})
+    return pd.DataFrame(out)
+
+
 def write_markdown(df: pd.DataFrame, path: Path, comparison: pd.DataFrame | None, baseline_path: Path | None):
     cols = [c for c in ["name", "size", "batch", "torch_threads", "unit", "median", "p95", "floor_us", "ratio",
-                        "setup_s"] if c in df]
+                        "setup_s", "delta_mm", "cpu"] if c in df]
     lines = ["# osdbench bench", "", f"Machine: {df['cpu'].iloc[0]}, {df['cores'].iloc[0]} cores, torch "
              f"{df['torch'].iloc[0]}, device {df['device'].iloc[0]}. Generated by `osdbench bench`; "
              "median and p95 over repeats after warm-up. `floor_us`: analytical floor per frame (see "
-             "`osdbench/bench.py`); `ratio` = measured / floor.", "", _md_table(df[cols])]
+             "`osdbench/bench.py`: weight bytes at the measured read bandwidth, or FLOPs at the measured GEMM "
+             "peak, whichever is slower); `ratio` = measured / floor. Compare figures only within one run "
+             "(one machine, one session).", ""]
+    targets = targets_table(df)
+    if len(targets):
+        lines += ["## Latency targets (issue 16)", "", _md_table(targets), ""]
+    lines += ["## All rows", "", _md_table(df[cols])]
     if comparison is not None and len(comparison):
         lines += ["", f"## Against `{baseline_path}`", "", _md_table(comparison)]
     outputs.write_text(path, "\n".join(lines) + "\n")
@@ -412,6 +548,7 @@ def _md_table(df: pd.DataFrame) -> str:
 PARTS = {  # part -> the row names it writes
     "online": ("online_latency/",),
     "compiled": ("online_latency_compiled/", "train_throughput_compiled/"),
+    "precision": ("network_precision/", "precision_mpjpe/"),
     "priors": ("priors_M_h/",),
     "eval": ("eval_throughput/",),
     "training": ("train_throughput/",),
@@ -432,7 +569,8 @@ def parse_parts(text: str | None, compiled: bool, sweep: bool) -> list[str]:
 
 
 def main(overrides: list[str], quick: bool = False, sweep: bool = False, output: str | None = None,
-         compiled: bool = False, baseline: str | None = None, parts: str | None = None) -> int:
+         compiled: bool = False, baseline: str | None = None, parts: str | None = None,
+         precision_run: str | None = None) -> int:
     """Run the selected parts; with ``parts`` given, rows of the other parts already in the CSV are kept."""
     from tqdm.auto import tqdm
 
@@ -456,6 +594,8 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
                  lambda: bench_step_parts(rows, sizes, repeats * 3, warmup, device)))
     jobs.append(("compiled", "online latency, compiled, 1 thread", 1, False,
                  lambda: bench_online(rows, sizes, 1, repeats, warmup, limits, device, compiled=True)))
+    jobs.append(("precision", "network weights in float32/16, bfloat16, int8, 1 thread", 1, False,
+                 lambda: bench_precision(rows, repeats, warmup, limits, precision_run)))
     jobs.append(("priors", "rigid-body priors", all_threads, False,
                  lambda: bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)))
     jobs.append(("eval", "evaluation throughput", all_threads, False,

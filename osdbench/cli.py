@@ -68,8 +68,11 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--output", default=None, help="CSV path (default reports/bench.csv)")
     b.add_argument("--compile", action="store_true", help="also time compile=true (torch.compile; minutes)")
     b.add_argument("--parts", default=None,
-                   help="comma list of online,parts,compiled,priors,eval,training,sweep,throughput (default: "
-                        "online,parts,priors,eval,training); other rows already in the CSV are kept")
+                   help="comma list of online,parts,compiled,precision,priors,eval,training,sweep,throughput "
+                        "(default: online,parts,priors,eval,training); other rows already in the CSV are kept")
+    b.add_argument("--precision-run", default=None, metavar="RUN_DIR",
+                   help="with --parts precision: also the MPJPE of this trained run (runs/<name>/seed<k>/) with "
+                        "its linear weights rounded to each format")
     b.add_argument("--baseline", default=None,
                    help="earlier bench CSV to compare with (default reports/bench_baseline.csv if present)")
     return p
@@ -136,7 +139,7 @@ def _dispatch(args) -> int | None:
         from osdbench import bench
 
         return bench.main(overrides, quick=args.quick, sweep=args.sweep, output=args.output, compiled=args.compile,
-                          baseline=args.baseline, parts=args.parts)
+                          baseline=args.baseline, parts=args.parts, precision_run=args.precision_run)
     if cmd == "sweep":
         from osdbench import sweep
 

@@ -92,3 +92,44 @@ def test_bench_parts_rerun_keeps_the_other_rows(tmp_path):
     assert second[second["name"].str.startswith("eval")]["median"].tolist() == \
         first[first["name"].str.startswith("eval")]["median"].tolist()
     assert main(["bench", "--quick", "--parts", "nope", "--output", str(out)]) == 1
+
+
+def test_quantized_linear_formats_equal_a_product_with_the_rounded_weights():
+    """Every bench precision format computes W' x + b with W' = the weight as that format rounds it
+    (oracle: a float64 product with W'), and W' stays close to W (int8: within half a step per row)."""
+    import torch
+
+    from osdbench.bench import PRECISIONS, quantized_linear
+
+    g = torch.Generator().manual_seed(0)
+    w, b, x = torch.randn(24, 40, generator=g), torch.randn(24, generator=g), torch.randn(1, 40, generator=g)
+    for fmt in PRECISIONS:
+        try:
+            apply, rounded = quantized_linear(w, b, fmt)
+            y = apply(x)
+        except (RuntimeError, NotImplementedError):  # a CPU build without the kernel: bench skips the row
+            continue
+        ref = (x.double() @ rounded.double().T + b.double()).float()
+        tol = 1e-5 if fmt in ("float32", "int8") else 5e-2  # 16-bit formats also round the input
+        assert torch.allclose(y, ref, atol=tol, rtol=tol), fmt
+        step = {"float32": 0.0, "float16": 2e-3, "bfloat16": 1.6e-2, "int8": 0.5 / 127}[fmt]
+        assert ((rounded - w).abs() <= step * w.abs().amax(1, keepdim=True) + 1e-7).all(), fmt
+
+
+def test_targets_table_reads_the_one_thread_rows():
+    import pandas as pd
+
+    from osdbench.bench import targets_table
+
+    df = pd.DataFrame([
+        {"name": "online_latency/kalmannet", "size": "paper", "torch_threads": 1, "median": 2.9, "floor_us": 1000.0,
+         "cpu": "X"},
+        {"name": "online_latency/kalmannet", "size": "paper", "torch_threads": 2, "median": 9.0, "floor_us": 500.0,
+         "cpu": "X"},
+        {"name": "online_step_part/non_network", "size": "paper", "torch_threads": 1, "median": 1.2,
+         "floor_us": float("nan"), "cpu": "X"}])
+    t = targets_table(df).set_index(["row", "size"])
+    assert t.loc[("online_latency/kalmannet", "paper"), "measured_ms"] == 2.9
+    assert bool(t.loc[("online_latency/kalmannet", "paper"), "met"])
+    assert t.loc[("online_latency/kalmannet", "paper"), "floor_ms"] == 1.0
+    assert not bool(t.loc[("online_step_part/non_network", "paper"), "met"])
