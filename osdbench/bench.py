@@ -425,7 +425,7 @@ def bench_training(rows, sizes, threads, repeats, warmup, window, limits, device
         step()  # compiles (compile=true)
         setup = time.perf_counter() - t0
         med, p95 = _time(step, repeats, warmup, device)
-        flops, wbytes = linear_flops_and_bytes(module.system)
+        flops, wbytes = linear_flops_and_bytes(module.system, inference=False)  # training reads every weight
         # forward + backward ~ 3x the forward FLOPs; weights read per frame at batch b: bytes / b (x 3 passes)
         row = {"name": f"train_throughput{'_compiled' if compiled else ''}/osdcap", "size": size, "batch": b,
                "torch_threads": threads, "unit": "frames/s", "median": b * window / med,
@@ -527,22 +527,11 @@ def write_markdown(df: pd.DataFrame, path: Path, comparison: pd.DataFrame | None
              "(one machine, one session).", ""]
     targets = targets_table(df)
     if len(targets):
-        lines += ["## Latency targets (issue 16)", "", _md_table(targets), ""]
-    lines += ["## All rows", "", _md_table(df[cols])]
+        lines += ["## Latency targets (issue 16)", "", outputs.markdown_table(targets), ""]
+    lines += ["## All rows", "", outputs.markdown_table(df[cols])]
     if comparison is not None and len(comparison):
-        lines += ["", f"## Against `{baseline_path}`", "", _md_table(comparison)]
+        lines += ["", f"## Against `{baseline_path}`", "", outputs.markdown_table(comparison)]
     outputs.write_text(path, "\n".join(lines) + "\n")
-
-
-def _md_table(df: pd.DataFrame) -> str:
-    def fmt(v):
-        if isinstance(v, float):
-            return "" if np.isnan(v) else f"{v:.4g}"
-        return str(v)
-
-    head = "| " + " | ".join(df.columns) + " |\n|" + "---|" * len(df.columns)
-    body = ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
-    return "\n".join([head, *body])
 
 
 PARTS = {  # part -> the row names it writes

@@ -51,6 +51,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.source_fps", "number", "a number > 0", positive),
     Rule("dataset.ik_iters", "int", "an integer >= 0", lambda v: v >= 0),
     Rule("dataset.decimation_offset", "int", "an integer >= 0", lambda v: v >= 0),
+    Rule("dataset.train_draws", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
     Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),
     Rule("character.inertia", "choice", "one of authors, shapes", choices=("authors", "shapes")),

@@ -61,3 +61,17 @@ def write_table(df, path: str | Path, **to_csv) -> Path:
 def save_figure(fig, path: str | Path, **savefig) -> Path:
     suffix = Path(path).suffix  # matplotlib picks the format from the name: keep it on the temporary file
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format=suffix.lstrip(".") or None, **savefig))
+
+
+def markdown_table(df) -> str:
+    """A DataFrame as a GitHub Markdown table (floats to 4 significant digits, NaN as blank)."""
+    import math
+
+    def fmt(v):
+        if isinstance(v, float):
+            return "" if math.isnan(v) else f"{v:.4g}"
+        return str(v)
+
+    head = "| " + " | ".join(map(str, df.columns)) + " |\n|" + "---|" * len(df.columns)
+    body = ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join([head, *body])

@@ -209,9 +209,25 @@ def asset_path() -> Path:
     return Path(str(resources.files("osdbench.data") / "assets" / ASSET))
 
 
+def clip_names() -> list[str]:
+    """Names of the shipped clips (the source file's stem, e.g. ``07_01``), in the asset's order."""
+    from .schema import load_sequences
+
+    return [s.meta["name"] for s in load_sequences(asset_path())]
+
+
+def _split_of(name: str, test_clips) -> str:
+    return "test" if test_clips == "all" or name in test_clips else "train"
+
+
 @DATASETS.register("cmu")
 def cmu(cfg) -> list[Sequence]:
-    """The shipped retargeted clips with a TRACE-like observation (seeded per clip); all in the test split."""
+    """The shipped retargeted clips with a TRACE-like observation (seeded per clip).
+
+    ``dataset.test_clips``: ``all`` (default: every clip is a test clip, an out-of-domain test set) or a
+    list of clip names (those test, the others train: a model trained on real motion, tested on held-out
+    clips). ``dataset.train_draws``: independent observation draws per training clip (each its own
+    sequence, ``<name>~<k>``; the test clips get one)."""
     from omegaconf import OmegaConf
 
     from . import observation as obs_model
@@ -223,13 +239,31 @@ def cmu(cfg) -> list[Sequence]:
                         "shared/data/mocap (the CMU clips)")
     ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
     seqs = load_sequences(path)
+    test_clips = cfg.dataset.get("test_clips", "all")
+    test_clips = test_clips if test_clips == "all" else [str(c) for c in test_clips]
+    names = [s.meta["name"] for s in seqs]
+    unknown = [] if test_clips == "all" else [c for c in test_clips if c not in names]
+    if unknown:
+        raise DataError(f"dataset.test_clips: unknown clip(s) {', '.join(unknown)}; the shipped clips are "
+                        f"{', '.join(names)} (or `all`)")
+    draws = int(cfg.dataset.get("train_draws", 1))
     rng = np.random.default_rng(int(cfg.dataset.seed))
+    out = []
     for s in seqs:
-        s.observation, cam = obs_model.observe(s.q, np.random.default_rng(rng.integers(1 << 62)), s.fps, ocfg,
-                                               keypoints=s.keypoints)
-        s.valid = cam.pop("valid", None)
-        s.meta.update(cam, split="test")
-    return seqs
+        split = _split_of(s.meta["name"], test_clips)
+        # every clip's first draw takes the seed `test_clips: all` gives it (a held-out clip's observation is the
+        # one the all-test benchmark scores); extra training draws derive from it
+        first = int(rng.integers(1 << 62))
+        for k in range(draws if split == "train" else 1):
+            gen = np.random.default_rng(first if k == 0 else [first, k])
+            obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints)
+            seq = s if k == 0 else Sequence(s.q, s.keypoints, obs, s.contacts, s.fps, dict(s.meta))
+            seq.observation, seq.valid = obs, cam.pop("valid", None)
+            seq.meta.update(cam, split=split)
+            if k:
+                seq.meta["name"] = f"{s.meta['name']}~{k}"
+            out.append(seq)
+    return out
 
 
 cmu.cacheable = True
