@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--fps", type=float, default=25.0, help="frame rate of the input (default 25)")
     r.add_argument("--up-axis", default="z", help="the input's up direction: z (ours), y, -z, or -y (an image "
                    "camera frame, e.g. TRACE's)")
+    r.add_argument("--ground", default="refined", choices=["refined", "physics"],
+                   help="refined (default): put the output on the floor by the input's rule (5th percentile of "
+                        "the lowest foot point); physics: keep the heights the loop produced")
     c = sub.add_parser("character", help="the proxy character")
     c.add_argument("action", choices=["export", "info"])
     c.add_argument("path", nargs="?", default="proxy.urdf")
@@ -134,7 +137,7 @@ def _dispatch(args) -> int | None:
     if cmd == "refine":
         from osdbench import refine
 
-        return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis)
+        return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis, args.ground)
     if cmd == "bench":
         from osdbench import bench
 

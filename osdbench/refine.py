@@ -10,9 +10,10 @@ Inputs (``read_input``):
   ``joints`` / ``keypoints`` (or holds exactly one array).
 
 The sequence is resampled from ``--fps`` to the row's rate, placed on the ground (the 5th percentile of
-its lowest foot point at z = 0) and aligned at frame 0 as the benchmark's recordings are; the outputs are
-shifted back horizontally and stay on that ground (the ``observation`` saved beside them is the grounded
-input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67), ``keypoints`` (T, 26, 3), the ``observation``
+its lowest foot point, average skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
+are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
+by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
+``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67), ``keypoints`` (T, 26, 3), the ``observation``
 it read, ``fps``), ``OUTPUT.bvh`` (the proxy character, Y up, centimetres, Z-X-Y Euler channels as our
 joints: Blender and ``bvhio`` read it) and ``OUTPUT.png`` (observation vs refined: root path, lowest foot
 point height).
@@ -30,6 +31,7 @@ from osdbench import outputs, state
 from osdbench.data.conventions import up_rotation
 from osdbench.data.schema import DataError
 from osdbench.metrics import FOOT_POINTS
+from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.simulators.skeleton import EVAL_KEYPOINTS, KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
 MIN_FRAMES = 10
@@ -174,9 +176,24 @@ def plot(path: Path, kp_obs: np.ndarray, kp_ref: np.ndarray, fps: float, title: 
     return path
 
 
+GROUND_MODES = ("refined", "physics")
+
+
+def ground_height(keypoints: np.ndarray) -> float:
+    """The floor under a sequence (T, 26, 3): the 5th percentile over frames of its lowest foot point (the rule
+    the benchmark's recordings and the CMU asset are grounded by)."""
+    return float(np.percentile(keypoints[:, FOOT_POINTS, 2].min(-1), 5))
+
+
 def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
-           up_axis: str = "z") -> dict:
-    """Refine one sequence; returns the written paths and a summary. See the module docstring."""
+           up_axis: str = "z", ground: str = "refined") -> dict:
+    """Refine one sequence; returns the written paths and a summary. See the module docstring.
+
+    ``ground``: ``refined`` (default) puts the refined motion on the floor by the same rule as the input
+    (:func:`ground_height` of the refined keypoints at z = 0: a row trained elsewhere may carry a constant
+    height offset, e.g. feet ~5 cm up on CMU clips); ``physics`` keeps the heights the loop produced."""
+    if ground not in GROUND_MODES:
+        raise ValueError(f"--ground must be one of {', '.join(GROUND_MODES)}, got {ground!r}")
     from osdbench.runner import load_system
 
     run_dir = Path(run_dir)
@@ -189,11 +206,12 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
     if len(obs) < MIN_FRAMES:
         raise DataError(f"{input_path}: {len(obs)} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
                         f"refine needs at least {MIN_FRAMES} (is --fps right?)")
-    # on the ground and aligned at frame 0, as the benchmark's recordings
-    fk = system.fk
+    # on the ground and aligned at frame 0, as the benchmark's recordings; the input's feet are those of the
+    # average skeleton (the estimator's), not the row's learned bones (which would move the input's ground)
+    fk, fk_input = system.fk, ForwardKinematics()
     with torch.no_grad():
-        low = fk(torch.from_numpy(obs).float()).numpy()[:, FOOT_POINTS, 2].min(-1)
-    shift = np.r_[obs[0, state.ROOT_POS][:2], np.percentile(low, 5)]
+        floor = ground_height(fk_input(torch.from_numpy(obs).float()).numpy())
+    shift = np.r_[obs[0, state.ROOT_POS][:2], floor]
     obs = obs.copy()
     obs[:, state.ROOT_POS] -= shift
     with torch.no_grad():
@@ -201,13 +219,14 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
         out = system.rollout(torch.from_numpy(obs).float()[None], vt)
         q_ref = out["q"][0].double()
         kp_ref = fk(q_ref.float()).double().numpy()
-        kp_obs = fk(torch.from_numpy(obs).float()).double().numpy()
-    # back to the input's horizontal placement; heights stay on the refined ground (z = 0: the physics' plane)
+        kp_obs = fk_input(torch.from_numpy(obs).float()).double().numpy()
+    # back to the input's horizontal placement; heights on the ground z = 0 (the physics' plane)
     back = np.r_[shift[:2], 0.0]
+    lift = np.r_[0.0, 0.0, -ground_height(kp_ref) if ground == "refined" else 0.0]
     q_ref = q_ref.numpy().copy()
-    q_ref[:, state.ROOT_POS] += back
+    q_ref[:, state.ROOT_POS] += back + lift
     obs[:, state.ROOT_POS] += back
-    kp_ref += back
+    kp_ref += back + lift
     kp_obs += back
     base = Path(output)
     base = base.with_suffix("") if base.suffix in (".npz", ".bvh", ".png") else base
@@ -217,11 +236,12 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
     bvh = write_bvh(base.with_suffix(".bvh"), q_ref, fk.offsets.detach().double().numpy(), rate)
     png = plot(base.with_suffix(".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
                f"{cfg.filter.name} + {cfg.dynamics.name} ({run_dir})")
-    return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind}
+    return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind,
+            "height_shift_m": float(lift[2])}
 
 
-def main(run_dir: str, input_path: str, output: str, fps: float, up_axis: str) -> int:
-    res = refine(run_dir, input_path, output, fps, up_axis)
+def main(run_dir: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined") -> int:
+    res = refine(run_dir, input_path, output, fps, up_axis, ground)
     print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz): wrote {res['npz']}, "
           f"{res['bvh']}, {res['png']}")
     return 0

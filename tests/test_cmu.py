@@ -70,3 +70,24 @@ def test_cmu_dataset_windows(tmp_path):
     dm = MotionDataModule(compose(["dataset=cmu", "profile=smoke", f"cache_dir={tmp_path}"]))
     dm.setup()
     assert dm.train_set is None and len(dm.test_set) > 10
+
+
+def test_held_out_clips_split_and_keep_the_all_test_observation():
+    """dataset.test_clips: the named clips test (with the observation `all` gives them), the rest train,
+    each with dataset.train_draws independent draws; an unknown name is a one-line error."""
+    from osdbench.config import compose
+    from osdbench.data.schema import DataError
+
+    everything = {s.meta["name"]: s for s in cmu.cmu(compose(["dataset=cmu"]))}
+    held = cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_01,01_01]", "dataset.train_draws=2"]))
+    test = {s.meta["name"]: s for s in held if s.meta["split"] == "test"}
+    train = [s for s in held if s.meta["split"] == "train"]
+    assert set(test) == {"07_01", "01_01"}
+    assert len(train) == 2 * 13 and {s.meta["name"] for s in train} >= {"05_14", "05_14~1"}
+    for name, s in test.items():
+        assert np.array_equal(s.observation, everything[name].observation)
+    first, second = (next(s for s in train if s.meta["name"] == n) for n in ("05_14", "05_14~1"))
+    assert np.array_equal(first.observation, everything["05_14"].observation)
+    assert np.array_equal(first.q, second.q) and not np.allclose(first.observation, second.observation)
+    with pytest.raises(DataError, match="unknown clip.*07_99"):
+        cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_99]"]))
