@@ -8,7 +8,7 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench report validity [eval_dataset=cmu] reports/validity.{csv,md,png}: ours vs the paper, relative to TRACE
     osdbench data build|show|check|calibrate [overrides]
-    osdbench refine RUN_DIR INPUT -o OUTPUT [--fps F] [--up-axis A]   a trained row over your own sequence
+    osdbench refine RUN_DIR INPUT -o OUTPUT [--fps F] [--up-axis A] [--ground G]   a trained row over your own sequence
     osdbench character export PATH.urdf
     osdbench bench [--quick] [--compile] [--sweep] [--parts P,Q]   reports/bench.csv + bench.md
 """
