@@ -107,6 +107,24 @@ def with_root_quat(q: torch.Tensor, quat: torch.Tensor) -> torch.Tensor:
     return q.index_copy(-1, constant_like(_ROOT_QUAT_INDEX, q), quat)
 
 
+_ROOT_POSITION_MASK = torch.zeros(Q_DIM, dtype=torch.bool)
+_ROOT_POSITION_MASK[ROOT_POS] = True
+
+
+def with_root_position(q: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with its root position taken from ``source`` (..., 67) (one ``where``)."""
+    return torch.where(constant_like(_ROOT_POSITION_MASK, q), source, q)
+
+
+_JOINT_ANGLE_MASK = torch.zeros(Q_DIM, dtype=torch.bool)
+_JOINT_ANGLE_MASK[JOINT_ANGLES] = True
+
+
+def with_joint_angles(q: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with its joint angles taken from ``source`` (..., 67) (one ``where``)."""
+    return torch.where(constant_like(_JOINT_ANGLE_MASK, q), source, q)
+
+
 def normalize_root_quat(q: torch.Tensor) -> torch.Tensor:
     """q (..., 67) with a unit root quaternion."""
     return with_root_quat(q, quat_normalize(root_quat(q)))
@@ -182,15 +200,19 @@ def quat_exp(rotvec: torch.Tensor) -> torch.Tensor:
 
 
 def quat_log(q: torch.Tensor) -> torch.Tensor:
-    """Unit quaternion (..., 4) -> rotation vector (..., 3) with angle in [0, pi] (shortest rotation)."""
-    q = torch.where(q[..., 3:4] < 0, -q, q)  # q and -q are the same rotation
-    v = q[..., :3]
+    """Unit quaternion (..., 4) -> rotation vector (..., 3) with angle in [0, pi] (shortest rotation).
+
+    q and -q are the same rotation: with s = |v| and the sign of w folded into the factor,
+    ``log q = sign(w) 2 atan2(s, |w|) / s * v`` (``2 / |w| * v`` below s = 1e-8, so the gradient at the
+    identity is the exact 2 I). Invariant to a positive scale of q.
+    """
+    v, w = q[..., :3], q[..., 3:]
+    twice_sign = torch.where(w < 0, -2.0, 2.0)
+    aw = w.abs()
     s = v.norm(dim=-1, keepdim=True)
-    angle = 2.0 * torch.atan2(s, q[..., 3:4])
     small = s < 1e-8
-    safe = torch.where(small, torch.ones_like(s), s)
-    k = torch.where(small, 2.0 / q[..., 3:4].clamp_min(1e-12), angle / safe)
-    return v * k
+    k = torch.where(small, aw.clamp_min(1e-12).reciprocal(), torch.atan2(s, aw) / torch.where(small, 1.0, s))
+    return v * (twice_sign * k)
 
 
 def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -325,6 +347,10 @@ def integrate(q: torch.Tensor, qd: torch.Tensor, dt: float, quat_mode: str = "ex
     return with_root_quat(moved, new_quat)
 
 
+#: [q_to - q_from (67) | rotation vector (3)] -> the tangent layout (66)
+_DIFFERENCE_INDEX = torch.tensor([0, 1, 2, 67, 68, 69, *range(6, 66)])
+
+
 def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     """Tangent difference (..., 66) such that ``integrate(q_from, difference(q_to, q_from), 1) == q_to``.
 
@@ -332,11 +358,9 @@ def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     the product with the conjugate is normalised, which divides out |quat_from|^2 as the inverse would.
     """
     dquat = quat_mul(root_quat(q_to), quat_conjugate(root_quat(q_from)))
-    return compose_qd(
-        root_position(q_to) - root_position(q_from),
-        quat_log(quat_normalize(dquat)),
-        q_to[..., JOINT_ANGLES] - q_from[..., JOINT_ANGLES],
-    )
+    rotvec = quat_log(quat_normalize(dquat))
+    linear = torch.broadcast_to(q_to - q_from, (*rotvec.shape[:-1], Q_DIM))
+    return torch.cat([linear, rotvec], -1).index_select(-1, constant_like(_DIFFERENCE_INDEX, rotvec))
 
 
 
@@ -347,8 +371,7 @@ def product_difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor
     """
     dquat = quat_mul(root_quat(q_to), quat_inverse(root_quat(q_from)))
     dquat = torch.where(dquat[..., 3:4] < 0, -dquat, dquat)
-    return compose_q(root_position(q_to) - root_position(q_from), dquat,
-                     q_to[..., JOINT_ANGLES] - q_from[..., JOINT_ANGLES])
+    return with_root_quat(q_to - q_from, dquat)
 
 
 def without_w(d: torch.Tensor) -> torch.Tensor:
@@ -372,8 +395,7 @@ def product_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
     """
     quat = root_quat(q)
     new_quat = quat_normalize(quat + 0.5 * quat_mul(root_quat(delta), quat))
-    return compose_q(root_position(q) + root_position(delta), new_quat,
-                     q[..., JOINT_ANGLES] + delta[..., JOINT_ANGLES])
+    return with_root_quat(q + delta, new_quat)
 
 # =========================================================================================
 # Pinocchio boundary (numpy, float64). Pinocchio: q = [xyz, qx, qy, qz, qw, joints], v LOCAL.
@@ -504,5 +526,6 @@ def align_quat_hemisphere(q: torch.Tensor, reference: torch.Tensor) -> torch.Ten
     q and -q are the same rotation; linear filters on the raw vector need consecutive quaternions in the
     same hemisphere.
     """
-    dot = (root_quat(q) * root_quat(reference)).sum(-1, keepdim=True)
-    return with_root_quat(q, torch.where(dot < 0, -root_quat(q), root_quat(q)))
+    quat = root_quat(q)
+    dot = (quat * root_quat(reference)).sum(-1, keepdim=True)
+    return with_root_quat(q, torch.where(dot < 0, -quat, quat))

@@ -171,14 +171,14 @@ class OSDSystem(nn.Module):
         threshold -> the root rotation is replaced, the root spin zeroed.
         """
         dyn = self.dynamics
+        # (the conjugate, not the inverse: quat_log is invariant to a positive scale of its argument)
         if dyn.reset_mode == "authors":
-            rv = state.quat_log(state.quat_mul(state.root_quat(obs), state.quat_inverse(state.root_quat(q))))
+            rv = state.quat_log(state.quat_mul(state.root_quat(obs), state.quat_conjugate(state.root_quat(q))))
             reset = (rv[:, 2].abs() > dyn.rotation_reset)[:, None] & observed
-            fixed = state.compose_q(state.root_position(obs), state.root_quat(replacement),
-                                    state.joint_angles(replacement))
+            fixed = state.with_root_position(replacement, obs)  # replacement's rotation and joints, obs's position
             return torch.where(reset, fixed, obs), torch.where(reset, torch.zeros_like(qd), qd)
         angle = state.quat_log(state.quat_mul(state.root_quat(obs),
-                                              state.quat_inverse(state.root_quat(q_pred)))).norm(dim=-1)
+                                              state.quat_conjugate(state.root_quat(q_pred)))).norm(dim=-1)
         reset = (angle > dyn.rotation_reset)[:, None] & observed
         obs = torch.where(reset, state.with_root_quat(obs, state.root_quat(replacement)), obs)
         qd = torch.where(reset, state.compose_qd(qd[:, state.QD_ROOT_LIN], torch.zeros_like(qd[:, :3]),
@@ -190,8 +190,7 @@ class OSDSystem(nn.Module):
         if self.comp_alpha is None:
             return obs
         a = self.comp_alpha.clamp(0.0, 1.0).to(obs)
-        ang = (1 - a) * state.joint_angles(prev) + a * state.joint_angles(obs)
-        return state.compose_q(state.root_position(obs), state.root_quat(obs), ang)
+        return state.with_joint_angles(obs, (1 - a) * prev + a * obs)
 
     def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
         dyn = self.dynamics
@@ -216,10 +215,10 @@ class OSDSystem(nn.Module):
         k_diag = None
         obs_diff, innov_feat = ls.last_obs_diff, ls.last_innovation
         if self.filter.fuses:
-            hq = q_pred @ self.H.T.to(q_pred)
+            hq = torch.nn.functional.linear(q_pred, self.H.to(q_pred))  # H q_{t+1|t} (one op)
             obs, qd = self._reset(obs, q, q_pred, hq, qd, observed)
             obs_lp = self._low_pass(ls.obs_lp, obs)
-            obs_c = obs_lp @ self.C.T.to(obs)
+            obs_c = torch.nn.functional.linear(obs_lp, self.C.to(obs))
             if self.training and self.observation_noise > 0:  # the authors' training noise (not on w)
                 obs_c = obs_c + self.observation_noise * torch.randn_like(obs_c) * self.noise_mask.to(obs_c)
             obs_c = state.normalize_root_quat(obs_c)
@@ -267,7 +266,8 @@ class OSDSystem(nn.Module):
         else:
             jac = net["jacobian"]
         lam = dyn.contact_force(jac, rho, net["force"])
-        qd_new, qdd, q_end = dyn.velocity_update(start, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt)
+        qd_new, qdd, q_end = dyn.velocity_update(start, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
+                                                 end_pose=not self.filter.fuses)
         if self.filter.fuses:
             q_next = q_filt
         else:

@@ -217,9 +217,10 @@ class PDDynamics(nn.Module):
             f_pd = self.total_mass * a_pd
         return (m_inv @ (self._clamp(f_pd) + lam - h).unsqueeze(-1)).squeeze(-1)
 
-    def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float):
+    def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float, end_pose: bool = True):
         """New velocity (B, 66), the mean acceleration (B, 66) over the frame and the pose (B, 67) the
-        sub-steps reach from ``q_start``.
+        sub-steps reach from ``q_start`` (``end_pose=False``: the last sub-step's pose is not integrated --
+        a fusing row never reads it -- and the third value is the pose before that sub-step).
 
         q_start, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None.
         ``substep_error: fixed`` -- the PD error of q_start is kept over the frame, damping re-evaluated per
@@ -236,7 +237,7 @@ class PDDynamics(nn.Module):
                 err = state.difference(q_target, q_s)
             qdd = self.acceleration(err, qd, kp, kd, m, h, lam, m_bias, m_inv)
             qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
-            if self.substep_error == "reevaluate":
+            if self.substep_error == "reevaluate" and (end_pose or i < self.substeps - 1):
                 q_s = state.integrate(q_s, qd, h_step, self.quat_mode)
             qdd_sum = qdd_sum + qdd
         return qd, qdd_sum / self.substeps, q_s

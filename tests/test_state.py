@@ -163,3 +163,12 @@ def test_product_difference_and_update_against_scipy(rng):
     step = torch.from_numpy(rng.normal(size=(n, 67)))
     out = state.product_update(q_to, step)
     assert torch.allclose(out[..., state.JOINT_ANGLES], q_to[..., state.JOINT_ANGLES] + step[..., state.JOINT_ANGLES])
+
+
+def test_log_gradient_at_the_identity_is_twice_the_identity():
+    """Hand-worked: log(v, w) ~ 2 v / w near v = 0, so d log / d v = 2 I at (0, 0, 0, 1) and -2 I at -1."""
+    for w, sign in ((1.0, 1.0), (-1.0, -1.0)):
+        q = torch.tensor([0.0, 0.0, 0.0, w], dtype=torch.float64)
+        jac = torch.autograd.functional.jacobian(state.quat_log, q)
+        assert torch.allclose(jac[:, :3], sign * 2.0 * torch.eye(3, dtype=torch.float64))
+        assert torch.allclose(jac[:, 3], torch.zeros(3, dtype=torch.float64))
