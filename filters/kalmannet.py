@@ -60,7 +60,8 @@ class KalmanNetGain(Filter):
         if mass_matrix is not None and folding(self._mass_tail):
             first = self._mass_tail(self.input[0], features, mass_matrix)
         else:
-            first = self.input[0](features, None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1))
+            tail = None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1)
+            first = self.input[0](features, tail)
         for layer in islice(self.input, 1, None):  # not ``input[1:]``: that builds a new Sequential per call
             first = layer(first)
         h = self.gru(first, h)

@@ -514,7 +514,8 @@ def targets_table(df: pd.DataFrame) -> pd.DataFrame:
         if len(hit):
             r = hit.iloc[0]
             out.append({"row": name, "size": size, "target_ms": target, "measured_ms": float(r["median"]),
-                        "floor_ms": float(r["floor_us"]) / 1e3 if "floor_us" in r and pd.notna(r["floor_us"]) else np.nan,
+                        "floor_ms": (float(r["floor_us"]) / 1e3 if "floor_us" in r and pd.notna(r["floor_us"])
+                                     else np.nan),
                         "met": bool(r["median"] <= target), "cpu": r["cpu"]})
     return pd.DataFrame(out)
 

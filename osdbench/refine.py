@@ -13,10 +13,10 @@ The sequence is resampled from ``--fps`` to the row's rate, placed on the ground
 its lowest foot point, average skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
 are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
 by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
-``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67), ``keypoints`` (T, 26, 3), the ``observation``
-it read, ``fps``), ``OUTPUT.bvh`` (the proxy character, Y up, centimetres, Z-X-Y Euler channels as our
-joints: Blender and ``bvhio`` read it) and ``OUTPUT.png`` (observation vs refined: root path, lowest foot
-point height).
+``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67),
+``keypoints`` (T, 26, 3), the ``observation`` it read, ``fps``), ``OUTPUT.bvh`` (the proxy character, Y up,
+centimetres, Z-X-Y Euler channels as our joints: Blender and ``bvhio`` read it) and ``OUTPUT.png``
+(observation vs refined: root path, lowest foot point height).
 """
 
 from __future__ import annotations
