@@ -14,6 +14,8 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
   bfloat16 / int8 (weight-only, per-row scales), floor = those bytes at the measured bandwidth;
   ``precision_mpjpe/<format>`` (with ``--precision-run RUN_DIR``): that trained run's test MPJPE with its
   linear weights rounded to each format (``delta_mm`` against float32);
+* ``ukf_step/filterpy`` (``--parts ukf``): one predict + update of filterpy's UnscentedKalmanFilter on the
+  67-dim state with identity models, one sequence (the cost a UKF gain source would add per frame);
 * ``priors_M_h/threads<n>``: M(q) and h(q, qd) from Pinocchio in our coordinates, per sample vs batch
   size (1, 8, 64, 256);
 * ``train_throughput/osdcap``: frames per second, forward + backward + optimizer step, batch 64
@@ -325,6 +327,26 @@ def bench_precision(rows, repeats, warmup, limits, run: str | None):
         rows.extend(precision_accuracy(run))
 
 
+def bench_ukf(rows, repeats, warmup):
+    """One predict + update of filterpy's ``UnscentedKalmanFilter`` on the 67-dim state (identity process
+    and measurement models, Merwe sigma points: 135 of them) for one sequence: the floor of a UKF gain
+    source inside the loop, before any physics (why ``filter=ukf`` is not offered)."""
+    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+    n = 67
+    ukf = UnscentedKalmanFilter(dim_x=n, dim_z=n, dt=0.04, hx=lambda x: x, fx=lambda x, dt: x,
+                                points=MerweScaledSigmaPoints(n, alpha=1e-3, beta=2.0, kappa=0.0))
+    z = np.zeros(n)
+
+    def step():
+        ukf.predict()
+        ukf.update(z)
+
+    med, p95 = _time(step, repeats, warmup)
+    rows.append({"name": "ukf_step/filterpy", "size": "-", "batch": 1, "torch_threads": torch.get_num_threads(),
+                 "unit": "ms/frame", "median": med * 1e3, "p95": p95 * 1e3})
+
+
 def precision_accuracy(run: str) -> list[dict]:
     """MPJPE (mm) of a trained run's test split with its linear weights as each format rounds them."""
     from omegaconf import OmegaConf
@@ -544,6 +566,7 @@ PARTS = {  # part -> the row names it writes
     "online": ("online_latency/",),
     "compiled": ("online_latency_compiled/", "train_throughput_compiled/"),
     "precision": ("network_precision/", "precision_mpjpe/"),
+    "ukf": ("ukf_step/",),
     "priors": ("priors_M_h/",),
     "eval": ("eval_throughput/",),
     "training": ("train_throughput/",),
@@ -591,6 +614,7 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
                  lambda: bench_online(rows, sizes, 1, repeats, warmup, limits, device, compiled=True)))
     jobs.append(("precision", "network weights in float32/16, bfloat16, int8, 1 thread", 1, False,
                  lambda: bench_precision(rows, repeats, warmup, limits, precision_run)))
+    jobs.append(("ukf", "filterpy UKF step, 67-dim state", 1, False, lambda: bench_ukf(rows, repeats, warmup)))
     jobs.append(("priors", "rigid-body priors", all_threads, False,
                  lambda: bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)))
     jobs.append(("eval", "evaluation throughput", all_threads, False,

@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--output", default=None, help="CSV path (default reports/bench.csv)")
     b.add_argument("--compile", action="store_true", help="also time compile=true (torch.compile; minutes)")
     b.add_argument("--parts", default=None,
-                   help="comma list of online,parts,compiled,precision,priors,eval,training,sweep,throughput "
+                   help="comma list of online,parts,compiled,precision,ukf,priors,eval,training,sweep,throughput "
                         "(default: online,parts,priors,eval,training); other rows already in the CSV are kept")
     b.add_argument("--precision-run", default=None, metavar="RUN_DIR",
                    help="with --parts precision: also the MPJPE of this trained run (runs/<name>/seed<k>/) with "
