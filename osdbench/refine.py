@@ -28,6 +28,7 @@ import torch
 from omegaconf import OmegaConf
 
 from osdbench import outputs, state
+from osdbench.data.contacts import ground_height
 from osdbench.data.conventions import up_rotation
 from osdbench.data.schema import DataError
 from osdbench.metrics import FOOT_POINTS
@@ -177,12 +178,6 @@ def plot(path: Path, kp_obs: np.ndarray, kp_ref: np.ndarray, fps: float, title: 
 
 
 GROUND_MODES = ("refined", "physics")
-
-
-def ground_height(keypoints: np.ndarray) -> float:
-    """The floor under a sequence (T, 26, 3): the 5th percentile over frames of its lowest foot point (the rule
-    the benchmark's recordings and the CMU asset are grounded by)."""
-    return float(np.percentile(keypoints[:, FOOT_POINTS, 2].min(-1), 5))
 
 
 def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,

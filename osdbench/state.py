@@ -130,11 +130,6 @@ def normalize_root_quat(q: torch.Tensor) -> torch.Tensor:
     return with_root_quat(q, quat_normalize(root_quat(q)))
 
 
-def split_qd(qd: torch.Tensor):
-    """(..., 66) -> (linear (..., 3), angular (..., 3), joint rates (..., 60))."""
-    return qd[..., QD_ROOT_LIN], qd[..., QD_ROOT_ANG], qd[..., QD_JOINTS]
-
-
 def compose_qd(lin: torch.Tensor, ang: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
     """(..., 3), (..., 3), (..., 60) -> (..., 66)."""
     return torch.cat([lin, ang, joints], dim=-1)

@@ -160,7 +160,7 @@ class PDDynamics(nn.Module):
         """Raw head outputs (B, 66) each -> kp, kd (B, 66): ``ceiling_group * sigmoid(x / T)``."""
         ceilings = torch.stack([self.log_kp_ceiling, self.log_kd_ceiling]).exp().index_select(-1, self.group)
         raw = torch.stack([raw_kp, raw_kd])
-        gains = ceilings[:, None].to(raw) * torch.sigmoid(raw if self.temperature == 1.0 else raw / self.temperature)
+        gains = ceilings[:, None].to(raw) * torch.sigmoid(raw / self.temperature)
         return gains[0], gains[1]
 
     # ---- contacts -------------------------------------------------------------------------------

@@ -32,7 +32,7 @@ from osdbench.registry import DATASETS
 from osdbench.simulators.kinematics import forward_kinematics
 from osdbench.simulators.skeleton import JOINT_LIMITS, JOINT_NAMES, Skeleton
 
-from .contacts import contact_labels
+from .contacts import contact_labels, ground_height
 from .schema import DataError, Sequence
 
 log = logging.getLogger("osdbench.data")
@@ -185,8 +185,7 @@ def retarget(mocap_root: Path, out_path: Path, iters: int = 600) -> list[dict]:
             pts, ids, fps = read_amp_keypoints(path)
         pts = _resample_points(pts, fps)
         q, kp, scales, resid = fit_clip(pts, ids, iters)
-        # the floor: 5th percentile over frames of the lowest foot point
-        ground = np.array([0.0, 0.0, np.percentile(kp[:, [3, 4, 5, 8, 9, 10], 2].min(1), 5)])
+        ground = np.array([0.0, 0.0, ground_height(kp)])
         qt = torch.from_numpy(q)
         q = state.compose_q(state.root_position(qt) - torch.from_numpy(ground), state.root_quat(qt),
                             qt[:, state.JOINT_ANGLES]).numpy()
@@ -207,13 +206,6 @@ def retarget(mocap_root: Path, out_path: Path, iters: int = 600) -> list[dict]:
 
 def asset_path() -> Path:
     return Path(str(resources.files("osdbench.data") / "assets" / ASSET))
-
-
-def clip_names() -> list[str]:
-    """Names of the shipped clips (the source file's stem, e.g. ``07_01``), in the asset's order."""
-    from .schema import load_sequences
-
-    return [s.meta["name"] for s in load_sequences(asset_path())]
 
 
 def _split_of(name: str, test_clips) -> str:

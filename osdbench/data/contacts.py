@@ -1,10 +1,17 @@
-"""Foot contact labels by the paper's rule (appendix D)."""
+"""Foot contact labels by the paper's rule (appendix D), and where the floor under a recording is."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from osdbench.metrics import FOOT_POINTS
 from osdbench.simulators.skeleton import FOOT_KEYPOINTS
+
+
+def ground_height(keypoints: np.ndarray) -> float:
+    """The floor under a recording (T, 26, 3): the 5th percentile over frames of its lowest foot point (the
+    rule the CMU asset and ``osdbench refine`` ground their sequences by)."""
+    return float(np.percentile(np.asarray(keypoints)[:, FOOT_POINTS, 2].min(-1), 5))
 
 
 def contact_labels(keypoints: np.ndarray, max_height: float = 0.10, max_move: float = 0.02,
