@@ -638,7 +638,7 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
     # quick figures (CI sizes, few repeats) never replace the committed bench.csv, nor compare with its baseline
     path = Path(output) if output else Path(cfg.reports_dir) / ("bench_quick.csv" if quick else "bench.csv")
     if parts is not None and path.exists():  # keep what this run did not redo
-        old = pd.read_csv(path)
+        old = pd.read_csv(path, dtype={"commit": str})
         redone = tuple(prefix for p in selected for prefix in PARTS[p])
         df = pd.concat([old[~old["name"].astype(str).str.startswith(redone)], df], ignore_index=True)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -312,7 +312,7 @@ REQUIRED_COLUMNS = ("row", "seeds", "n_params", "dataset", "profile", "git_commi
 def read_table(csv_path: Path) -> pd.DataFrame:
     """An ablation CSV, checked: readable, not empty, the columns the renderers use, NaN cells reported."""
     try:
-        df = pd.read_csv(csv_path)
+        df = pd.read_csv(csv_path, dtype={"git_commit": str})  # an all-digit hash keeps its leading zeros
     except pd.errors.EmptyDataError:
         raise ValueError(f"{csv_path}: empty file; rerun `osdbench sweep` for this ablation") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as e:

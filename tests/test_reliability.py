@@ -220,3 +220,13 @@ def test_damaged_cache_and_meta_say_how_to_fix(tmp_path):
         load_sequences(tmp_path / "bad.npz")
     with pytest.raises(ConfigError):
         compose(["seeds=[1,1]"])
+
+
+def test_an_all_digit_commit_keeps_its_leading_zero(tmp_path):
+    """A short hash like 0266380 must not be read as the number 266380 (the tables name the commit)."""
+    from osdbench.report import read_table
+
+    csv = tmp_path / "t.csv"
+    csv.write_text("row,seeds,n_params,dataset,profile,git_commit,mpjpe_mean,mpjpe_std\n"
+                   "OSDCap,0 1 2,10,synthetic,default,0266380,45.7,0.1\n")
+    assert read_table(csv)["git_commit"].iloc[0] == "0266380"
