@@ -111,14 +111,18 @@ def linear_flops_and_bytes(module: torch.nn.Module, inference: bool = True) -> t
     ``inference``: the layers with a symmetric fold (``symmetric_folds()``, osdbench/symmetric_fold.py)
     count at their folded size, which is what a step outside autograd reads. (FLOPs: one multiply-add per
     weight and bias entry.)"""
+    from osdbench import state
+    from osdbench.fused_heads import FusedHeads
     from osdbench.symmetric_fold import SymmetricTail, weight_bytes
 
     folded = {}
     if inference:
         for m in module.modules():
             for fold, layer in getattr(m, "symmetric_folds", lambda: ())():
-                folded[id(layer)] = ({"tail": fold.n} if isinstance(fold, SymmetricTail)
-                                     else {"symmetrised_out": fold.n})
+                if isinstance(fold, SymmetricTail):
+                    folded[id(layer)] = {"tail": fold.n}
+                elif isinstance(fold, FusedHeads) and layer.inertia_head is not None:  # stacked: same bytes
+                    folded[id(layer.inertia_head)] = {"symmetrised_out": state.QD_DIM}
     flops = bytes_ = 0
     for m in module.modules():
         if isinstance(m, torch.nn.Linear):
@@ -215,7 +219,7 @@ def bench_online(rows, sizes, threads, repeats, warmup, limits, device, compiled
 
 #: (part, object attribute path, method): the components of one online step timed by ``bench_step_parts``
 STEP_PARTS = (("network", "net", "forward"), ("network", "filter", "gain"),
-              ("priors", "dynamics", "priors_with_com"),  # ``priors`` calls it: wrapping both would count twice
+              ("priors", "dynamics", "step_priors"),
               ("priors", "dynamics", "host_state"), ("fk", "fk", "forward"),
               ("dynamics", "dynamics", "velocity_update"))
 
@@ -272,15 +276,29 @@ PRECISIONS = ("float32", "float16", "bfloat16", "int8")
 
 
 def inference_linears(system) -> list[tuple[torch.Tensor, torch.Tensor | None]]:
-    """(weight (out, in), bias) of every linear layer a step outside autograd applies, folded where the
-    layer has a symmetric fold (the GRU cell excluded: its 128-wide weights are 0.4 MB of the 29)."""
+    """(weight (out, in), bias) of every linear product a step outside autograd applies: folded where the
+    layer has a symmetric fold, OSDNet's heads as their three stacked products (the GRU cell excluded:
+    its 128-wide weights are 0.4 MB of the 29)."""
     from osdbench import symmetric_fold
+    from osdbench.fused_heads import FusedHeads
 
     symmetric_fold.refresh(system)
-    folded = {id(layer): fold._cache.value for m in system.modules()
-              for fold, layer in getattr(m, "symmetric_folds", lambda: ())()}
-    return [folded.get(id(m), (m.weight.detach(), None if m.bias is None else m.bias.detach()))
-            for m in system.modules() if isinstance(m, torch.nn.Linear)]
+    replaced: dict[int, list] = {}  # id(linear) -> what the inference path applies instead ([] = nothing)
+    for m in system.modules():
+        for fold, layer in getattr(m, "symmetric_folds", lambda: ())():
+            if isinstance(fold, FusedHeads):
+                w = fold._cache.value
+                trunk = set(layer.trunk.modules())
+                heads = [h for h in layer.modules() if isinstance(h, torch.nn.Linear) and h not in trunk]
+                replaced.update({id(h): [] for h in heads})
+                replaced[id(heads[0])] = [(w["w_e"], w["b_e"]), (w["w_f"], None), (w["w_2"], w["b_2"])]
+            else:
+                replaced[id(layer)] = [fold._cache.value]
+    out = []
+    for m in system.modules():
+        if isinstance(m, torch.nn.Linear):
+            out += replaced.get(id(m), [(m.weight.detach(), None if m.bias is None else m.bias.detach())])
+    return out
 
 
 def quantized_linear(weight: torch.Tensor, bias: torch.Tensor | None, fmt: str):

@@ -16,8 +16,9 @@ import torch
 from torch import nn
 
 from osdbench import state
+from osdbench.fused_heads import FusedHeads
 from osdbench.rollout_linear import RolloutLinear
-from osdbench.symmetric_fold import SymmetricTail, SymmetrisedOutput, folding
+from osdbench.symmetric_fold import SymmetricTail, folding
 
 N_FEET_FEATURES = 36  # 6 foot points x (position, velocity) x 3
 
@@ -48,9 +49,10 @@ class OSDNet(nn.Module):
         self.force_head = nn.Sequential(RolloutLinear(hidden + N_FEET_FEATURES, hidden), nn.LeakyReLU(),
                                         RolloutLinear(hidden, 6))
         self.jacobian_head = RolloutLinear(hidden, 2 * state.QD_DIM * 3)
-        # inference (no autograd): M's and the inertia bias's symmetry halves their weights (symmetric_fold.py)
+        # inference (no autograd): M's symmetry halves the first layer's weights (symmetric_fold.py); the heads
+        # are stacked into three products, the inertia bias on its upper triangle (fused_heads.py)
         self._mass_tail = SymmetricTail(state.QD_DIM)
-        self._inertia_sym = SymmetrisedOutput(state.QD_DIM)
+        self._fused_heads = FusedHeads()  # inference: the five heads on the embedding in three products
         with torch.no_grad():
             if self.inertia_head is not None:
                 self.inertia_head.weight.mul_(1e-3)
@@ -66,13 +68,13 @@ class OSDNet(nn.Module):
     def symmetric_folds(self):
         """(fold, layer) pairs for :func:`osdbench.symmetric_fold.refresh`."""
         folds = [(self._mass_tail, self.trunk[0])] if self.feed_mass_matrix else []
-        return folds + ([(self._inertia_sym, self.inertia_head)] if self.inertia_head is not None else [])
+        return folds + [(self._fused_heads, self)]
 
     def forward(self, x, feet, m=None):
         """x: the state vector (B, state_dim), feet (B, 36), m (B, 66, 66) (read when ``feed_mass_matrix``).
 
-        Returns a dict: embedding (B, H), raw_kp, raw_kd (B, 66), m_bias (B, 66, 66) or None,
-        contact_logit (B, 2), force (B, 2, 3), jacobian (B, 2, 66, 3).
+        Returns a dict: embedding (B, H), raw_gains (B, 132) = [kp, kd] before the ceilings, m_bias
+        (B, 66, 66) or None, contact_logit (B, 2), force (B, 2, 3), jacobian (B, 2, 66, 3).
         """
         if self.feed_mass_matrix and folding(self._mass_tail):
             first = self._mass_tail(self.trunk[0], x, m)
@@ -81,19 +83,17 @@ class OSDNet(nn.Module):
         e = first
         for layer in islice(self.trunk, 1, None):  # not ``trunk[1:]``: that builds a new Sequential per call
             e = layer(e)
+        if folding(self._fused_heads):  # no autograd: the stacked heads (osdbench/fused_heads.py)
+            return self._fused_heads(self, e, feet)
         raw = self.pd_head(e)
         ef = torch.cat([e, feet], -1)
         m_bias = None
         if self.inertia_head is not None:
-            if folding(self._inertia_sym):
-                m_bias = self.inertia_bias_scale * self._inertia_sym(self.inertia_head, e)
-            else:
-                base = self.inertia_head(e).view(-1, state.QD_DIM, state.QD_DIM)
-                m_bias = self.inertia_bias_scale * (base + base.transpose(-1, -2))
+            base = self.inertia_head(e).view(-1, state.QD_DIM, state.QD_DIM)
+            m_bias = self.inertia_bias_scale * (base + base.transpose(-1, -2))
         return {
             "embedding": e,
-            "raw_kp": raw[:, : state.QD_DIM],
-            "raw_kd": raw[:, state.QD_DIM:],
+            "raw_gains": raw,
             "m_bias": m_bias,
             "contact_logit": self.contact_head(ef),
             "force": self.force_head(ef).view(-1, 2, 3),

@@ -56,7 +56,8 @@ def constant_like(t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     key = (id(t), like.device, dtype)
     hit = _CONVERTED.get(key)
     if hit is None or hit[0] is not t:
-        hit = _CONVERTED[key] = (t, t.to(device=like.device, dtype=dtype))
+        with torch.inference_mode(False):  # an ordinary tensor: a cached inference tensor breaks autograd later
+            hit = _CONVERTED[key] = (t, t.to(device=like.device, dtype=dtype))
     return hit[1]
 
 

@@ -5,7 +5,8 @@ the inertia-bias head outputs a 66 x 66 ``base`` that is used only through ``bas
 symmetric, ``W vec(S) = W_u s_u`` where s_u holds the n (n + 1) / 2 upper-triangle entries and W_u sums each
 pair of columns (i, j), (j, i) (the diagonal's column once); and the upper triangle of ``base + base^T``
 is ``(W[ij] + W[ji]) e + b[ij] + b[ji]``. Both are exact identities (up to float rounding order) that
-halve the weight bytes a batch-1 step streams (the paper-size network: 36 MB -> 26 MB).
+halve the weight bytes a batch-1 step streams (the paper-size network: 36 MB -> 26 MB). The first is
+:class:`SymmetricTail`; the second is applied inside OSDNet's stacked heads (``osdbench/fused_heads.py``).
 
 Used only outside autograd (``torch.is_grad_enabled()`` false: the online tracker, evaluation): training
 keeps the layers' own parameters and gradients. The folded weights are cached per layer and rebuilt
@@ -16,10 +17,14 @@ before a compiled step (``OSDSystem.step`` does); a cache never filled there lea
 
 from __future__ import annotations
 
+import weakref
+
 import torch
 from torch.nn import functional as F
 
 _INDICES: dict = {}
+#: module -> its (fold, layer) pairs, listed once (walking the module tree cost ~60 us a compiled step)
+_PAIRS: "weakref.WeakKeyDictionary[torch.nn.Module, list]" = weakref.WeakKeyDictionary()
 
 
 def triangle_indices(n: int, device=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -27,13 +32,18 @@ def triangle_indices(n: int, device=None) -> tuple[torch.Tensor, torch.Tensor, t
     and ``lower[k]`` = j n + i for the k-th pair i <= j; ``full`` (n^2,) maps every entry to its pair k."""
     key = (n, str(device))
     if key not in _INDICES:
+        _INDICES[key] = _triangle_indices(n, device)
+    return _INDICES[key]
+
+
+def _triangle_indices(n: int, device):
+    with torch.inference_mode(False):  # ordinary tensors even when first asked for in inference mode
         i, j = torch.triu_indices(n, n)
         full = torch.empty(n * n, dtype=torch.long)
         k = torch.arange(i.numel())
         full[i * n + j] = k
         full[j * n + i] = k
-        _INDICES[key] = tuple(t.to(device) for t in (i * n + j, j * n + i, full))
-    return _INDICES[key]
+        return tuple(t.to(device) for t in (i * n + j, j * n + i, full))
 
 
 def fold_input_columns(weight: torch.Tensor, n: int) -> torch.Tensor:
@@ -61,24 +71,31 @@ def symmetric_from_upper(u: torch.Tensor, n: int) -> torch.Tensor:
     return u.index_select(-1, triangle_indices(n, u.device)[2]).unflatten(-1, (n, n))
 
 
-class _Cache:
-    """Folded (weight, bias) of one layer, rebuilt when its parameters change."""
+class ParameterCache:
+    """Inference tensors derived from a module's parameters (``build(module) -> value``), rebuilt when any
+    of them changes (its version counter, storage, dtype or device). ``params(module)``: the parameters
+    the value reads (default: all of the module's). Built outside inference mode and autograd, so the
+    value is an ordinary tensor whichever mode asked for it first."""
 
-    def __init__(self, build):
+    def __init__(self, build, params=None):
         self.build = build
+        self.params = params or (lambda module: list(module.parameters()))
+        self._listed = (None, ())  # (id(module), its parameters): listed once (the walk cost ~20 us a step)
         self.key = None
         self.value = None
 
-    def refresh(self, layer):
-        w, b = layer.weight, layer.bias
-        key = (w._version, w.data_ptr(), w.dtype, w.device, None if b is None else (b._version, b.data_ptr()))
+    def refresh(self, module: torch.nn.Module):
+        if self._listed[0] != id(module):
+            self._listed = (id(module), tuple(self.params(module)))
+        key = tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in self._listed[1])
         if key != self.key:
-            self.value = self.build(w.detach(), None if b is None else b.detach())
+            with torch.inference_mode(False), torch.no_grad():
+                self.value = self.build(module)
             self.key = key
 
-    def get(self, layer):
+    def get(self, module: torch.nn.Module):
         if not torch.compiler.is_compiling():
-            self.refresh(layer)
+            self.refresh(module)
         return self.value
 
 
@@ -88,11 +105,13 @@ class SymmetricTail:
     def __init__(self, n: int):
         self.n = n
 
-        def build(w, b):
+        def build(layer):
+            w = layer.weight
             n_x = w.shape[1] - n * n
+            b = None if layer.bias is None else layer.bias.detach()
             return torch.cat([w[:, :n_x], fold_input_columns(w[:, n_x:], n)], 1).contiguous(), b
 
-        self._cache = _Cache(build)
+        self._cache = ParameterCache(build)
 
     def available(self) -> bool:
         """Outside torch.compile always (the cache is built on demand); inside, once :func:`refresh` filled it."""
@@ -104,39 +123,22 @@ class SymmetricTail:
         return F.linear(torch.cat([x, upper_triangle(s).to(x.dtype)], -1), w, b)
 
 
-class SymmetrisedOutput:
-    """Inference path of a linear layer with n^2 outputs used only as ``base + base^T``."""
-
-    def __init__(self, n: int):
-        self.n = n
-
-        def build(w, b):
-            w_u, b_u = fold_symmetrised_rows(w, b, n)
-            return w_u.contiguous(), b_u
-
-        self._cache = _Cache(build)
-
-    def available(self) -> bool:
-        return not torch.compiler.is_compiling() or self._cache.value is not None
-
-    def __call__(self, layer, e: torch.Tensor) -> torch.Tensor:
-        """e (B, in) -> base + base^T (B, n, n) for base = layer(e).view(B, n, n)."""
-        w, b = self._cache.get(layer)
-        return symmetric_from_upper(F.linear(e, w, b), self.n)
-
-
 def folding(fold) -> bool:
-    """Whether a layer takes its folded path (``fold``: its :class:`SymmetricTail` or
-    :class:`SymmetrisedOutput`): outside autograd, and under torch.compile once refreshed."""
+    """Whether a layer takes its folded path (``fold``: its :class:`SymmetricTail`, or a module's
+    :class:`~osdbench.fused_heads.FusedHeads`): outside autograd, and under torch.compile once refreshed."""
     return not torch.is_grad_enabled() and fold.available()
 
 
 def refresh(module: torch.nn.Module) -> None:
     """Bring the folded weights of every layer of ``module`` that has them up to date (eager; cheap when
-    nothing changed: one key comparison per layer). Modules list their folds in ``symmetric_folds()``."""
-    for m in module.modules():
-        for fold, layer in getattr(m, "symmetric_folds", lambda: ())():
-            fold._cache.refresh(layer)
+    nothing changed: one key comparison per layer). Modules list their folds in ``symmetric_folds()``; the
+    list is gathered once per module (a module's layers are not replaced after construction)."""
+    pairs = _PAIRS.get(module)
+    if pairs is None:
+        pairs = _PAIRS[module] = [pair for m in module.modules()
+                                  for pair in getattr(m, "symmetric_folds", lambda: ())()]
+    for fold, layer in pairs:
+        fold._cache.refresh(layer)
 
 
 def weight_bytes(n_in: int, n_out: int, tail: int = 0, symmetrised_out: int = 0, itemsize: int = 4) -> int:

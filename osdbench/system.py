@@ -115,8 +115,8 @@ class OSDSystem(nn.Module):
             self.C = nn.Parameter(torch.eye(state.Q_DIM))
         # `compile=true`: the closed-loop step through torch.compile (Pinocchio stays outside the graph)
         # (automatic dynamic shapes: a batch-size change recompiles once, then the batch dim is symbolic)
-        self._step = (torch.compile(self._step_eager) if bool(cfg.get("compile", False))
-                      else self._step_eager)
+        self._compiled = bool(cfg.get("compile", False))
+        self._step = torch.compile(self._step_eager) if self._compiled else self._step_eager
 
     @property
     def trainable(self) -> bool:
@@ -128,8 +128,9 @@ class OSDSystem(nn.Module):
 
     @property
     def compiled(self) -> bool:
-        """True when the step runs through torch.compile (``compile=true``)."""
-        return self._step is not self._step_eager
+        """True when the step runs through torch.compile (``compile=true``). (A flag, not ``self._step is not
+        self._step_eager``: every attribute access makes a new bound method, so that test is always true.)"""
+        return self._compiled
 
     # ---------------------------------------------------------------------------------------
     def _feet(self, q: torch.Tensor) -> torch.Tensor:
@@ -158,9 +159,15 @@ class OSDSystem(nn.Module):
         """
         if valid_next is None:
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
-        if self.compiled and not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
+        if not self.compiled:
+            return self._step(ls, obs_next, valid_next)
+        if not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
             symmetric_fold.refresh(self)
-        return self._step(ls, obs_next, valid_next)
+        # Pinocchio before the graph, not inside it: one graph per step instead of three (each break adds a
+        # resume function and its guards; measured 2.62 -> 2.4 ms a paper-size frame)
+        dyn = self.dynamics
+        priors = dyn.step_priors(dyn.host_state(ls.q, ls.qd))
+        return self._step(ls, obs_next, valid_next, priors)
 
     def _reset(self, obs, q, q_pred, replacement, qd, observed):
         """Root-rotation failure of the observation: (observation, velocity) after the reset rule.
@@ -192,19 +199,23 @@ class OSDSystem(nn.Module):
         a = self.comp_alpha.clamp(0.0, 1.0).to(obs)
         return state.with_joint_angles(obs, (1 - a) * prev + a * obs)
 
-    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
+    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor,
+                    priors: tuple | None = None) -> tuple[LoopState, dict]:
+        """One step (see :meth:`step`); ``priors``: :meth:`PDDynamics.step_priors` at (ls.q, ls.qd) when
+        computed already (the compiled path), else Pinocchio runs here."""
         dyn = self.dynamics
         q, qd = ls.q, ls.qd
         q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
         obs = state.align_quat_hemisphere(obs_next, q_pred)
         observed = valid[:, None] > 0.5
-        host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.priors)
         authors_state = self.state_input == "authors"
-        m = h = com = None
-        if authors_state:  # the state vector carries the centre of mass (and M when fed)
-            m, h, com = dyn.priors_with_com(host)
-        elif self.net.feed_mass_matrix:
-            m, h = dyn.priors(host)
+        m = h = com = m_inv = host = None
+        if priors is not None:
+            m, h, com, m_inv = priors
+        else:
+            host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.step_priors)
+            if authors_state or self.net.feed_mass_matrix:  # the state vector carries the centre of mass / M
+                m, h, com, m_inv = dyn.step_priors(host)
         m_in = m if self.net.feed_mass_matrix else None
         keypoints = self.fk(q) if authors_state else None
         feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(q)
@@ -237,15 +248,16 @@ class OSDSystem(nn.Module):
                                           ls.last_obs_diff, ls.last_innovation, evolution, update)
             k, gain_state = self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
                                              mass_matrix=m if self.gain_reads_mass else None)
-            k = k * valid[:, None, None].to(k)  # a missing observation: no update
+            # a missing observation: no update, K (valid x) = (valid K) x with 67 products, not 67^2
+            gate = valid[:, None].to(k)
             if self.innovation == "product":  # the authors' quaternion-product innovation and update
                 innovation = innov_feat if self.gain_input == "authors" else state.product_difference(obs_c, hq)
-                q_filt = state.product_update(q_pred, matvec(k, innovation))
+                q_filt = state.product_update(q_pred, matvec(k, innovation * gate))
             else:
                 innovation = obs_c - hq
-                q_filt = state.normalize_root_quat(q_pred + matvec(k, innovation))
+                q_filt = state.normalize_root_quat(q_pred + matvec(k, innovation * gate))
             start, target = q_pred, q_filt
-            k_diag = torch.diagonal(k, dim1=-2, dim2=-1)
+            k_diag = torch.diagonal(k, dim1=-2, dim2=-1) * gate
         else:
             if dyn.reset_mode == "authors":  # the authors reset in their PD-only loop too
                 obs, qd = self._reset(obs, q, q_pred, q, qd, observed)
@@ -258,8 +270,8 @@ class OSDSystem(nn.Module):
             # pose is the output; with fixed sub-step errors the output is the prediction q_{t+1|t}
             start, target = (q, obs_lp) if dyn.substep_error == "reevaluate" else (q_pred, obs_lp)
         if m is None:  # the network did not need M: Pinocchio runs while a GPU works through the step so far
-            m, h = dyn.priors(host)
-        kp, kd = dyn.gains(net["raw_kp"], net["raw_kd"])
+            m, h, _, m_inv = dyn.step_priors(host)
+        kp, kd = dyn.gains(net["raw_gains"])
         rho = torch.sigmoid(net["contact_logit"])
         if dyn.contact_jacobian == "pinocchio":
             jac = dyn.foot_jacobians(q)
@@ -267,7 +279,7 @@ class OSDSystem(nn.Module):
             jac = net["jacobian"]
         lam = dyn.contact_force(jac, rho, net["force"])
         qd_new, qdd, q_end = dyn.velocity_update(start, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
-                                                 end_pose=not self.filter.fuses)
+                                                 end_pose=not self.filter.fuses, m_inv=m_inv)
         if self.filter.fuses:
             q_next = q_filt
         else:

@@ -25,6 +25,17 @@ def matvec(a: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     return (a * x.unsqueeze(-2)).sum(-1)
 
 
+_NUMPY_DTYPES = {torch.float32: np.float32, torch.float64: np.float64, torch.float16: np.float16}
+
+
+def _host_float64(x: torch.Tensor) -> np.ndarray:
+    """A tensor as a float64 numpy array on the host (on a CPU: a numpy cast of a view, no torch op)."""
+    x = x.detach()
+    if x.device.type == "cpu" and x.dtype in _NUMPY_DTYPES:
+        return x.numpy().astype(np.float64)
+    return x.to("cpu", torch.float64).numpy()
+
+
 @DYNAMICS.register("none")
 class NoDynamics(nn.Module):
     """Kinematics-only rows: no simulation."""
@@ -114,9 +125,13 @@ class PDDynamics(nn.Module):
         self.velocity_limit = float(velocity_limit)
         self.character = character or Character(inertia=character_inertia)
         self.total_mass = self.character.total_mass
-        self.priors_pool = PriorsPool(self.character, n_threads=prior_threads)
+        # (M + eps I)^-1 from Pinocchio with the other priors, for the forms that apply it
+        self.priors_pool = PriorsPool(self.character, n_threads=prior_threads,
+                                      inverse_regularization=None if joint_control == "prescribed" else self.eps)
         group = state.tangent_group_index()
         self.register_buffer("group", group, persistent=False)
+        # each tangent entry's ceiling in cat([kp ceilings, kd ceilings]), for [kp (66), kd (66)] side by side
+        self.register_buffer("_group2", torch.cat([group, group + len(kp_ceiling)]), persistent=False)
         self.log_kp_ceiling = nn.Parameter(torch.log(torch.tensor(list(kp_ceiling), dtype=torch.float32)),
                                            requires_grad=learn_ceilings)
         self.log_kd_ceiling = nn.Parameter(torch.log(torch.tensor(list(kd_ceiling), dtype=torch.float32)),
@@ -130,24 +145,33 @@ class PDDynamics(nn.Module):
     def host_state(self, q: torch.Tensor, qd: torch.Tensor):
         """(q (B, 67), qd (B, 66)) as float64 numpy on the host, with q's dtype and device: the one
         device-to-host copy per step (on a GPU it waits for the kernels that produced q and qd)."""
-        return (q.detach().to("cpu", torch.float64).numpy(), qd.detach().to("cpu", torch.float64).numpy(),
-                q.dtype, q.device)
+        return _host_float64(q), _host_float64(qd), q.dtype, q.device
 
     @torch.compiler.disable
     def priors(self, host) -> tuple[torch.Tensor, torch.Tensor]:
-        """M (B, 66, 66) and h (B, 66) from Pinocchio for a :meth:`host_state`, as detached tensors like q.
+        """M (B, 66, 66) and h (B, 66) from Pinocchio for a :meth:`host_state`, as detached tensors like q."""
+        return self._to_torch(self.priors_pool.priors(host[0], host[1] * self.bias_velocity_scale, inverse=False)[:2],
+                              host)
+
+    @torch.compiler.disable
+    def step_priors(self, host) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """What one step needs from Pinocchio, from one pass: M (B, 66, 66), h (B, 66), the world centre of
+        mass (B, 3) and ``(M + eps I)^-1`` (B, 66, 66) (None for ``joint_control: prescribed``, which
+        solves the root rows instead), as detached tensors like q.
 
         Pure CPU work: called after the step's network kernels are queued, it overlaps them on a GPU.
         """
-        m, h, _ = self.priors_with_com(host)
-        return m, h
+        m, h, com, m_inv = self.priors_pool.priors(host[0], host[1] * self.bias_velocity_scale)
+        return (*self._to_torch((m, h, com), host), None if m_inv is None else self._to_torch((m_inv,), host)[0])
 
-    @torch.compiler.disable
-    def priors_with_com(self, host) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """:meth:`priors` and the world centre of mass (B, 3), from the same Pinocchio pass."""
-        q, qd, dtype, device = host
-        out = self.priors_pool.mass_bias_and_com(q, qd * self.bias_velocity_scale)
-        return tuple(torch.from_numpy(x).to(device=device, dtype=dtype) for x in out)
+    @staticmethod
+    def _to_torch(arrays, host) -> tuple[torch.Tensor, ...]:
+        # the cast in numpy where numpy has the dtype (no torch op on a CPU), then to the device if needed
+        dtype, device = host[2], host[3]
+        np_dtype = _NUMPY_DTYPES.get(dtype)
+        if np_dtype is None:
+            return tuple(torch.from_numpy(x).to(device=device, dtype=dtype) for x in arrays)
+        return tuple(torch.from_numpy(x.astype(np_dtype, copy=False)).to(device) for x in arrays)
 
     @torch.compiler.disable
     def foot_jacobians(self, q: torch.Tensor) -> torch.Tensor:
@@ -156,12 +180,12 @@ class PDDynamics(nn.Module):
         return torch.as_tensor(np.swapaxes(jac, -1, -2), dtype=q.dtype, device=q.device)
 
     # ---- gains --------------------------------------------------------------------------------
-    def gains(self, raw_kp: torch.Tensor, raw_kd: torch.Tensor):
-        """Raw head outputs (B, 66) each -> kp, kd (B, 66): ``ceiling_group * sigmoid(x / T)``."""
-        ceilings = torch.stack([self.log_kp_ceiling, self.log_kd_ceiling]).exp().index_select(-1, self.group)
-        raw = torch.stack([raw_kp, raw_kd])
-        gains = ceilings[:, None].to(raw) * torch.sigmoid(raw / self.temperature)
-        return gains[0], gains[1]
+    def gains(self, raw: torch.Tensor):
+        """Raw PD-head outputs (B, 132) = [kp part, kd part] -> kp, kd (B, 66) each:
+        ``ceiling_group * sigmoid(x / T)``."""
+        ceilings = torch.cat([self.log_kp_ceiling, self.log_kd_ceiling]).exp().index_select(-1, self._group2)
+        gains = ceilings.to(raw) * torch.sigmoid(raw if self.temperature == 1.0 else raw / self.temperature)
+        return gains[:, : state.QD_DIM], gains[:, state.QD_DIM:]
 
     # ---- contacts -------------------------------------------------------------------------------
     def contact_force(self, jac: torch.Tensor, rho: torch.Tensor, force: torch.Tensor) -> torch.Tensor:
@@ -183,11 +207,13 @@ class PDDynamics(nn.Module):
             limit = limit[part]
         return f.clamp(-limit, limit)
 
-    def inverse_inertia(self, m, m_bias):
-        """(M + eps I)^-1 + M^b (B, 66, 66) for the full forward-dynamics forms; None for ``prescribed``."""
+    def inverse_inertia(self, m, m_bias, m_inv=None):
+        """(M + eps I)^-1 + M^b (B, 66, 66) for the full forward-dynamics forms; None for ``prescribed``.
+        ``m_inv``: (M + eps I)^-1 when known (:meth:`step_priors`), else by a Cholesky factorisation of m."""
         if self.joint_control == "prescribed":
             return None
-        m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + state.constant_like(self._regularizer, m)))
+        if m_inv is None:
+            m_inv = torch.cholesky_inverse(torch.linalg.cholesky(m + state.constant_like(self._regularizer, m)))
         return m_inv if m_bias is None else m_inv + m_bias
 
     def acceleration(self, err, qd, kp, kd, m, h, lam, m_bias, m_inv=None):
@@ -217,18 +243,20 @@ class PDDynamics(nn.Module):
             f_pd = self.total_mass * a_pd
         return (m_inv @ (self._clamp(f_pd) + lam - h).unsqueeze(-1)).squeeze(-1)
 
-    def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float, end_pose: bool = True):
+    def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float, end_pose: bool = True,
+                        m_inv=None):
         """New velocity (B, 66), the mean acceleration (B, 66) over the frame and the pose (B, 67) the
         sub-steps reach from ``q_start`` (``end_pose=False``: the last sub-step's pose is not integrated --
         a fusing row never reads it -- and the third value is the pose before that sub-step).
 
-        q_start, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None.
+        q_start, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None;
+        m_inv: (M + eps I)^-1 (B, 66, 66) from :meth:`step_priors`, or None (factorised here).
         ``substep_error: fixed`` -- the PD error of q_start is kept over the frame, damping re-evaluated per
         sub-step; ``reevaluate`` (the authors' half-steps) -- after each sub-step the pose is integrated by
         dt / substeps with the new velocity and the next error is taken against it.
         """
         err = state.difference(q_target, q_start)
-        m_inv = self.inverse_inertia(m, m_bias)  # M is fixed over the frame: invert it once
+        m_inv = self.inverse_inertia(m, m_bias, m_inv)  # M is fixed over the frame: invert it once
         q_s = q_start
         qdd_sum = torch.zeros_like(qd)
         h_step = dt / self.substeps

@@ -23,11 +23,16 @@ def _plan(keypoints: tuple[int, ...] | None, device: torch.device):
     """Memoised :func:`_make_plan`, its index tensors on ``device`` (a plain dict, which torch.compile
     traces without a warning)."""
     key = (keypoints, str(device))
-    if key not in _PLANS:
-        joints, links, slots, level_sizes, parents, order = _make_plan(keypoints)
-        _PLANS[key] = (joints, links.to(device), slots.to(device), level_sizes,
-                       [p.to(device) for p in parents], order.to(device))
+    if key not in _PLANS:  # ordinary tensors even when first asked for in inference mode (autograd reuses them)
+        with torch.inference_mode(False):
+            _PLANS[key] = _placed_plan(keypoints, device)
     return _PLANS[key]
+
+
+def _placed_plan(keypoints, device):
+    joints, links, slots, level_sizes, parents, order = _make_plan(keypoints)
+    return (joints, links.to(device), slots.to(device), level_sizes, [p.to(device) for p in parents],
+            order.to(device))
 
 
 def _make_plan(keypoints: tuple[int, ...] | None):

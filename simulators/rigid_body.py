@@ -120,9 +120,15 @@ class PriorsPool:
     4.1's Python bindings keep the GIL during ``crba`` (measured: a thread running ``crba`` and one
     running torch matmuls take the sum of their times), so ``n_threads > 1`` does not run in parallel and
     is slower (``osdbench bench``, rows ``priors_M_h/threads2``); the default is 1.
+
+    ``inverse_regularization`` = eps (not None): :meth:`priors` also returns ``(M + eps I)^-1``, from
+    Pinocchio's ``computeMinverse`` on a copy of the model whose armature is eps on every dof (the armature
+    adds eps I to Pinocchio's M; with T orthonormal, ``T^T (M_pin + eps I) T = M + eps I`` in our
+    coordinates, and its inverse converts like M). One C++ call in float64 per sample, instead of a
+    Cholesky factorisation and inverse in torch (19 us against 44 us a sample on one Xeon core).
     """
 
-    def __init__(self, char: Character, n_threads: int = 1):
+    def __init__(self, char: Character, n_threads: int = 1, inverse_regularization: float | None = None):
         self.char = char
         self.n_threads = max(1, int(n_threads))
         self._datas = [char.model.createData() for _ in range(self.n_threads)]
@@ -132,8 +138,16 @@ class PriorsPool:
         q0[7:] = 0.3
         m0 = pin.crba(char.model, self._datas[0], q0)
         self._crba_full = bool(np.allclose(m0, m0.T))
+        self.inverse_regularization = inverse_regularization
+        self._inv_model = self._inv_datas = None
+        if inverse_regularization is not None:
+            self._inv_model = pin.Model(char.model)
+            self._inv_model.armature = np.full(char.model.nv, float(inverse_regularization))
+            self._inv_datas = [self._inv_model.createData() for _ in range(self.n_threads)]
+            mi0 = pin.computeMinverse(self._inv_model, self._inv_datas[0], q0)
+            self._minv_full = bool(np.allclose(mi0, mi0.T))
 
-    def _work(self, i: int, q_pin, v_pin, c, m_out, h_out, com_out, lo: int, hi: int):
+    def _work(self, i: int, q_pin, v_pin, c, m_out, h_out, com_out, minv_out, lo: int, hi: int):
         model, data = self.char.model, self._datas[i]
         crba, rnea = pin.crba, pin.rnea
         ycrb = data.Ycrb
@@ -142,6 +156,13 @@ class PriorsPool:
             # the composite inertia of the whole tree below the root joint, in the root frame (LOCAL crba)
             com_out[b] = ycrb[1].lever
             h_out[b] = rnea(model, data, q_pin[b], v_pin[b], c[b])
+        if minv_out is not None:
+            inv_model, inv_data, minverse = self._inv_model, self._inv_datas[i], pin.computeMinverse
+            for b in range(lo, hi):
+                minv_out[b] = minverse(inv_model, inv_data, q_pin[b])
+            if not self._minv_full:
+                m = minv_out[lo:hi]
+                m[...] = np.triu(m) + np.swapaxes(np.triu(m, 1), -1, -2)
         if not self._crba_full:
             m = m_out[lo:hi]
             m[...] = np.triu(m) + np.swapaxes(np.triu(m, 1), -1, -2)
@@ -154,6 +175,11 @@ class PriorsPool:
     def mass_bias_and_com(self, q, qd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(M (B, 66, 66), h (B, 66), world centre of mass (B, 3)) in our coordinates; the centre of mass
         comes from the same ``crba`` pass (its composite inertia), at no extra Pinocchio call."""
+        return self.priors(q, qd, inverse=False)[:3]
+
+    def priors(self, q, qd, inverse: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """:meth:`mass_bias_and_com` and ``(M + eps I)^-1`` (B, 66, 66) (None when the pool was built
+        without ``inverse_regularization``, or ``inverse`` is false)."""
         q, qd = _batched(q, qd)
         n = q.shape[0]
         r = state.root_rotation_np(q)
@@ -163,13 +189,17 @@ class PriorsPool:
         m_pin = np.empty((n, state.QD_DIM, state.QD_DIM))
         h_pin = np.empty((n, state.QD_DIM))
         com_root = np.empty((n, 3))
+        minv_pin = np.empty((n, state.QD_DIM, state.QD_DIM)) if inverse and self._inv_model is not None else None
         if self._pool is None or n < 2 * self.n_threads:
-            self._work(0, q_pin, v_pin, c, m_pin, h_pin, com_root, 0, n)
+            self._work(0, q_pin, v_pin, c, m_pin, h_pin, com_root, minv_pin, 0, n)
         else:
             bounds = np.linspace(0, n, self.n_threads + 1).astype(int)
-            futs = [self._pool.submit(self._work, i, q_pin, v_pin, c, m_pin, h_pin, com_root, bounds[i], bounds[i + 1])
+            futs = [self._pool.submit(self._work, i, q_pin, v_pin, c, m_pin, h_pin, com_root, minv_pin,
+                                      bounds[i], bounds[i + 1])
                     for i in range(self.n_threads)]
             for f in futs:
                 f.result()
         com = q[:, state.ROOT_POS] + np.einsum("bij,bj->bi", r, com_root)
-        return state.matrix_from_pinocchio(q, m_pin, r, out=m_pin), state.force_from_pinocchio(q, h_pin, r), com
+        m_inv = None if minv_pin is None else state.matrix_from_pinocchio(q, minv_pin, r, out=minv_pin)
+        return (state.matrix_from_pinocchio(q, m_pin, r, out=m_pin), state.force_from_pinocchio(q, h_pin, r), com,
+                m_inv)

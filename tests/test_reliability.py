@@ -77,6 +77,34 @@ def test_lesser_runs_write_suffixed_files():
 
 
 # ---- 2: the online tracker survives bad frames -------------------------------------------------------------
+def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(smoke_windows):
+    """The eager tracker steps under inference mode (``compiled`` false unless ``compile=true``); the
+    constants cached on its way (FK plans, triangle indices, converted constants, folded weights) are
+    ordinary tensors, so autograd through the same system afterwards still works."""
+    from osdbench import symmetric_fold
+    from osdbench.simulators import kinematics
+    from osdbench.system import OnlineTracker, OSDSystem
+
+    assert OSDSystem(compose(["profile=smoke", "filter=kalmannet", "compile=true"])).compiled
+    kinematics._PLANS.clear()
+    symmetric_fold._INDICES.clear()
+    state._CONVERTED.clear()
+    torch.manual_seed(0)
+    system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                                "model.feed_mass_matrix=true"]))
+    assert not system.compiled
+    tracker = OnlineTracker(system)
+    poses = [tracker.step(smoke_windows[0, t]) for t in range(4)]
+    assert torch.is_inference(poses[-1])
+    system.train()
+    out = system.rollout(smoke_windows[:2, :6])
+    (out["q"].square().sum() + out["qdd"].square().sum()).backward()
+    grads = [p.grad for p in system.parameters() if p.requires_grad]
+    assert any(g is not None and g.abs().sum() > 0 for g in grads)
+    assert all(torch.isfinite(g).all() for g in grads if g is not None)
+
+
+
 @pytest.mark.parametrize("filt, dyn", [("kalmannet", "pd_inertia_bias"), ("classical_kf", "pd_inertia_bias"),
                                        ("kin_only_kf", "none")])
 def test_tracker_treats_bad_frames_as_missing(filt, dyn):

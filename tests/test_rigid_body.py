@@ -157,6 +157,61 @@ def test_priors_pool_matches_serial(character, rng):
     assert np.allclose(com, rb.center_of_mass(character, q), atol=1e-12)
 
 
+@pytest.mark.parametrize("eps", [0.0, 1e-2])
+def test_pool_inverse_is_the_inverse_of_the_regularised_mass_matrix(character, rng, eps):
+    """(M + eps I)^-1 from Pinocchio's computeMinverse (armature eps) against numpy's inverse of the pool's
+    own M + eps I, at random root rotations (the frame conversion of an inverse is checked too)."""
+    q = random_q(rng, 5)
+    qd = rng.normal(size=(5, 66))
+    m, h, com, m_inv = rb.PriorsPool(character, inverse_regularization=eps).priors(q, qd)
+    expect = np.linalg.inv(m + eps * np.eye(66))
+    assert np.allclose(m_inv, expect, rtol=1e-9, atol=1e-9 * np.abs(expect).max())
+    assert np.allclose(m_inv, np.swapaxes(m_inv, -1, -2), atol=1e-12)
+    assert np.allclose(m, rb.mass_matrix(character, q), atol=1e-12)  # M itself without the armature
+    assert rb.PriorsPool(character).priors(q, qd)[3] is None
+
+
+def test_step_with_pinocchio_inverse_equals_the_cholesky_one():
+    """The dynamics' velocity update with (M + eps I)^-1 from the priors equals the one that factorises M."""
+    from osdbench.simulators.dynamics import PDDynamics
+
+    dyn = PDDynamics(joint_control="authors", inertia_bias=True).double()
+    g = torch.Generator().manual_seed(0)
+    q = state.identity_q(2, dtype=torch.float64)
+    q[:, 6:66] = 0.3 * torch.randn(2, 60, generator=g, dtype=torch.float64)
+    q[:, 3:6], q[:, 66] = torch.tensor([0.2, -0.1, 0.3]), 0.9
+    q = state.normalize_root_quat(q)
+    qd = 0.2 * torch.randn(2, 66, generator=g, dtype=torch.float64)
+    m, h, _, m_inv = dyn.step_priors(dyn.host_state(q, qd))
+    kp, kd = dyn.gains(torch.randn(2, 132, generator=g, dtype=torch.float64))
+    lam = torch.randn(2, 66, generator=g, dtype=torch.float64)
+    m_bias = 1e-3 * torch.randn(2, 66, 66, generator=g, dtype=torch.float64)
+    m_bias = m_bias + m_bias.transpose(-1, -2)
+    target = state.normalize_root_quat(q + 0.05)
+    ours = dyn.velocity_update(q, target, qd, kp, kd, m, h, lam, m_bias, 0.04, m_inv=m_inv)
+    ref = dyn.velocity_update(q, target, qd, kp, kd, m, h, lam, m_bias, 0.04)
+    for a, b in zip(ours, ref):
+        assert torch.allclose(a, b, rtol=1e-8, atol=1e-8)
+    assert torch.allclose(m_inv, torch.linalg.inv(m + dyn.eps * torch.eye(66, dtype=torch.float64)), atol=1e-9)
+    wrong = dyn.velocity_update(q, target, qd, kp, kd, m, h, lam, m_bias, 0.04, m_inv=2 * m_inv)
+    assert not torch.allclose(wrong[0], ref[0], rtol=1e-3)  # the given inverse is the one applied
+
+
+def test_gains_are_the_group_ceilings_times_a_sigmoid():
+    """kp, kd from the PD head's (B, 132) output, hand-worked: ceiling of the dof's group x sigmoid(x / T)."""
+    from osdbench.simulators.dynamics import PDDynamics
+
+    dyn = PDDynamics(kp_ceiling=(30.0, 14.0, 1.9), kd_ceiling=(1.5, 0.1, 0.05), gain_temperature=2.0)
+    raw = torch.zeros(1, 132)
+    raw[0, 0], raw[0, 66 + 10] = 2.0, -4.0  # kp of root x; kd of a joint
+    kp, kd = dyn.gains(raw)
+    assert kp.shape == kd.shape == (1, 66)
+    assert torch.isclose(kp[0, 0], torch.tensor(30.0 / (1 + np.exp(-1.0))).float())
+    assert torch.isclose(kp[0, 4], torch.tensor(14.0 * 0.5))  # root rotation group, raw 0
+    assert torch.isclose(kd[0, 10], torch.tensor(0.05 / (1 + np.exp(2.0))).float())
+    assert torch.isclose(kd[0, 1], torch.tensor(1.5 * 0.5))
+
+
 def test_urdf_roundtrip(character, rng, tmp_path):
     path = character.export_urdf(tmp_path / "proxy.urdf")
     model = load_urdf(path)

@@ -30,14 +30,54 @@ def test_folded_input_columns_equal_the_full_product():
     assert torch.allclose(folded, full, atol=1e-12)
 
 
-def test_symmetrised_output_equals_base_plus_transpose():
-    g = torch.Generator().manual_seed(1)
-    layer = torch.nn.Linear(7, 25).double()
-    e = torch.randn(3, 7, generator=g, dtype=torch.float64)
-    base = layer(e).view(3, 5, 5)
+def _net_with_random_heads(inertia_bias=True, hidden=16):
+    from osdbench.model import OSDNet
+
+    torch.manual_seed(4)
+    net = OSDNet(30, hidden=hidden, n_layers=2, feed_mass_matrix=False, inertia_bias=inertia_bias).double()
+    with torch.no_grad():  # the heads' small inits (1e-3, 1e-2) would hide a wrong row: make every one matter
+        for p in net.parameters():
+            p.normal_()
+    return net
+
+
+@pytest.mark.parametrize("inertia_bias", [True, False])
+def test_fused_heads_equal_the_layers(inertia_bias):
+    """The stacked inference heads (osdbench/fused_heads.py) against the layers themselves, every output:
+    the inertia bias against ``scale (base + base^T)`` of the full 66 x 66 head."""
+    net = _net_with_random_heads(inertia_bias)
+    g = torch.Generator().manual_seed(5)
+    x = torch.randn(3, 30, generator=g, dtype=torch.float64)
+    feet = torch.randn(3, 36, generator=g, dtype=torch.float64)
+    with torch.enable_grad():
+        ref = net(x, feet)
     with torch.no_grad():
-        ours = sf.SymmetrisedOutput(5)(layer, e)
-    assert torch.allclose(ours, base + base.transpose(-1, -2), atol=1e-12)
+        ours = net(x, feet)
+    assert set(ours) == set(ref)
+    for key, value in ref.items():
+        if value is None:
+            assert ours[key] is None, key
+            continue
+        assert ours[key].shape == value.shape, key
+        assert torch.allclose(ours[key], value, rtol=1e-10, atol=1e-10), key
+    if inertia_bias:  # hand check of the symmetrised output against the head's own product
+        base = net.inertia_head(ref["embedding"]).view(3, 66, 66)
+        assert torch.allclose(ours["m_bias"], net.inertia_bias_scale * (base + base.transpose(-1, -2)), atol=1e-10)
+
+
+def test_fused_heads_follow_in_place_weight_updates():
+    net = _net_with_random_heads()
+    g = torch.Generator().manual_seed(6)
+    x, feet = torch.randn(2, 30, generator=g, dtype=torch.float64), torch.randn(2, 36, generator=g, dtype=torch.float64)
+    with torch.no_grad():
+        net(x, feet)
+        net.force_head[2].weight.mul_(3.0)
+        net.pd_head.bias.add_(1.0)
+        ours = net(x, feet)
+    with torch.enable_grad():
+        ref = net(x, feet)
+    for key in ("force", "raw_gains", "contact_logit"):
+        assert torch.allclose(ours[key], ref[key], atol=1e-10), key
 
 
 def test_tail_cache_follows_in_place_weight_updates():
