@@ -15,7 +15,7 @@ is the simulated prediction. Without dynamics the output is the pre-filtered obs
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -284,8 +284,8 @@ class OSDSystem(nn.Module):
             q_next = q_filt
         else:
             q_next = q_end if dyn.substep_error == "reevaluate" else q_pred
-        new = replace(ls, q=q_next, qd=qd_new, q_prev=q, q_prior=q_pred, feet=feet, gain_state=gain_state,
-                      t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innov_feat)
+        new = LoopState(q=q_next, qd=qd_new, q_prev=q, q_prior=q_pred, feet=feet, gain_state=gain_state, t=ls.t + 1,
+                        obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innov_feat)
         out.update(q=q_next, qdd=qdd, contact_logit=net["contact_logit"], k_diag=k_diag)
         return new, out
 
@@ -365,12 +365,14 @@ class OnlineTracker:
         if self._held is not None and obs.shape[0] != self._held.shape[0]:
             raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
                              "mid-sequence; call tracker.reset() to start new sequences")
-        norm = torch.nan_to_num(state.root_quat(obs).norm(dim=-1), nan=0.0, posinf=0.0)
+        # |q|^2 against the squared range: a NaN or inf norm compares false (no nan_to_num needed)
+        norm2 = state.root_quat(obs).square().sum(-1)
         lo, hi = self.QUAT_NORM_RANGE
-        ok = torch.isfinite(obs).all(-1) & (norm > lo) & (norm < hi)
+        ok = torch.isfinite(obs).all(-1) & (norm2 > lo * lo) & (norm2 < hi * hi)
         held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
-        # valid rows pass unchanged (online results must equal the offline rollout's); bad rows are held
-        obs = torch.where(ok[:, None], torch.nan_to_num(obs), held)
+        # valid rows (all finite) pass unchanged (online results must equal the offline rollout's); bad rows
+        # are held: ``where`` takes nothing from the unselected row, NaN included
+        obs = torch.where(ok[:, None], obs, held)
         self._held = obs
         return obs, ok, single
 
