@@ -30,41 +30,40 @@ def _plan(keypoints: tuple[int, ...] | None, device: torch.device):
 
 
 def _placed_plan(keypoints, device):
-    joints, links, slots, level_sizes, parents, order = _make_plan(keypoints)
-    return (joints, links.to(device), slots.to(device), level_sizes, [p.to(device) for p in parents],
-            order.to(device))
+    joints, rot_index, links, ancestors, order = _make_plan(keypoints)
+    return joints, rot_index.to(device), links.to(device), [a.to(device) for a in ancestors], order.to(device)
 
 
 def _make_plan(keypoints: tuple[int, ...] | None):
-    """The tree level by level, restricted to the ancestors of ``keypoints`` (all when None).
+    """The nodes FK needs (``keypoints`` and their ancestors; all when None) and the index tensors of the
+    pointer-doubling scheme in :func:`forward_kinematics`.
 
-    Every parent of a depth-d keypoint has depth d - 1, so each level reads its parents from the previous
-    level by one index. Returns (joints used; the non-root keypoints in level order (long); for each of
-    them the index into the used joints' rotations + identity (long); the level sizes; per level the
-    parents' positions in the previous level (long); output order (long): where each requested keypoint
-    sits in the concatenation [root, level 1, level 2, ...]).
+    Node positions: the needed keypoints in increasing order (the root, keypoint 0, first), then one
+    identity node I. Returns (joints used, sorted; for each node the row of its rotation in
+    [root rotation, the used joints' rotations, identity]; the non-root nodes' keypoint indices (their
+    bone offsets), with N_KEYPOINTS for I (a zero offset); per doubling round the index of each node's
+    ancestor 2^r levels up (I above the root, I's own is I); where each requested keypoint sits).
     """
-    needed = set(range(N_KEYPOINTS)) if keypoints is None else set()
+    needed = set(range(N_KEYPOINTS)) if keypoints is None else {0}
     for k in keypoints or ():
         while k >= 0:
             needed.add(k)
             k = KEYPOINT_PARENTS[k]
-    depth = [0] * N_KEYPOINTS
-    for k in range(1, N_KEYPOINTS):
-        depth[k] = depth[KEYPOINT_PARENTS[k]] + 1
-    joints = sorted({KEYPOINT_JOINT[k] for k in needed if KEYPOINT_JOINT[k] >= 0})
+    nodes = sorted(needed)
+    pos = {k: i for i, k in enumerate(nodes)}
+    identity = len(nodes)
+    joints = sorted({KEYPOINT_JOINT[k] for k in nodes if KEYPOINT_JOINT[k] >= 0})
     slot = {j: i for i, j in enumerate(joints)}
-    previous, flat, sizes, parents = [0], [0], [], []
-    for d in range(1, max(depth) + 1):
-        level = [k for k in sorted(needed) if depth[k] == d]
-        if level:
-            parents.append(torch.tensor([previous.index(KEYPOINT_PARENTS[k]) for k in level]))
-            sizes.append(len(level))
-            previous = level
-            flat += level
+    rot_index = [0] + [1 + slot[KEYPOINT_JOINT[k]] if KEYPOINT_JOINT[k] >= 0 else 1 + len(joints) for k in nodes[1:]]
+    rot_index.append(1 + len(joints))
+    anc = [pos[KEYPOINT_PARENTS[k]] if k else identity for k in nodes] + [identity]
+    ancestors = []
+    while any(a != identity for a in anc):
+        ancestors.append(torch.tensor(anc))
+        anc = [anc[a] for a in anc]
     ids = range(N_KEYPOINTS) if keypoints is None else keypoints
-    return (joints, torch.tensor(flat[1:]), torch.tensor([slot.get(KEYPOINT_JOINT[k], len(joints)) for k in flat[1:]]),
-            sizes, parents, torch.tensor([flat.index(k) for k in ids]))
+    return (joints, torch.tensor(rot_index), torch.tensor(nodes[1:] + [N_KEYPOINTS]), ancestors,
+            torch.tensor([pos[k] for k in ids]))
 
 
 def forward_kinematics(q: torch.Tensor, offsets: torch.Tensor, return_rotations: bool = False,
@@ -72,32 +71,29 @@ def forward_kinematics(q: torch.Tensor, offsets: torch.Tensor, return_rotations:
     """Keypoint positions (..., 26, 3) for configurations q (..., 67) and bone offsets (26, 3) or (..., 26, 3).
 
     Each keypoint's frame is its parent's composed with a local transform [R_joint | offset] (identity
-    rotation for joint-less keypoints). All local transforms are built at once (..., N, 3, 4) + the row
-    [0, 0, 0, 1]; the tree is then processed level by level, one gather of the parents' (3, 4) frames and
-    one batched product per level. ``keypoints`` (a tuple of indices) restricts the work to their ancestors
-    and returns (..., len(keypoints), 3). With ``return_rotations`` also returns the world rotation of each
-    keypoint's frame (..., K, 3, 3).
+    rotation for joint-less keypoints; the root's is [R_root | p_root]). All local transforms are built at
+    once as (..., N + 1, 4, 4) (an identity node last), then composed by pointer doubling: in round r
+    every node's frame is left-multiplied by that of its ancestor 2^r levels up (the identity above the
+    root), so the 8-deep tree needs 3 rounds of one gather and one batched product each, not one per level.
+    ``keypoints`` (a tuple of indices) restricts the work to their ancestors and returns
+    (..., len(keypoints), 3). With ``return_rotations`` also returns the world rotation of each keypoint's
+    frame (..., K, 3, 3).
     """
-    joints, links, slots, level_sizes, parents, order = _plan(
-        None if keypoints is None else tuple(keypoints), q.device)
+    joints, rot_index, links, ancestors, order = _plan(None if keypoints is None else tuple(keypoints), q.device)
     batch = q.shape[:-1]
     angles = state.joint_angles(q)
     if len(joints) < angles.shape[-2]:
         angles = angles[..., joints, :]
-    rot = state.euler_zxy_to_matrix(angles)  # (..., J, 3, 3) and the identity for joint-less keypoints
     eye = state.constant_like(_EYE4, q)
-    rot = torch.cat([rot, eye[:3, :3].expand(*batch, 1, 3, 3)], -3).index_select(-3, slots)
-    link = offsets.to(q.dtype).index_select(-2, links).unsqueeze(-1).expand(*batch, len(links), 3, 1)
-    local = torch.cat([rot, link], -1)                                       # (..., N, 3, 4)
-    bottom = eye[3:].expand(*batch, len(links), 1, 4)                        # [0 0 0 1]
-    local = torch.cat([local, bottom], -2).split(level_sizes, -3)           # per level (..., L, 4, 4)
-    frame = torch.cat([state.quat_to_matrix(state.root_quat(q)), state.root_position(q).unsqueeze(-1)],
-                      -1).unsqueeze(-3)                                     # (..., 1, 3, 4): the root
-    frames = [frame]
-    for par, loc in zip(parents, local):
-        frame = frame.index_select(-3, par) @ loc
-        frames.append(frame)
-    frames = torch.cat(frames, -3).index_select(-3, order)                 # (..., K, 3, 4)
+    rot = torch.cat([state.quat_to_matrix(state.root_quat(q)).unsqueeze(-3), state.euler_zxy_to_matrix(angles),
+                     eye[:3, :3].expand(*batch, 1, 3, 3)], -3).index_select(-3, rot_index)  # (..., N + 1, 3, 3)
+    bones = torch.cat([offsets.to(q.dtype), torch.zeros_like(offsets[..., :1, :])], -2).index_select(-2, links)
+    trans = torch.cat([state.root_position(q).unsqueeze(-2), bones.expand(*batch, len(links), 3)], -2)
+    local = torch.cat([torch.cat([rot, trans.unsqueeze(-1)], -1),
+                       eye[3:].expand(*batch, len(rot_index), 1, 4)], -2)  # (..., N + 1, 4, 4)
+    for anc in ancestors:
+        local = local.index_select(-3, anc) @ local
+    frames = local.index_select(-3, order)[..., :3, :]  # (..., K, 3, 4)
     if return_rotations:
         return frames[..., 3], frames[..., :3]
     return frames[..., 3]
