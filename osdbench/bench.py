@@ -540,10 +540,11 @@ def compare(current: pd.DataFrame, baseline: pd.DataFrame) -> pd.DataFrame:
     return merged
 
 
-#: (row name, size, target ms) of issue 16 (paper-size KalmanNet, batch 1, one thread, median)
+#: (row name, size, target ms) of issue 16 (KalmanNet, batch 1, one thread, median); its "default size <= 1.5 ms"
+#: names no mode, so both the eager and the compiled row are held to it
 TARGETS = (("online_latency/kalmannet", "paper", 3.0), ("online_latency_compiled/kalmannet", "paper", 2.5),
-           ("online_latency/kalmannet", "default", 1.5), ("online_step_part/non_network", "paper", 1.0),
-           ("online_step_part/non_network", "default", 1.0))
+           ("online_latency/kalmannet", "default", 1.5), ("online_latency_compiled/kalmannet", "default", 1.5),
+           ("online_step_part/non_network", "paper", 1.0), ("online_step_part/non_network", "default", 1.0))
 
 
 def targets_table(df: pd.DataFrame) -> pd.DataFrame:
