@@ -159,15 +159,11 @@ class OSDSystem(nn.Module):
         """
         if valid_next is None:
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
-        if not self.compiled:
-            return self._step(ls, obs_next, valid_next)
-        if not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
+        if self.compiled and not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
             symmetric_fold.refresh(self)
-        # Pinocchio before the graph, not inside it: one graph per step instead of three (each break adds a
-        # resume function and its guards; measured 2.62 -> 2.4 ms a paper-size frame)
-        dyn = self.dynamics
-        priors = dyn.step_priors(dyn.host_state(ls.q, ls.qd))
-        return self._step(ls, obs_next, valid_next, priors)
+        # (Pinocchio stays inside the compiled function, as graph breaks: passing its outputs in as graph
+        # inputs was ~0.03 ms a frame faster but corrupted the heap in compiled training, torch 2.13)
+        return self._step(ls, obs_next, valid_next)
 
     def _reset(self, obs, q, q_pred, replacement, qd, observed):
         """Root-rotation failure of the observation: (observation, velocity) after the reset rule.
@@ -199,23 +195,17 @@ class OSDSystem(nn.Module):
         a = self.comp_alpha.clamp(0.0, 1.0).to(obs)
         return state.with_joint_angles(obs, (1 - a) * prev + a * obs)
 
-    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor,
-                    priors: tuple | None = None) -> tuple[LoopState, dict]:
-        """One step (see :meth:`step`); ``priors``: :meth:`PDDynamics.step_priors` at (ls.q, ls.qd) when
-        computed already (the compiled path), else Pinocchio runs here."""
+    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
         dyn = self.dynamics
         q, qd = ls.q, ls.qd
         q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
         obs = state.align_quat_hemisphere(obs_next, q_pred)
         observed = valid[:, None] > 0.5
         authors_state = self.state_input == "authors"
-        m = h = com = m_inv = host = None
-        if priors is not None:
-            m, h, com, m_inv = priors
-        else:
-            host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.step_priors)
-            if authors_state or self.net.feed_mass_matrix:  # the state vector carries the centre of mass / M
-                m, h, com, m_inv = dyn.step_priors(host)
+        m = h = com = m_inv = None
+        host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.step_priors)
+        if authors_state or self.net.feed_mass_matrix:  # the state vector carries the centre of mass / M
+            m, h, com, m_inv = dyn.step_priors(host)
         m_in = m if self.net.feed_mass_matrix else None
         keypoints = self.fk(q) if authors_state else None
         feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(q)

@@ -147,3 +147,28 @@ def test_compiled_step_equals_eager():
         with torch.no_grad():
             outs.append(system.rollout(obs)["q"])
     assert torch.allclose(outs[0], outs[1], atol=1e-5)
+
+
+@pytest.mark.slow
+def test_compiled_training_gradients_equal_eager():
+    """compile=true in training (autograd through the compiled step, Pinocchio's priors as graph breaks):
+    the backward runs (a heap corruption once did) and gives the eager gradients up to float32 rounding."""
+    from osdbench.config import compose
+    from osdbench.system import OSDSystem
+
+    obs = torch.zeros(3, 8, 67)
+    obs[..., 66], obs[..., 2] = 1.0, 0.85
+    obs[..., 6:66] = 0.1 * torch.randn(3, 8, 60, generator=torch.Generator().manual_seed(1))
+    grads = []
+    for compiled in ("false", "true"):
+        torch.manual_seed(0)
+        system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                                    "model.observation_noise=0", "filter.dropout=0.0",
+                                    f"compile={compiled}"])).train()
+        for _ in range(2):  # twice: the second call reuses the compiled graphs
+            system.zero_grad()
+            out = system.rollout(obs)
+            (out["q"].square().sum() + out["qdd"].square().mean()).backward()
+        grads.append(torch.cat([p.grad.flatten() for p in system.parameters() if p.grad is not None]))
+    assert torch.isfinite(grads[1]).all()
+    assert torch.allclose(grads[0], grads[1], rtol=1e-3, atol=1e-4 * grads[0].abs().max())
