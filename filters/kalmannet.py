@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from osdbench import state
+from osdbench.model import norm_act
 from osdbench.registry import FILTERS
 from osdbench.rollout_linear import RolloutLinear
 from osdbench.symmetric_fold import SymmetricTail, folding
@@ -36,6 +37,7 @@ class KalmanNetGain(Filter):
         super().__init__()
         d = state.Q_DIM
         self.input = nn.Sequential(RolloutLinear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())
+        self._input_tail = (self.input[1], self.input[2])  # a tuple: not registered twice as submodules
         self.gru = nn.GRUCell(gru_size, gru_size)
         self.dropout = nn.Dropout(p=float(dropout))
         self.out = RolloutLinear(gru_size + embedding_dim, d * d)
@@ -62,8 +64,11 @@ class KalmanNetGain(Filter):
         else:
             tail = None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1)
             first = self.input[0](features, tail)
-        for layer in islice(self.input, 1, None):  # not ``input[1:]``: that builds a new Sequential per call
-            first = layer(first)
+        if torch.is_grad_enabled():
+            for layer in islice(self.input, 1, None):  # not ``input[1:]``: that builds a new Sequential per call
+                first = layer(first)
+        else:  # inference: without the module calls
+            first = norm_act(*self._input_tail, first)
         h = self.gru(first, h)
         k = self.out(self.dropout(torch.cat([h, embedding], -1))).view(-1, state.Q_DIM, state.Q_DIM)
         return k, h

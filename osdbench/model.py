@@ -14,6 +14,7 @@ from itertools import islice
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from osdbench import state
 from osdbench.fused_heads import FusedHeads
@@ -21,6 +22,12 @@ from osdbench.rollout_linear import RolloutLinear
 from osdbench.symmetric_fold import SymmetricTail, folding
 
 N_FEET_FEATURES = 36  # 6 foot points x (position, velocity) x 3
+
+
+def norm_act(norm: nn.LayerNorm, act: nn.LeakyReLU, x: torch.Tensor) -> torch.Tensor:
+    """``act(norm(x))`` as two functional calls: the inference path skips the module calls (at batch 1 a
+    step is bound by call count, not arithmetic)."""
+    return F.leaky_relu(F.layer_norm(x, norm.normalized_shape, norm.weight, norm.bias, norm.eps), act.negative_slope)
 
 
 def mlp(n_in: int, hidden: int, n_layers: int) -> nn.Sequential:
@@ -41,6 +48,7 @@ class OSDNet(nn.Module):
         self.feed_mass_matrix = feed_mass_matrix
         n_in = state_dim + (state.QD_DIM**2 if feed_mass_matrix else 0)
         self.trunk = mlp(n_in, hidden, n_layers)
+        self._trunk_layers = tuple(self.trunk)  # [Linear, LayerNorm, LeakyReLU] x n_layers, indexable cheaply
         self.pd_head = RolloutLinear(hidden, 2 * state.QD_DIM)
         self.inertia_head = RolloutLinear(hidden, state.QD_DIM**2) if inertia_bias else None
         self.inertia_bias_scale = inertia_bias_scale
@@ -80,11 +88,15 @@ class OSDNet(nn.Module):
             first = self._mass_tail(self.trunk[0], x, m)
         else:  # the mass matrix is a detached prior: the first layer skips its input gradient
             first = self.trunk[0](x, m.reshape(m.shape[0], -1) if self.feed_mass_matrix else None)
+        if folding(self._fused_heads):  # no autograd: functional trunk, stacked heads (osdbench/fused_heads.py)
+            layers = self._trunk_layers
+            e = norm_act(layers[1], layers[2], first)
+            for i in range(3, len(layers), 3):
+                e = norm_act(layers[i + 1], layers[i + 2], F.linear(e, layers[i].weight, layers[i].bias))
+            return self._fused_heads(self, e, feet)
         e = first
         for layer in islice(self.trunk, 1, None):  # not ``trunk[1:]``: that builds a new Sequential per call
             e = layer(e)
-        if folding(self._fused_heads):  # no autograd: the stacked heads (osdbench/fused_heads.py)
-            return self._fused_heads(self, e, feet)
         raw = self.pd_head(e)
         ef = torch.cat([e, feet], -1)
         m_bias = None

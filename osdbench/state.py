@@ -211,6 +211,15 @@ def quat_log(q: torch.Tensor) -> torch.Tensor:
     return v * (twice_sign * k)
 
 
+def abs_rotation_vector_component(q: torch.Tensor, axis: int) -> torch.Tensor:
+    """``|quat_log(q)[..., axis]|`` (...,) for quaternions (..., 4) of any positive scale, in fewer ops:
+    ``2 atan2(s, |w|) |v_axis| / s`` with s = |v|. At s = 0 (no rotation) the quotient is NaN, where the
+    true value is 0: compare it (``> threshold`` is false for both), do not use it as a number."""
+    v = q[..., :3]
+    s = v.norm(dim=-1)
+    return 2.0 * torch.atan2(s, q[..., 3].abs()) * v[..., axis].abs() / s
+
+
 def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
     u = q[..., :3]

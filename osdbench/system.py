@@ -175,11 +175,12 @@ class OSDSystem(nn.Module):
         """
         dyn = self.dynamics
         # (the conjugate, not the inverse: quat_log is invariant to a positive scale of its argument)
-        if dyn.reset_mode == "authors":
-            rv = state.quat_log(state.quat_mul(state.root_quat(obs), state.quat_conjugate(state.root_quat(q))))
-            reset = (rv[:, 2].abs() > dyn.rotation_reset)[:, None] & observed
+        if dyn.reset_mode == "authors":  # |yaw component| of the rotation vector (NaN at no rotation: no reset)
+            yaw = state.abs_rotation_vector_component(
+                state.quat_mul(state.root_quat(obs), state.quat_conjugate(state.root_quat(q))), 2)
+            reset = (yaw > dyn.rotation_reset)[:, None] & observed
             fixed = state.with_root_position(replacement, obs)  # replacement's rotation and joints, obs's position
-            return torch.where(reset, fixed, obs), torch.where(reset, torch.zeros_like(qd), qd)
+            return torch.where(reset, fixed, obs), torch.where(reset, 0.0, qd)
         angle = state.quat_log(state.quat_mul(state.root_quat(obs),
                                               state.quat_conjugate(state.root_quat(q_pred)))).norm(dim=-1)
         reset = (angle > dyn.rotation_reset)[:, None] & observed

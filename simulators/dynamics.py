@@ -258,7 +258,7 @@ class PDDynamics(nn.Module):
         err = state.difference(q_target, q_start)
         m_inv = self.inverse_inertia(m, m_bias, m_inv)  # M is fixed over the frame: invert it once
         q_s = q_start
-        qdd_sum = torch.zeros_like(qd)
+        qdd_sum = None
         h_step = dt / self.substeps
         for i in range(self.substeps):
             if self.substep_error == "reevaluate" and i > 0:
@@ -267,7 +267,7 @@ class PDDynamics(nn.Module):
             qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
             if self.substep_error == "reevaluate" and (end_pose or i < self.substeps - 1):
                 q_s = state.integrate(q_s, qd, h_step, self.quat_mode)
-            qdd_sum = qdd_sum + qdd
+            qdd_sum = qdd if qdd_sum is None else qdd_sum + qdd
         return qd, qdd_sum / self.substeps, q_s
 
 

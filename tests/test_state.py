@@ -58,6 +58,19 @@ def test_exp_log_against_scipy_rotvec(rng):
     assert np.allclose(state.quat_log(-q).numpy(), rv, atol=1e-9)
 
 
+def test_abs_rotation_vector_component_against_scipy(rng):
+    """|rotvec_axis| of scaled, sign-flipped quaternions against scipy; NaN (never above a threshold) at
+    the identity, where the true value is 0."""
+    rv = rng.normal(size=(50, 3))
+    rv *= (rng.uniform(1e-3, np.pi - 1e-3, 50) / np.linalg.norm(rv, axis=1))[:, None]
+    quat = Rotation.from_rotvec(rv).as_quat() * rng.choice([-1.0, 1.0], size=(50, 1)) * rng.uniform(0.5, 2, (50, 1))
+    for axis in range(3):
+        ours = state.abs_rotation_vector_component(torch.from_numpy(quat), axis).numpy()
+        assert np.allclose(ours, np.abs(rv[:, axis]), atol=1e-9)
+    identity = torch.tensor([[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, -2.0]], dtype=torch.float64)
+    assert not (state.abs_rotation_vector_component(identity, 2) > 1e-6).any()
+
+
 def test_exp_is_differentiable_at_zero():
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     state.quat_exp(v).sum().backward()
