@@ -131,15 +131,21 @@ def test_constant_tail_equals_linear_on_the_concatenation():
     assert torch.allclose(ref.bias.grad, ours.bias.grad)
 
 
+def _standing_observations(seed: int) -> torch.Tensor:
+    """(3, 8, 67): upright at 0.85 m, identity root rotation, small random joint angles."""
+    obs = torch.zeros(3, 8, 67)
+    obs[..., 66], obs[..., 2] = 1.0, 0.85
+    obs[..., 6:66] = 0.1 * torch.randn(3, 8, 60, generator=torch.Generator().manual_seed(seed))
+    return obs
+
+
 @pytest.mark.slow
 def test_compiled_step_equals_eager():
     """compile=true (torch.compile of the loop step) gives the eager outputs up to float32 rounding."""
     from osdbench.config import compose
     from osdbench.system import OSDSystem
 
-    obs = torch.zeros(3, 8, 67)
-    obs[..., 66], obs[..., 2] = 1.0, 0.85
-    obs[..., 6:66] = 0.1 * torch.randn(3, 8, 60, generator=torch.Generator().manual_seed(0))
+    obs = _standing_observations(seed=0)
     outs = []
     for compiled in ("false", "true"):
         torch.manual_seed(0)
@@ -156,9 +162,7 @@ def test_compiled_training_gradients_equal_eager():
     from osdbench.config import compose
     from osdbench.system import OSDSystem
 
-    obs = torch.zeros(3, 8, 67)
-    obs[..., 66], obs[..., 2] = 1.0, 0.85
-    obs[..., 6:66] = 0.1 * torch.randn(3, 8, 60, generator=torch.Generator().manual_seed(1))
+    obs = _standing_observations(seed=1)
     grads = []
     for compiled in ("false", "true"):
         torch.manual_seed(0)
