@@ -63,10 +63,6 @@ class FusedHeads:
     def __init__(self):
         self._cache = ParameterCache(_build, params=_head_parameters)
 
-    def available(self) -> bool:
-        """Outside torch.compile always (built on demand); inside, once refreshed eagerly."""
-        return not torch.compiler.is_compiling() or self._cache.value is not None
-
     def __call__(self, net, e: torch.Tensor, feet: torch.Tensor) -> dict:
         """e (B, H) the embedding, feet (B, 36) -> OSDNet's outputs (:meth:`~osdbench.model.OSDNet.forward`):
         embedding, raw_gains (B, 132), m_bias (B, 66, 66) or None, contact_logit (B, 2), force (B, 2, 3),

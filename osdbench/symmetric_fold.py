@@ -113,10 +113,6 @@ class SymmetricTail:
 
         self._cache = ParameterCache(build)
 
-    def available(self) -> bool:
-        """Outside torch.compile always (the cache is built on demand); inside, once :func:`refresh` filled it."""
-        return not torch.compiler.is_compiling() or self._cache.value is not None
-
     def __call__(self, layer, x: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
         """x (B, n_x), s (B, n, n) -> (B, out), equal to ``layer(cat([x, vec(s)]))``."""
         w, b = self._cache.get(layer)
@@ -125,8 +121,10 @@ class SymmetricTail:
 
 def folding(fold) -> bool:
     """Whether a layer takes its folded path (``fold``: its :class:`SymmetricTail`, or a module's
-    :class:`~osdbench.fused_heads.FusedHeads`): outside autograd, and under torch.compile once refreshed."""
-    return not torch.is_grad_enabled() and fold.available()
+    :class:`~osdbench.fused_heads.FusedHeads`, each holding a :class:`ParameterCache` as ``_cache``): outside
+    autograd; outside torch.compile always (the cache is built on demand), inside once :func:`refresh`
+    filled it."""
+    return not torch.is_grad_enabled() and (not torch.compiler.is_compiling() or fold._cache.value is not None)
 
 
 def refresh(module: torch.nn.Module) -> None:

@@ -112,6 +112,11 @@ def contact_jacobians(char: Character, q) -> np.ndarray:
     return state.jacobian_from_pinocchio(q[:, None, None], out)
 
 
+def _mirror_upper(m: np.ndarray) -> None:
+    """(..., n, n) in place: the lower triangle from the upper (Pinocchio builds that fill only the upper)."""
+    m[...] = np.triu(m) + np.swapaxes(np.triu(m, 1), -1, -2)
+
+
 class PriorsPool:
     """M(q) and h(q, qd) for a batch, spread over ``n_threads`` threads (one Pinocchio Data each).
 
@@ -161,11 +166,9 @@ class PriorsPool:
             for b in range(lo, hi):
                 minv_out[b] = minverse(inv_model, inv_data, q_pin[b])
             if not self._minv_full:
-                m = minv_out[lo:hi]
-                m[...] = np.triu(m) + np.swapaxes(np.triu(m, 1), -1, -2)
+                _mirror_upper(minv_out[lo:hi])
         if not self._crba_full:
-            m = m_out[lo:hi]
-            m[...] = np.triu(m) + np.swapaxes(np.triu(m, 1), -1, -2)
+            _mirror_upper(m_out[lo:hi])
 
     def mass_and_bias(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(M (B, 66, 66), h (B, 66)) in our coordinates."""
