@@ -10,7 +10,7 @@ defaults:
   - profile: default
   - optional ablation: null
   - optional study: null
-  - optional launcher: null   # local | slurm: sweep workers as submitit jobs (osdbench/launch.py)
+  - optional launcher: null   # local | slurm: sweep workers as submitit jobs (osdbench/jobs/launch.py)
 
 # run name (runs/<name>/); derived from the components unless set
 name: ${filter.name}-${dynamics.name}

@@ -19,7 +19,7 @@ import argparse
 import logging
 import sys
 
-from osdbench.config import ConfigError, compose, to_yaml
+from osdbench.plumbing.config import ConfigError, compose, to_yaml
 
 EPILOG = "Overrides use Hydra's grammar, e.g. filter=classical_kf filter.ratio=10 profile=smoke seeds=[0,1]."
 
@@ -104,9 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except Exception as e:  # noqa: BLE001 - user-facing errors get one line; -v shows the traceback
         from osdbench.data.schema import DataError
-        from osdbench.lightning_module import NonFiniteLossError
-        from osdbench.outputs import OutputError
-        from osdbench.system import ConfigurationError
+        from osdbench.training.lightning_module import NonFiniteLossError
+        from osdbench.plumbing.outputs import OutputError
+        from osdbench.method.system import ConfigurationError
 
         if isinstance(e, (DataError, NonFiniteLossError, ConfigurationError, FileNotFoundError, ValueError,
                           OutputError)) \
@@ -130,38 +130,42 @@ def _dispatch(args) -> int | None:
         return 0
     overrides = list(getattr(args, "overrides", []))
     if cmd == "data":
-        from osdbench import data_commands
+        from osdbench.jobs import data_commands
 
         return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root,
                                   learned_trials=args.learned_trials)
     if cmd == "refine":
-        from osdbench import refine
+        from osdbench.jobs import refine
 
         return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis, args.ground)
     if cmd == "bench":
-        from osdbench import bench
+        from osdbench.jobs import bench
 
         return bench.main(overrides, quick=args.quick, sweep=args.sweep, output=args.output, compiled=args.compile,
                           baseline=args.baseline, parts=args.parts, precision_run=args.precision_run)
     if cmd == "sweep":
-        from osdbench import sweep
+        from osdbench.jobs import sweep
 
         if not any(o.startswith("ablation=") for o in overrides):
-            from osdbench.config import group_options
+            from osdbench.plumbing.config import group_options
 
             raise ConfigError(f"sweep needs ablation=<name>; valid ablation choices: "
                               f"{', '.join(group_options('ablation'))}")
         return sweep.main(overrides, progress=not args.no_progress, show_status=args.status)
     if cmd == "tune":
-        from osdbench import tune
+        from osdbench.jobs import tune
 
         if not any(o.startswith("study=") for o in overrides):
-            from osdbench.config import group_options
+            from osdbench.plumbing.config import group_options
 
             raise ConfigError(f"tune needs study=<name>; valid study choices: {', '.join(group_options('study'))}")
         return tune.main(overrides)
+    if cmd == "report" and overrides[:1] == ["validity"]:  # `osdbench report validity [overrides]`
+        from osdbench.jobs import validity
+
+        return validity.main(compose(overrides[1:]))
     if cmd == "report":
-        from osdbench import report
+        from osdbench.jobs import report
 
         return report.main(overrides)
     cfg = compose(overrides)
@@ -171,7 +175,7 @@ def _dispatch(args) -> int | None:
     if cmd == "run":
         import torch
 
-        from osdbench.runner import resolve_threads, run
+        from osdbench.training.runner import resolve_threads, run
 
         torch.set_num_threads(resolve_threads(cfg))
         run(cfg)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from osdbench import state
+from osdbench.core import state
 
 
 def random_q(rng: np.random.Generator, batch: int, angle: float = 1.2) -> np.ndarray:
@@ -43,7 +43,7 @@ def smoke_cache(tmp_path_factory):
 @pytest.fixture(scope="session")
 def smoke_windows(smoke_cache):
     """(N, W, 67) test-split observation windows of the smoke dataset."""
-    from osdbench.config import compose
+    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
 
     dm = MotionDataModule(compose(["profile=smoke", f"cache_dir={smoke_cache}"]))

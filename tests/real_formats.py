@@ -18,14 +18,14 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from osdbench import state
+from osdbench.core import state
 from osdbench.data import conventions as cv
 from osdbench.data.cmu import asset_path
 from osdbench.data.schema import load_sequences
 from osdbench.data.trace import SMPL_FOR_JOINT, SMPL_TO_OURS
 from osdbench.data.windows import resample
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.simulators.skeleton import JOINT_NAMES, Skeleton
+from osdbench.core.skeleton import JOINT_NAMES, Skeleton
 
 CAMS = ("54138969", "55011271", "58860488", "60457274")
 

@@ -6,12 +6,12 @@ import pandas as pd
 import pytest
 import torch
 
-from osdbench import state
-from osdbench.calibration import TARGETS, objective_value, split_pose_error, systematic_share
+from osdbench.core import state
+from osdbench.jobs.calibration import TARGETS, objective_value, split_pose_error, systematic_share
 from osdbench.data import observation as obs
 from osdbench.data.synthetic import generate_clip, subject_scales
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, Skeleton
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, Skeleton
 
 FOOT = [k for f in CONTACT_KEYPOINTS for k in f]
 #: every random error off, every systematic one off: the observation is the ground truth
@@ -140,7 +140,7 @@ def _table(tmp_path, stem, rows):
 
 
 def test_validity_relative_values_ranks_and_resolution(tmp_path):
-    from osdbench import validity
+    from osdbench.jobs import validity
 
     _table(tmp_path, "optimal_state", [("TRACE", {"mpjpe": (80.0, 0.0, 78.4)}),
                                        ("A", {"mpjpe": (60.0, 0.5, 58.8)}),
@@ -165,7 +165,7 @@ def test_validity_relative_values_ranks_and_resolution(tmp_path):
 
 
 def test_validity_names_the_missing_table(tmp_path):
-    from osdbench import validity
+    from osdbench.jobs import validity
 
     with pytest.raises(FileNotFoundError, match="optimal_state.csv"):
         validity.relative_table(tmp_path)
@@ -235,8 +235,8 @@ def test_dropout_mask_rate_bursts_and_held_observation(squat):
 
 
 def test_curve_plot_and_cost_column_render_from_a_csv(tmp_path):
-    from osdbench import report
-    from osdbench.config import compose
+    from osdbench.jobs import report
+    from osdbench.plumbing.config import compose
 
     cfg = compose(["ablation=dropout", f"reports_dir={tmp_path}"])
     rows = [str(r.name) for r in cfg.ablation.rows]

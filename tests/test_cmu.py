@@ -64,7 +64,7 @@ def test_shipped_asset_is_valid_and_residuals_small():
 
 
 def test_cmu_dataset_windows(tmp_path):
-    from osdbench.config import compose
+    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
 
     dm = MotionDataModule(compose(["dataset=cmu", "profile=smoke", f"cache_dir={tmp_path}"]))
@@ -75,7 +75,7 @@ def test_cmu_dataset_windows(tmp_path):
 def test_held_out_clips_split_and_keep_the_all_test_observation():
     """dataset.test_clips: the named clips test (with the observation `all` gives them), the rest train,
     each with dataset.train_draws independent draws; an unknown name is a one-line error."""
-    from osdbench.config import compose
+    from osdbench.plumbing.config import compose
     from osdbench.data.schema import DataError
 
     everything = {s.meta["name"]: s for s in cmu.cmu(compose(["dataset=cmu"]))}

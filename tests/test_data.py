@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-from osdbench import state
+from osdbench.core import state
 from osdbench.data.contacts import contact_labels
 from osdbench.data.schema import DataError, Sequence, load_sequences, save_sequences, validate_sequence
 from osdbench.data.synthetic import FAMILIES, generate_clip
 from osdbench.data.windows import make_windows, resample
-from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, JOINT_LIMITS, JOINT_NAMES
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_LIMITS, JOINT_NAMES
 
 
 def _seq(t=20):
@@ -56,7 +56,7 @@ def test_synthetic_is_deterministic():
 
 
 def test_synthetic_dataset_build_is_deterministic(tmp_path):
-    from osdbench.config import compose
+    from osdbench.plumbing.config import compose
     from osdbench.data.datasets import load_dataset
 
     cfg = compose(["profile=smoke", f"cache_dir={tmp_path / 'a'}"])
@@ -175,8 +175,8 @@ def test_valid_mask_roundtrips_and_defaults(tmp_path):
 
 def test_missing_observation_means_no_kalman_update():
     """valid = 0: the filtered state is the physics prediction (K masked); valid = 1: the observation pulls."""
-    from osdbench.config import compose
-    from osdbench.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.method.system import OSDSystem
 
     system = OSDSystem(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1"])).eval()
     t = 8

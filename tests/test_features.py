@@ -1,10 +1,10 @@
-"""The networks' inputs (osdbench/features.py) against the authors' sizes and hand-built cases."""
+"""The networks' inputs (osdbench/core/features.py) against the authors' sizes and hand-built cases."""
 
 import torch
 
-from osdbench import features, state
-from osdbench.config import compose
-from osdbench.system import OSDSystem
+from osdbench.core import features, state
+from osdbench.plumbing.config import compose
+from osdbench.method.system import OSDSystem
 
 
 def test_authors_state_vector_has_the_authors_size():

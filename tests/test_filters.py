@@ -7,9 +7,9 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.ndimage import gaussian_filter1d
 
-from osdbench import state
-from osdbench.config import compose
-from osdbench.registry import FILTERS
+from osdbench.core import state
+from osdbench.plumbing.config import compose
+from osdbench.plumbing.registry import FILTERS
 
 import osdbench.filters  # noqa: F401
 
@@ -78,7 +78,7 @@ def test_gaussian_and_median_match_scipy(rng):
 
 
 def test_kalmannet_initial_gain_diagonal():
-    n_features = 349 + 4 * 67  # the authors' gain input (osdbench/features.py)
+    n_features = 349 + 4 * 67  # the authors' gain input (osdbench/core/features.py)
     f = FILTERS.build({"name": "kalmannet", "feature_dim": n_features, "embedding_dim": 16, "gru_size": 8})
     f.eval()  # dropout (training only) off: the gain used at inference
     h = f.init_gain_state(4, "cpu", torch.float32)
@@ -134,7 +134,7 @@ ONLINE_ROWS = [
 @pytest.mark.parametrize("row", ONLINE_ROWS, ids=lambda r: "+".join(o.split("=")[1] for o in r))
 def test_online_rows_do_not_look_ahead(row, smoke_windows):
     """Changing observations after frame k must leave outputs 0..k bit-identical (rollout and tracker)."""
-    from osdbench.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OnlineTracker, OSDSystem
 
     torch.manual_seed(0)
     cfg = compose(["profile=smoke"] + row)
@@ -154,7 +154,7 @@ def test_online_rows_do_not_look_ahead(row, smoke_windows):
 
 
 def test_offline_filters_refuse_online_tracking():
-    from osdbench.system import ConfigurationError, OnlineTracker, OSDSystem
+    from osdbench.method.system import ConfigurationError, OnlineTracker, OSDSystem
 
     system = OSDSystem(compose(["profile=smoke", "filter=gaussian", "dynamics=none"]))
     with pytest.raises(ConfigurationError, match="offline"):
@@ -162,7 +162,7 @@ def test_offline_filters_refuse_online_tracking():
 
 
 def test_fusing_filter_needs_dynamics():
-    from osdbench.system import ConfigurationError, OSDSystem
+    from osdbench.method.system import ConfigurationError, OSDSystem
 
     with pytest.raises(ConfigurationError, match="needs dynamics"):
         OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=none"]))

@@ -5,8 +5,8 @@ import pytest
 import torch
 from scipy.spatial import procrustes as scipy_procrustes
 
-from osdbench import metrics
-from osdbench.simulators.skeleton import EVAL_KEYPOINTS
+from osdbench.core import metrics
+from osdbench.core.skeleton import EVAL_KEYPOINTS
 
 
 def _pose(rng, b=2, t=6):

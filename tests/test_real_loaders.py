@@ -7,9 +7,9 @@ import torch
 from scipy.spatial.transform import Rotation
 
 import real_formats as rf
-from osdbench import state
+from osdbench.core import state
 from osdbench.cli import main
-from osdbench.config import compose
+from osdbench.plumbing.config import compose
 from osdbench.data import conventions as cv
 from osdbench.data import trace
 from osdbench.data.fit3d import fit3d
@@ -17,7 +17,7 @@ from osdbench.data.h36m import h36m
 from osdbench.data.schema import DataError
 from osdbench.data.sportspose import sportspose
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.simulators.skeleton import KEYPOINT_NAMES, Skeleton
+from osdbench.core.skeleton import KEYPOINT_NAMES, Skeleton
 
 IK = "dataset.ik_iters=300"
 

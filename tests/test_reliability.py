@@ -9,9 +9,10 @@ import pandas as pd
 import pytest
 import torch
 
-from osdbench import outputs, state
+from osdbench.plumbing import outputs
+from osdbench.core import state
 from osdbench.cli import main
-from osdbench.config import ConfigError, compose
+from osdbench.plumbing.config import ConfigError, compose
 
 
 # ---- 8, 1, 4, 5: one validation layer for the config ------------------------------------------------------
@@ -70,7 +71,7 @@ def test_filesystem_faults_name_the_path_and_leave_nothing(tmp_path, code, messa
 
 
 def test_lesser_runs_write_suffixed_files():
-    from osdbench.report import csv_suffix
+    from osdbench.plumbing.outputs import csv_suffix
 
     assert csv_suffix(compose(["profile=smoke"])) == "_smoke"
     assert csv_suffix(compose([])) == ""
@@ -81,9 +82,9 @@ def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(
     """The eager tracker steps under inference mode (``compiled`` false unless ``compile=true``); the
     constants cached on its way (FK plans, triangle indices, converted constants, folded weights) are
     ordinary tensors, so autograd through the same system afterwards still works."""
-    from osdbench import symmetric_fold
+    from osdbench.speed import symmetric_fold
     from osdbench.simulators import kinematics
-    from osdbench.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OnlineTracker, OSDSystem
 
     assert OSDSystem(compose(["profile=smoke", "filter=kalmannet", "compile=true"])).compiled
     kinematics._PLANS.clear()
@@ -108,7 +109,7 @@ def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(
 @pytest.mark.parametrize("filt, dyn", [("kalmannet", "pd_inertia_bias"), ("classical_kf", "pd_inertia_bias"),
                                        ("kin_only_kf", "none")])
 def test_tracker_treats_bad_frames_as_missing(filt, dyn):
-    from osdbench.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OnlineTracker, OSDSystem
 
     tracker = OnlineTracker(OSDSystem(compose(["profile=smoke", f"filter={filt}", f"dynamics={dyn}"])))
     rng = np.random.default_rng(0)
@@ -153,7 +154,7 @@ def test_storage_faults_are_one_line(tmp_path, capsys):
 
 
 def _create(url, q):
-    from osdbench.sweep import make_storage
+    from osdbench.jobs.sweep import make_storage
 
     try:
         make_storage(url)
@@ -177,7 +178,7 @@ def test_two_processes_create_a_new_storage_at_once(tmp_path):
 
 # ---- 13, 6: study identity -----------------------------------------------------------------------------------
 def test_overrides_that_change_nothing_keep_the_sweep_study():
-    from osdbench.sweep import study_name
+    from osdbench.jobs.sweep import study_name
 
     cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
     a = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke"])
@@ -187,7 +188,7 @@ def test_overrides_that_change_nothing_keep_the_sweep_study():
 
 
 def test_tune_user_overrides_win_and_name_the_study():
-    from osdbench.tune import study_identity
+    from osdbench.jobs.tune import study_identity
 
     ov = ["study=ckf_ratio", "profile=smoke", "dynamics=pd"]
     cfg = compose(ov)
@@ -252,7 +253,7 @@ def test_damaged_cache_and_meta_say_how_to_fix(tmp_path):
 
 def test_an_all_digit_commit_keeps_its_leading_zero(tmp_path):
     """A short hash like 0266380 must not be read as the number 266380 (the tables name the commit)."""
-    from osdbench.report import read_table
+    from osdbench.jobs.report import read_table
 
     csv = tmp_path / "t.csv"
     csv.write_text("row,seeds,n_params,dataset,profile,git_commit,mpjpe_mean,mpjpe_std\n"

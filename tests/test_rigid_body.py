@@ -5,11 +5,11 @@ import pinocchio as pin
 import pytest
 import torch
 
-from osdbench import state
+from osdbench.core import state
 from osdbench.simulators import rigid_body as rb
 from osdbench.simulators.character import Character, load_urdf
 from osdbench.simulators.kinematics import ForwardKinematics, forward_kinematics
-from osdbench.simulators.skeleton import JOINT_KEYPOINT, JOINT_NAMES, Skeleton
+from osdbench.core.skeleton import JOINT_KEYPOINT, JOINT_NAMES, Skeleton
 
 from .conftest import random_q
 
@@ -241,7 +241,7 @@ def test_authors_inertia_convention_on_the_mass_matrix():
     (1e-5 kg at the axis, diag(0.1)) and the head segment (6.64 kg at its centre c, diag(0.1)):
     M = 0.1 + 0.1 + m (c_x^2 + c_z^2). Its first joint (Z) moves all three links and the segment.
     """
-    from osdbench.simulators.skeleton import JOINT_NAMES
+    from osdbench.core.skeleton import JOINT_NAMES
 
     char = Character(inertia="authors")
     head = next(s for s in Skeleton().segments if s.joint == JOINT_NAMES.index("head"))
@@ -280,9 +280,9 @@ def test_authors_dynamics_fall_like_pinocchio_aba():
 
 def test_untrained_authors_loop_stays_bounded_on_the_smoke_set():
     """The untrained system with the authors' dynamics (defaults) over smoke windows: finite, no blow-up."""
-    from osdbench.config import compose
+    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
-    from osdbench.system import OSDSystem
+    from osdbench.method.system import OSDSystem
 
     cfg = compose(["profile=smoke"])
     dm = MotionDataModule(cfg)

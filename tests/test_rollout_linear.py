@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from osdbench.rollout_linear import RolloutLinear
+from osdbench.speed.rollout_linear import RolloutLinear
 
 
 @pytest.fixture(autouse=True)
@@ -86,8 +86,8 @@ class PlainLinear(nn.Linear):
 @pytest.mark.parametrize("steps", [1, 3])
 def test_training_step_of_the_system_matches_nn_linear(steps):
     """The whole OSDCap loss: gradients with RolloutLinear == with every layer swapped back to nn.Linear."""
-    from osdbench.config import compose
-    from osdbench.lightning_module import OSDModule
+    from osdbench.plumbing.config import compose
+    from osdbench.training.lightning_module import OSDModule
 
     torch.manual_seed(0)
     module = OSDModule(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
@@ -142,8 +142,8 @@ def _standing_observations(seed: int) -> torch.Tensor:
 @pytest.mark.slow
 def test_compiled_step_equals_eager():
     """compile=true (torch.compile of the loop step) gives the eager outputs up to float32 rounding."""
-    from osdbench.config import compose
-    from osdbench.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.method.system import OSDSystem
 
     obs = _standing_observations(seed=0)
     outs = []
@@ -159,8 +159,8 @@ def test_compiled_step_equals_eager():
 def test_compiled_training_gradients_equal_eager():
     """compile=true in training (autograd through the compiled step, Pinocchio's priors as graph breaks):
     the backward runs (a heap corruption once did) and gives the eager gradients up to float32 rounding."""
-    from osdbench.config import compose
-    from osdbench.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.method.system import OSDSystem
 
     obs = _standing_observations(seed=1)
     grads = []

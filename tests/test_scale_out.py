@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from optuna.trial import TrialState
 
-from osdbench.config import compose
+from osdbench.plumbing.config import compose
 from test_sweep import TINY, _cli, _sweep_args, uninterrupted  # noqa: F401  (the module fixture)
 
 from .conftest import TIMING_COLUMNS
@@ -31,7 +31,7 @@ def _table(tmp) -> pd.DataFrame:
 
 # ---- 1: cores ---------------------------------------------------------------------------------------------------
 def test_auto_workers_is_one_per_core_capped_by_the_work_left(monkeypatch):
-    from osdbench import sweep
+    from osdbench.jobs import sweep
 
     cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
     assert cfg.n_workers == "auto"
@@ -93,7 +93,7 @@ def test_two_sweep_processes_share_a_postgresql_study_through_a_kill_9(tmp_path,
 def test_a_trial_killed_before_its_first_heartbeat_is_retried(tmp_path, monkeypatch):
     """Optuna's stale-trial rule needs one heartbeat; a worker killed between popping a trial and its first
     heartbeat would leave it RUNNING forever and the grid waiting."""
-    from osdbench.sweep import fail_orphaned_trials, make_storage
+    from osdbench.jobs.sweep import fail_orphaned_trials, make_storage
 
     study = optuna.create_study(storage=make_storage(f"sqlite:///{tmp_path / 's.db'}"), study_name="g")
     study.enqueue_trial({"row": 3, "seed": 1})
@@ -111,8 +111,8 @@ def test_a_trial_killed_before_its_first_heartbeat_is_retried(tmp_path, monkeypa
 
 
 def test_missing_postgres_driver_is_one_line(monkeypatch):
-    from osdbench.config import ConfigError
-    from osdbench.sweep import _storage_error
+    from osdbench.plumbing.config import ConfigError
+    from osdbench.jobs.sweep import _storage_error
 
     e = _storage_error("postgresql://u@h/db", ModuleNotFoundError("No module named 'psycopg2'"))
     assert isinstance(e, ConfigError) and '".[postgres]"' in str(e) and "\n" not in str(e)
@@ -135,7 +135,7 @@ def test_local_submitit_jobs_complete_one_grid(tmp_path, uninterrupted):  # noqa
 
 def test_slurm_executor_parameters_and_sqlite_warning(tmp_path, monkeypatch):
     submitit = pytest.importorskip("submitit")
-    from osdbench import launch
+    from osdbench.jobs import launch
 
     # no SLURM here: submitit checks for `srun` before building the executor
     monkeypatch.setattr(submitit.SlurmExecutor, "affinity", classmethod(lambda cls: 1))
@@ -152,8 +152,8 @@ def test_slurm_executor_parameters_and_sqlite_warning(tmp_path, monkeypatch):
 
 # ---- 4: live progress ---------------------------------------------------------------------------------------------
 def test_running_trials_report_epoch_and_step(tmp_path, smoke_cache):
-    from osdbench.progress import describe, eta_seconds, format_eta
-    from osdbench.runner import run
+    from osdbench.plumbing.progress import describe, eta_seconds, format_eta
+    from osdbench.training.runner import run
 
     seen = []
     cfg = compose(TINY + [f"runs_dir={tmp_path}", f"cache_dir={smoke_cache}", "trainer.max_epochs=2"])
@@ -179,7 +179,7 @@ def test_tensorboard_logger_writes_events_tensorboard_reads(tmp_path, smoke_cach
     pytest.importorskip("tensorboard")
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from osdbench.runner import run
+    from osdbench.training.runner import run
 
     r = run(compose(TINY + [f"runs_dir={tmp_path}", f"cache_dir={smoke_cache}", "logger=tensorboard"]),
             progress=False, print_table=False)
@@ -192,7 +192,7 @@ def test_mlflow_logger_writes_a_run_mlflow_reads(tmp_path, smoke_cache):
     pytest.importorskip("mlflow")
     from mlflow.tracking import MlflowClient
 
-    from osdbench.runner import run
+    from osdbench.training.runner import run
 
     r = run(compose(TINY + [f"runs_dir={tmp_path}", f"cache_dir={smoke_cache}", "logger=mlflow"]),
             progress=False, print_table=False)
@@ -203,7 +203,7 @@ def test_mlflow_logger_writes_a_run_mlflow_reads(tmp_path, smoke_cache):
 
 
 def _pop_all(url, queue):
-    from osdbench.sweep import make_storage
+    from osdbench.jobs.sweep import make_storage
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     study = optuna.load_study(study_name="race", storage=make_storage(url))
@@ -218,7 +218,7 @@ def test_concurrent_workers_never_claim_one_queued_trial_twice(tmp_path):
     transactions, 4 processes popping 200 queued trials claimed 223 (measured)."""
     import multiprocessing as mp
 
-    from osdbench.sweep import make_storage
+    from osdbench.jobs.sweep import make_storage
 
     url = f"sqlite:///{tmp_path / 'race.db'}"
     study = optuna.create_study(study_name="race", storage=make_storage(url))
@@ -237,8 +237,8 @@ def test_concurrent_workers_never_claim_one_queued_trial_twice(tmp_path):
 
 def test_a_trial_between_its_row_and_seed_suggestions_is_not_a_grid_point(tmp_path):
     """Another process reads the study while a fresh trial has suggested "row" but not yet "seed"."""
-    from osdbench.progress import grid_params
-    from osdbench.sweep import _trial_keys
+    from osdbench.plumbing.progress import grid_params
+    from osdbench.jobs.sweep import _trial_keys
 
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}")
     trial = study.ask()

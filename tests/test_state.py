@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from osdbench import state
+from osdbench.core import state
 
 
 def _quats(rng, n):

@@ -120,8 +120,8 @@ def test_tune_ckf_ratio_writes_best_params(tmp_path):
 
 def test_rows_can_carry_their_own_seeds():
     """parity.yaml gives its first and last steps 3 seeds and the others the sweep's seeds."""
-    from osdbench.config import compose
-    from osdbench.sweep import all_seeds, grid
+    from osdbench.plumbing.config import compose
+    from osdbench.jobs.sweep import all_seeds, grid
 
     cfg = compose(["ablation=parity"])
     g = grid(cfg)

@@ -3,9 +3,9 @@
 import pytest
 import torch
 
-from osdbench import symmetric_fold as sf
-from osdbench.config import compose
-from osdbench.system import OSDSystem
+from osdbench.speed import symmetric_fold as sf
+from osdbench.plumbing.config import compose
+from osdbench.method.system import OSDSystem
 
 
 def _symmetric(b, n, g):
@@ -31,7 +31,7 @@ def test_folded_input_columns_equal_the_full_product():
 
 
 def _net_with_random_heads(inertia_bias=True, hidden=16):
-    from osdbench.model import OSDNet
+    from osdbench.method.model import OSDNet
 
     torch.manual_seed(4)
     net = OSDNet(30, hidden=hidden, n_layers=2, feed_mass_matrix=False, inertia_bias=inertia_bias).double()
@@ -43,7 +43,7 @@ def _net_with_random_heads(inertia_bias=True, hidden=16):
 
 @pytest.mark.parametrize("inertia_bias", [True, False])
 def test_fused_heads_equal_the_layers(inertia_bias):
-    """The stacked inference heads (osdbench/fused_heads.py) against the layers themselves, every output:
+    """The stacked inference heads (osdbench/speed/fused_heads.py) against the layers themselves, every output:
     the inertia bias against ``scale (base + base^T)`` of the full 66 x 66 head."""
     net = _net_with_random_heads(inertia_bias)
     g = torch.Generator().manual_seed(5)

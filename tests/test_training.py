@@ -5,7 +5,7 @@ import json
 import pytest
 import torch
 
-from osdbench.config import compose
+from osdbench.plumbing.config import compose
 
 TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
 
@@ -15,7 +15,7 @@ def _cfg(tmp, cache, *extra):
 
 
 def test_run_is_deterministic_and_writes_results(tmp_path, smoke_cache):
-    from osdbench.runner import run
+    from osdbench.training.runner import run
 
     a = run(_cfg(tmp_path / "a", smoke_cache), progress=False, print_table=False)
     b = run(_cfg(tmp_path / "b", smoke_cache), progress=False, print_table=False)
@@ -31,7 +31,7 @@ def test_run_is_deterministic_and_writes_results(tmp_path, smoke_cache):
 
 
 def test_rows_that_train_the_same_thing_share_the_weights(tmp_path, smoke_cache, monkeypatch):
-    from osdbench import runner
+    from osdbench.training import runner
 
     a = runner.run(_cfg(tmp_path, smoke_cache, "name=table3/osdcap"), progress=False, print_table=False)
     calls, real_train = [], runner.train
@@ -48,8 +48,8 @@ def test_rows_that_train_the_same_thing_share_the_weights(tmp_path, smoke_cache,
 
 
 def test_sweep_study_changes_with_the_code_version(monkeypatch):
-    from osdbench import runner
-    from osdbench.sweep import study_name
+    from osdbench.training import runner
+    from osdbench.jobs.sweep import study_name
 
     cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
     a = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke"])
@@ -58,7 +58,7 @@ def test_sweep_study_changes_with_the_code_version(monkeypatch):
 
 
 def test_non_learned_rows_do_not_train(tmp_path, smoke_cache):
-    from osdbench.runner import run
+    from osdbench.training.runner import run
 
     r = run(_cfg(tmp_path, smoke_cache, "filter=gaussian", "dynamics=none"), progress=False, print_table=False)
     assert r["n_params"] == 0 and r["train_time_s"] == 0.0 and r["online"] is False
@@ -66,8 +66,8 @@ def test_non_learned_rows_do_not_train(tmp_path, smoke_cache):
 
 
 def test_nan_loss_names_step_and_term_and_keeps_checkpoint(tmp_path, smoke_cache, monkeypatch):
-    import osdbench.lightning_module as lm
-    from osdbench.runner import run
+    import osdbench.training.lightning_module as lm
+    from osdbench.training.runner import run
 
     real = lm.osdcap_loss
 
@@ -84,7 +84,7 @@ def test_nan_loss_names_step_and_term_and_keeps_checkpoint(tmp_path, smoke_cache
 
 @pytest.mark.parametrize("form", ["paper", "authors"])
 def test_loss_terms_vanish_for_perfect_prediction(form):
-    from osdbench.losses import osdcap_loss
+    from osdbench.core.losses import osdcap_loss
     from osdbench.simulators.kinematics import ForwardKinematics
 
     cfg = compose(["profile=smoke", f"trainer.loss.form={form}"])
@@ -106,7 +106,7 @@ def test_loss_terms_vanish_for_perfect_prediction(form):
 
 def test_authors_loss_hand_case():
     """One frame off by 1 cm in root x for one sample of two: L_t = 0.01 / B, L_p = 0 (root-relative)."""
-    from osdbench.losses import authors_loss
+    from osdbench.core.losses import authors_loss
     from osdbench.simulators.kinematics import ForwardKinematics
 
     cfg = compose(["profile=smoke"])
@@ -128,9 +128,9 @@ def test_authors_loss_hand_case():
 def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):
     """load_system(run dir) restores the trained weights: its rollout equals the trained module's."""
     from osdbench.data.datamodule import MotionDataModule
-    from osdbench.lightning_module import OSDModule
-    from osdbench.runner import load_system, run
-    from osdbench.system import OnlineTracker, OSDSystem
+    from osdbench.training.lightning_module import OSDModule
+    from osdbench.training.runner import load_system, run
+    from osdbench.method.system import OnlineTracker, OSDSystem
 
     cfg = _cfg(tmp_path, smoke_cache)
     res = run(cfg, progress=False, print_table=False)

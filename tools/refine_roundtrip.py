@@ -4,11 +4,11 @@
 
 For each clip: the observation the run's observation model gives it (the ``cmu`` dataset with the run's
 ``observation`` config and seed, so a held-out clip's observation is the benchmark's), saved as a (T, 67)
-states ``.npz``, refined by ``osdbench.refine.refine`` exactly as the CLI does, then scored against the
+states ``.npz``, refined by ``osdbench.jobs.refine.refine`` exactly as the CLI does, then scored against the
 clip's ground truth over the whole clip (frame 0 excluded, the benchmark's protocol): the input (the
 grounded observation refine read) and the refined output with each ``--ground`` mode, side by side.
-Writes ``OUT.csv`` and
-``OUT.md``; the BVH of each refined clip is read back with ``bvhio`` and its joint positions compared
+Writes ``<out>.csv`` and
+``<out>.md``; the BVH of each refined clip is read back with ``bvhio`` and its joint positions compared
 with the refined keypoints (``bvh_max_mm``).
 """
 
@@ -24,7 +24,7 @@ import pandas as pd
 import torch
 from omegaconf import OmegaConf
 
-from osdbench import outputs
+from osdbench.plumbing import outputs
 
 METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "accel", "gd", "skating")
 
@@ -33,8 +33,8 @@ def bvh_max_mm(path: Path, keypoints: np.ndarray) -> float:
     """Largest distance (mm) between the BVH's joints as bvhio reads them and our keypoints (every 10th frame)."""
     import bvhio
 
-    from osdbench.refine import TO_BVH
-    from osdbench.simulators.skeleton import KEYPOINT_NAMES
+    from osdbench.jobs.refine import TO_BVH
+    from osdbench.core.skeleton import KEYPOINT_NAMES
 
     root = bvhio.readAsHierarchy(str(path))
     joints = {j[0].Name: j[0] for j in root.layout()}
@@ -50,7 +50,7 @@ def bvh_max_mm(path: Path, keypoints: np.ndarray) -> float:
 
 def score(pred: np.ndarray, gt: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
     """The benchmark's metrics over frames 1 ... T-1 of one clip (pred, gt (T, 26, 3), contacts (T, 2))."""
-    from osdbench.metrics import compute_metrics
+    from osdbench.core.metrics import compute_metrics
 
     t = lambda a: torch.from_numpy(np.asarray(a, dtype=np.float32))[None, 1:]  # noqa: E731
     m = compute_metrics(t(pred), t(gt), t(contacts), METRICS)
@@ -59,7 +59,7 @@ def score(pred: np.ndarray, gt: np.ndarray, contacts: np.ndarray) -> dict[str, f
 
 def roundtrip(run_dir: Path, clips: list[str] | None) -> pd.DataFrame:
     from osdbench.data.cmu import cmu
-    from osdbench.refine import GROUND_MODES, refine
+    from osdbench.jobs.refine import GROUND_MODES, refine
     from osdbench.simulators.kinematics import ForwardKinematics
 
     cfg = OmegaConf.load(run_dir / "config.yaml")
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     df = roundtrip(run_dir, a.clips)
     base = Path(a.out)
     outputs.write_table(df, base.with_suffix(".csv"), index=False, float_format="%.4g")
-    from osdbench.runner import git_commit
+    from osdbench.training.runner import git_commit
 
     cfg = OmegaConf.load(run_dir / "config.yaml")
     head = ["# `osdbench refine` round trip on CMU clips", "",

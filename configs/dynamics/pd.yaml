@@ -1,5 +1,5 @@
 # Meta-PD controller (eq. 7) + forward dynamics (eq. 1) with M^-1 from Pinocchio; contact forces (eq. 8).
-# Defaults: the authors' loop (main.py, common/utils.py, common/networks.py); see simulators/dynamics.py.
+# Defaults: the authors' loop (main.py, common/utils.py, common/networks.py); see osdbench/simulators/dynamics.py.
 name: pd
 inertia_bias: false
 joint_control: authors         # authors: qdd = (M^-1 + M^b) clamp(m_total (PD + lam') - h) | prescribed (ours before

@@ -25,4 +25,4 @@ loss:
   w_acc: 0.14           # omega6
   w_vel: 0.03           # omega7
   w_friction: 0.28      # omega8
-  acc_per_frame: true   # acceleration term in units per frame^2 (see osdbench/losses.py)
+  acc_per_frame: true   # acceleration term in units per frame^2 (see osdbench/core/losses.py)

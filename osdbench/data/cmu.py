@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from osdbench import state
-from osdbench.registry import DATASETS
+from osdbench.core import state
+from osdbench.plumbing.registry import DATASETS
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.simulators.skeleton import JOINT_LIMITS, JOINT_NAMES, Skeleton
+from osdbench.core.skeleton import JOINT_LIMITS, JOINT_NAMES, Skeleton
 
 from .contacts import contact_labels, ground_height
 from .schema import DataError, Sequence

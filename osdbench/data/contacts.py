@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from osdbench.metrics import FOOT_POINTS
-from osdbench.simulators.skeleton import FOOT_KEYPOINTS
+from osdbench.core.metrics import FOOT_POINTS
+from osdbench.core.skeleton import FOOT_KEYPOINTS
 
 
 def ground_height(keypoints: np.ndarray) -> float:

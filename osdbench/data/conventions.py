@@ -1,7 +1,7 @@
 """Joint orders and coordinate frames of the real datasets, in one place.
 
 Every loader converts its files to the proxy's world frame (metres, **z up**) and its 26 keypoints
-(``osdbench.simulators.skeleton.KEYPOINT_NAMES``) with the tables and functions of this module; no
+(``osdbench.core.skeleton.KEYPOINT_NAMES``) with the tables and functions of this module; no
 other module knows a dataset's joint order or axes.
 
 Joint orders (index: name in the dataset -> our keypoint; "-" = not used)
@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from osdbench.simulators.skeleton import KEYPOINT_NAMES
+from osdbench.core.skeleton import KEYPOINT_NAMES
 
 OURS = {name: i for i, name in enumerate(KEYPOINT_NAMES)}
 

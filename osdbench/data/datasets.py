@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from osdbench.registry import DATASETS
+from osdbench.plumbing.registry import DATASETS
 
 from . import observation as obs_model
 from .schema import DataError, Sequence, load_sequences, save_sequences

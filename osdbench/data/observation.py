@@ -45,11 +45,11 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
-from osdbench import state
+from osdbench.core import state
 from osdbench.simulators.kinematics import forward_kinematics
 from osdbench.data.schema import held_source
-from osdbench.metrics import FOOT_POINTS
-from osdbench.simulators.skeleton import CONTACT_KEYPOINTS, JOINT_KEYPOINT, JOINT_NAMES, KEYPOINT_PARENTS, Skeleton
+from osdbench.core.metrics import FOOT_POINTS
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_KEYPOINT, JOINT_NAMES, KEYPOINT_PARENTS, Skeleton
 
 CHAINS = {
     "l_leg": ["l_hip", "l_knee", "l_ankle"],

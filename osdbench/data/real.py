@@ -161,7 +161,7 @@ def load_entries(entries: list[Entry], cfg, dataset: str) -> list[Sequence]:
 
 def register(name: str, entries_of: Callable[[object], list[Entry]]):
     """Register a real dataset source ``name`` built from its protocol's entries (cached, checkable)."""
-    from osdbench.registry import DATASETS
+    from osdbench.plumbing.registry import DATASETS
 
     def build(cfg) -> list[Sequence]:
         return load_entries(entries_of(cfg), cfg, name)

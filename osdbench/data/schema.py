@@ -2,7 +2,7 @@
 
 A :class:`Sequence` holds (T frames)::
 
-    q            (T, 67)     ground-truth state (osdbench.state layout), world z up, metres / radians
+    q            (T, 67)     ground-truth state (osdbench.core.state layout), world z up, metres / radians
     keypoints    (T, 26, 3)  ground-truth keypoints, metres, world
     observation  (T, 67)     the kinematics input q-hat (video estimator or the TRACE-like model)
     contacts     (T, 2)      foot contact labels (left, right) in {0, 1}
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from osdbench import state
+from osdbench.core import state
 
 QUAT_TOLERANCE = 1e-3
 
@@ -119,7 +119,7 @@ def save_sequences(path: str | Path, sequences: list[Sequence]) -> Path:
         fps=np.array([s.fps for s in sequences], dtype=np.float64),
         meta=np.array(json.dumps([s.meta for s in sequences])),
     )
-    from osdbench.outputs import atomic_write
+    from osdbench.plumbing.outputs import atomic_write
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:  # a file object: numpy would append .npz to the temporary name

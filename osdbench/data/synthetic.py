@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from osdbench import state
+from osdbench.core import state
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.simulators.skeleton import JOINT_NAMES, Skeleton
+from osdbench.core.skeleton import JOINT_NAMES, Skeleton
 
 from .schema import Sequence
 
@@ -29,7 +29,7 @@ G = 9.81
 
 
 # ---------------------------------------------------------------------------------------------
-# small numpy rotation helpers (generation only; the model uses osdbench.state in torch)
+# small numpy rotation helpers (generation only; the model uses osdbench.core.state in torch)
 # ---------------------------------------------------------------------------------------------
 def _rx(a):
     c, s = np.cos(a), np.sin(a)

@@ -34,8 +34,8 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from osdbench import state
-from osdbench.simulators.skeleton import JOINT_NAMES
+from osdbench.core import state
+from osdbench.core.skeleton import JOINT_NAMES
 
 from .schema import DataError, held_source
 

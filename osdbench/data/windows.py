@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation, Slerp
 
-from osdbench import state
+from osdbench.core import state
 
 from .schema import Sequence, valid_mask
 

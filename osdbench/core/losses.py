@@ -1,0 +1,106 @@
+"""Training objectives, chosen by ``trainer.loss.form``: ``authors`` (default, the authors' ``main.py``)
+or ``paper`` (eq. 11-13 of the paper, weights omega_1..omega_8).
+
+``authors`` -- summed over frames 1..T-1, averaged over the batch, L1 sums throughout::
+
+    L = s (l1 L_p(q_f) + l2 L_t(q_f) + l3 L_p(q_pred) + l4 L_t(q_pred) + l5 BCE(contacts) + l6 [epoch > warm-up] L_v)
+
+L_p: L1 over the root-relative keypoints (25 x 3); L_t: L1 of the root translation; L_v: L1 between
+the per-keypoint L1 movements of the root-relative output and of the ground truth from frame to
+frame; (l1..l6) = (0.5, 5, 0.5, 5, 0.5, 1.0), s = 1.6 (``authors_weights``, ``authors_scale``). Rows
+without a Kalman filter (PD only) have no prediction terms and their velocity term is always on, as
+in the authors' PD loop.
+
+``paper``:
+
+All terms sum over joints / coordinates and average over batch and frames 1..T-1 (frame 0 is given)::
+
+    L = w1 L_p(q_{t+1|t+1}) + w2 L_q(q_{t+1|t+1}) + w3 L_p(q_{t+1|t}) + w4 L_q(q_{t+1|t})
+        + w5 BCE(contacts) + w6 |qdd_t - qdd_{t-1}| + w7 | |dq_gt| - |dq| | + w8 rho |dp_foot|
+
+L_p: sum over the 26 keypoints of the Euclidean distance (m); L_q: sum of absolute tangent differences
+(``state.difference``: metres / radians, the root rotation as a rotation vector).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from osdbench.core import state
+from osdbench.core.skeleton import FOOT_KEYPOINTS
+
+
+def _lp(p, p_gt):
+    return (p - p_gt).norm(dim=-1).sum(-1)[:, 1:].mean()
+
+
+def _lq(q, q_gt):
+    return state.difference(q, q_gt).abs().sum(-1)[:, 1:].mean()
+
+
+def _root_relative(p):
+    return (p - p[..., :1, :])[..., 1:, :]
+
+
+def authors_loss(out: dict, batch: dict, fk, w, epoch: int, warmup_epochs: int):
+    """The authors' objective (module docstring); (total, per-term dict of unweighted values)."""
+    q_gt, p_gt = batch["q"][:, 1:], batch["keypoints"]
+    b = q_gt.shape[0]
+    p_f = _root_relative(fk(out["q"]))
+    p_gt_ra = _root_relative(p_gt)
+    l1 = lambda x, y: (x - y).abs().sum() / b  # noqa: E731 - the authors' nn.L1Loss(reduction="sum") / batch
+    fused = out.get("k_diag") is not None
+    terms = {
+        "p_filtered": l1(p_f[:, 1:], p_gt_ra[:, 1:]),
+        "t_filtered": l1(out["q"][:, 1:, state.ROOT_POS], q_gt[..., state.ROOT_POS]),
+        "contact": F.binary_cross_entropy_with_logits(out["contact_logit"][:, 1:], batch["contacts"][:, 1:],
+                                                      reduction="sum") / b,
+        "velocity": l1((p_f[:, 1:] - p_f[:, :-1]).abs().sum(-1), (p_gt_ra[:, 1:] - p_gt_ra[:, :-1]).abs().sum(-1)),
+    }
+    lw = [float(x) for x in w.authors_weights]
+    weights = {"p_filtered": lw[0], "t_filtered": lw[1], "contact": lw[4],
+               "velocity": lw[5] if (not fused or epoch > warmup_epochs) else 0.0}
+    if fused:
+        p_p = _root_relative(fk(out["q_pred"]))
+        terms["p_predicted"] = l1(p_p[:, 1:], p_gt_ra[:, 1:])
+        terms["t_predicted"] = l1(out["q_pred"][:, 1:, state.ROOT_POS], q_gt[..., state.ROOT_POS])
+        weights.update(p_predicted=lw[2], t_predicted=lw[3])
+    total = float(w.authors_scale) * sum(weights[k] * v for k, v in terms.items())
+    return total, terms
+
+
+def osdcap_loss(out: dict, batch: dict, fk, w, dt: float = 1.0, epoch: int = 0,
+                warmup_epochs: int = 0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """out: rollout dict (q, q_pred (B, T, 67), qdd (B, T, 66), contact_logit (B, T, 2));
+    batch: q, keypoints, contacts. Returns (total, per-term dict of unweighted values)."""
+    form = str(w.get("form", "paper"))
+    if form == "authors":
+        return authors_loss(out, batch, fk, w, epoch, warmup_epochs)
+    if form != "paper":
+        raise ValueError(f"trainer.loss.form must be 'authors' or 'paper', got {form!r}")
+    q_gt, p_gt = batch["q"], batch["keypoints"]
+    p_f = fk(out["q"])
+    p_p = fk(out["q_pred"])
+    terms = {
+        "p_filtered": _lp(p_f, p_gt),
+        "q_filtered": _lq(out["q"], q_gt),
+        "p_predicted": _lp(p_p, p_gt),
+        "q_predicted": _lq(out["q_pred"], q_gt),
+        "contact": F.binary_cross_entropy_with_logits(out["contact_logit"][:, 1:], batch["contacts"][:, 1:],
+                                                      reduction="none").sum(-1).mean(),
+        # with ``acc_per_frame`` the accelerations are in units per frame^2 (qdd dt^2), the unit of the Accel
+        # metric; in 1/s^2 the term is ~1e2 and swamps the pose terms at the paper's weight
+        "acc": (out["qdd"][:, 2:] - out["qdd"][:, 1:-1]).abs().sum(-1).mean()
+        * (dt * dt if w.get("acc_per_frame", True) else 1.0),
+        "vel": (state.difference(q_gt[:, 1:], q_gt[:, :-1]).abs()
+                - state.difference(out["q"][:, 1:], out["q"][:, :-1]).abs()).abs().sum(-1).mean(),
+        "friction": (torch.sigmoid(out["contact_logit"][:, 1:])
+                     * (p_f[:, 1:, list(FOOT_KEYPOINTS)] - p_f[:, :-1, list(FOOT_KEYPOINTS)]).norm(dim=-1)
+                     ).sum(-1).mean(),
+    }
+    weights = {"p_filtered": w.w_p_filtered, "q_filtered": w.w_q_filtered, "p_predicted": w.w_p_predicted,
+               "q_predicted": w.w_q_predicted, "contact": w.w_contact, "acc": w.w_acc, "vel": w.w_vel,
+               "friction": w.w_friction}
+    total = sum(float(weights[k]) * v for k, v in terms.items())
+    return total, terms

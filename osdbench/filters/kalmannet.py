@@ -1,0 +1,74 @@
+"""``kalmannet``: the learned Kalman gain (KalmanNet-style GRU, paper eq. 5 and appendix A).
+
+The GRU reads the input of ``osdbench/core/features.py`` (``filter.gain_input``: the authors' [state vector,
+(mass matrix), four differences] or the compact [q, qd, four differences]); a linear layer on
+[GRU output, OSDNet state embedding] outputs a full 67 x 67 gain,
+with its bias initialised so that diag(K) = ``init_diag`` (0.5 in the paper) and off-diagonals 0, its
+weights at ``init_weight_std``; in training ``dropout`` (the authors' p = 0.9) acts on its input.
+"""
+
+from __future__ import annotations
+
+from itertools import islice
+
+import torch
+from torch import nn
+
+from osdbench.core import state
+from osdbench.speed.functional import norm_act
+from osdbench.plumbing.registry import FILTERS
+from osdbench.speed.rollout_linear import RolloutLinear
+from osdbench.speed.symmetric_fold import SymmetricTail, folding
+
+from .base import Filter
+
+
+@FILTERS.register("kalmannet")
+class KalmanNetGain(Filter):
+    name = "kalmannet"
+    fuses = True
+    learned = True
+
+    def __init__(self, feature_dim: int, embedding_dim: int, gru_size: int = 128, init_diag: float = 0.5,
+                 init_weight_std: float = 1e-3, dropout: float = 0.9, online: bool = True,
+                 reads_mass_matrix: bool = False):
+        """feature_dim: the gain input's length, the mass matrix (its last 66^2 values) included when the
+        GRU reads it (``reads_mass_matrix``, set by the system)."""
+        super().__init__()
+        d = state.Q_DIM
+        self.input = nn.Sequential(RolloutLinear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())
+        self._input_tail = (self.input[1], self.input[2])  # a tuple: not registered twice as submodules
+        self.gru = nn.GRUCell(gru_size, gru_size)
+        self.dropout = nn.Dropout(p=float(dropout))
+        self.out = RolloutLinear(gru_size + embedding_dim, d * d)
+        nn.init.normal_(self.out.weight, std=float(init_weight_std))
+        with torch.no_grad():
+            self.out.bias.copy_((init_diag * torch.eye(d)).flatten())
+        self.gru_size = gru_size
+        self.reads_mass_matrix = bool(reads_mass_matrix)
+        self._mass_tail = SymmetricTail(state.QD_DIM)  # inference: M's symmetry halves its weights
+
+    def symmetric_folds(self):
+        """(fold, layer) pairs for :func:`osdbench.speed.symmetric_fold.refresh` (used when the GRU reads M)."""
+        return [(self._mass_tail, self.input[0])] if self.reads_mass_matrix else []
+
+    def init_gain_state(self, batch: int, device, dtype):
+        return torch.zeros(batch, self.gru_size, device=device, dtype=dtype)
+
+    def gain(self, features: torch.Tensor, embedding: torch.Tensor, h: torch.Tensor, t: int,
+             mass_matrix: torch.Tensor | None = None):
+        """features (B, F), embedding (B, E), hidden (B, G), mass_matrix (B, 66, 66) or None (a detached
+        input after the features: its input gradient is skipped) -> K (B, 67, 67), hidden."""
+        if mass_matrix is not None and folding(self._mass_tail):
+            first = self._mass_tail(self.input[0], features, mass_matrix)
+        else:
+            tail = None if mass_matrix is None else mass_matrix.reshape(mass_matrix.shape[0], -1)
+            first = self.input[0](features, tail)
+        if torch.is_grad_enabled():
+            for layer in islice(self.input, 1, None):  # not ``input[1:]``: that builds a new Sequential per call
+                first = layer(first)
+        else:  # inference: without the module calls
+            first = norm_act(*self._input_tail, first)
+        h = self.gru(first, h)
+        k = self.out(self.dropout(torch.cat([h, embedding], -1))).view(-1, state.Q_DIM, state.Q_DIM)
+        return k, h

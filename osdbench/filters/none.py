@@ -1,0 +1,13 @@
+"""``none``: the observation as it is."""
+
+from osdbench.plumbing.registry import FILTERS
+
+from .base import Filter
+
+
+@FILTERS.register("none")
+class NoFilter(Filter):
+    name = "none"
+
+    def __init__(self, online: bool = True):
+        super().__init__()

@@ -1,0 +1,1 @@
+"""The user-facing jobs behind the CLI: sweep, tune, report, validity, bench, calibration, refine, data."""

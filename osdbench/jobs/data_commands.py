@@ -1,0 +1,166 @@
+"""``osdbench data build|show|check|calibrate``.
+
+* ``build``: generate (or load) the dataset and cache it; prints sizes and build time.
+* ``check``: for a real dataset (h36m, fit3d, sportspose), read every recording its protocol expects
+  without fitting it and report per subject / action / camera what is present, missing or
+  inconsistent; exits 1 with the fix for each problem.
+* ``show``: summary table (sequences, frames, per-family counts, the observation's error metrics vs GT,
+  contact-rule agreement) and a PNG of one window (GT vs observed keypoints, feet height, contacts).
+* ``calibrate``: fit the TRACE-like observation model to the paper's TRACE rows (Tables 1 and 5) and,
+  with ``--learned-trials``, its systematic share to cKF 1/1 of Table 4 (:mod:`osdbench.jobs.calibration`);
+  writes ``reports/calibration.md`` and ``reports/calibration.yaml`` (paste its values into
+  ``configs/observation/trace_like.yaml`` to make them the defaults).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from osdbench.plumbing.config import compose
+from osdbench.data.contacts import contact_labels
+from osdbench.data.datasets import load_dataset, split, summary_counts
+from osdbench.data.datamodule import windows_for
+from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench.jobs.calibration import observation_metrics
+from osdbench.plumbing import outputs
+
+def build(cfg) -> int:
+    t0 = time.perf_counter()
+    seqs = load_dataset(cfg, rebuild=bool(cfg.get("rebuild", False)))
+    c = summary_counts(seqs)
+    from osdbench.data.datasets import cache_path
+
+    print(f"{cfg.dataset.name}: {c['sequences']} sequences, {c['frames']} frames, "
+          f"{time.perf_counter() - t0:.1f}s; cache {cache_path(cfg)}")
+    return 0
+
+
+def check(cfg) -> int:
+    import pandas as pd
+
+    from osdbench.data.real import check as check_entries
+    from osdbench.plumbing.registry import DATASETS
+
+    builder = DATASETS.get(cfg.dataset.name)
+    if not hasattr(builder, "entries"):
+        raise ValueError(f"`data check` reads real datasets' folders (h36m, fit3d, sportspose); "
+                         f"dataset={cfg.dataset.name} is generated or shipped: use `osdbench data show`")
+    rows, problems = check_entries(builder.entries(cfg))
+    df = pd.DataFrame(rows).fillna("")
+    print(f"dataset {cfg.dataset.name} at {cfg.dataset.root}: {len(df)} recordings expected by the protocol")
+    print(df.to_string(index=False))
+    counts = df["status"].value_counts().to_dict()
+    print("summary: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    if problems:
+        print(f"\n{len(problems)} problem(s):")
+        for p in problems:
+            print(f"- {p}")
+        return 1
+    return 0
+
+
+def show(cfg) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    seqs = load_dataset(cfg)
+    rows = []
+    for part in ("train", "test"):
+        try:
+            ss = split(seqs, part)
+        except ValueError:
+            continue
+        c = summary_counts(ss)
+        w = windows_for(ss, cfg)
+        m = observation_metrics(w)
+        agree = float(np.mean([np.mean(contact_labels(s.keypoints[:: max(1, int(round(s.fps / 25)))])
+                                       == s.contacts[:: max(1, int(round(s.fps / 25)))]) for s in ss]))
+        rows.append({"split": part, "sequences": c["sequences"], "frames": c["frames"], "windows": len(w),
+                     **{f"n_{k}": v for k, v in sorted(c["families"].items())},
+                     **{f"obs_{k}": round(v, 1) for k, v in m.items()},
+                     "contact_rule_agreement_%": round(100 * agree, 1)})
+    df = pd.DataFrame(rows).set_index("split").T
+    print(f"dataset {cfg.dataset.name} (observation vs ground truth; mm, %, mm/frame^2)")
+    print(df.to_string())
+    w = windows_for(split(seqs, "test"), cfg)
+    t = w.tensors
+    fk = ForwardKinematics()
+    obs_kp = fk(t["observation"][:1])[0].numpy()
+    gt_kp = t["keypoints"][0].numpy()
+    fig = plt.figure(figsize=(12, 4))
+    ax = fig.add_subplot(1, 3, 1, projection="3d")
+    for kp, col, lab in ((gt_kp, "tab:red", "ground truth"), (obs_kp, "tab:purple", "observation")):
+        for f in (0, len(kp) // 2, len(kp) - 1):
+            ax.scatter(*kp[f].T, s=6, color=col, label=lab if f == 0 else None)
+    ax.set(title=w.names[0], xlabel="x", ylabel="y", zlabel="z")
+    ax.legend(fontsize=7)
+    time_s = np.arange(len(gt_kp)) / float(cfg.dataset.fps)
+    ax2 = fig.add_subplot(1, 3, 2)
+    for k, lab in ((4, "left"), (9, "right")):
+        ax2.plot(time_s, gt_kp[:, k, 2], label=f"{lab} foot (GT)")
+        ax2.plot(time_s, obs_kp[:, k, 2], "--", label=f"{lab} foot (obs)")
+    ax2.set(title="foot height [m]", xlabel="time [s]")
+    ax2.legend(fontsize=7)
+    ax3 = fig.add_subplot(1, 3, 3)
+    ax3.step(time_s, t["contacts"][0, :, 0].numpy() + 1.1, label="left contact")
+    ax3.step(time_s, t["contacts"][0, :, 1].numpy(), label="right contact")
+    ax3.set(title="contact labels", xlabel="time [s]", yticks=[])
+    ax3.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(cfg.reports_dir) / f"data_{cfg.dataset.name}.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    outputs.save_figure(fig, out, dpi=100)
+    plt.close(fig)
+    print(f"wrote {out}")
+    return 0
+
+
+def retarget_cmu(cfg, mocap_root: str) -> int:
+    import shutil
+
+    from osdbench.data.cmu import asset_path, retarget
+
+    root = Path(mocap_root)
+    if not (root / "manifest.json").exists():
+        raise FileNotFoundError(f"{root}/manifest.json not found: pass --mocap-root pointing at the CMU clips "
+                                "folder (shared/data/mocap of this project)")
+    out = asset_path()
+    t0 = time.perf_counter()
+    report = retarget(root, out)
+    for lic in sorted((root / "licenses").glob("*.txt")):
+        shutil.copy(lic, out.parent / lic.name)
+    lines = ["# CMU retargeting residuals", "",
+             f"`osdbench data retarget-cmu` ({time.perf_counter() - t0:.0f}s): mean keypoint error of the fitted "
+             "proxy against the matched source keypoints, per clip (25 Hz).", "",
+             "| clip | frames (25 Hz) | residual [mm] | fit time [s] |", "|---|---|---|---|"]
+    lines += [f"| {r['clip']} | {r['frames_25hz']} | {r['residual_mm']} | {r['seconds']} |" for r in report]
+    lines += ["", f"Asset: `{out.name}`, {out.stat().st_size / 1024:.0f} KiB."]
+    rep = Path(cfg.reports_dir) / "cmu_retargeting.md"
+    rep.parent.mkdir(parents=True, exist_ok=True)
+    outputs.write_text(rep, "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+def main(action: str, overrides: list[str], trials: int = 300, mocap_root: str = "../shared/data/mocap",
+         learned_trials: int = 0) -> int:
+    cfg = compose(overrides)
+    if action == "retarget-cmu":
+        return retarget_cmu(cfg, mocap_root)
+    with torch.no_grad():  # a context, not a global switch: the caller's autograd state is left as it was
+        if action == "build":
+            return build(cfg)
+        if action == "show":
+            return show(cfg)
+        if action == "check":
+            return check(cfg)
+    from osdbench.jobs.calibration import calibrate
+
+    return calibrate(cfg, overrides, trials, learned_trials)

@@ -1,0 +1,243 @@
+"""``osdbench refine RUN_DIR INPUT -o OUTPUT``: run a trained row over a user's own estimator output.
+
+Inputs (``read_input``):
+
+* a TRACE result ``.npz`` (``np.savez(path, outputs=dict, ...)``, camera frame; ``--up-axis`` names the
+  camera's up direction, ``-y`` for an image camera);
+* a generic ``.npz`` / ``.npy`` of states (T, 67) (our layout, z up), or of Human3.6M-order joints
+  (T, 17, 3) in metres (``--up-axis`` for their up direction), turned into states by the same batched IK
+  that retargets the CMU clips. A ``.npz`` names its array ``q`` / ``states`` or ``joints3d`` /
+  ``joints`` / ``keypoints`` (or holds exactly one array).
+
+The sequence is resampled from ``--fps`` to the row's rate, placed on the ground (the 5th percentile of
+its lowest foot point, average skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
+are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
+by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
+``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67),
+``keypoints`` (T, 26, 3), the ``observation`` it read, ``fps``), ``OUTPUT.bvh`` (the proxy character, Y up,
+centimetres, Z-X-Y Euler channels as our joints: Blender and ``bvhio`` read it) and ``OUTPUT.png``
+(observation vs refined: root path, lowest foot point height).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from osdbench.plumbing import outputs
+from osdbench.core import state
+from osdbench.data.contacts import ground_height
+from osdbench.data.conventions import up_rotation
+from osdbench.data.schema import DataError
+from osdbench.core.metrics import FOOT_POINTS
+from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench.core.skeleton import EVAL_KEYPOINTS, KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
+
+MIN_FRAMES = 10
+STATE_KEYS = ("q", "states")
+JOINT_KEYS = ("joints3d", "joints", "keypoints")
+#: our world (z up, y forward) -> BVH (Y up, facing +Z), the inverse of the CMU reader's map (a proper rotation)
+TO_BVH = np.array([[-1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]])
+
+
+def _array_of(path: Path, z) -> tuple[str, np.ndarray]:
+    keys = list(z.keys()) if hasattr(z, "keys") else []
+    for k in STATE_KEYS + JOINT_KEYS:
+        if k in keys:
+            return k, np.asarray(z[k])
+    if len(keys) == 1:
+        return keys[0], np.asarray(z[keys[0]])
+    raise DataError(f"{path}: no array named {', '.join(STATE_KEYS + JOINT_KEYS)} (keys: {', '.join(keys)}); "
+                    "save states as q=(T, 67) or Human3.6M joints as joints3d=(T, 17, 3)")
+
+
+def read_input(path: str | Path, up_axis: str) -> tuple[np.ndarray, str, np.ndarray | None]:
+    """(T, 67) states or (T, 17, 3) joints in our world frame (z up), what it was, and the valid mask (TRACE)."""
+    path = Path(path)
+    if not path.exists():
+        raise DataError(f"{path}: file not found")
+    if path.suffix not in (".npz", ".npy"):
+        raise DataError(f"{path}: unknown format {path.suffix!r}; expected a TRACE .npz, or a .npz / .npy of "
+                        "states (T, 67) or Human3.6M joints (T, 17, 3)")
+    try:
+        z = np.load(path, allow_pickle=True)
+    except Exception as e:  # noqa: BLE001
+        raise DataError(f"{path}: not a readable numpy file ({e})") from None
+    rot = up_rotation(up_axis, "--up-axis")
+    if path.suffix == ".npz" and "outputs" in z.keys():
+        from osdbench.data.trace import read_trace, smpl_to_q, video_frames
+
+        tr = read_trace(path, video_frames(path))
+        q = smpl_to_q(tr.cam_trans, tr.thetas, rot, lambda p: p @ rot.T)
+        return q, "trace", tr.valid.astype(np.float64)
+    field, arr = ("array", z) if path.suffix == ".npy" else _array_of(path, z)
+    arr = np.asarray(arr, dtype=np.float64)
+    if arr.ndim == 2 and arr.shape[1] == state.Q_DIM:
+        kind = "states"
+        if up_axis != "z":
+            raise ValueError(f"{path}: states (T, 67) are in our frame (z up) by definition; drop --up-axis")
+    elif arr.ndim == 3 and arr.shape[1:] == (len(EVAL_KEYPOINTS), 3):
+        kind, arr = "joints", arr @ rot.T
+    else:
+        raise DataError(f"{path}: field {field!r}: shape {arr.shape}; expected states (T, 67) or Human3.6M-order "
+                        "joints (T, 17, 3) in metres")
+    if not np.isfinite(arr).all():
+        raise DataError(f"{path}: field {field!r}: non-finite values (first bad frame "
+                        f"{int(np.flatnonzero(~np.isfinite(arr.reshape(len(arr), -1)).all(1))[0])})")
+    return arr, kind, None
+
+
+def to_states(arr: np.ndarray, kind: str, iters: int = 400) -> np.ndarray:
+    """States (T, 67) from what read_input returned (joints by the batched IK of the CMU retargeting)."""
+    if kind != "joints":
+        return arr
+    from osdbench.data.cmu import fit_clip
+
+    q, _kp, _scales, _resid = fit_clip(arr, list(EVAL_KEYPOINTS), iters=iters)
+    return q
+
+
+def _resampled(q: np.ndarray, valid, fps_in: float, fps_out: float):
+    from osdbench.data.schema import Sequence
+    from osdbench.data.windows import resample
+
+    t = len(q)
+    seq = Sequence(q, np.zeros((t, N_KEYPOINTS, 3)), q, np.zeros((t, 2)), float(fps_in), {}, valid)
+    out = resample(seq, float(fps_out))
+    return out.observation, out.valid
+
+
+def write_bvh(path: Path, q: np.ndarray, offsets: np.ndarray, fps: float) -> Path:
+    """The proxy character's motion as BVH: our keypoint tree, offsets (26, 3) (metres, parent frames), our
+    Z-X-Y joint Euler angles as ``Zrotation Xrotation Yrotation`` channels; the world turned Y up
+    (:data:`TO_BVH`), centimetres."""
+    children = {k: [c for c in range(N_KEYPOINTS) if KEYPOINT_PARENTS[c] == k] for k in range(N_KEYPOINTS)}
+    cm = 100.0
+    lines = ["HIERARCHY"]
+
+    def emit(k: int, depth: int) -> None:
+        pad = "  " * depth
+        off = " ".join(f"{v * cm:.6f}" for v in offsets[k])
+        if k == 0:
+            lines.extend([f"ROOT {KEYPOINT_NAMES[k]}", "{", f"  OFFSET {off}",
+                          "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"])
+        elif KEYPOINT_JOINT[k] < 0:
+            lines.extend([f"{pad}End Site", f"{pad}{{", f"{pad}  OFFSET {off}", f"{pad}}}"])
+            return
+        else:
+            lines.extend([f"{pad}JOINT {KEYPOINT_NAMES[k]}", f"{pad}{{", f"{pad}  OFFSET {off}",
+                          f"{pad}  CHANNELS 3 Zrotation Xrotation Yrotation"])
+        for c in children[k]:
+            emit(c, depth + 1)
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    qt = torch.from_numpy(q)
+    root_rot = TO_BVH @ state.quat_to_matrix(state.root_quat(qt)).numpy()
+    root_euler = np.degrees(state.matrix_to_euler_zxy(torch.from_numpy(root_rot)).numpy())
+    root_pos = q[:, state.ROOT_POS] @ TO_BVH.T * cm
+    ang = np.degrees(q[:, state.JOINT_ANGLES].reshape(len(q), -1, 3))
+    order = []  # joints in the hierarchy's depth-first order
+    stack = [0]
+    while stack:
+        k = stack.pop()
+        if k != 0 and KEYPOINT_JOINT[k] >= 0:
+            order.append(KEYPOINT_JOINT[k])
+        stack.extend(reversed(children[k]))
+    motion = np.concatenate([root_pos, root_euler, ang[:, order].reshape(len(q), -1)], 1)
+    lines += ["MOTION", f"Frames: {len(q)}", f"Frame Time: {1.0 / fps:.8f}"]
+    lines += [" ".join(f"{v:.6f}" for v in row) for row in motion]
+    outputs.write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def plot(path: Path, kp_obs: np.ndarray, kp_ref: np.ndarray, fps: float, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.arange(len(kp_ref)) / fps
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for kp, lab, style in ((kp_obs, "input", "--"), (kp_ref, "refined", "-")):
+        axes[0].plot(kp[:, 0, 0], kp[:, 0, 1], style, label=lab)
+        axes[1].plot(t, kp[:, 0, 2], style, label=lab)
+        axes[2].plot(t, kp[:, FOOT_POINTS, 2].min(-1), style, label=lab)
+    axes[0].set(title="root path (top view) [m]", xlabel="x", ylabel="y", aspect="equal")
+    axes[1].set(title="root height [m]", xlabel="time [s]")
+    axes[2].set(title="lowest foot point [m]", xlabel="time [s]")
+    axes[2].axhline(0.0, color="k", lw=0.8)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    outputs.save_figure(fig, path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+GROUND_MODES = ("refined", "physics")
+
+
+def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
+           up_axis: str = "z", ground: str = "refined") -> dict:
+    """Refine one sequence; returns the written paths and a summary. See the module docstring.
+
+    ``ground``: ``refined`` (default) puts the refined motion on the floor by the same rule as the input
+    (:func:`ground_height` of the refined keypoints at z = 0: a row trained elsewhere may carry a constant
+    height offset, e.g. feet ~5 cm up on CMU clips); ``physics`` keeps the heights the loop produced."""
+    if ground not in GROUND_MODES:
+        raise ValueError(f"--ground must be one of {', '.join(GROUND_MODES)}, got {ground!r}")
+    from osdbench.training.runner import load_system
+
+    run_dir = Path(run_dir)
+    cfg = OmegaConf.load(run_dir / "config.yaml") if (run_dir / "config.yaml").exists() else None
+    system = load_system(run_dir)  # clear error when the run directory is not one
+    rate = float(cfg.dataset.fps)
+    arr, kind, valid = read_input(input_path, up_axis)
+    q_in = to_states(arr, kind)
+    obs, valid = _resampled(q_in, valid, float(fps), rate)
+    if len(obs) < MIN_FRAMES:
+        raise DataError(f"{input_path}: {len(obs)} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
+                        f"refine needs at least {MIN_FRAMES} (is --fps right?)")
+    # on the ground and aligned at frame 0, as the benchmark's recordings; the input's feet are those of the
+    # average skeleton (the estimator's), not the row's learned bones (which would move the input's ground)
+    fk, fk_input = system.fk, ForwardKinematics()
+    with torch.no_grad():
+        floor = ground_height(fk_input(torch.from_numpy(obs).float()).numpy())
+    shift = np.r_[obs[0, state.ROOT_POS][:2], floor]
+    obs = obs.copy()
+    obs[:, state.ROOT_POS] -= shift
+    with torch.no_grad():
+        vt = None if valid is None else torch.from_numpy(valid).float()[None]
+        out = system.rollout(torch.from_numpy(obs).float()[None], vt)
+        q_ref = out["q"][0].double()
+        kp_ref = fk(q_ref.float()).double().numpy()
+        kp_obs = fk_input(torch.from_numpy(obs).float()).double().numpy()
+    # back to the input's horizontal placement; heights on the ground z = 0 (the physics' plane)
+    back = np.r_[shift[:2], 0.0]
+    lift = np.r_[0.0, 0.0, -ground_height(kp_ref) if ground == "refined" else 0.0]
+    q_ref = q_ref.numpy().copy()
+    q_ref[:, state.ROOT_POS] += back + lift
+    obs[:, state.ROOT_POS] += back
+    kp_ref += back + lift
+    kp_obs += back
+    base = Path(output)
+    base = base.with_suffix("") if base.suffix in (".npz", ".bvh", ".png") else base
+    base.parent.mkdir(parents=True, exist_ok=True)
+    npz = base.with_suffix(".npz")
+    np.savez(npz, q=q_ref, keypoints=kp_ref, observation=obs, fps=rate)
+    bvh = write_bvh(base.with_suffix(".bvh"), q_ref, fk.offsets.detach().double().numpy(), rate)
+    png = plot(base.with_suffix(".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
+               f"{cfg.filter.name} + {cfg.dynamics.name} ({run_dir})")
+    return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind,
+            "height_shift_m": float(lift[2])}
+
+
+def main(run_dir: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined") -> int:
+    res = refine(run_dir, input_path, output, fps, up_axis, ground)
+    print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz): wrote {res['npz']}, "
+          f"{res['bvh']}, {res['png']}")
+    return 0

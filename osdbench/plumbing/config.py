@@ -1,0 +1,116 @@
+"""Config composition over ``configs/`` with Hydra's compose API, and readable errors.
+
+    >>> cfg = compose(["filter=classical_kf", "filter.ratio=10", "profile=smoke"])
+
+Unknown group options or keys raise :class:`ConfigError` with a one-line message listing the valid
+choices; the CLI prints it and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import re
+from importlib import resources
+from pathlib import Path
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+GROUPS = ("dataset", "filter", "dynamics", "model", "trainer", "observation", "profile", "ablation", "study",
+          "launcher")
+
+
+class ConfigError(ValueError):
+    """A config problem the user can fix (bad override, missing option); message is one line."""
+
+
+def _last_subjects(n, k):
+    """``${last_subjects:n,k}``: the last k of n subject indices (the synthetic test split)."""
+    return OmegaConf.create(list(range(int(n) - int(k), int(n))))
+
+
+if not OmegaConf.has_resolver("last_subjects"):
+    OmegaConf.register_new_resolver("last_subjects", _last_subjects)
+
+
+def config_dir() -> Path:
+    """Absolute path of the installed ``configs/`` folder (``osdbench.configs``)."""
+    return Path(str(resources.files("osdbench.configs")))
+
+
+def group_options(group: str) -> list[str]:
+    """Valid option names of a config group (the YAML files in ``configs/<group>/``)."""
+    folder = config_dir() / group
+    return sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
+
+
+def _check_group_overrides(overrides: list[str]) -> None:
+    for ov in overrides:
+        m = re.match(r"^[+~]?([A-Za-z_]+)=(.*)$", ov)
+        if not m or m.group(1) not in GROUPS:
+            continue
+        group, option = m.group(1), m.group(2)
+        if option in ("null", "") and group in ("ablation", "study", "launcher"):
+            continue
+        options = group_options(group)
+        if option not in options:
+            raise ConfigError(f"unknown {group} {option!r}; valid {group} choices: {', '.join(options)}")
+
+
+def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
+    """Compose the root config with Hydra overrides (``group=option``, ``a.b=value``, ``+new=1``)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
+
+    overrides = list(overrides or [])
+    _check_group_overrides(overrides)
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+            cfg = hydra_compose(config_name=config_name, overrides=overrides)
+    except OverrideParseException as e:
+        raise ConfigError(f"cannot parse override: {str(e).splitlines()[0]}") from None
+    except MissingConfigException as e:
+        raise ConfigError(str(e).splitlines()[0]) from None
+    except yaml.YAMLError as e:  # a config file that is not valid YAML: name the file and the line
+        mark = getattr(e, "problem_mark", None)
+        where = f"{mark.name}:{mark.line + 1}" if mark else "a config file"
+        raise ConfigError(f"{where}: not valid YAML ({getattr(e, 'problem', None) or e})") from None
+    except ConfigCompositionException as e:
+        msg = str(e)
+        key = re.search(r"Could not override '([^']+)'", msg) or re.search(r"Key '([^']+)' is not in struct", msg)
+        if key:
+            parent = key.group(1).rsplit(".", 1)
+            raise ConfigError(_unknown_key_message(overrides, key.group(1), parent)) from None
+        raise ConfigError(msg.splitlines()[0]) from None
+    finally:
+        GlobalHydra.instance().clear()
+    OmegaConf.resolve(cfg)
+    from osdbench.plumbing.config_schema import validate
+
+    problems = validate(cfg)
+    if problems:
+        raise ConfigError("\n".join(problems))
+    return cfg
+
+
+def _unknown_key_message(overrides: list[str], key: str, parts: list[str]) -> str:
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    # re-compose with the group selections only, to list the valid keys at that level
+    groups = [o for o in overrides if o.split("=", 1)[0] in GROUPS]
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+        base = hydra_compose(config_name="config", overrides=groups)
+    GlobalHydra.instance().clear()
+    node = OmegaConf.select(base, parts[0]) if len(parts) == 2 else base
+    where = f"under '{parts[0]}'" if len(parts) == 2 else "at the top level"
+    valid = ", ".join(sorted(node.keys())) if isinstance(node, DictConfig) else "(not a section)"
+    return f"unknown config key '{key}'; valid keys {where}: {valid} (use +{key}=... to add a new key)"
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg)

@@ -1,0 +1,89 @@
+"""Safe writing of result files: atomic (a temporary file in the same folder, then a rename), never an
+empty table over an existing one, and filesystem faults reported as one line naming the path.
+
+Every writer of ``reports/`` and ``runs/`` goes through these, so a killed, failing or lesser run never
+leaves a half-written or emptied result behind.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+
+class OutputError(OSError):
+    """A result file could not be written; the message names the path and the fix."""
+
+
+def _explain(path: Path, e: OSError) -> str:
+    if e.errno == errno.ENOSPC:
+        return f"{path}: no space left on the device; free some space (nothing was replaced) and run again"
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return (f"{path}: not writable ({e.strerror}); make {path.parent} writable or choose another folder "
+                "(reports_dir=..., runs_dir=...)")
+    return f"{path}: cannot write ({e.strerror or e})"
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Call ``write(tmp_path)`` and move the result over ``path``; on any error nothing is left behind."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(_explain(path, e)) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    return atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def write_table(df, path: str | Path, **to_csv) -> Path:
+    """Write a pandas table as CSV; refuses to replace an existing table with an empty one."""
+    path = Path(path)
+    if len(df) == 0 or len(df.columns) == 0:
+        if path.exists():
+            raise OutputError(f"{path}: refusing to replace it with an empty table (the run produced no rows); "
+                              "the existing file is kept")
+        raise OutputError(f"{path}: the run produced no rows; nothing written")
+    return atomic_write(path, lambda tmp: df.to_csv(tmp, **to_csv))
+
+
+def save_figure(fig, path: str | Path, **savefig) -> Path:
+    suffix = Path(path).suffix  # matplotlib picks the format from the name: keep it on the temporary file
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format=suffix.lstrip(".") or None, **savefig))
+
+
+def markdown_table(df) -> str:
+    """A DataFrame as a GitHub Markdown table (floats to 4 significant digits, NaN as blank)."""
+    import math
+
+    def fmt(v):
+        if isinstance(v, float):
+            return "" if math.isnan(v) else f"{v:.4g}"
+        return str(v)
+
+    head = "| " + " | ".join(map(str, df.columns)) + " |\n|" + "---|" * len(df.columns)
+    body = ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join([head, *body])
+
+def csv_suffix(cfg) -> str:
+    """``reports/<ablation>.csv`` for the synthetic default profile; other datasets, profiles and evaluation
+    datasets get a suffix (``_fit3d``, ``_paper``, ``_eval-cmu``)."""
+    parts = []
+    if str(cfg.dataset.name) != "synthetic":
+        parts.append(str(cfg.dataset.name))
+    if str(cfg.get("profile_name", "default")) != "default":
+        parts.append(str(cfg.profile_name))
+    if cfg.get("eval_dataset"):  # trained on cfg.dataset, tested on another: never the in-domain table
+        parts.append(f"eval-{cfg.eval_dataset}")
+    return "".join(f"_{p}" for p in parts)

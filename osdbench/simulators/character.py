@@ -1,0 +1,213 @@
+"""The proxy character as a Pinocchio model, built in code, with URDF export.
+
+Free-flyer root + 20 ball joints, each three revolute joints Z, X, Y (names ``<joint>_z/_x/_y``), so
+Pinocchio's velocity order equals ours (``osdbench.core.state``). One frame per keypoint (``kp_<name>``).
+
+    >>> char = Character()                # Human3.6M average, 69.89 kg
+    >>> char.model.nq, char.model.nv       # (67, 66)
+    >>> char.export_urdf("proxy.urdf")
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import pinocchio as pin
+
+from osdbench.core.skeleton import (
+    JOINT_KEYPOINT,
+    JOINT_NAMES,
+    KEYPOINT_JOINT,
+    KEYPOINT_NAMES,
+    KEYPOINT_PARENTS,
+    N_KEYPOINTS,
+    Segment,
+    Skeleton,
+)
+
+_AXES = (("z", pin.JointModelRZ, "0 0 1"), ("x", pin.JointModelRX, "1 0 0"), ("y", pin.JointModelRY, "0 1 0"))
+
+
+def _rotation_z_to(direction: np.ndarray) -> np.ndarray:
+    """Rotation taking +z onto ``direction`` (for cylinders, whose axis is z in Pinocchio and URDF)."""
+    d = direction / np.linalg.norm(direction)
+    return pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), d).matrix()
+
+
+def segment_shape_placement(seg: Segment) -> pin.SE3:
+    """Placement of the segment's shape (and inertia) in its joint frame."""
+    center = np.asarray(seg.center, dtype=float)
+    rot = _rotation_z_to(center) if seg.shape == "cylinder" else np.eye(3)
+    return pin.SE3(rot, center)
+
+
+INERTIA_CONVENTIONS = ("authors", "shapes")
+#: the authors' URDF: each revolute link of a Z-X-Y chain (and every segment) carries this rotational inertia
+AUTHORS_LINK_INERTIA = 0.1   # kg m^2, diag(0.1, 0.1, 0.1)
+AUTHORS_LINK_MASS = 1e-5     # kg, each revolute link
+
+
+def authors_link_inertia() -> pin.Inertia:
+    """One revolute link of the authors' URDF: 1e-5 kg at the joint, diag(0.1) kg m^2."""
+    return pin.Inertia(AUTHORS_LINK_MASS, np.zeros(3), AUTHORS_LINK_INERTIA * np.eye(3))
+
+
+def segment_inertia(seg: Segment, convention: str = "shapes") -> pin.Inertia:
+    """Spatial inertia of a segment about its joint frame.
+
+    ``shapes``: derived from the segment's shape (box, cylinder, sphere) and mass; ``authors``: the
+    authors' URDF convention, the mass at the segment's centre with diag(0.1) kg m^2 about it.
+    """
+    if convention == "authors":
+        return pin.Inertia(seg.mass, np.asarray(seg.center, dtype=float), AUTHORS_LINK_INERTIA * np.eye(3))
+    if convention != "shapes":
+        raise ValueError(f"character.inertia must be one of {', '.join(INERTIA_CONVENTIONS)}, got {convention!r}")
+    if seg.shape == "box":
+        local = pin.Inertia.FromBox(seg.mass, *seg.size)
+    elif seg.shape == "cylinder":
+        local = pin.Inertia.FromCylinder(seg.mass, seg.size[0], seg.size[1])
+    elif seg.shape == "sphere":
+        local = pin.Inertia.FromSphere(seg.mass, seg.size[0])
+    else:
+        raise ValueError(f"segment {seg.name}: unknown shape {seg.shape!r} (box, cylinder, sphere)")
+    return segment_shape_placement(seg).act(local)
+
+
+class Character:
+    """Pinocchio model (and one reusable ``data``) of the proxy character for a given skeleton.
+
+    ``inertia``: ``authors`` (default; the authors' URDF: every revolute link 1e-5 kg with diag(0.1)
+    kg m^2, every segment its mass at its centre with diag(0.1) kg m^2 -- the convention their torque
+    dynamics relies on: no distal body has a tiny inertia) or ``shapes`` (inertias of the segments'
+    boxes, cylinders and spheres; toes and hands ~1e-4 kg m^2).
+    """
+
+    def __init__(self, skeleton: Skeleton | None = None, inertia: str = "authors"):
+        if inertia not in INERTIA_CONVENTIONS:
+            raise ValueError(f"character.inertia must be one of {', '.join(INERTIA_CONVENTIONS)}, got {inertia!r}")
+        self.inertia = inertia
+        self.skeleton = skeleton or Skeleton()
+        self.model = self._build_model()
+        self.data = self.model.createData()
+        self.keypoint_frame_ids = [self.model.getFrameId(f"kp_{n}") for n in KEYPOINT_NAMES]
+
+    @property
+    def total_mass(self) -> float:
+        return float(pin.computeTotalMass(self.model))
+
+    def _build_model(self) -> pin.Model:
+        sk = self.skeleton
+        offsets = sk.offsets
+        model = pin.Model()
+        model.name = "osdbench_proxy"
+        root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+        # the last (Y) revolute joint of each body joint; index -1 is the root
+        last = {-1: root}
+        for j, name in enumerate(JOINT_NAMES):
+            kp = JOINT_KEYPOINT[j]
+            parent_joint = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
+            placement = pin.SE3(np.eye(3), offsets[kp])
+            for suffix, jtype, _ in _AXES:
+                parent_joint = model.addJoint(parent_joint, jtype(), placement, f"{name}_{suffix}")
+                if self.inertia == "authors":
+                    model.appendBodyToJoint(parent_joint, authors_link_inertia(), pin.SE3.Identity())
+                placement = pin.SE3.Identity()
+            last[j] = parent_joint
+        for seg in sk.segments:
+            model.appendBodyToJoint(last[seg.joint], segment_inertia(seg, self.inertia), pin.SE3.Identity())
+        for k, name in enumerate(KEYPOINT_NAMES):
+            j = KEYPOINT_JOINT[k]
+            if j >= 0 or k == 0:  # keypoint at a joint origin (or the root)
+                parent, placement = last[j], pin.SE3.Identity()
+            else:  # end site: fixed offset from the parent keypoint's joint
+                parent = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[k]]]
+                placement = pin.SE3(np.eye(3), offsets[k])
+            model.addFrame(pin.Frame(f"kp_{name}", parent, placement, pin.FrameType.OP_FRAME))
+        return model
+
+    # ------------------------------------------------------------------------------------
+    def urdf(self) -> str:
+        """URDF text of the character (root link ``pelvis``; load with a free-flyer root joint)."""
+        sk = self.skeleton
+        offsets = sk.offsets
+        segs = {s.joint: s for s in sk.segments}
+        lines = ['<?xml version="1.0"?>', '<robot name="osdbench_proxy">']
+
+        def inertial(inertia: pin.Inertia):
+            c = inertia.lever
+            ic = inertia.inertia  # about the centre of mass, in the link frame
+            lines.append("    <inertial>")
+            lines.append(f'      <origin xyz="{c[0]:.12g} {c[1]:.12g} {c[2]:.12g}" rpy="0 0 0"/>')
+            lines.append(f'      <mass value="{inertia.mass:.12g}"/>')
+            lines.append(
+                f'      <inertia ixx="{ic[0, 0]:.12g}" ixy="{ic[0, 1]:.12g}" ixz="{ic[0, 2]:.12g}" '
+                f'iyy="{ic[1, 1]:.12g}" iyz="{ic[1, 2]:.12g}" izz="{ic[2, 2]:.12g}"/>'
+            )
+            lines.append("    </inertial>")
+
+        def link(name: str, seg: Segment | None, revolute: bool = False):
+            lines.append(f"  <link name={quoteattr(name)}>")
+            body = authors_link_inertia() if (revolute and self.inertia == "authors") else None
+            if seg is not None:
+                s = segment_inertia(seg, self.inertia)
+                body = s if body is None else body + s
+            if body is not None:
+                inertial(body)
+            if seg is not None:
+                place = segment_shape_placement(seg)
+                rpy = pin.rpy.matrixToRpy(place.rotation)
+                t = place.translation
+                geo = {
+                    "box": lambda s: f'<box size="{s[0]:.6g} {s[1]:.6g} {s[2]:.6g}"/>',
+                    "cylinder": lambda s: f'<cylinder radius="{s[0]:.6g}" length="{s[1]:.6g}"/>',
+                    "sphere": lambda s: f'<sphere radius="{s[0]:.6g}"/>',
+                }[seg.shape](seg.size)
+                lines.append("    <visual>")
+                lines.append(f'      <origin xyz="{t[0]:.9g} {t[1]:.9g} {t[2]:.9g}" '
+                             f'rpy="{rpy[0]:.9g} {rpy[1]:.9g} {rpy[2]:.9g}"/>')
+                lines.append(f"      <geometry>{geo}</geometry>")
+                lines.append("    </visual>")
+            lines.append("  </link>")
+
+        def joint(name: str, jtype: str, parent: str, child: str, xyz, axis: str | None):
+            lines.append(f"  <joint name={quoteattr(name)} type={quoteattr(jtype)}>")
+            lines.append(f"    <parent link={quoteattr(parent)}/>")
+            lines.append(f"    <child link={quoteattr(child)}/>")
+            lines.append(f'    <origin xyz="{xyz[0]:.9g} {xyz[1]:.9g} {xyz[2]:.9g}" rpy="0 0 0"/>')
+            if axis:
+                lines.append(f'    <axis xyz="{axis}"/>')
+                lines.append('    <limit lower="-6.2832" upper="6.2832" effort="1000" velocity="100"/>')
+            lines.append("  </joint>")
+
+        link("pelvis", segs[-1])
+        body_link = {-1: "pelvis"}
+        for j, name in enumerate(JOINT_NAMES):
+            kp = JOINT_KEYPOINT[j]
+            parent = body_link[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
+            xyz = offsets[kp]
+            for suffix, _, axis in _AXES:
+                child = name if suffix == "y" else f"{name}_{suffix}_link"
+                link(child, segs.get(j) if suffix == "y" else None, revolute=True)
+                joint(f"{name}_{suffix}", "revolute", parent, child, xyz, axis)
+                parent, xyz = child, (0.0, 0.0, 0.0)
+            body_link[j] = name
+        for k in range(N_KEYPOINTS):
+            if KEYPOINT_JOINT[k] < 0 and k != 0:
+                parent = body_link[KEYPOINT_JOINT[KEYPOINT_PARENTS[k]]]
+                link(f"{KEYPOINT_NAMES[k]}_site", None)
+                joint(f"{KEYPOINT_NAMES[k]}_fixed", "fixed", parent, f"{KEYPOINT_NAMES[k]}_site", offsets[k], None)
+        lines.append("</robot>")
+        return "\n".join(lines) + "\n"
+
+    def export_urdf(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.urdf())
+        return path
+
+
+def load_urdf(path: str | Path) -> pin.Model:
+    """Load a URDF (e.g. one written by ``Character.export_urdf``) with a free-flyer root."""
+    return pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())

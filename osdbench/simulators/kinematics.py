@@ -1,0 +1,117 @@
+"""Differentiable forward kinematics in torch for the 26 keypoints (matches Pinocchio's frames).
+
+    >>> fk = ForwardKinematics()                      # Human3.6M-average bone offsets, fixed
+    >>> p = fk(q)                                      # q (..., 67) -> keypoints (..., 26, 3), metres
+    >>> fk = ForwardKinematics(learn_bone_lengths=True)  # per-bone log-scale parameters (paper: learnable)
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from osdbench.core import state
+
+from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_PARENTS, N_KEYPOINTS, Skeleton
+
+
+_PLANS: dict = {}
+_EYE4 = torch.eye(4)
+
+
+def _plan(keypoints: tuple[int, ...] | None, device: torch.device):
+    """Memoised :func:`_make_plan`, its index tensors on ``device`` (a plain dict, which torch.compile
+    traces without a warning)."""
+    key = (keypoints, str(device))
+    if key not in _PLANS:  # ordinary tensors even when first asked for in inference mode (autograd reuses them)
+        with torch.inference_mode(False):
+            _PLANS[key] = _placed_plan(keypoints, device)
+    return _PLANS[key]
+
+
+def _placed_plan(keypoints, device):
+    joints, rot_index, links, ancestors, order = _make_plan(keypoints)
+    return joints, rot_index.to(device), links.to(device), [a.to(device) for a in ancestors], order.to(device)
+
+
+def _make_plan(keypoints: tuple[int, ...] | None):
+    """The nodes FK needs (``keypoints`` and their ancestors; all when None) and the index tensors of the
+    pointer-doubling scheme in :func:`forward_kinematics`.
+
+    Node positions: the needed keypoints in increasing order (the root, keypoint 0, first), then one
+    identity node I. Returns (joints used, sorted; for each node the row of its rotation in
+    [root rotation, the used joints' rotations, identity]; the non-root nodes' keypoint indices (their
+    bone offsets), with N_KEYPOINTS for I (a zero offset); per doubling round the index of each node's
+    ancestor 2^r levels up (I above the root, I's own is I); where each requested keypoint sits).
+    """
+    needed = set(range(N_KEYPOINTS)) if keypoints is None else {0}
+    for k in keypoints or ():
+        while k >= 0:
+            needed.add(k)
+            k = KEYPOINT_PARENTS[k]
+    nodes = sorted(needed)
+    pos = {k: i for i, k in enumerate(nodes)}
+    identity = len(nodes)
+    joints = sorted({KEYPOINT_JOINT[k] for k in nodes if KEYPOINT_JOINT[k] >= 0})
+    slot = {j: i for i, j in enumerate(joints)}
+    rot_index = [0] + [1 + slot[KEYPOINT_JOINT[k]] if KEYPOINT_JOINT[k] >= 0 else 1 + len(joints) for k in nodes[1:]]
+    rot_index.append(1 + len(joints))
+    anc = [pos[KEYPOINT_PARENTS[k]] if k else identity for k in nodes] + [identity]
+    ancestors = []
+    while any(a != identity for a in anc):
+        ancestors.append(torch.tensor(anc))
+        anc = [anc[a] for a in anc]
+    ids = range(N_KEYPOINTS) if keypoints is None else keypoints
+    return (joints, torch.tensor(rot_index), torch.tensor(nodes[1:] + [N_KEYPOINTS]), ancestors,
+            torch.tensor([pos[k] for k in ids]))
+
+
+def forward_kinematics(q: torch.Tensor, offsets: torch.Tensor, return_rotations: bool = False,
+                       keypoints: tuple[int, ...] | None = None):
+    """Keypoint positions (..., 26, 3) for configurations q (..., 67) and bone offsets (26, 3) or (..., 26, 3).
+
+    Each keypoint's frame is its parent's composed with a local transform [R_joint | offset] (identity
+    rotation for joint-less keypoints; the root's is [R_root | p_root]). All local transforms are built at
+    once as (..., N + 1, 4, 4) (an identity node last), then composed by pointer doubling: in round r
+    every node's frame is left-multiplied by that of its ancestor 2^r levels up (the identity above the
+    root), so the 8-deep tree needs 3 rounds of one gather and one batched product each, not one per level.
+    ``keypoints`` (a tuple of indices) restricts the work to their ancestors and returns
+    (..., len(keypoints), 3). With ``return_rotations`` also returns the world rotation of each keypoint's
+    frame (..., K, 3, 3).
+    """
+    joints, rot_index, links, ancestors, order = _plan(None if keypoints is None else tuple(keypoints), q.device)
+    batch = q.shape[:-1]
+    angles = state.joint_angles(q)
+    if len(joints) < angles.shape[-2]:
+        angles = angles[..., joints, :]
+    eye = state.constant_like(_EYE4, q)
+    rot = torch.cat([state.quat_to_matrix(state.root_quat(q)).unsqueeze(-3), state.euler_zxy_to_matrix(angles),
+                     eye[:3, :3].expand(*batch, 1, 3, 3)], -3).index_select(-3, rot_index)  # (..., N + 1, 3, 3)
+    bones = torch.cat([offsets.to(q.dtype), torch.zeros_like(offsets[..., :1, :])], -2).index_select(-2, links)
+    trans = torch.cat([state.root_position(q).unsqueeze(-2), bones.expand(*batch, len(links), 3)], -2)
+    local = torch.cat([torch.cat([rot, trans.unsqueeze(-1)], -1),
+                       eye[3:].expand(*batch, len(rot_index), 1, 4)], -2)  # (..., N + 1, 4, 4)
+    for anc in ancestors:
+        local = local.index_select(-3, anc) @ local
+    frames = local.index_select(-3, order)[..., :3, :]  # (..., K, 3, 4)
+    if return_rotations:
+        return frames[..., 3], frames[..., :3]
+    return frames[..., 3]
+
+
+class ForwardKinematics(nn.Module):
+    """``nn.Module`` wrapper holding the bone offsets (optionally learnable per-bone scales)."""
+
+    def __init__(self, skeleton: Skeleton | None = None, learn_bone_lengths: bool = False):
+        super().__init__()
+        skeleton = skeleton or Skeleton()
+        self.register_buffer("base_offsets", torch.as_tensor(skeleton.offsets, dtype=torch.float32))
+        self.log_scale = nn.Parameter(torch.zeros(N_KEYPOINTS, 1), requires_grad=learn_bone_lengths)
+
+    @property
+    def offsets(self) -> torch.Tensor:
+        return self.base_offsets * self.log_scale.exp()
+
+    def forward(self, q: torch.Tensor, keypoints: tuple[int, ...] | None = None) -> torch.Tensor:
+        """q (..., 67) -> keypoints (..., 26, 3), or (..., len(keypoints), 3) for a subset."""
+        return forward_kinematics(q, self.offsets.to(q.dtype), keypoints=keypoints)

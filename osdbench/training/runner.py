@@ -1,0 +1,340 @@
+"""``osdbench run``: train one ablation row if needed, evaluate it on the test split, write results.
+
+Writes ``runs/<name>/seed<k>/``: ``config.yaml``, ``metrics.json`` (mean/std per metric, parameter
+count, training time, config hash, code version), ``per_sequence.csv`` (one row per test window), CSV
+logs and checkpoints. Trained weights are reused when the training config *and* the code version are
+unchanged: from the run's own ``checkpoints/final.ckpt``, or from ``runs/trained/`` where another row or
+ablation trained the same config (``weights_from`` in ``metrics.json`` says so).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import shutil
+import logging
+import subprocess
+import time
+import warnings
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from osdbench.plumbing.config import compose
+from osdbench.data.datamodule import MotionDataModule
+from osdbench.data.datasets import config_hash
+from osdbench.training.evaluate import evaluate, summarize
+from osdbench.training.lightning_module import NonFiniteLossError, OSDModule
+from osdbench.method.model import count_parameters
+from osdbench.plumbing import outputs
+
+log = logging.getLogger("osdbench.run")
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit() -> str:
+    """HEAD of the checkout this process started from (+ "-dirty" with uncommitted changes to tracked files
+    outside ``reports/``, which the jobs themselves rewrite).
+
+    Cached at first use, so a long sweep records the code it is running, not a later HEAD.
+    """
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True, cwd=here).stdout.strip()
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                                text=True, check=True, cwd=here).stdout.splitlines()
+        dirty = [line for line in status if not line[3:].startswith("reports/")]  # our own outputs don't count
+        return head + ("-dirty" if dirty else "")
+    except Exception:  # noqa: BLE001 - not a git checkout (installed wheel)
+        return "unknown"
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """What results depend on besides the config: :func:`git_commit`, and for a dirty checkout a hash of
+    its uncommitted changes (tracked files outside ``reports/``). Trained weights are reused, and a sweep's
+    trials resumed, only under the same code version; "unknown" outside a git checkout.
+
+    A sweep pins it for its workers and jobs in ``OSDBENCH_CODE_VERSION`` (they must all name one study)."""
+    pinned = os.environ.get("OSDBENCH_CODE_VERSION")
+    if pinned:
+        return pinned
+    commit = git_commit()
+    if not commit.endswith("-dirty"):
+        return commit
+    here = Path(__file__).resolve().parent
+    try:
+        diff = subprocess.run(["git", "diff", "HEAD", "--", ".", ":(exclude)reports"], capture_output=True,
+                              check=True, cwd=here.parent).stdout
+    except Exception:  # noqa: BLE001
+        return commit
+    return f"{commit}-{hashlib.sha256(diff).hexdigest()[:8]}"
+
+
+def run_dir(cfg) -> Path:
+    return Path(cfg.runs_dir) / str(cfg.name) / f"seed{int(cfg.seed)}"
+
+
+def training_hash(cfg) -> str:
+    """Hash of everything that changes the trained weights."""
+    return config_hash(cfg.dataset, cfg.observation, cfg.filter, cfg.dynamics, cfg.model, cfg.trainer,
+                       cfg.get("character", {}), {"seed": int(cfg.seed)})
+
+
+def trained_store(cfg, thash: str) -> Path | None:
+    """``runs/trained/<training hash>-<code version>/``: the trained weights of one training config under
+    one code version, shared by every row of every ablation that trains the same thing (Tables 3, 4 and 5
+    all train OSDCap on the default config: it is trained once per seed). None outside a git checkout."""
+    version = code_version()
+    if version == "unknown":
+        return None
+    tag = hashlib.sha256(version.encode()).hexdigest()[:8]
+    return Path(cfg.runs_dir) / "trained" / f"{thash}-{tag}"
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    """dst becomes src's content, atomically (a hard link where the filesystem allows, else a copy)."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(src, tmp)
+    except OSError:
+        shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+#: logger= -> (the package its Lightning logger needs, the extra that installs it)
+LOGGERS = {"csv": (None, None), "tensorboard": ("tensorboard", "tracking"), "mlflow": ("mlflow", "tracking")}
+
+
+def make_logger(cfg, out: Path):
+    """The Lightning logger of ``cfg.logger``: ``csv`` -> ``<run>/logs/metrics.csv``; ``tensorboard`` ->
+    event files in ``<run>/tensorboard/`` (``tensorboard --logdir runs``); ``mlflow`` -> :func:`mlflow_uri`
+    (experiment = the run's name, run = seed<k>). A missing package is one line naming the extra to install."""
+    import importlib.util
+
+    from osdbench.plumbing.config import ConfigError
+
+    kind = str(cfg.get("logger", "csv"))
+    if kind not in LOGGERS:
+        raise ConfigError(f"logger must be one of {', '.join(LOGGERS)}, got {kind!r}")
+    package, extra = LOGGERS[kind]
+    if package and importlib.util.find_spec(package) is None:
+        raise ConfigError(f'logger={kind} needs the {package} package: pip install -e ".[{extra}]"')
+    from lightning.pytorch import loggers
+
+    if kind == "tensorboard":
+        return loggers.TensorBoardLogger(str(out), name="tensorboard", version="", default_hp_metric=False)
+    if kind == "mlflow":
+        return loggers.MLFlowLogger(experiment_name=str(cfg.name), run_name=f"seed{int(cfg.seed)}",
+                                    tracking_uri=mlflow_uri(cfg))
+    return loggers.CSVLogger(str(out), name="logs", version="")
+
+
+def mlflow_uri(cfg) -> str:
+    """MLflow's tracking store for ``logger=mlflow``: ``sqlite:///<runs_dir>/mlflow.db`` (MLflow 3 has put its
+    file store in maintenance mode), viewed with ``mlflow ui --backend-store-uri sqlite:///runs/mlflow.db``."""
+    Path(cfg.runs_dir).mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{(Path(cfg.runs_dir) / 'mlflow.db').resolve()}"
+
+
+def resolve_threads(cfg) -> int:
+    """``threads``: auto = 1 (one frame of the loop is hundreds of small ops: a second thread only adds
+    synchronisation -- measured in the README's Performance section), or the integer given."""
+    n = cfg.get("threads", "auto")
+    return 1 if str(n) == "auto" else int(n)
+
+
+def _device(cfg) -> str:
+    dev = str(cfg.device)
+    if dev == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if dev == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device=cuda but no CUDA device is available; use device=cpu or device=auto")
+    return dev
+
+
+def _checkpoint_io():
+    """Lightning's checkpoint writer through :func:`osdbench.plumbing.outputs.atomic_write`: a full disk or an
+    unwritable folder leaves no truncated ``.ckpt`` and gives one line naming the path."""
+    from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+    class AtomicCheckpointIO(TorchCheckpointIO):
+        def save_checkpoint(self, checkpoint, path, storage_options=None):
+            outputs.atomic_write(path, lambda tmp: torch.save(checkpoint, tmp))
+
+    return AtomicCheckpointIO()
+
+
+def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: bool = True,
+          callbacks: list | None = None, observers: list | None = None) -> float:
+    """Fit with Lightning; returns the training wall time in seconds. ``callbacks`` may steer training
+    (pruning: they turn validation on); ``observers`` only watch it (progress reports)."""
+    import lightning as L
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning.pytorch.utilities.rank_zero"):
+        logging.getLogger(name).setLevel(logging.WARNING)  # Lightning resets these to INFO on import
+    t = cfg.trainer
+    ckpt_dir = out / "checkpoints"
+    ckpt_cb = [ModelCheckpoint(dirpath=ckpt_dir, filename="epoch{epoch}", save_last=True,
+                                 auto_insert_metric_name=False)]
+    callbacks_extra = list(callbacks or [])
+    callbacks = ckpt_cb + callbacks_extra + list(observers or [])
+    validate = bool(t.get("validate", False)) or bool(callbacks_extra)
+    dev = _device(cfg)
+    trainer = L.Trainer(
+        max_epochs=int(t.max_epochs), accelerator="gpu" if dev == "cuda" else "cpu", devices=1,
+        gradient_clip_val=float(t.grad_clip), deterministic=bool(t.deterministic),
+        logger=make_logger(cfg, out), callbacks=callbacks,
+        enable_progress_bar=progress, log_every_n_steps=int(t.log_every_n_steps),
+        limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0,
+        limit_val_batches=1.0 if validate else 0,
+        enable_model_summary=False, plugins=[_checkpoint_io()],
+    )
+    last = ckpt_dir / "last.ckpt"
+    t0 = time.perf_counter()
+    try:
+        trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.exists() else None)
+    except SystemExit:
+        # Lightning turns Ctrl-C into sys.exit(1) and ignores SIGINT from then on: restore both, so the
+        # CLI prints "interrupted ... run the same command again to resume" and exits 130
+        if trainer.interrupted:
+            import signal
+
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            raise KeyboardInterrupt from None
+        raise
+    except NonFiniteLossError as e:
+        path = ckpt_dir / "nonfinite.ckpt"
+        trainer.save_checkpoint(str(path))
+        raise NonFiniteLossError(f"{e}; checkpoint kept at {path}") from None
+    elapsed = time.perf_counter() - t0
+    trainer.save_checkpoint(str(ckpt_dir / "final.ckpt"))
+    return elapsed
+
+
+def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | None = None,
+        on_progress=None) -> dict:
+    """Train (when the row has learnable parts and no matching checkpoint) and evaluate one row.
+
+    ``on_progress(dict)``, when given, hears the training's epoch and step (:class:`osdbench.plumbing.progress.
+    TrialProgress`) and ``{"phase": "evaluating"}`` before the evaluation."""
+    import lightning as L
+
+    warnings.filterwarnings("ignore", ".*does not have many workers.*")
+    warnings.filterwarnings("ignore", ".*LeafSpec.*")
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    out = run_dir(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    outputs.write_text(out / "config.yaml", OmegaConf.to_yaml(cfg))
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    module = OSDModule(cfg)
+    n_params = count_parameters(module.system)
+    thash = training_hash(cfg)
+    final = out / "checkpoints" / "final.ckpt"
+    meta_path = out / "train.json"
+    train_time = 0.0
+    version = code_version()
+    reused_from = None
+    if module.system.trainable and not bool(cfg.get("eval_only", False)):
+        prev = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        same = prev.get("hash") == thash and prev.get("code_version") == version
+        store = trained_store(cfg, thash)
+        shared = store / "final.ckpt" if store is not None else None
+        if not (final.exists() and same) and shared is not None and shared.exists() and not callbacks:
+            _link_or_copy(shared, final)  # another row (or ablation) trained exactly this already
+            prev = json.loads((store / "train.json").read_text())
+            outputs.write_text(meta_path, json.dumps(prev))
+            reused_from, same = str(store), True
+        if final.exists() and same:
+            module.load_state_dict(torch.load(final, map_location="cpu", weights_only=False)["state_dict"])
+            train_time = float(prev.get("train_time_s", 0.0))
+            log.info("reusing trained weights %s", reused_from or final)
+        else:
+            if not same and (out / "checkpoints").exists():
+                for f in (out / "checkpoints").glob("*.ckpt"):
+                    f.unlink()  # stale checkpoints of another config or code version must not be resumed
+            observers = []
+            if on_progress is not None:
+                from osdbench.plumbing.progress import TrialProgress
+
+                observers.append(TrialProgress(on_progress))
+            train_time = train(cfg, module, dm, out, progress, callbacks, observers)
+            meta = {"hash": thash, "code_version": version, "train_time_s": train_time}
+            outputs.write_text(meta_path, json.dumps(meta))
+            if shared is not None:
+                _link_or_copy(final, shared)
+                outputs.write_text(store / "train.json", json.dumps(meta))
+    module.system.to("cpu")
+    if on_progress is not None:
+        on_progress({"phase": "evaluating"})
+    test_set, eval_name = dm.test_set, str(cfg.dataset.name)
+    if cfg.get("eval_dataset"):  # e.g. train on synthetic, evaluate on the real CMU clips (out of domain)
+        eval_name = str(cfg.eval_dataset)
+        ecfg = cfg.copy()
+        ecfg.dataset = compose([f"dataset={eval_name}", f"profile={cfg.get('profile_name', 'default')}"]).dataset
+        edm = MotionDataModule(ecfg)
+        edm.setup()
+        test_set = edm.test_set
+    t0 = time.perf_counter()
+    df, _ = evaluate(module.system, test_set, batch_size=int(cfg.trainer.batch_size),
+                     from_frame=int(cfg.get("eval_from_frame", 1)))
+    eval_time = time.perf_counter() - t0
+    summary = summarize(df)
+    result = {
+        "name": str(cfg.name), "seed": int(cfg.seed), "dataset": eval_name, "train_dataset": str(cfg.dataset.name),
+        "profile": str(cfg.get("profile_name", "?")), "filter": str(cfg.filter.name),
+        "dynamics": str(cfg.dynamics.name), "online": bool(module.system.online), "n_params": n_params,
+        "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),
+        "metrics": summary, "config_hash": thash, "git_commit": git_commit(),
+        "code_version": version, "weights_from": reused_from,
+    }
+    outputs.write_table(df, out / "per_sequence.csv", index=False)
+    outputs.write_text(out / "metrics.json", json.dumps(result, indent=2))
+    if print_table:
+        print(format_result(result))
+    return result
+
+
+def load_system(run: str | Path, compile: bool = False):
+    """The trained ``OSDSystem`` of a run directory (``runs/<name>/seed<k>/``), in eval mode, on the CPU.
+
+    Built from the run's ``config.yaml`` and ``checkpoints/final.ckpt``; ``compile=True`` sets the
+    ``compile`` option (torch.compile of the loop step). For frame-by-frame use wrap it in
+    ``osdbench.method.system.OnlineTracker``.
+    """
+    from osdbench.method.system import OSDSystem
+
+    run = Path(run)
+    cfg_path, ckpt = run / "config.yaml", run / "checkpoints" / "final.ckpt"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{cfg_path}: no run config here; pass a runs/<name>/seed<k>/ directory "
+                                "written by `osdbench run` or `osdbench sweep`")
+    cfg = OmegaConf.load(cfg_path)
+    cfg.compile = bool(compile)
+    system = OSDSystem(cfg)
+    if system.trainable:
+        if not ckpt.exists():
+            raise FileNotFoundError(f"{ckpt}: this row has trained parts but no final checkpoint; run "
+                                    "`osdbench run` with the same overrides to train it")
+        state = torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"]
+        system.load_state_dict({k.removeprefix("system."): v for k, v in state.items()})
+    return system.eval()
+
+
+def format_result(result: dict) -> str:
+    m = result["metrics"]
+    head = (f"{result['name']} (seed {result['seed']}, {result['dataset']}, profile {result['profile']}, "
+            f"{result['n_params']:,} params, train {result['train_time_s']:.0f}s, "
+            f"{result['n_test_windows']} test windows)")
+    lines = [head, f"{'metric':<10} {'mean':>10} {'std':>10}"]
+    for k, v in m.items():
+        lines.append(f"{k:<10} {v['mean']:>10.2f} {v['std']:>10.2f}")
+    return "\n".join(lines)

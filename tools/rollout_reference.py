@@ -1,0 +1,157 @@
+"""Behaviour-preservation check for refactors: a 12-frame rollout of every ablation row, before vs after.
+
+    python tools/rollout_reference.py write /tmp/rollouts.pt     # on the code before the change
+    python tools/rollout_reference.py check /tmp/rollouts.pt     # on the code after it
+
+``write`` builds every distinct row of ``configs/ablation/*.yaml`` (plus a few variants the tables do
+not reach) at the smoke profile, perturbs every parameter with seeded noise (so no path sits at an
+initial value that hides a change), rolls 4 windows of the smoke test split for 12 frames with two frames
+missing in half the batch, and stores overrides, weights and outputs. ``check`` rebuilds each row from the
+stored overrides (renamed through :data:`KEY_RENAMES` where a key has moved), loads the stored weights
+(parameter names through :data:`PARAM_RENAMES`) and prints the largest relative difference per row; it
+exits 1 if any exceeds ``--tol`` (1e-6).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+import torch
+import yaml
+
+#: override keys that moved: old prefix -> new prefix (regular expressions on the key, left of '=')
+KEY_RENAMES: dict[str, str] = {}
+#: parameter / buffer names that moved: old name pattern -> new (regular expressions)
+PARAM_RENAMES: dict[str, str] = {}
+
+EXTRA_ROWS = [
+    ["filter=kalmannet", "dynamics=pd_inertia_bias", "model.feed_mass_matrix=true"],
+    ["filter=kalmannet", "dynamics=pd", "model.feed_mass_matrix=true", "model.state_input=compact"],
+    ["filter=none", "dynamics=pd", "dynamics.substep_error=fixed", "dynamics.reset_mode=ours"],
+    ["filter=kalmannet", "dynamics=pd_inertia_bias", "dynamics.contact_jacobian=pinocchio"],
+    ["filter=classical_kf", "filter.ratio=1", "dynamics=pd_inertia_bias", "dynamics.joint_control=torque"],
+    ["filter=classical_kf", "filter.ratio=1", "dynamics=pd", "dynamics.joint_control=torque",
+     "dynamics.torque_scaling=total_mass", "dynamics.quat_mode=exp"],
+    ["filter=gaussian", "dynamics=pd_inertia_bias"],
+    ["filter=one_euro", "dynamics=pd_inertia_bias"],
+]
+FRAMES = 12
+
+
+def rows() -> list[list[str]]:
+    """Every distinct override list of the ablation YAMLs, then :data:`EXTRA_ROWS`."""
+    root = Path(__file__).resolve().parents[1] / "configs" / "ablation"
+    seen, out = set(), []
+    for path in sorted(root.glob("*.yaml")):
+        for row in yaml.safe_load(path.read_text())["rows"]:
+            ov = [o for o in row["overrides"] if not o.startswith("observation.")]
+            if tuple(ov) not in seen:
+                seen.add(tuple(ov))
+                out.append(ov)
+    for ov in EXTRA_ROWS:
+        if tuple(ov) not in seen:
+            seen.add(tuple(ov))
+            out.append(ov)
+    return out
+
+
+def rename_override(ov: str) -> str:
+    key, _, value = ov.partition("=")
+    for old, new in KEY_RENAMES.items():
+        key = re.sub(old, new, key)
+    return f"{key}={value}"
+
+
+def rename_params(sd: dict) -> dict:
+    out = {}
+    for name, v in sd.items():
+        for old, new in PARAM_RENAMES.items():
+            name = re.sub(old, new, name)
+        out[name] = v
+    return out
+
+
+def _inputs(cache: str) -> tuple[torch.Tensor, torch.Tensor]:
+    from osdbench.plumbing.config import compose
+    from osdbench.data.datamodule import MotionDataModule
+
+    dm = MotionDataModule(compose(["profile=smoke", f"cache_dir={cache}"]))
+    dm.setup()
+    obs = dm.test_set.tensors["observation"][:4, :FRAMES].clone()
+    valid = torch.ones(obs.shape[:2], dtype=obs.dtype)
+    valid[::2, 5] = 0.0
+    valid[::2, 8] = 0.0
+    return obs, valid
+
+
+def _system(overrides: list[str], cache: str):
+    from osdbench.plumbing.config import compose
+    from osdbench.method.system import OSDSystem
+
+    return OSDSystem(compose(["profile=smoke", f"cache_dir={cache}", *overrides])).eval()
+
+
+def _rollout(system, obs, valid) -> dict[str, torch.Tensor]:
+    with torch.no_grad():
+        return {k: v.detach().clone() for k, v in system.rollout(obs.to(torch.float32), valid).items()}
+
+
+def write(path: str, cache: str) -> None:
+    obs, valid = _inputs(cache)
+    store = {"obs": obs, "valid": valid, "rows": []}
+    for i, ov in enumerate(rows()):
+        torch.manual_seed(1000 + i)
+        system = _system(ov, cache)
+        with torch.no_grad():
+            for p in system.parameters():
+                p.add_(0.01 * torch.randn_like(p))
+        store["rows"].append({"overrides": ov, "state_dict": {k: v.clone() for k, v in system.state_dict().items()},
+                              "out": _rollout(system, obs, valid)})
+        print(f"{i:3d} {' '.join(ov)}")
+    torch.save(store, path)
+    print(f"wrote {len(store['rows'])} rows to {path}")
+
+
+def check(path: str, cache: str, tol: float) -> int:
+    store = torch.load(path, weights_only=False)
+    worst_all = 0.0
+    bad = 0
+    for i, row in enumerate(store["rows"]):
+        ov = [rename_override(o) for o in row["overrides"]]
+        system = _system(ov, cache)
+        system.load_state_dict(rename_params(row["state_dict"]), strict=True)
+        out = _rollout(system, store["obs"], store["valid"])
+        worst = 0.0
+        if set(out) != set(row["out"]):
+            print(f"{i:3d} outputs differ: {sorted(out)} vs {sorted(row['out'])}")
+            bad += 1
+            continue
+        for k, ref in row["out"].items():
+            scale = ref.abs().max().clamp_min(1e-12)
+            worst = max(worst, float((out[k] - ref).abs().max() / scale))
+        worst_all = max(worst_all, worst)
+        flag = "" if worst <= tol else "  <-- DIFFERS"
+        bad += worst > tol
+        print(f"{i:3d} max rel diff {worst:.2e}  {' '.join(ov)}{flag}")
+    print(f"{len(store['rows'])} rows, largest relative difference {worst_all:.2e}, {bad} above {tol:g}")
+    return 1 if bad else 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("mode", choices=("write", "check"))
+    ap.add_argument("path")
+    ap.add_argument("--cache", default="/tmp/osdbench_rollout_cache")
+    ap.add_argument("--tol", type=float, default=1e-6)
+    a = ap.parse_args(argv)
+    if a.mode == "write":
+        write(a.path, a.cache)
+        return 0
+    return check(a.path, a.cache, a.tol)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
