@@ -124,13 +124,13 @@ def test_resample_and_windows():
     assert r.n_frames == 50 and np.allclose(r.q[1, 0], 5.02)
     r2 = resample(s, 30.0)  # non-integer ratio: interpolation
     assert np.allclose(r2.q[:, 0], 5.0 + np.arange(r2.n_frames) / 30.0 * 0.5)
-    w = make_windows([r], window=20, stride=10)
+    w = make_windows([r], window=20, stride=10, align="window")
     assert w["q"].shape == (4, 20, 67) and w["keypoints"].shape == (4, 20, 26, 3)
     assert np.allclose(w["q"][:, 0, 0], 0.0)  # first-frame root at the origin
     assert np.allclose(w["keypoints"][1, 0, :, 0], 0.0)
     assert np.allclose(w["q"][2, 5, 0], 0.1)
     with pytest.raises(ValueError, match="lower dataset.window"):
-        make_windows([r], window=80, stride=10)
+        make_windows([r], window=80, stride=10, align="window")
 
 
 def _drifting_recording(t=60):
@@ -166,7 +166,7 @@ def test_valid_mask_roundtrips_and_defaults(tmp_path):
     save_sequences(tmp_path / "v.npz", [seq, _drifting_recording(5)])
     a, b = load_sequences(tmp_path / "v.npz")
     assert a.valid.tolist() == seq.valid.tolist() and b.valid.tolist() == [1.0] * 5
-    w = make_windows([a], 5, 5)
+    w = make_windows([a], 5, 5, "window")
     assert w["valid"].tolist() == [[1, 1, 0, 0, 1], [1] * 5]
     seq.valid = np.full(10, 2.0)
     with pytest.raises(DataError, match="field 'valid': expected a 0/1 mask"):
@@ -178,7 +178,7 @@ def test_missing_observation_means_no_kalman_update():
     from osdbench.plumbing.config import compose
     from osdbench.method.system import OSDSystem
 
-    system = OSDSystem(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1"])).eval()
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1"])).eval()
     t = 8
     q = torch.as_tensor(_drifting_recording(t).observation, dtype=torch.float32)[None]
     obs = q.clone()

@@ -37,10 +37,11 @@ def test_authors_gain_input_reads_last_frames_innovation():
 
 def test_both_forms_build_and_step(smoke_windows):
     obs = torch.as_tensor(smoke_windows[:2, :6]).float()
-    for over in (["model.state_input=authors", "filter.gain_input=authors", "filter.innovation=product"],
-                 ["model.state_input=compact", "filter.gain_input=compact", "filter.innovation=linear"],
-                 ["model.state_input=compact", "filter.gain_input=authors", "filter.innovation=product"]):
-        sysm = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias", *over])).eval()
+    for over in (["model.state_input=authors", "model.gain_input=authors", "model.innovation=product"],
+                 ["model.state_input=compact", "model.gain_input=compact", "model.innovation=linear"],
+                 ["model.state_input=compact", "model.gain_input=authors", "model.innovation=product"]):
+        cfg = compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias", *over])
+        sysm = OSDSystem.from_config(cfg).eval()
         with torch.no_grad():
             out = sysm.rollout(obs)
         assert out["q"].shape == obs.shape and torch.isfinite(out["q"]).all(), over

@@ -1,5 +1,6 @@
 """Filters against filterpy / scipy run independently, and the no-look-ahead property of online rows."""
 
+import components
 import numpy as np
 import pytest
 import torch
@@ -79,7 +80,8 @@ def test_gaussian_and_median_match_scipy(rng):
 
 def test_kalmannet_initial_gain_diagonal():
     n_features = 349 + 4 * 67  # the authors' gain input (osdbench/core/features.py)
-    f = FILTERS.build({"name": "kalmannet", "feature_dim": n_features, "embedding_dim": 16, "gru_size": 8})
+    f = components.filter_("kalmannet", feature_dim=n_features, embedding_dim=16, gru_size=8,
+                           reads_mass_matrix=False)
     f.eval()  # dropout (training only) off: the gain used at inference
     h = f.init_gain_state(4, "cpu", torch.float32)
     k, _ = f.gain(torch.randn(4, n_features), torch.randn(4, 16), h, 0)
@@ -134,11 +136,12 @@ ONLINE_ROWS = [
 @pytest.mark.parametrize("row", ONLINE_ROWS, ids=lambda r: "+".join(o.split("=")[1] for o in r))
 def test_online_rows_do_not_look_ahead(row, smoke_windows):
     """Changing observations after frame k must leave outputs 0..k bit-identical (rollout and tracker)."""
-    from osdbench.method.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
 
     torch.manual_seed(0)
     cfg = compose(["profile=smoke"] + row)
-    system = OSDSystem(cfg).eval()
+    system = OSDSystem.from_config(cfg).eval()
     obs = smoke_windows[:2, :12]
     changed = obs.clone()
     k = 6
@@ -154,9 +157,10 @@ def test_online_rows_do_not_look_ahead(row, smoke_windows):
 
 
 def test_offline_filters_refuse_online_tracking():
-    from osdbench.method.system import ConfigurationError, OnlineTracker, OSDSystem
+    from osdbench.method.system import ConfigurationError, OSDSystem
+    from osdbench.method.tracker import OnlineTracker
 
-    system = OSDSystem(compose(["profile=smoke", "filter=gaussian", "dynamics=none"]))
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=gaussian", "dynamics=none"]))
     with pytest.raises(ConfigurationError, match="offline"):
         OnlineTracker(system)
 
@@ -165,7 +169,7 @@ def test_fusing_filter_needs_dynamics():
     from osdbench.method.system import ConfigurationError, OSDSystem
 
     with pytest.raises(ConfigurationError, match="needs dynamics"):
-        OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=none"]))
+        OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=none"]))
 
 
 def test_classical_kf_gain_far_beyond_the_recorded_schedule():
@@ -208,5 +212,5 @@ def test_rts_matches_filterpy_smoother_per_coordinate(rng):
     np.testing.assert_allclose(y[1, :, 40], expected, atol=1e-10)
     still = rest[:1].clone()
     still[0, :, 0] = 0.7  # a constant passes unchanged (the prior's zero velocity agrees with it)
-    out = FILTERS.build({"name": "rts"}).preprocess(still)
+    out = components.filter_("rts").preprocess(still)
     np.testing.assert_allclose(out[0, :, 0].numpy(), 0.7, atol=1e-12)

@@ -26,7 +26,7 @@ from osdbench.plumbing.config import ConfigError, compose
     ("device=tpu", "device"), ("filter=median filter.kernel=4", "filter.kernel"),
     ("n_workers=0", "n_workers"), ("n_workers=many", "n_workers"), ("threads=0", "threads"), ("logger=wandb", "logger"),
     ("launcher=slurm launcher.workers=0", "launcher.workers"), ("model.state_input=full", "model.state_input"),
-    ("filter.innovation=quat", "filter.innovation"),
+    ("model.innovation=quat", "model.innovation"),
 ])
 def test_bad_config_values_name_the_key_and_exit_2(override, key, capsys):
     assert main(["config", *override.split()]) == 2
@@ -84,14 +84,15 @@ def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(
     ordinary tensors, so autograd through the same system afterwards still works."""
     from osdbench.speed import symmetric_fold
     from osdbench.simulators import kinematics
-    from osdbench.method.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
 
-    assert OSDSystem(compose(["profile=smoke", "filter=kalmannet", "compile=true"])).compiled
+    assert OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "compile=true"])).compiled
     kinematics._PLANS.clear()
     symmetric_fold._INDICES.clear()
     state._CONVERTED.clear()
     torch.manual_seed(0)
-    system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
                                 "model.feed_mass_matrix=true"]))
     assert not system.compiled
     tracker = OnlineTracker(system)
@@ -109,9 +110,10 @@ def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(
 @pytest.mark.parametrize("filt, dyn", [("kalmannet", "pd_inertia_bias"), ("classical_kf", "pd_inertia_bias"),
                                        ("kin_only_kf", "none")])
 def test_tracker_treats_bad_frames_as_missing(filt, dyn):
-    from osdbench.method.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
 
-    tracker = OnlineTracker(OSDSystem(compose(["profile=smoke", f"filter={filt}", f"dynamics={dyn}"])))
+    tracker = OnlineTracker(OSDSystem.from_config(compose(["profile=smoke", f"filter={filt}", f"dynamics={dyn}"])))
     rng = np.random.default_rng(0)
     base = state.identity_q(1, dtype=torch.float32)[0]
     base[2] = 0.9

@@ -3,6 +3,8 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+
+import components
 import torch
 
 from osdbench.core import state
@@ -173,16 +175,18 @@ def test_pool_inverse_is_the_inverse_of_the_regularised_mass_matrix(character, r
 
 def test_step_with_pinocchio_inverse_equals_the_cholesky_one():
     """The dynamics' velocity update with (M + eps I)^-1 from the priors equals the one that factorises M."""
-    from osdbench.simulators.dynamics import PDDynamics
-
-    dyn = PDDynamics(joint_control="authors", inertia_bias=True).double()
+    # (the constructor defaults this test was written with: kp ceilings [30, 14, 1.9], fixed sub-step error,
+    # exponential quaternion integration, h at the full velocity)
+    dyn = components.dynamics("pd_inertia_bias", "dynamics.gains.kp_ceiling=[30,14,1.9]",
+                              "dynamics.integration.substep_error=fixed", "dynamics.integration.quat_mode=exp",
+                              "dynamics.priors.bias_velocity_scale=1.0").double()
     g = torch.Generator().manual_seed(0)
     q = state.identity_q(2, dtype=torch.float64)
     q[:, 6:66] = 0.3 * torch.randn(2, 60, generator=g, dtype=torch.float64)
     q[:, 3:6], q[:, 66] = torch.tensor([0.2, -0.1, 0.3]), 0.9
     q = state.normalize_root_quat(q)
     qd = 0.2 * torch.randn(2, 66, generator=g, dtype=torch.float64)
-    m, h, _, m_inv = dyn.step_priors(dyn.host_state(q, qd))
+    m, h, _, m_inv = dyn.priors.step(dyn.priors.host_state(q, qd))
     kp, kd = dyn.gains(torch.randn(2, 132, generator=g, dtype=torch.float64))
     lam = torch.randn(2, 66, generator=g, dtype=torch.float64)
     m_bias = 1e-3 * torch.randn(2, 66, 66, generator=g, dtype=torch.float64)
@@ -192,16 +196,15 @@ def test_step_with_pinocchio_inverse_equals_the_cholesky_one():
     ref = dyn.velocity_update(q, target, qd, kp, kd, m, h, lam, m_bias, 0.04)
     for a, b in zip(ours, ref):
         assert torch.allclose(a, b, rtol=1e-8, atol=1e-8)
-    assert torch.allclose(m_inv, torch.linalg.inv(m + dyn.eps * torch.eye(66, dtype=torch.float64)), atol=1e-9)
+    assert torch.allclose(m_inv, torch.linalg.inv(m + dyn.priors.eps * torch.eye(66, dtype=torch.float64)), atol=1e-9)
     wrong = dyn.velocity_update(q, target, qd, kp, kd, m, h, lam, m_bias, 0.04, m_inv=2 * m_inv)
     assert not torch.allclose(wrong[0], ref[0], rtol=1e-3)  # the given inverse is the one applied
 
 
 def test_gains_are_the_group_ceilings_times_a_sigmoid():
     """kp, kd from the PD head's (B, 132) output, hand-worked: ceiling of the dof's group x sigmoid(x / T)."""
-    from osdbench.simulators.dynamics import PDDynamics
-
-    dyn = PDDynamics(kp_ceiling=(30.0, 14.0, 1.9), kd_ceiling=(1.5, 0.1, 0.05), gain_temperature=2.0)
+    dyn = components.dynamics("pd", "dynamics.gains.kp_ceiling=[30,14,1.9]", "dynamics.gains.kd_ceiling=[1.5,0.1,0.05]",
+                              "dynamics.gains.temperature=2.0")
     raw = torch.zeros(1, 132)
     raw[0, 0], raw[0, 66 + 10] = 2.0, -4.0  # kp of root x; kd of a joint
     kp, kd = dyn.gains(raw)
@@ -263,15 +266,13 @@ def test_authors_inertia_convention_on_the_mass_matrix():
 def test_authors_dynamics_fall_like_pinocchio_aba():
     """joint_control=authors, no PD, no contact, at rest: qdd = M^-1 clamp(-h) = Pinocchio's forward
     dynamics (ABA) under gravity; at the identity root rotation and zero velocity the frames coincide."""
-    from osdbench.simulators.dynamics import PDDynamics
-
-    dyn = PDDynamics(joint_control="authors", mass_regularization=0.0)
+    dyn = components.dynamics("pd", "dynamics.priors.mass_regularization=0.0")
     q = state.identity_q(1, dtype=torch.float64)
     q[0, 2] = 0.9
     qd = torch.zeros(1, 66, dtype=torch.float64)
-    m, h = dyn.priors(dyn.host_state(q, qd))
+    m, h = dyn.priors.mass_and_bias(dyn.priors.host_state(q, qd))
     zero = torch.zeros(1, 66, dtype=torch.float64)
-    qdd = dyn.acceleration(zero, qd, zero, zero, m, h, zero, None)
+    qdd = dyn.law.acceleration(zero, qd, zero, zero, m, h, zero, None)
     model = dyn.character.model
     expect = pin.aba(model, model.createData(), state.to_pinocchio_q(q.numpy())[0], np.zeros(66), np.zeros(66))
     assert np.allclose(qdd.numpy()[0], expect, atol=1e-8)
@@ -287,7 +288,7 @@ def test_untrained_authors_loop_stays_bounded_on_the_smoke_set():
     cfg = compose(["profile=smoke"])
     dm = MotionDataModule(cfg)
     dm.setup()
-    system = OSDSystem(cfg).eval()
+    system = OSDSystem.from_config(cfg).eval()
     obs = dm.test_set.tensors["observation"][:8]
     with torch.no_grad():
         out = system.rollout(obs)

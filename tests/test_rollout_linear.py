@@ -149,7 +149,7 @@ def test_compiled_step_equals_eager():
     outs = []
     for compiled in ("false", "true"):
         torch.manual_seed(0)
-        system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", f"compile={compiled}"])).eval()
+        system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", f"compile={compiled}"])).eval()
         with torch.no_grad():
             outs.append(system.rollout(obs)["q"])
     assert torch.allclose(outs[0], outs[1], atol=1e-5)
@@ -166,7 +166,7 @@ def test_compiled_training_gradients_equal_eager():
     grads = []
     for compiled in ("false", "true"):
         torch.manual_seed(0)
-        system = OSDSystem(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+        system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
                                     "model.observation_noise=0", "filter.dropout=0.0",
                                     f"compile={compiled}"])).train()
         for _ in range(2):  # twice: the second call reuses the compiled graphs

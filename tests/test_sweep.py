@@ -56,6 +56,32 @@ def test_sweep_writes_table_4(uninterrupted):
         assert df[f"paper_{m}"].notna().all()
     assert (df.loc[df.row == "TRACE", "n_params"] == 0).all() and (df.loc[df.row == "OSDCap", "n_params"] > 0).all()
     assert sorted(_completed(uninterrupted)) == [(r, 0) for r in range(8)]
+    # values, not only names: the TRACE row is the observation itself, scored here by hand (numpy, the
+    # test windows' frames 1..T-1, root-aligned, the 17 evaluation joints) ...
+    trace = df.set_index("row").loc["TRACE"]
+    assert np.isclose(trace["mpjpe_mean"], _observation_mpjpe(uninterrupted), rtol=1e-4)
+    # ... and a kinematic Kalman filter smooths: lower acceleration error than the raw observation
+    assert df.set_index("row").loc["cKF_kin_only", "accel_mean"] < trace["accel_mean"]
+
+
+def _observation_mpjpe(tmp) -> float:
+    """MPJPE (mm) of the observation on the smoke test split, computed without osdbench's metrics."""
+    import torch
+
+    from osdbench.core.skeleton import EVAL_KEYPOINTS
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
+    from osdbench.simulators.kinematics import ForwardKinematics
+
+    dm = MotionDataModule(compose(["ablation=ckf_ratios", *TINY, f"cache_dir={tmp}/cache"]))
+    dm.setup()
+    tens = dm.test_set.tensors
+    with torch.no_grad():
+        pred = ForwardKinematics()(tens["observation"].float()).numpy()[:, 1:, list(EVAL_KEYPOINTS)]
+    gt = tens["keypoints"].numpy()[:, 1:, list(EVAL_KEYPOINTS)]
+    pred, gt = pred - pred[:, :, :1], gt - gt[:, :, :1]  # root-aligned per frame
+    per_window = np.linalg.norm(pred - gt, axis=-1).mean((1, 2))
+    return float(per_window.mean() * 1000)
 
 
 def test_report_renders(uninterrupted):
@@ -114,6 +140,14 @@ def test_tune_ckf_ratio_writes_best_params(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     best = yaml.safe_load((tmp_path / "reports" / "tune_ckf_ratio_smoke.yaml").read_text())
     assert 0.003 <= best["best_params"]["filter.ratio"] <= 300 and np.isfinite(best["best_value"])
+    # the written best is the study's minimum over its completed trials, not just a value in range
+    study = optuna.load_study(study_name=best["study"],
+                              storage=f"sqlite:///{(tmp_path / 'runs' / 'sweeps.db').resolve()}")
+    done = study.get_trials(states=(TrialState.COMPLETE,))
+    assert len(done) == 2 and done[0].params != done[1].params
+    argmin = min(done, key=lambda tr: tr.value)
+    assert best["best_value"] == pytest.approx(argmin.value) and best["best_params"] == pytest.approx(argmin.params)
+    assert best["best_value"] < max(tr.value for tr in done) or done[0].value == done[1].value
     assert best["split"].startswith("validation subject")  # never the test split
     assert (tmp_path / "reports" / "tune_ckf_ratio_smoke.png").stat().st_size > 1000
 

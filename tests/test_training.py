@@ -130,7 +130,8 @@ def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):
     from osdbench.data.datamodule import MotionDataModule
     from osdbench.training.lightning_module import OSDModule
     from osdbench.training.runner import load_system, run
-    from osdbench.method.system import OnlineTracker, OSDSystem
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
 
     cfg = _cfg(tmp_path, smoke_cache)
     res = run(cfg, progress=False, print_table=False)
@@ -148,7 +149,7 @@ def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):
         again = OnlineTracker(load_system(out)).system
         assert torch.equal(again.rollout(obs)["q"], ref)
         torch.manual_seed(123)
-        fresh = OSDSystem(cfg).eval()  # a freshly initialised system differs: the weights were really loaded
+        fresh = OSDSystem.from_config(cfg).eval()  # freshly initialised, it differs: the weights were really loaded
         assert not torch.equal(fresh.rollout(obs)["q"], ref)
     with pytest.raises(FileNotFoundError, match="config.yaml"):
         load_system(tmp_path / "nowhere")

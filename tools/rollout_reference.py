@@ -23,9 +23,26 @@ import torch
 import yaml
 
 #: override keys that moved: old prefix -> new prefix (regular expressions on the key, left of '=')
-KEY_RENAMES: dict[str, str] = {}
+KEY_RENAMES: dict[str, str] = {
+    # issue 27: PDDynamics built from one section per part; the loop's own choices in the model group
+    r"^dynamics\.(joint_control|torque_scaling|force_clamp)$": r"dynamics.control.\1",
+    r"^dynamics\.(kp_ceiling|kd_ceiling)$": r"dynamics.gains.\1",
+    r"^dynamics\.gain_temperature$": "dynamics.gains.temperature",
+    r"^dynamics\.learn_ceilings$": "dynamics.gains.learnable",
+    r"^dynamics\.contact_jacobian$": "dynamics.contacts.jacobian",
+    r"^dynamics\.grf_compensation$": "dynamics.contacts.grf_compensation",
+    r"^dynamics\.(substeps|substep_error|quat_mode|velocity_limit)$": r"dynamics.integration.\1",
+    r"^dynamics\.(mass_regularization|bias_velocity_scale)$": r"dynamics.priors.\1",
+    r"^dynamics\.prior_threads$": "dynamics.priors.threads",
+    r"^dynamics\.reset_mode$": "model.reset.rule",
+    r"^dynamics\.rotation_reset$": "model.reset.threshold",
+    r"^filter\.(innovation|gain_input)$": r"model.\1",
+}
 #: parameter / buffer names that moved: old name pattern -> new (regular expressions)
-PARAM_RENAMES: dict[str, str] = {}
+PARAM_RENAMES: dict[str, str] = {
+    r"^dynamics\.(log_kp_ceiling|log_kd_ceiling)$": r"dynamics.gains.\1",
+    r"^dynamics\.grf_compensation$": "dynamics.contacts.grf_compensation",
+}
 
 EXTRA_ROWS = [
     ["filter=kalmannet", "dynamics=pd_inertia_bias", "model.feed_mass_matrix=true"],
@@ -58,11 +75,15 @@ def rows() -> list[list[str]]:
     return out
 
 
-def rename_override(ov: str) -> str:
-    key, _, value = ov.partition("=")
+def rename_key(key: str) -> str:
     for old, new in KEY_RENAMES.items():
         key = re.sub(old, new, key)
-    return f"{key}={value}"
+    return key
+
+
+def rename_override(ov: str) -> str:
+    key, _, value = ov.partition("=")
+    return f"{rename_key(key)}={value}"
 
 
 def rename_params(sd: dict) -> dict:
@@ -91,7 +112,7 @@ def _system(overrides: list[str], cache: str):
     from osdbench.plumbing.config import compose
     from osdbench.method.system import OSDSystem
 
-    return OSDSystem(compose(["profile=smoke", f"cache_dir={cache}", *overrides])).eval()
+    return OSDSystem.from_config(compose(["profile=smoke", f"cache_dir={cache}", *overrides])).eval()
 
 
 def _rollout(system, obs, valid) -> dict[str, torch.Tensor]:

@@ -1,28 +1,29 @@
 # Meta-PD controller (eq. 7) + forward dynamics (eq. 1) with M^-1 from Pinocchio; contact forces (eq. 8).
-# Defaults: the authors' loop (main.py, common/utils.py, common/networks.py); see osdbench/simulators/dynamics.py.
+# Defaults: the authors' loop (main.py, common/utils.py, common/networks.py). Each section builds one part
+# (osdbench/simulators/dynamics.py lists them); these values are the only defaults: the constructors have none.
 name: pd
 inertia_bias: false
-joint_control: authors         # authors: qdd = (M^-1 + M^b) clamp(m_total (PD + lam') - h) | prescribed (ours before
-                               # parity: joints follow the PD acceleration, root by floating-base rows) | torque
-substeps: 2                    # the authors' two half-steps (dt/2)
-substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed
-quat_mode: linear              # root rotation integration: linear q + 0.5 (w x q) dt, normalised (authors) | exp
-# PD gains = ceiling * sigmoid(x / T), per group translation / rotation / joints, ceilings learnable. The
-# authors' code initialises [25, 12, 1.6] / [1.5, 0.1, 0.05] (the paper's text says kp [30, 14, 1.9]).
-# With joint_control=prescribed the gains are accelerations per unit error: use [900]*3 / [60]*3.
-kp_ceiling: [25.0, 12.0, 1.6]
-kd_ceiling: [1.5, 0.1, 0.05]
-gain_temperature: 1.0
-learn_ceilings: true
-force_clamp: [1500.0, 500.0, 100.0]   # per group: root translation / rotation / joints (authors)
-torque_scaling: mass_matrix    # joint_control=torque only: mass_matrix | total_mass
-grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors)
-bias_velocity_scale: 0.1       # h(q, s qd): the authors evaluate Coriolis/centrifugal terms at 0.1 qd
-reset_mode: authors            # authors: |yaw of the root innovation vs q_t| > rotation_reset -> the observation's
-                               # rotation and joints replaced by the prediction, qd zeroed | ours: rotation angle
-                               # vs the prediction, root rotation replaced, root spin zeroed
-rotation_reset: 1.6            # rad
-velocity_limit: 50.0           # |qd| clamp (m/s, rad/s), a safety net against divergence (not in the authors')
-contact_jacobian: predicted    # predicted (paper) | pinocchio (exact foot Jacobians)
-mass_regularization: 1.0e-4    # added to diag(M) before inversion (the authors invert M as is)
-prior_threads: 1               # threads for the Pinocchio priors
+control:                         # the force law (osdbench/simulators/force_laws.py)
+  joint_control: authors         # authors: qdd = (M^-1 + M^b) clamp(m_total (PD + lam') - h) | prescribed (ours
+                                 # before parity: joints follow the PD acceleration, root by floating-base rows) | torque
+  torque_scaling: mass_matrix    # joint_control=torque only: mass_matrix | total_mass
+  force_clamp: [1500.0, 500.0, 100.0]   # per group: root translation / rotation / joints (authors)
+gains:                           # PD gains = ceiling * sigmoid(x / T), per group translation / rotation / joints
+  # The authors' code initialises [25, 12, 1.6] / [1.5, 0.1, 0.05] (the paper's text says kp [30, 14, 1.9]).
+  # With control.joint_control=prescribed the gains are accelerations per unit error: use [900]*3 / [60]*3.
+  kp_ceiling: [25.0, 12.0, 1.6]
+  kd_ceiling: [1.5, 0.1, 0.05]
+  temperature: 1.0
+  learnable: true                # the ceilings are trained (authors)
+contacts:
+  jacobian: predicted            # predicted (paper: OSDNet's head) | pinocchio (exact foot Jacobians)
+  grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors' law only)
+integration:
+  substeps: 2                    # the authors' two half-steps (dt/2)
+  substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed
+  quat_mode: linear              # root rotation integration: linear q + 0.5 (w x q) dt, normalised (authors) | exp
+  velocity_limit: 50.0           # |qd| clamp (m/s, rad/s), a safety net against divergence (not in the authors')
+priors:                          # from Pinocchio, detached
+  mass_regularization: 1.0e-4    # added to diag(M) before inversion (the authors invert M as is)
+  bias_velocity_scale: 0.1       # h(q, s qd): the authors evaluate Coriolis/centrifugal terms at 0.1 qd
+  threads: 1                     # threads for the Pinocchio priors

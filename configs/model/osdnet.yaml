@@ -1,5 +1,6 @@
-# OSDNet: trunk of 3 FC layers (LayerNorm + LeakyReLU) and heads (PD gains, inertia bias, contacts,
-# foot forces, Jacobian). Sizes are set by the profile. Defaults: the authors' (common/networks.py, main.py).
+# OSDNet (trunk of 3 FC layers with LayerNorm + LeakyReLU; heads for PD gains, inertia bias, contacts, foot
+# forces, Jacobian) and the closed loop's own choices (osdbench/method/). Sizes are set by the profile.
+# Defaults: the authors' (common/networks.py, main.py).
 name: osdnet
 hidden: 256
 gru_size: 128                 # KalmanNet GRU size (appendix A)
@@ -12,3 +13,12 @@ learn_bone_lengths: true      # bone lengths trained (init: the Human3.6M averag
 complementary_alpha: 0.9      # low-pass (1 - a) prev + a obs on the observed joint angles (authors); null = off
 complementary_learnable: true
 observation_noise: 5.0e-3     # Gaussian noise on the observation in training (authors); 0 = off
+# the loop (osdbench/method/loop_rules.py, osdbench/core/features.py)
+gain_input: authors           # authors: the gain network reads [state vector, (M), last obs. diff & innovation,
+                              # evolution, update] | compact: [q, qd, evolution, update, innovation, obs. diff]
+innovation: product           # product: the authors' quaternion-product innovation and update | linear: raw 67-vector
+reset:                        # root-rotation failures of the observation
+  rule: authors               # authors: |yaw of the root innovation vs q_t| > threshold -> the observation's
+                              # rotation and joints replaced by the prediction, qd zeroed | ours: rotation angle
+                              # vs the prediction, root rotation replaced, root spin zeroed
+  threshold: 1.6              # rad

@@ -9,5 +9,5 @@ params:
   trainer.loss.w_p_filtered: {type: float, low: 0.1, high: 2.0, log: true}
   trainer.loss.w_p_predicted: {type: float, low: 0.1, high: 2.0, log: true}
   trainer.loss.w_acc: {type: float, low: 0.01, high: 1.0, log: true}
-  dynamics.kp_ceiling: {type: float_list, low: 100.0, high: 3000.0, log: true, size: 3}
+  dynamics.gains.kp_ceiling: {type: float_list, low: 100.0, high: 3000.0, log: true, size: 3}
 pruning: true

@@ -1,6 +1,6 @@
 """What the networks read at each frame: OSDNet's state vector and the gain GRU's input.
 
-Two forms of each, a config value (``model.state_input``, ``filter.gain_input``):
+Two forms of each, a config value (``model.state_input``, ``model.gain_input``):
 
 ``authors`` (the authors' ``main.py``; 349 values, as their ``in_dim``)::
 
@@ -51,7 +51,7 @@ def state_vector_dim(form: str) -> int:
 
 def gain_input_dim(form: str, state_dim: int) -> int:
     """Length of the gain GRU's input without the mass matrix, for a state vector of ``state_dim``."""
-    if check_form(form, "filter.gain_input") == "authors":
+    if check_form(form, "model.gain_input") == "authors":
         return state_dim + DIFFERENCES
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
 

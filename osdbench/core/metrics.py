@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md §7), batched torch, pure functions.
+"""Evaluation metrics (docs/design.md, "Metrics"), batched torch, pure functions.
 
 Inputs are keypoints in **metres**, world frame, z up: ``pred``/``gt`` of shape (B, T, 26, 3) (the
 osdbench keypoint order); contacts (B, T, 2) in {0, 1}. Every metric returns **per-sequence** values (B,)

@@ -119,7 +119,7 @@ class Segment:
 
 
 def _segments(b: dict[str, float], o: np.ndarray) -> list[Segment]:
-    """Segment masses from the authors' URDF (kg); geometry from DESIGN.md §3.
+    """Segment masses from the authors' URDF (kg); geometry from docs/design.md, "The proxy character".
 
     Toes and hands are not in the authors' mass list; they get 0.1 kg each so that M(q) stays positive
     definite (a massless distal body would make its joint rows of M zero). Total: 69.89 kg.

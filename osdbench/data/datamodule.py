@@ -32,7 +32,7 @@ class WindowDataset(Dataset):
 
 def windows_for(seqs, cfg) -> WindowDataset:
     seqs = [resample(s, float(cfg.dataset.fps)) for s in seqs]
-    arr = make_windows(seqs, int(cfg.dataset.window), int(cfg.dataset.stride), str(cfg.dataset.get("align", "window")))
+    arr = make_windows(seqs, int(cfg.dataset.window), int(cfg.dataset.stride), str(cfg.dataset.align))
     names = [f"{seqs[i].meta.get('name', i)}@{st}" for i, st in zip(arr["seq_index"], arr["start"])]
     return WindowDataset(arr, names)
 

@@ -63,7 +63,7 @@ def align_recording(seq: Sequence) -> Sequence:
 ALIGNMENTS = ("window", "recording")
 
 
-def make_windows(seqs: list[Sequence], window: int, stride: int, align: str = "window") -> dict[str, np.ndarray]:
+def make_windows(seqs: list[Sequence], window: int, stride: int, align: str) -> dict[str, np.ndarray]:
     """Cut windows of ``window`` frames every ``stride`` frames.
 
     ``align``: ``window`` aligns each window at its own first frame (ground truth by its own first-frame

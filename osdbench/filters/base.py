@@ -1,6 +1,6 @@
 """The filter interface: one small class per filter, registered by name.
 
-A filter plays up to two roles in a row of the ablation tables (DESIGN.md §4):
+A filter plays up to two roles in a row of the ablation tables (docs/design.md, "Rows"):
 
 * **pre-filter** of the observation, ``preprocess(obs) -> obs'`` on (B, T, 67): offline smoothing
   (median, Gaussian; ``online = False``) or a causal recursion (kin-only KF, via ``step_observation``);

@@ -85,10 +85,8 @@ class ClassicalKF(Filter):
     name = "classical_kf"
     fuses = True
 
-    def __init__(self, ratio: float = 1.0, online: bool = True):
+    def __init__(self, ratio: float):
         super().__init__()
-        if ratio <= 0:
-            raise ValueError(f"filter.ratio (Q/R) must be > 0, got {ratio}")
         self.ratio = float(ratio)
         k = torch.as_tensor(converged_fusion_gains(self.ratio))
         self.register_buffer("schedule", k, persistent=False)  # (n,) float64, moves with the module
@@ -107,12 +105,11 @@ class KinematicKF(Filter):
 
     name = "kin_only_kf"
 
-    def __init__(self, process_noise: float = 1.0, measurement_noise: float = 1.0, online: bool = True,
-                 dt: float = 1.0):
+    def __init__(self, process_noise: float, measurement_noise: float):
         super().__init__()
         self.process_noise = float(process_noise)
         self.measurement_noise = float(measurement_noise)
-        self.dt = float(dt)  # in frames: noise parameters are per frame
+        self.dt = 1.0  # in frames: noise parameters are per frame
 
     def _schedule(self, t: int, like: torch.Tensor):
         n = 256 * (t // 256 + 1)

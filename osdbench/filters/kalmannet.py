@@ -1,6 +1,6 @@
 """``kalmannet``: the learned Kalman gain (KalmanNet-style GRU, paper eq. 5 and appendix A).
 
-The GRU reads the input of ``osdbench/core/features.py`` (``filter.gain_input``: the authors' [state vector,
+The GRU reads the input of ``osdbench/core/features.py`` (``model.gain_input``: the authors' [state vector,
 (mass matrix), four differences] or the compact [q, qd, four differences]); a linear layer on
 [GRU output, OSDNet state embedding] outputs a full 67 x 67 gain,
 with its bias initialised so that diag(K) = ``init_diag`` (0.5 in the paper) and off-diagonals 0, its
@@ -28,12 +28,13 @@ class KalmanNetGain(Filter):
     name = "kalmannet"
     fuses = True
     learned = True
+    #: sizes and inputs the system provides (``osdbench.method.system.SystemContext``), besides the YAML
+    requires = ("feature_dim", "embedding_dim", "gru_size", "reads_mass_matrix")
 
-    def __init__(self, feature_dim: int, embedding_dim: int, gru_size: int = 128, init_diag: float = 0.5,
-                 init_weight_std: float = 1e-3, dropout: float = 0.9, online: bool = True,
-                 reads_mass_matrix: bool = False):
+    def __init__(self, init_diag: float, init_weight_std: float, dropout: float, feature_dim: int,
+                 embedding_dim: int, gru_size: int, reads_mass_matrix: bool):
         """feature_dim: the gain input's length, the mass matrix (its last 66^2 values) included when the
-        GRU reads it (``reads_mass_matrix``, set by the system)."""
+        GRU reads it (``reads_mass_matrix``); embedding_dim: OSDNet's trunk width; gru_size: the GRU's."""
         super().__init__()
         d = state.Q_DIM
         self.input = nn.Sequential(RolloutLinear(feature_dim, gru_size), nn.LayerNorm(gru_size), nn.LeakyReLU())

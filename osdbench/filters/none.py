@@ -9,5 +9,5 @@ from .base import Filter
 class NoFilter(Filter):
     name = "none"
 
-    def __init__(self, online: bool = True):
+    def __init__(self):
         super().__init__()

@@ -29,14 +29,8 @@ from .base import Filter, renormalize
 class OneEuroFilter(Filter):
     name = "one_euro"
 
-    def __init__(self, fps: float = 25.0, min_cutoff: float = 1.0, beta: float = 0.05, d_cutoff: float = 1.0,
-                 online: bool = True):
+    def __init__(self, fps: float, min_cutoff: float, beta: float, d_cutoff: float):
         super().__init__()
-        for key, v in (("fps", fps), ("min_cutoff", min_cutoff), ("d_cutoff", d_cutoff)):
-            if not v > 0:
-                raise ValueError(f"filter.{key} must be > 0, got {v}")
-        if beta < 0:
-            raise ValueError(f"filter.beta must be >= 0, got {beta}")
         self.fps, self.min_cutoff = float(fps), float(min_cutoff)
         self.beta, self.d_cutoff = float(beta), float(d_cutoff)
 

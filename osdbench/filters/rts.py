@@ -52,13 +52,10 @@ def smoothing_matrix(n_frames: int, process_noise: float, measurement_noise: flo
 class RTSSmoother(_Smoother):
     name = "rts"
 
-    def __init__(self, process_noise: float = 1.0, measurement_noise: float = 1.0, online: bool = False,
-                 dt: float = 1.0):
+    def __init__(self, process_noise: float, measurement_noise: float):
         super().__init__()
-        if process_noise <= 0 or measurement_noise <= 0:
-            raise ValueError(f"filter.process_noise and filter.measurement_noise must be > 0, got "
-                             f"{process_noise} and {measurement_noise}")
-        self.process_noise, self.measurement_noise, self.dt = float(process_noise), float(measurement_noise), float(dt)
+        self.process_noise, self.measurement_noise = float(process_noise), float(measurement_noise)
+        self.dt = 1.0  # in frames, as kin_only_kf
 
     def _smooth(self, x):
         a = smoothing_matrix(x.shape[1], self.process_noise, self.measurement_noise, self.dt)

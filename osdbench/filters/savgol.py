@@ -19,12 +19,8 @@ from .smoothing import _Smoother
 class SavitzkyGolayFilter(_Smoother):
     name = "savgol"
 
-    def __init__(self, window: int = 9, order: int = 2, online: bool = False):
+    def __init__(self, window: int, order: int):
         super().__init__()
-        if window < 3 or window % 2 == 0:
-            raise ValueError(f"filter.window must be an odd integer >= 3, got {window}")
-        if not 0 <= order < window:
-            raise ValueError(f"filter.order must be in [0, window), got {order} (window {window})")
         self.window, self.order = int(window), int(order)
 
     def _smooth(self, x):

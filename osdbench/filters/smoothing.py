@@ -46,10 +46,8 @@ class MedianFilter(_Smoother):
 
     name = "median"
 
-    def __init__(self, kernel: int = 5, online: bool = False):
+    def __init__(self, kernel: int):
         super().__init__()
-        if kernel < 1 or kernel % 2 == 0:
-            raise ValueError(f"filter.kernel must be a positive odd integer, got {kernel}")
         self.kernel = int(kernel)
 
     def _smooth(self, x):
@@ -65,10 +63,8 @@ class GaussianFilter(_Smoother):
 
     name = "gaussian"
 
-    def __init__(self, sigma: float = 2.0, online: bool = False):
+    def __init__(self, sigma: float):
         super().__init__()
-        if sigma <= 0:
-            raise ValueError(f"filter.sigma must be > 0, got {sigma}")
         self.sigma = float(sigma)
 
     def _smooth(self, x):

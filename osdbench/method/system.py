@@ -1,16 +1,22 @@
-"""The OSDCap closed loop as one step function, used by training, evaluation and the online API.
+"""The OSDCap closed loop: one frame t -> t+1 for B sequences at once (paper eq. 3-10).
 
-One frame t -> t+1 for B sequences at once (paper eq. 3-10)::
+Fusing rows (a filter that supplies a Kalman gain), :meth:`OSDSystem._fusing_step`::
 
-    q_{t+1|t}   = integrate(q_{t|t}, qd_t, dt)                                  predict (eq. 4)
-    M, h        = Pinocchio priors at (q_{t|t}, qd_t)       (detached; after the network if it does not read M)
-    OSDNet      -> PD gains, inertia bias, contacts, forces, Jacobian, embedding
-    K           = filter.gain(features of eq. 5, embedding)                     (fusing filters)
-    q_{t+1|t+1} = q_{t+1|t} + K (C q_hat_{t+1} - H q_{t+1|t})                   update (eq. 3)
-    qd_{t+1}    = PD torque + contact forces -> forward dynamics -> velocity    (eq. 7-10)
+    q_{t+1|t}   = q_{t|t} (+) qd_t dt                                      predict          (eq. 4)
+    M, h        = Pinocchio priors at (q_{t|t}, qd_t)                      priors           (detached)
+    q_hat'      = C lowpass(reset(q_hat_{t+1}))                            observation
+    OSDNet      -> PD gains, inertia bias, contacts, forces, Jacobian, embedding              network
+    K           = filter.gain(features of eq. 5, embedding)               gain             (eq. 5)
+    q_{t+1|t+1} = q_{t+1|t} + K (q_hat' - H q_{t+1|t})                    update           (eq. 3)
+    qd_{t+1}    = PD toward q_{t+1|t+1} + contact forces -> forward dynamics -> velocity    (eq. 7-10)
 
-Without a fusing filter (PD-only rows) the PD target is the (pre-filtered) observation and the output
-is the simulated prediction. Without dynamics the output is the pre-filtered observation.
+Tracking rows (no fusing filter: PD-only and PD behind a kinematic filter), :meth:`OSDSystem._tracking_step`:
+the PD target is the (low-passed) observation and the output the simulated pose. Without dynamics the
+output is the pre-filtered observation (:meth:`OSDSystem.rollout`).
+
+The variants (reset rule, innovation form: ``loop_rules.py``; sub-step error rule: the dynamics'
+integrator) are objects chosen at construction; the step has no branches on mode strings beyond the
+two network-input forms of ``osdbench/core/features.py``.
 """
 
 from __future__ import annotations
@@ -21,17 +27,18 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 from torch import nn
+from torch.nn import functional as F
 
 import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import features, state
-from osdbench.speed import symmetric_fold
+from osdbench.core.skeleton import CONTACT_KEYPOINTS
+from osdbench.method.loop_rules import INNOVATIONS, RESET_RULES
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
+from osdbench.simulators.contacts import foot_jacobians
 from osdbench.simulators.kinematics import ForwardKinematics
-from osdbench.simulators.dynamics import matvec
-from osdbench.simulators.rigid_body import contact_jacobians
-from osdbench.core.skeleton import CONTACT_KEYPOINTS
+from osdbench.speed import symmetric_fold
 
 FOOT_POINTS = tuple(k for foot in CONTACT_KEYPOINTS for k in foot)
 
@@ -57,67 +64,100 @@ class LoopState:
     last_innovation: torch.Tensor | None = None  # innovation of the last step (B, 67)
 
 
-class OSDSystem(nn.Module):
-    """Filter + dynamics + OSDNet + FK for one ablation row, built from the root config."""
+@dataclass
+class Frame:
+    """What one step reads before its own choices: the prediction, the observation and the body at q_t."""
 
-    def __init__(self, cfg):
+    q_pred: torch.Tensor          # q_{t+1|t} (B, 67)
+    obs: torch.Tensor             # observation of frame t+1 in q_pred's quaternion hemisphere (B, 67)
+    observed: torch.Tensor        # (B, 1) bool: the observation exists (no update where it does not)
+    host: tuple                   # (q, qd) on the host for Pinocchio
+    priors: tuple | None          # (M, h, COM, (M + eps I)^-1) when the network reads them, else None
+    keypoints: torch.Tensor | None  # (B, 26, 3) keypoints of q_t (the authors' state vector)
+    feet: torch.Tensor            # (B, 6, 3) foot points of q_t
+    feet_features: torch.Tensor   # (B, 36) their positions and velocities
+
+
+@dataclass
+class Differences:
+    """The fusing step's differences (B, 67) each: observation - q_t, the innovation feature, the evolution
+    q_t - q_{t-1}, the update q_t - q_{t|t-1}, raw observation - q_t (None where the form has none)."""
+
+    obs: torch.Tensor
+    innovation: torch.Tensor
+    evolution: torch.Tensor | None = None
+    update: torch.Tensor | None = None
+    raw_obs: torch.Tensor | None = None
+
+
+class OSDSystem(nn.Module):
+    """Filter + dynamics + OSDNet + FK for one ablation row, each built from its own config section."""
+
+    def __init__(self, filter: dict, dynamics: dict, model: dict, fps: float, character_inertia: str,
+                 compile: bool):
         super().__init__()
-        self.dt = 1.0 / float(cfg.dataset.fps)
-        fcfg = OmegaConf.to_container(cfg.filter, resolve=True)
-        dcfg = OmegaConf.to_container(cfg.dynamics, resolve=True)
-        if dcfg["name"] != "none":
-            dcfg["character_inertia"] = str(cfg.get("character", {}).get("inertia", "authors"))
-        mcfg = cfg.model
-        self.dynamics = DYNAMICS.build(dcfg)
-        # what the networks read (osdbench/core/features.py) and how the innovation is formed and applied
-        self.state_input = features.check_form(str(mcfg.get("state_input", "authors")), "model.state_input")
-        self.gain_input = features.check_form(str(fcfg.pop("gain_input", "authors")), "filter.gain_input")
-        self.innovation = str(fcfg.pop("innovation", "product"))
-        if self.innovation not in ("product", "linear"):
-            raise ConfigurationError(f"filter.innovation must be product or linear, got {self.innovation!r}")
+        self.dt = 1.0 / float(fps)
+        self.dynamics = DYNAMICS.build(dynamics, provided={"character_inertia": character_inertia})
+        # what the networks read (osdbench/core/features.py) and the loop's variants (loop_rules.py)
+        self.state_input = model["state_input"]
+        self.gain_input = model["gain_input"]
+        self.innovation = INNOVATIONS[model["innovation"]]()
+        self.reset_rule = RESET_RULES[model["reset"]["rule"]](model["reset"]["threshold"])
         state_dim = features.state_vector_dim(self.state_input)
         #: the GRU reads the mass matrix with the authors' gain input when the trunk does
-        self.gain_reads_mass = self.gain_input == "authors" and bool(mcfg.feed_mass_matrix)
-        if fcfg["name"] == "kalmannet":
-            fdim = features.gain_input_dim(self.gain_input, state_dim)
-            fdim += state.QD_DIM ** 2 if self.gain_reads_mass else 0
-            fcfg.update(feature_dim=fdim, embedding_dim=int(mcfg.hidden), gru_size=int(mcfg.gru_size),
-                        reads_mass_matrix=self.gain_reads_mass)
-        self.filter = FILTERS.build(fcfg)
+        self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
+        feature_dim = features.gain_input_dim(self.gain_input, state_dim)
+        provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
+                    "embedding_dim": int(model["hidden"]), "gru_size": int(model["gru_size"]),
+                    "reads_mass_matrix": self.gain_reads_mass}
+        self.filter = FILTERS.build(filter, provided=provided)
         if self.filter.fuses and not self.dynamics.simulates:
             raise ConfigurationError(
                 f"filter={self.filter.name} fuses a physics prediction with the observation: it needs "
                 "dynamics=pd or dynamics=pd_inertia_bias (got dynamics=none)")
         # learned bone lengths belong to the rows that train (the TRACE-like rows keep the Human3.6M average)
         trains = self.dynamics.simulates or self.filter.learned
-        self.fk = ForwardKinematics(learn_bone_lengths=bool(mcfg.learn_bone_lengths) and trains)
+        self.fk = ForwardKinematics(learn_bone_lengths=bool(model["learn_bone_lengths"]) and trains)
         self.net = None
         if self.dynamics.simulates:
-            rest = state.identity_q(1, dtype=torch.float64)
-            rest_j = torch.as_tensor(contact_jacobians(self.dynamics.character, rest)[0, :, 1]).transpose(-1, -2)
-            self.net = OSDNet(state_dim, hidden=int(mcfg.hidden), n_layers=int(mcfg.n_layers),
-                              feed_mass_matrix=bool(mcfg.feed_mass_matrix),
-                              inertia_bias=self.dynamics.inertia_bias,
-                              inertia_bias_scale=float(mcfg.inertia_bias_scale),
-                              # the authors' foot forces are accelerations (vertical bias 9.81), scaled by the
-                              # mass in the dynamics; otherwise forces in newtons (bias 9.81 m_total)
-                              total_mass=1.0 if self.dynamics.force_per_unit_mass else self.dynamics.total_mass,
-                              rest_jacobian=rest_j)
-            # complementary low-pass on the observed joint angles (authors: learnable alpha, init 0.9)
-            alpha = mcfg.get("complementary_alpha", None)
-            self.comp_alpha = None if alpha is None else nn.Parameter(
-                torch.tensor(float(alpha)), requires_grad=bool(mcfg.get("complementary_learnable", True)))
-            self.observation_noise = float(mcfg.get("observation_noise", 0.0))
-            noise_mask = torch.ones(state.Q_DIM)
-            noise_mask[state.ROOT_QUAT_W] = 0.0  # the authors leave the quaternion's w noise-free
-            self.register_buffer("noise_mask", noise_mask, persistent=False)
+            self._build_body_model(model, state_dim)
         if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test)
             self.H = nn.Parameter(torch.eye(state.Q_DIM))
             self.C = nn.Parameter(torch.eye(state.Q_DIM))
-        # `compile=true`: the closed-loop step through torch.compile (Pinocchio stays outside the graph)
+        # `compile=true`: the closed-loop step through torch.compile (Pinocchio runs inside it, as graph breaks)
         # (automatic dynamic shapes: a batch-size change recompiles once, then the batch dim is symbolic)
-        self._compiled = bool(cfg.get("compile", False))
+        self._compiled = bool(compile)
         self._step = torch.compile(self._step_eager) if self._compiled else self._step_eager
+
+    @classmethod
+    def from_config(cls, cfg) -> OSDSystem:
+        """From a composed root config: its ``filter``, ``dynamics`` and ``model`` sections, the data's rate
+        (``dataset.fps``), ``character.inertia`` and ``compile``."""
+        section = lambda node: OmegaConf.to_container(node, resolve=True)  # noqa: E731
+        return cls(filter=section(cfg.filter), dynamics=section(cfg.dynamics), model=section(cfg.model),
+                   fps=float(cfg.dataset.fps), character_inertia=str(cfg.character.inertia),
+                   compile=bool(cfg.compile))
+
+    def _build_body_model(self, model: dict, state_dim: int) -> None:
+        """OSDNet, the complementary low-pass and the training noise of the rows that simulate."""
+        dyn = self.dynamics
+        rest = state.identity_q(1, dtype=torch.float64)
+        rest_j = foot_jacobians(dyn.character, rest)[0].float()
+        self.net = OSDNet(state_dim, hidden=int(model["hidden"]), n_layers=int(model["n_layers"]),
+                          feed_mass_matrix=bool(model["feed_mass_matrix"]), inertia_bias=dyn.inertia_bias,
+                          inertia_bias_scale=float(model["inertia_bias_scale"]),
+                          # the authors' foot forces are accelerations (vertical bias 9.81), scaled by the
+                          # mass in the dynamics; otherwise forces in newtons (bias 9.81 m_total)
+                          total_mass=1.0 if dyn.force_per_unit_mass else dyn.total_mass,
+                          rest_jacobian=rest_j)
+        # complementary low-pass on the observed joint angles (authors: learnable alpha, init 0.9)
+        alpha = model["complementary_alpha"]
+        self.comp_alpha = None if alpha is None else nn.Parameter(
+            torch.tensor(float(alpha)), requires_grad=bool(model["complementary_learnable"]))
+        self.observation_noise = float(model["observation_noise"])
+        noise_mask = torch.ones(state.Q_DIM)
+        noise_mask[state.ROOT_QUAT_W] = 0.0  # the authors leave the quaternion's w noise-free
+        self.register_buffer("noise_mask", noise_mask, persistent=False)
 
     @property
     def trainable(self) -> bool:
@@ -166,29 +206,65 @@ class OSDSystem(nn.Module):
         # inputs was ~0.03 ms a frame faster but corrupted the heap in compiled training, torch 2.13)
         return self._step(ls, obs_next, valid_next)
 
-    def _reset(self, obs, q, q_pred, replacement, qd, observed):
-        """Root-rotation failure of the observation: (observation, velocity) after the reset rule.
+    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
+        frame = self._frame(ls, obs_next, valid)
+        if self.filter.fuses:
+            return self._fusing_step(ls, frame, valid)
+        return self._tracking_step(ls, frame)
 
-        ``reset_mode: authors``: the yaw (z) component of the axis-angle between the observation's and the
-        current state's root rotation above ``rotation_reset`` -> the observation's rotation and joints
-        become ``replacement``'s and qd is zeroed. ``ours``: the rotation angle to the prediction above the
-        threshold -> the root rotation is replaced, the root spin zeroed.
-        """
+    # ---- the two steps, in the order of the method ------------------------------------------
+    def _fusing_step(self, ls: LoopState, f: Frame, valid: torch.Tensor) -> tuple[LoopState, dict]:
+        q = ls.q
+        hq = F.linear(f.q_pred, self.H.to(f.q_pred))                          # H q_{t+1|t}
+        obs, qd = self.reset_rule(f.obs, q, f.q_pred, hq, ls.qd, f.observed)
+        obs_lp = self._low_pass(ls.obs_lp, obs)
+        obs_c = self._conditioned(obs_lp)                                      # C q_hat (+ training noise)
+        d = self._differences(ls, obs_c, hq, f.obs)
+        x = self._state_vector(ls, qd, f, obs_c, d.raw_obs)
+        net = self.net(x, f.feet_features, self._mass_input(f))
+        k, gain_state = self._gain(ls, x, qd, d, net, f)                       # eq. 5
+        gate = valid[:, None].to(k)  # a missing observation: no update, K (valid x) = (valid K) x
+        innovation = self.innovation.innovation(obs_c, hq, d.innovation if self.gain_input == "authors" else None)
+        q_filt = self.innovation.update(f.q_pred, k, innovation * gate)       # eq. 3
+        qd_new, qdd, _, rho = self._simulate(ls, f, net, q_start=f.q_pred, q_target=q_filt, qd=qd, end_pose=False)
+        new = self._next_state(ls, f, q_filt, qd_new, obs_lp, rho, gain_state, d.obs, d.innovation)
+        k_diag = torch.diagonal(k, dim1=-2, dim2=-1) * gate
+        return new, self._outputs(f, q_filt, qdd, net, k_diag)
+
+    def _tracking_step(self, ls: LoopState, f: Frame) -> tuple[LoopState, dict]:
+        q, qd = ls.q, ls.qd
+        if self.reset_rule.in_tracking_loop:
+            obs, qd = self.reset_rule(f.obs, q, f.q_pred, q, qd, f.observed)
+        else:
+            obs = f.obs
+        obs_lp = self._low_pass(ls.obs_lp, obs)
+        x = self._state_vector(ls, qd, f, obs_lp, None)
+        net = self.net(x, f.feet_features, self._mass_input(f))
+        # the PD tracks the (low-passed) observation (the sub-step rule picks the start pose and the output)
+        rule = self.dynamics.integrator.error_rule
+        qd_new, qdd, q_end, rho = self._simulate(ls, f, net, q_start=rule.tracking_start(q, f.q_pred),
+                                                 q_target=obs_lp, qd=qd, end_pose=True)
+        q_next = rule.tracking_output(q_end, f.q_pred)
+        new = self._next_state(ls, f, q_next, qd_new, obs_lp, rho, None, ls.last_obs_diff, ls.last_innovation)
+        return new, self._outputs(f, q_next, qdd, net, None)
+
+    # ---- the parts of a step ----------------------------------------------------------------
+    def _frame(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> Frame:
+        """Predict (eq. 4), align the observation with the prediction, and read the body at q_t."""
         dyn = self.dynamics
-        # (the conjugate, not the inverse: quat_log is invariant to a positive scale of its argument)
-        if dyn.reset_mode == "authors":  # |yaw component| of the rotation vector (NaN at no rotation: no reset)
-            yaw = state.abs_rotation_vector_component(
-                state.quat_mul(state.root_quat(obs), state.quat_conjugate(state.root_quat(q))), 2)
-            reset = (yaw > dyn.rotation_reset)[:, None] & observed
-            fixed = state.with_root_position(replacement, obs)  # replacement's rotation and joints, obs's position
-            return torch.where(reset, fixed, obs), torch.where(reset, 0.0, qd)
-        angle = state.quat_log(state.quat_mul(state.root_quat(obs),
-                                              state.quat_conjugate(state.root_quat(q_pred)))).norm(dim=-1)
-        reset = (angle > dyn.rotation_reset)[:, None] & observed
-        obs = torch.where(reset, state.with_root_quat(obs, state.root_quat(replacement)), obs)
-        qd = torch.where(reset, state.compose_qd(qd[:, state.QD_ROOT_LIN], torch.zeros_like(qd[:, :3]),
-                                                 qd[:, state.QD_JOINTS]), qd)
-        return obs, qd
+        q_pred = dyn.integrator.predict(ls.q, ls.qd, self.dt)
+        obs = state.align_quat_hemisphere(obs_next, q_pred)
+        host = dyn.priors.host_state(ls.q, ls.qd)  # before this step queues any kernel (see RigidBodyPriors.step)
+        authors_state = self.state_input == "authors"
+        # the state vector carries the centre of mass / M: the priors before the network
+        priors = dyn.priors.step(host) if authors_state or self.net.feed_mass_matrix else None
+        keypoints = self.fk(ls.q) if authors_state else None
+        feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(ls.q)
+        feet_features = torch.cat([feet, (feet - ls.feet) / self.dt], -1).flatten(1)
+        return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features)
+
+    def _mass_input(self, f: Frame) -> torch.Tensor | None:
+        return f.priors[0] if self.net.feed_mass_matrix else None
 
     def _low_pass(self, prev, obs):
         """Complementary filter on the joint angles: (1 - a) prev + a obs; root position and rotation from obs."""
@@ -197,89 +273,60 @@ class OSDSystem(nn.Module):
         a = self.comp_alpha.clamp(0.0, 1.0).to(obs)
         return state.with_joint_angles(obs, (1 - a) * prev + a * obs)
 
-    def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
+    def _conditioned(self, obs_lp: torch.Tensor) -> torch.Tensor:
+        """C q_hat, with the authors' training noise (not on the quaternion's w), root quaternion normalised."""
+        obs_c = F.linear(obs_lp, self.C.to(obs_lp))
+        if self.training and self.observation_noise > 0:
+            obs_c = obs_c + self.observation_noise * torch.randn_like(obs_c) * self.noise_mask.to(obs_c)
+        return state.normalize_root_quat(obs_c)
+
+    def _differences(self, ls: LoopState, obs_c, hq, obs_raw) -> Differences:
+        """The frame's differences; in the authors' form the five product differences in one batched call."""
+        if self.gain_input != "authors":
+            return Differences(*features.observation_differences("compact", obs_c, ls.q, hq))
+        pairs = [(obs_c, ls.q), (obs_c, hq), (ls.q, ls.q_prev), (ls.q, ls.q_prior)]
+        if self.state_input == "authors":
+            pairs.append((obs_raw, ls.q))
+        return Differences(*features.product_differences(*pairs))
+
+    def _state_vector(self, ls: LoopState, qd, f: Frame, obs, raw_diff) -> torch.Tensor:
+        """OSDNet's input (B, state_dim): the authors' form reads the observation and velocity as they arrived
+        (before the reset and low-pass) and the last contacts, the compact form ``obs`` (conditioned or
+        low-passed) and the velocity ``qd`` after the reset."""
+        if self.state_input == "authors":
+            return features.state_vector("authors", ls.q, ls.qd, f.obs, f.keypoints, ls.contacts, f.priors[2],
+                                         raw_diff)
+        return features.state_vector("compact", ls.q, qd, obs)
+
+    def _gain(self, ls: LoopState, x, qd, d: Differences, net: dict, f: Frame):
+        """K (B, 67, 67) and the gain's recurrent state (eq. 5)."""
+        gain_in = features.gain_input(self.gain_input, x, ls.q, qd, ls.q_prev, ls.q_prior, d.obs, d.innovation,
+                                      ls.last_obs_diff, ls.last_innovation, d.evolution, d.update)
+        return self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
+                                mass_matrix=f.priors[0] if self.gain_reads_mass else None)
+
+    def _simulate(self, ls: LoopState, f: Frame, net: dict, q_start, q_target, qd, end_pose: bool):
+        """PD toward q_target + contact forces -> forward dynamics -> velocity (eq. 7-10): (qd_{t+1}, mean
+        qdd (B, 66), the sub-steps' end pose (B, 67), contact probabilities (B, 2))."""
         dyn = self.dynamics
-        q, qd = ls.q, ls.qd
-        q_pred = state.integrate(q, qd, self.dt, dyn.quat_mode)
-        obs = state.align_quat_hemisphere(obs_next, q_pred)
-        observed = valid[:, None] > 0.5
-        authors_state = self.state_input == "authors"
-        m = h = com = m_inv = None
-        host = dyn.host_state(q, qd)  # before this step queues any kernel (see PDDynamics.step_priors)
-        if authors_state or self.net.feed_mass_matrix:  # the state vector carries the centre of mass / M
-            m, h, com, m_inv = dyn.step_priors(host)
-        m_in = m if self.net.feed_mass_matrix else None
-        keypoints = self.fk(q) if authors_state else None
-        feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(q)
-        feet_features = torch.cat([feet, (feet - ls.feet) / self.dt], -1).flatten(1)
-        # the authors' state vector reads the observation and velocity as they arrive (before reset, low-pass)
-        obs_raw, qd_raw = obs, qd
-        out = {"q_pred": q_pred}
-        k_diag = None
-        obs_diff, innov_feat = ls.last_obs_diff, ls.last_innovation
-        if self.filter.fuses:
-            hq = torch.nn.functional.linear(q_pred, self.H.to(q_pred))  # H q_{t+1|t} (one op)
-            obs, qd = self._reset(obs, q, q_pred, hq, qd, observed)
-            obs_lp = self._low_pass(ls.obs_lp, obs)
-            obs_c = torch.nn.functional.linear(obs_lp, self.C.to(obs))
-            if self.training and self.observation_noise > 0:  # the authors' training noise (not on w)
-                obs_c = obs_c + self.observation_noise * torch.randn_like(obs_c) * self.noise_mask.to(obs_c)
-            obs_c = state.normalize_root_quat(obs_c)
-            raw_diff = evolution = update = None
-            if self.gain_input == "authors":  # the frame's five product differences in one batched call
-                pairs = [(obs_c, q), (obs_c, hq), (q, ls.q_prev), (q, ls.q_prior)]
-                obs_diff, innov_feat, evolution, update, *rest = features.product_differences(
-                    *pairs, *([(obs_raw, q)] if authors_state else []))
-                raw_diff = rest[0] if rest else None
-            else:
-                obs_diff, innov_feat = features.observation_differences("compact", obs_c, q, hq)
-            x = (features.state_vector("authors", q, qd_raw, obs_raw, keypoints, ls.contacts, com, raw_diff)
-                 if authors_state else features.state_vector("compact", q, qd, obs_c))
-            net = self.net(x, feet_features, m_in)
-            gain_in = features.gain_input(self.gain_input, x, q, qd, ls.q_prev, ls.q_prior, obs_diff, innov_feat,
-                                          ls.last_obs_diff, ls.last_innovation, evolution, update)
-            k, gain_state = self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
-                                             mass_matrix=m if self.gain_reads_mass else None)
-            # a missing observation: no update, K (valid x) = (valid K) x with 67 products, not 67^2
-            gate = valid[:, None].to(k)
-            if self.innovation == "product":  # the authors' quaternion-product innovation and update
-                innovation = innov_feat if self.gain_input == "authors" else state.product_difference(obs_c, hq)
-                q_filt = state.product_update(q_pred, matvec(k, innovation * gate))
-            else:
-                innovation = obs_c - hq
-                q_filt = state.normalize_root_quat(q_pred + matvec(k, innovation * gate))
-            start, target = q_pred, q_filt
-            k_diag = torch.diagonal(k, dim1=-2, dim2=-1) * gate
-        else:
-            if dyn.reset_mode == "authors":  # the authors reset in their PD-only loop too
-                obs, qd = self._reset(obs, q, q_pred, q, qd, observed)
-            obs_lp = self._low_pass(ls.obs_lp, obs)
-            x = (features.state_vector("authors", q, qd_raw, obs_raw, keypoints, ls.contacts, com) if authors_state
-                 else features.state_vector("compact", q, qd, obs_lp))
-            net = self.net(x, feet_features, m_in)
-            gain_state = None
-            # the PD tracks the (low-passed) observation: the authors' half-steps start at q_t and their end
-            # pose is the output; with fixed sub-step errors the output is the prediction q_{t+1|t}
-            start, target = (q, obs_lp) if dyn.substep_error == "reevaluate" else (q_pred, obs_lp)
-        if m is None:  # the network did not need M: Pinocchio runs while a GPU works through the step so far
-            m, h, _, m_inv = dyn.step_priors(host)
+        # the priors here when the network did not need them: Pinocchio runs while a GPU works through the step
+        m, h, _, m_inv = f.priors if f.priors is not None else dyn.priors.step(f.host)
         kp, kd = dyn.gains(net["raw_gains"])
         rho = torch.sigmoid(net["contact_logit"])
-        if dyn.contact_jacobian == "pinocchio":
-            jac = dyn.foot_jacobians(q)
-        else:
-            jac = net["jacobian"]
-        lam = dyn.contact_force(jac, rho, net["force"])
-        qd_new, qdd, q_end = dyn.velocity_update(start, target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
-                                                 end_pose=not self.filter.fuses, m_inv=m_inv)
-        if self.filter.fuses:
-            q_next = q_filt
-        else:
-            q_next = q_end if dyn.substep_error == "reevaluate" else q_pred
-        new = LoopState(q=q_next, qd=qd_new, q_prev=q, q_prior=q_pred, feet=feet, gain_state=gain_state, t=ls.t + 1,
-                        obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innov_feat)
-        out.update(q=q_next, qdd=qdd, contact_logit=net["contact_logit"], k_diag=k_diag)
-        return new, out
+        jac = dyn.contacts.jacobians(dyn.character, ls.q, net["jacobian"])
+        lam = dyn.contacts.force(jac, rho, net["force"])
+        qd_new, qdd, q_end = dyn.velocity_update(q_start, q_target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
+                                                 end_pose=end_pose, m_inv=m_inv)
+        return qd_new, qdd, q_end, rho
+
+    @staticmethod
+    def _next_state(ls, f: Frame, q_next, qd_new, obs_lp, rho, gain_state, obs_diff, innovation) -> LoopState:
+        return LoopState(q=q_next, qd=qd_new, q_prev=ls.q, q_prior=f.q_pred, feet=f.feet, gain_state=gain_state,
+                         t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innovation)
+
+    @staticmethod
+    def _outputs(f: Frame, q_next, qdd, net, k_diag) -> dict:
+        return {"q_pred": f.q_pred, "q": q_next, "qdd": qdd, "contact_logit": net["contact_logit"], "k_diag": k_diag}
 
     # ---------------------------------------------------------------------------------------
     def rollout(self, obs: torch.Tensor, valid: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -307,92 +354,3 @@ class OSDSystem(nn.Module):
             head = q0 if key in ("q", "q_pred") else seq[:, :1]  # frame 0 has no step: repeat step 1's
             res[key] = torch.cat([head, seq], 1)
         return res
-
-
-class OnlineTracker:
-    """Frame-by-frame API: ``pose = tracker.step(observation)`` with the state carried between calls.
-
-    observation: (67,) or (B, 67), a torch tensor or numpy array (converted to the system's dtype);
-    returns the output pose of that frame, same shape. Offline filters (median, Gaussian) are refused:
-    they need the whole sequence.
-
-    Every frame is checked: a row with a NaN/inf value or a root quaternion far from unit length
-    (|q| outside [0.5, 1.5], e.g. zero) is a **missing observation**: the last valid observation is held
-    (a neutral pose at the origin before any), the Kalman update is skipped (the physics prediction goes
-    on), and ``tracker.valid`` (B,) says which rows of the last frame were observed
-    (``step(..., return_valid=True)`` returns it too). A bad frame is never propagated into the state.
-    """
-
-    QUAT_NORM_RANGE = (0.5, 1.5)
-
-    def __init__(self, system: OSDSystem):
-        if not system.online:
-            raise ConfigurationError(f"filter={system.filter.name} is offline (whole-sequence smoothing); "
-                                     "OnlineTracker needs an online filter")
-        self.system = system.eval()
-        self._dtype = next((p.dtype for p in system.parameters()), torch.float32)
-        self.reset()
-
-    def reset(self):
-        """Forget the sequence: the next frame starts new sequences (any batch size)."""
-        self.ls = None
-        self._obs_state = None
-        self._t = -1
-        self._held: torch.Tensor | None = None
-        self.valid: torch.Tensor | None = None
-
-    def _checked(self, observation) -> tuple[torch.Tensor, torch.Tensor, bool]:
-        """(B, 67) observation with bad rows replaced by the held one, (B,) validity, single-frame input."""
-        try:
-            obs = torch.as_tensor(observation)
-        except (TypeError, ValueError, RuntimeError) as e:
-            raise ValueError(f"observation: expected a (67,) or (B, 67) array of numbers ({e})") from None
-        if not (obs.is_floating_point() or obs.dtype in (torch.int32, torch.int64)):
-            raise ValueError(f"observation: expected numbers, got dtype {obs.dtype}")
-        single = obs.dim() == 1
-        obs = (obs[None] if single else obs).to(self._dtype)
-        if obs.dim() != 2 or obs.shape[-1] != state.Q_DIM:
-            raise ValueError(f"observation: expected shape ({state.Q_DIM},) or (B, {state.Q_DIM}) in the state layout "
-                             f"of osdbench/core/state.py, got {tuple(torch.as_tensor(observation).shape)}")
-        if self._held is not None and obs.shape[0] != self._held.shape[0]:
-            raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
-                             "mid-sequence; call tracker.reset() to start new sequences")
-        # |q|^2 against the squared range: a NaN or inf norm compares false (no nan_to_num needed)
-        norm2 = state.root_quat(obs).square().sum(-1)
-        lo, hi = self.QUAT_NORM_RANGE
-        ok = torch.isfinite(obs).all(-1) & (norm2 > lo * lo) & (norm2 < hi * hi)
-        held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
-        # valid rows (all finite) pass unchanged (online results must equal the offline rollout's); bad rows
-        # are held: ``where`` takes nothing from the unselected row, NaN included
-        obs = torch.where(ok[:, None], obs, held)
-        self._held = obs
-        return obs, ok, single
-
-    def step(self, observation, return_valid: bool = False):
-        # inference mode skips autograd's view and version bookkeeping (~0.25 ms a frame at batch 1); a
-        # compiled step runs under no_grad instead (dynamo's guards reject inference tensors' key set)
-        with torch.no_grad() if self.system.compiled else torch.inference_mode():
-            return self._step(observation, return_valid)
-
-    def _step(self, observation, return_valid: bool):
-        obs, ok, single = self._checked(observation)
-        self.valid = ok
-        sysm, filt = self.system, self.system.filter
-        self._t += 1
-        if self._t == 0:
-            self._obs_state = filt.init_observation_state(obs)
-            y = obs
-        else:
-            y, self._obs_state = filt.step_observation(obs, self._obs_state, self._t)
-        if not sysm.dynamics.simulates:
-            pose = y
-        elif self.ls is None:
-            self.ls = sysm.init_loop(y)
-            pose = self.ls.q
-        else:
-            self.ls, out = sysm.step(self.ls, y, ok.to(y))
-            pose = out["q"]
-        pose = pose[0] if single else pose
-        if return_valid:
-            return pose, (ok[0] if single else ok)
-        return pose

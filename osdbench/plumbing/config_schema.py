@@ -67,9 +67,13 @@ RULES: tuple[Rule, ...] = (
     Rule("filter.min_cutoff", "number", "a finite number > 0 (Hz)", positive),
     Rule("filter.d_cutoff", "number", "a finite number > 0 (Hz)", positive),
     Rule("filter.beta", "number", "a finite number >= 0", lambda v: v >= 0),
-    Rule("filter.innovation", "choice", "one of product, linear", choices=("product", "linear")),
-    Rule("filter.gain_input", "choice", "one of authors, compact", choices=("authors", "compact")),
+    Rule("filter.dropout", "number", "a number in [0, 1)", lambda v: 0 <= v < 1),
+    Rule("filter.init_weight_std", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("model.state_input", "choice", "one of authors, compact", choices=("authors", "compact")),
+    Rule("model.gain_input", "choice", "one of authors, compact", choices=("authors", "compact")),
+    Rule("model.innovation", "choice", "one of product, linear", choices=("product", "linear")),
+    Rule("model.reset.rule", "choice", "one of authors, ours", choices=("authors", "ours")),
+    Rule("model.reset.threshold", "number", "a finite number > 0 (rad)", positive),
     Rule("model.hidden", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("model.gru_size", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("model.n_layers", "int", "an integer >= 1", lambda v: v >= 1),
@@ -83,13 +87,28 @@ RULES: tuple[Rule, ...] = (
     Rule("trainer.grad_clip", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("trainer.num_workers", "int", "an integer >= 0", lambda v: v >= 0),
     Rule("trainer.limit_train_batches", "number", "a number in (0, 1] or an integer count", positive),
-    Rule("dynamics.substeps", "int", "an integer >= 1", lambda v: v >= 1),
-    Rule("dynamics.velocity_limit", "number", "a finite number > 0", positive),
-    Rule("dynamics.rotation_reset", "number", "a finite number > 0", positive),
-    Rule("dynamics.kp_ceiling", "number_list", "a list of 3 finite numbers > 0", lambda v: len(v) == 3 and min(v) > 0),
-    Rule("dynamics.kd_ceiling", "number_list", "a list of 3 finite numbers > 0", lambda v: len(v) == 3 and min(v) > 0),
-    Rule("dynamics.force_clamp", "number_list", "a list of 3 finite numbers > 0",
+    Rule("dynamics.control.joint_control", "choice", "one of authors, prescribed, torque",
+         choices=("authors", "prescribed", "torque")),
+    Rule("dynamics.control.torque_scaling", "choice", "one of mass_matrix, total_mass",
+         choices=("mass_matrix", "total_mass")),
+    Rule("dynamics.control.force_clamp", "number_list", "a list of 3 finite numbers > 0",
          lambda v: len(v) == 3 and min(v) > 0),
+    Rule("dynamics.gains.kp_ceiling", "number_list", "a list of 3 finite numbers > 0",
+         lambda v: len(v) == 3 and min(v) > 0),
+    Rule("dynamics.gains.kd_ceiling", "number_list", "a list of 3 finite numbers > 0",
+         lambda v: len(v) == 3 and min(v) > 0),
+    Rule("dynamics.gains.temperature", "number", "a finite number > 0", positive),
+    Rule("dynamics.gains.learnable", "bool", "true or false"),
+    Rule("dynamics.contacts.jacobian", "choice", "one of predicted, pinocchio", choices=("predicted", "pinocchio")),
+    Rule("dynamics.contacts.grf_compensation", "number", "a finite number in [0, 0.5)", lambda v: 0 <= v < 0.5),
+    Rule("dynamics.integration.substeps", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("dynamics.integration.substep_error", "choice", "one of reevaluate, fixed", choices=("reevaluate", "fixed")),
+    Rule("dynamics.integration.quat_mode", "choice", "one of linear, exp", choices=("linear", "exp")),
+    Rule("dynamics.integration.velocity_limit", "number", "a finite number > 0", positive),
+    Rule("dynamics.priors.mass_regularization", "number", "a finite number >= 0", lambda v: v >= 0),
+    Rule("dynamics.priors.bias_velocity_scale", "number", "a finite number >= 0", lambda v: v >= 0),
+    Rule("dynamics.priors.threads", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("dynamics.inertia_bias", "bool", "true or false"),
 )
 #: observation-model keys that are not noise scales (everything else numeric there must be finite and >= 0)
 OBSERVATION_NON_SCALES = ("name",)
@@ -123,16 +142,36 @@ def _check(rule: Rule, v: Any) -> bool:
     return ok and rule.ok(val)
 
 
-def validate(cfg: DictConfig) -> list[str]:
-    """One message per invalid key of the composed config (empty when all is well)."""
+#: rules between two keys: (key, the other key, test of (value, other), what is allowed)
+RELATIONS: tuple[tuple[str, str, Callable[[Any, Any], bool], str], ...] = (
+    ("filter.order", "filter.window", lambda order, window: order < window, "an integer below filter.window"),
+)
+
+
+def validate_section(section: str, params: dict) -> list[str]:
+    """The rules of one component's section (``filter``, ``dynamics``, ...) applied to its parameters, for
+    a component built without composing the whole config (``Registry.build``)."""
+    cfg = OmegaConf.create({section: params})
+    return validate(cfg, prefix=f"{section}.")
+
+
+def validate(cfg: DictConfig, prefix: str = "") -> list[str]:
+    """One message per invalid key of the composed config (empty when all is well); ``prefix``: only the
+    rules of keys under it."""
     problems = []
     for rule in RULES:
+        if not rule.key.startswith(prefix):
+            continue
         if OmegaConf.select(cfg, rule.key, default="__absent__") == "__absent__":
             continue
         v = OmegaConf.select(cfg, rule.key)
         v = OmegaConf.to_container(v) if isinstance(v, (DictConfig, ListConfig)) else v
         if not _check(rule, v):
             problems.append(f"config key '{rule.key}': {v!r} is not allowed; expected {rule.allowed}")
+    for key, other, ok, allowed in RELATIONS:
+        v, w = OmegaConf.select(cfg, key, default=None), OmegaConf.select(cfg, other, default=None)
+        if key.startswith(prefix) and isinstance(v, int) and isinstance(w, int) and not ok(v, w):
+            problems.append(f"config key '{key}': {v!r} is not allowed; expected {allowed} ({w})")
     obs = cfg.get("observation")
     if isinstance(obs, DictConfig):
         for k, v in obs.items():

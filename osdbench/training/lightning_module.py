@@ -17,7 +17,7 @@ class OSDModule(L.LightningModule):
     def __init__(self, cfg):
         super().__init__()
         self.cfg = cfg
-        self.system = OSDSystem(cfg)
+        self.system = OSDSystem.from_config(cfg)
 
     def forward(self, obs):
         return self.system.rollout(obs)

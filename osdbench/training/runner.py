@@ -319,7 +319,7 @@ def load_system(run: str | Path, compile: bool = False):
                                 "written by `osdbench run` or `osdbench sweep`")
     cfg = OmegaConf.load(cfg_path)
     cfg.compile = bool(compile)
-    system = OSDSystem(cfg)
+    system = OSDSystem.from_config(cfg)
     if system.trainable:
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: this row has trained parts but no final checkpoint; run "

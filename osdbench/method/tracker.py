@@ -1,0 +1,98 @@
+"""Frame-by-frame use of a trained row: ``pose = tracker.step(observation)``, the loop state carried between
+calls (the same step as training and evaluation, so online results equal the offline rollout's)."""
+
+from __future__ import annotations
+
+import torch
+
+from osdbench.core import state
+from osdbench.method.system import ConfigurationError, OSDSystem
+
+
+class OnlineTracker:
+    """Frame-by-frame API: ``pose = tracker.step(observation)`` with the state carried between calls.
+
+    observation: (67,) or (B, 67), a torch tensor or numpy array (converted to the system's dtype);
+    returns the output pose of that frame, same shape. Offline filters (median, Gaussian) are refused:
+    they need the whole sequence.
+
+    Every frame is checked: a row with a NaN/inf value or a root quaternion far from unit length
+    (|q| outside [0.5, 1.5], e.g. zero) is a **missing observation**: the last valid observation is held
+    (a neutral pose at the origin before any), the Kalman update is skipped (the physics prediction goes
+    on), and ``tracker.valid`` (B,) says which rows of the last frame were observed
+    (``step(..., return_valid=True)`` returns it too). A bad frame is never propagated into the state.
+    """
+
+    QUAT_NORM_RANGE = (0.5, 1.5)
+
+    def __init__(self, system: OSDSystem):
+        if not system.online:
+            raise ConfigurationError(f"filter={system.filter.name} is offline (whole-sequence smoothing); "
+                                     "OnlineTracker needs an online filter")
+        self.system = system.eval()
+        self._dtype = next((p.dtype for p in system.parameters()), torch.float32)
+        self.reset()
+
+    def reset(self):
+        """Forget the sequence: the next frame starts new sequences (any batch size)."""
+        self.ls = None
+        self._obs_state = None
+        self._t = -1
+        self._held: torch.Tensor | None = None
+        self.valid: torch.Tensor | None = None
+
+    def _checked(self, observation) -> tuple[torch.Tensor, torch.Tensor, bool]:
+        """(B, 67) observation with bad rows replaced by the held one, (B,) validity, single-frame input."""
+        try:
+            obs = torch.as_tensor(observation)
+        except (TypeError, ValueError, RuntimeError) as e:
+            raise ValueError(f"observation: expected a (67,) or (B, 67) array of numbers ({e})") from None
+        if not (obs.is_floating_point() or obs.dtype in (torch.int32, torch.int64)):
+            raise ValueError(f"observation: expected numbers, got dtype {obs.dtype}")
+        single = obs.dim() == 1
+        obs = (obs[None] if single else obs).to(self._dtype)
+        if obs.dim() != 2 or obs.shape[-1] != state.Q_DIM:
+            raise ValueError(f"observation: expected shape ({state.Q_DIM},) or (B, {state.Q_DIM}) in the state layout "
+                             f"of osdbench/core/state.py, got {tuple(torch.as_tensor(observation).shape)}")
+        if self._held is not None and obs.shape[0] != self._held.shape[0]:
+            raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
+                             "mid-sequence; call tracker.reset() to start new sequences")
+        # |q|^2 against the squared range: a NaN or inf norm compares false (no nan_to_num needed)
+        norm2 = state.root_quat(obs).square().sum(-1)
+        lo, hi = self.QUAT_NORM_RANGE
+        ok = torch.isfinite(obs).all(-1) & (norm2 > lo * lo) & (norm2 < hi * hi)
+        held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
+        # valid rows (all finite) pass unchanged (online results must equal the offline rollout's); bad rows
+        # are held: ``where`` takes nothing from the unselected row, NaN included
+        obs = torch.where(ok[:, None], obs, held)
+        self._held = obs
+        return obs, ok, single
+
+    def step(self, observation, return_valid: bool = False):
+        # inference mode skips autograd's view and version bookkeeping (~0.25 ms a frame at batch 1); a
+        # compiled step runs under no_grad instead (dynamo's guards reject inference tensors' key set)
+        with torch.no_grad() if self.system.compiled else torch.inference_mode():
+            return self._step(observation, return_valid)
+
+    def _step(self, observation, return_valid: bool):
+        obs, ok, single = self._checked(observation)
+        self.valid = ok
+        sysm, filt = self.system, self.system.filter
+        self._t += 1
+        if self._t == 0:
+            self._obs_state = filt.init_observation_state(obs)
+            y = obs
+        else:
+            y, self._obs_state = filt.step_observation(obs, self._obs_state, self._t)
+        if not sysm.dynamics.simulates:
+            pose = y
+        elif self.ls is None:
+            self.ls = sysm.init_loop(y)
+            pose = self.ls.q
+        else:
+            self.ls, out = sysm.step(self.ls, y, ok.to(y))
+            pose = out["q"]
+        pose = pose[0] if single else pose
+        if return_valid:
+            return pose, (ok[0] if single else ok)
+        return pose

@@ -1,0 +1,50 @@
+"""Contact forces (paper eq. 8): ``lam = sum_c J_c^T rho_c f_c`` over the two feet.
+
+Configured by ``dynamics.contacts``: where the Jacobians come from (``jacobian: predicted``, OSDNet's head
+as in the paper, or ``pinocchio``, the exact foot-point Jacobians) and the authors' learnable
+double-support compensation (``grf_compensation``), which only the authors' force law applies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from .character import Character
+from .rigid_body import contact_jacobians
+
+
+class ContactModel(nn.Module):
+    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool):
+        super().__init__()
+        self.jacobian = jacobian
+        self.compensate_double_support = bool(compensate_double_support)
+        self.grf_compensation = nn.Parameter(torch.tensor(float(grf_compensation)),
+                                             requires_grad=self.compensate_double_support)
+
+    def jacobians(self, character: Character, q: torch.Tensor, predicted: torch.Tensor) -> torch.Tensor:
+        """(B, 2, 66, 3) transposed linear foot Jacobians: the network's ``predicted`` ones, or Pinocchio's
+        at the middle point of each foot."""
+        if self.jacobian == "predicted":
+            return predicted
+        return foot_jacobians(character, q)
+
+    def force(self, jac: torch.Tensor, rho: torch.Tensor, force: torch.Tensor) -> torch.Tensor:
+        """Generalized contact force (B, 66) from Jacobians (B, 2, 66, 3), contact probabilities (B, 2) and
+        foot forces (B, 2, 3); with double-support compensation the share ``c (rho_l + rho_r)`` is removed
+        when both feet are down (rho > 0.5)."""
+        # sum over feet c and axes k of J[b, c, d, k] rho[b, c] f[b, c, k] (a broadcast product: at batch 1 fewer
+        # dispatched ops than einsum's permute / reshape / bmm)
+        lam = (jac * (rho.unsqueeze(-1) * force).unsqueeze(-2)).sum((1, 3))
+        if self.compensate_double_support:
+            both = (rho > 0.5).all(-1, keepdim=True).to(lam.dtype)
+            lam = lam * (1.0 - both * rho.sum(-1, keepdim=True) * self.grf_compensation.to(lam.dtype))
+        return lam
+
+
+@torch.compiler.disable
+def foot_jacobians(character: Character, q: torch.Tensor) -> torch.Tensor:
+    """(B, 2, 66, 3) transposed linear Jacobians of the two 'foot' contact points (Pinocchio)."""
+    jac = contact_jacobians(character, q.detach())[:, :, 1]  # (B, 2, 3, 66): middle foot point
+    return torch.as_tensor(np.swapaxes(jac, -1, -2), dtype=q.dtype, device=q.device)

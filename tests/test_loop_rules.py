@@ -1,0 +1,114 @@
+"""The loop's variants against hand-worked cases: the Kalman update in both innovation forms, the two reset
+rules, and a missing observation (no update: the filtered state is the prediction)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from osdbench.core import state
+from osdbench.method.loop_rules import AuthorsReset, LinearInnovation, OursReset, ProductInnovation
+
+
+def _pose(pos=(0.0, 0.0, 0.9), yaw=0.0, angles=0.0, batch=1) -> torch.Tensor:
+    """(batch, 67) with the root at ``pos``, rotated by ``yaw`` about z, every joint angle ``angles``."""
+    q = state.identity_q(batch, dtype=torch.float64)
+    q[:, state.ROOT_POS] = torch.tensor(pos, dtype=torch.float64)
+    xyzw = torch.tensor(Rotation.from_rotvec([0, 0, yaw]).as_quat(), dtype=torch.float64)
+    q = state.with_root_quat(q, xyzw.expand(batch, 4))
+    q[:, state.JOINT_ANGLES] = angles
+    return q
+
+
+def _yaw(q: torch.Tensor) -> float:
+    return Rotation.from_quat(state.root_quat(q)[0].numpy()).as_rotvec()[2]
+
+
+@pytest.mark.parametrize("form", [ProductInnovation(), LinearInnovation()], ids=lambda f: f.name)
+def test_update_moves_positions_and_angles_k_of_the_way_toward_the_observation(form):
+    q_pred, obs = _pose((0.0, 0.0, 0.9), angles=0.1), _pose((0.2, -0.1, 1.0), angles=0.3)
+    k = 0.25 * torch.eye(state.Q_DIM, dtype=torch.float64)[None]
+    q = form.update(q_pred, k, form.innovation(obs, q_pred, None))
+    # hand-worked: p + k (p_obs - p) = (0.05, -0.025, 0.925); angles 0.1 + 0.25 * 0.2 = 0.15
+    assert torch.allclose(q[0, state.ROOT_POS], torch.tensor([0.05, -0.025, 0.925], dtype=torch.float64))
+    assert torch.allclose(q[0, state.JOINT_ANGLES], torch.full((60,), 0.15, dtype=torch.float64))
+
+
+def test_product_update_turns_the_root_k_a_over_2_plus_k():
+    """The authors' product form: with K = k I a yaw error a moves the root by k a / (2 + k) (for small a);
+    the linear form by about k a (its docstring's claim, worked by hand here)."""
+    a, k = 0.02, 0.5
+    q_pred, obs = _pose(yaw=0.0), _pose(yaw=a)
+    kmat = k * torch.eye(state.Q_DIM, dtype=torch.float64)[None]
+    prod = ProductInnovation()
+    turned = _yaw(prod.update(q_pred, kmat, prod.innovation(obs, q_pred, None)))
+    assert math.isclose(turned, k * a / (2 + k), rel_tol=1e-3)
+    lin = LinearInnovation()
+    assert math.isclose(_yaw(lin.update(q_pred, kmat, lin.innovation(obs, q_pred, None))), k * a, rel_tol=2e-3)
+
+
+def test_a_zero_gain_or_a_zero_innovation_changes_nothing():
+    q_pred, obs = _pose(angles=0.1), _pose((0.3, 0.0, 1.0), yaw=0.4, angles=-0.2)
+    for form in (ProductInnovation(), LinearInnovation()):
+        zero_k = torch.zeros(1, state.Q_DIM, state.Q_DIM, dtype=torch.float64)
+        assert torch.allclose(form.update(q_pred, zero_k, form.innovation(obs, q_pred, None)), q_pred)
+        eye = torch.eye(state.Q_DIM, dtype=torch.float64)[None]
+        assert torch.allclose(form.update(q_pred, eye, form.innovation(q_pred, q_pred, None)), q_pred)
+
+
+def test_authors_reset_replaces_rotation_and_joints_and_zeroes_velocity_past_the_threshold():
+    rule = AuthorsReset(threshold=1.6)
+    q = _pose(batch=3)                                   # current state: yaw 0
+    obs = torch.cat([_pose((1.0, 2.0, 0.9), yaw=2.0, angles=0.5),   # |yaw| 2.0 > 1.6: reset
+                     _pose((1.0, 2.0, 0.9), yaw=1.0, angles=0.5),   # 1.0 < 1.6: kept
+                     _pose((1.0, 2.0, 0.9), yaw=-2.0, angles=0.5)])  # past it but not observed: kept
+    replacement = _pose((9.0, 9.0, 9.0), yaw=0.1, angles=-0.3, batch=3)
+    qd = torch.ones(3, state.QD_DIM, dtype=torch.float64)
+    observed = torch.tensor([[True], [True], [False]])
+    out, qd_out = rule(obs, q, q, replacement, qd, observed)
+    # row 0: the replacement's rotation and joints, the observation's position; qd zeroed
+    assert torch.allclose(out[0, state.ROOT_POS], obs[0, state.ROOT_POS])
+    assert torch.allclose(state.root_quat(out)[0], state.root_quat(replacement)[0])
+    assert torch.allclose(out[0, state.JOINT_ANGLES], replacement[0, state.JOINT_ANGLES])
+    assert torch.count_nonzero(qd_out[0]) == 0
+    # rows 1 and 2 unchanged
+    assert torch.equal(out[1:], obs[1:]) and torch.equal(qd_out[1:], qd[1:])
+
+
+def test_ours_reset_replaces_only_the_root_rotation_and_its_spin():
+    rule = OursReset(threshold=1.6)
+    q_pred = _pose(yaw=0.0)
+    obs = _pose((1.0, 0.0, 0.9), yaw=2.5, angles=0.4)
+    replacement = _pose(yaw=0.2, angles=-0.3)
+    qd = torch.arange(state.QD_DIM, dtype=torch.float64)[None] + 1.0
+    out, qd_out = rule(obs, q_pred, q_pred, replacement, qd, torch.tensor([[True]]))
+    assert torch.allclose(state.root_quat(out), state.root_quat(replacement))
+    assert torch.equal(out[:, state.JOINT_ANGLES], obs[:, state.JOINT_ANGLES])  # joints kept
+    assert torch.count_nonzero(qd_out[:, state.QD_ROOT_ANG]) == 0
+    assert torch.equal(qd_out[:, state.QD_ROOT_LIN], qd[:, state.QD_ROOT_LIN])
+    assert torch.equal(qd_out[:, state.QD_JOINTS], qd[:, state.QD_JOINTS])
+    small = _pose(yaw=1.0)  # below the threshold: nothing changes
+    assert torch.equal(rule(small, q_pred, q_pred, replacement, qd, torch.tensor([[True]]))[0], small)
+
+
+def test_a_missing_observation_gets_no_update():
+    """valid = 0: the fused state is the prediction q_{t+1|t}; valid = 1: it moves toward the observation."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1"])).eval()
+    rng = np.random.default_rng(0)
+    obs0 = _pose(batch=2).float()
+    obs1 = obs0.clone()
+    obs1[:, state.ROOT_POS] += torch.tensor(rng.normal(0, 0.05, (2, 3)), dtype=torch.float32)
+    obs1[:, state.JOINT_ANGLES] += 0.1
+    with torch.no_grad():
+        ls = system.init_loop(obs0)
+        _, out = system.step(ls, obs1, torch.tensor([0.0, 1.0]))
+    assert torch.allclose(out["q"][0], out["q_pred"][0])
+    assert not torch.allclose(out["q"][1], out["q_pred"][1], atol=1e-4)
+    assert torch.all(out["k_diag"][0] == 0) and torch.all(out["k_diag"][1] > 0)
