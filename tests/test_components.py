@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 
 import osdbench.filters  # noqa: F401
 import osdbench.simulators  # noqa: F401
+from osdbench.method.model import OSDNet
 from osdbench.method.system import OSDSystem
 from osdbench.plumbing.config import ConfigError, compose, group_options
 from osdbench.plumbing.registry import DYNAMICS, FILTERS, ComponentError
@@ -25,7 +26,7 @@ from osdbench.simulators.priors import RigidBodyPriors
 #: what a system provides to the components that ask (``requires``)
 PROVIDED = {"feature_dim": 40, "embedding_dim": 16, "gru_size": 8, "reads_mass_matrix": False,
             "character_inertia": "authors"}
-PARTS = [PDGains, ContactModel, SubstepIntegrator, RigidBodyPriors, ForceLaw, TorqueLaw]
+PARTS = [PDGains, ContactModel, SubstepIntegrator, RigidBodyPriors, ForceLaw, TorqueLaw, OSDNet, OSDSystem]
 
 
 def _classes():

@@ -32,12 +32,38 @@ def test_bvh_reads_back_with_bvhio_to_the_same_joint_positions(tmp_path):
     assert worst < 0.1  # cm: 1 mm
 
 
+#: Human3.6M's 17 joints in the dataset's own order (pelvis; right hip, knee, ankle; left hip, knee, ankle; spine
+#: (thorax), neck, head, head top; left shoulder, elbow, wrist; right shoulder, elbow, wrist), named by the
+#: proxy keypoint each one is -- written here from the dataset's definition, not from osdbench's conventions
+H36M17_AS_OURS = ("root", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "thorax", "neck", "head",
+                  "head_top", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist")
+
+
+def _h36m_joints(kp: np.ndarray) -> np.ndarray:
+    return kp[:, [KEYPOINT_NAMES.index(n) for n in H36M17_AS_OURS]]
+
+
+def test_h36m_joints_are_fitted_by_name_right_leg_first(tmp_path):
+    """Joints in Human3.6M's order (right leg first) reach the IK at the right keypoints: the fitted pose
+    puts each input joint back where it was (a swapped leg pair would leave each knee ~10 cm off)."""
+    q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(5), 1.0, seconds=0.5)
+    joints = _h36m_joints(kp)
+    np.save(tmp_path / "joints.npy", joints)
+    arr, kind, _ = refine.read_input(tmp_path / "joints.npy", "z")
+    fitted = forward_kinematics(torch.from_numpy(refine.to_states(arr, kind, iters=200)),
+                                torch.from_numpy(Skeleton().offsets)).numpy()
+    got = _h36m_joints(fitted)
+    err = np.linalg.norm(got - joints, axis=-1)  # (T, 17) m
+    knees = [H36M17_AS_OURS.index("r_knee"), H36M17_AS_OURS.index("l_knee")]
+    assert err.mean() < 0.015 and err[:, knees].mean() < 0.015, (err.mean(), err[:, knees].mean())
+
+
 def test_read_input_formats_and_errors(tmp_path):
     q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(2), 1.0, seconds=1.0)
     np.save(tmp_path / "states.npy", q)
     arr, kind, _ = refine.read_input(tmp_path / "states.npy", "z")
     assert kind == "states" and arr.shape == q.shape
-    joints = kp[:, [0, 1, 2, 3, 6, 7, 8, 12, 23, 24, 25, 14, 15, 16, 19, 20, 21]]
+    joints = _h36m_joints(kp)
     y_up = joints[..., [0, 2, 1]] * np.array([1.0, 1.0, -1.0])  # (x, z, -y): a y-up frame
     np.savez(tmp_path / "joints.npz", joints3d=y_up)
     arr, kind, _ = refine.read_input(tmp_path / "joints.npz", "y")

@@ -34,7 +34,8 @@ def _net_with_random_heads(inertia_bias=True, hidden=16):
     from osdbench.method.model import OSDNet
 
     torch.manual_seed(4)
-    net = OSDNet(30, hidden=hidden, n_layers=2, feed_mass_matrix=False, inertia_bias=inertia_bias).double()
+    net = OSDNet(30, hidden=hidden, n_layers=2, feed_mass_matrix=False, inertia_bias=inertia_bias,
+                 inertia_bias_scale=0.01, total_mass=69.89, rest_jacobian=None).double()
     with torch.no_grad():  # the heads' small inits (1e-3, 1e-2) would hide a wrong row: make every one matter
         for p in net.parameters():
             p.normal_()

@@ -36,22 +36,16 @@ N_CONTACTS = 2
 DIFFERENCES = 4 * state.Q_DIM
 
 
-def check_form(form: str, key: str) -> str:
-    if form not in FORMS:
-        raise ValueError(f"{key} must be one of {', '.join(FORMS)}, got {form!r}")
-    return form
-
-
 def state_vector_dim(form: str) -> int:
     """Length of the state vector without the mass matrix."""
-    if check_form(form, "model.state_input") == "authors":
+    if form == "authors":  # (the form is checked once, by the config schema: model.state_input)
         return N_KEYPOINTS * 3 + state.Q_DIM + state.QD_DIM + state.Q_DIM + state.QD_DIM + N_CONTACTS + 3
     return state.Q_DIM + state.QD_DIM + state.Q_DIM
 
 
 def gain_input_dim(form: str, state_dim: int) -> int:
     """Length of the gain GRU's input without the mass matrix, for a state vector of ``state_dim``."""
-    if check_form(form, "model.gain_input") == "authors":
+    if form == "authors":  # (model.gain_input)
         return state_dim + DIFFERENCES
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
 

@@ -30,11 +30,11 @@ from omegaconf import OmegaConf
 from osdbench.plumbing import outputs
 from osdbench.core import state
 from osdbench.data.contacts import ground_height
-from osdbench.data.conventions import up_rotation
+from osdbench.data.conventions import H36M17, up_rotation
 from osdbench.data.schema import DataError
 from osdbench.core.metrics import FOOT_POINTS
 from osdbench.simulators.kinematics import ForwardKinematics
-from osdbench.core.skeleton import EVAL_KEYPOINTS, KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
+from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
 MIN_FRAMES = 10
 STATE_KEYS = ("q", "states")
@@ -79,7 +79,7 @@ def read_input(path: str | Path, up_axis: str) -> tuple[np.ndarray, str, np.ndar
         kind = "states"
         if up_axis != "z":
             raise ValueError(f"{path}: states (T, 67) are in our frame (z up) by definition; drop --up-axis")
-    elif arr.ndim == 3 and arr.shape[1:] == (len(EVAL_KEYPOINTS), 3):
+    elif arr.ndim == 3 and arr.shape[1:] == (H36M17.n_joints, 3):
         kind, arr = "joints", arr @ rot.T
     else:
         raise DataError(f"{path}: field {field!r}: shape {arr.shape}; expected states (T, 67) or Human3.6M-order "
@@ -90,13 +90,22 @@ def read_input(path: str | Path, up_axis: str) -> tuple[np.ndarray, str, np.ndar
     return arr, kind, None
 
 
+#: mean IK residual (m) above which refine warns that the joints may be in another order, unit or frame
+IK_RESIDUAL_WARNING = 0.02
+
+
 def to_states(arr: np.ndarray, kind: str, iters: int = 400) -> np.ndarray:
-    """States (T, 67) from what read_input returned (joints by the batched IK of the CMU retargeting)."""
+    """States (T, 67) from what read_input returned: Human3.6M-17 joints (their order: pelvis, right leg,
+    left leg, spine, neck, head, arms, ``conventions.H36M17_NAMES``) are mapped to our keypoints by name and
+    fitted by the batched IK of the CMU retargeting; a mean residual above 2 cm is reported."""
     if kind != "joints":
         return arr
     from osdbench.data.cmu import fit_clip
 
-    q, _kp, _scales, _resid = fit_clip(arr, list(EVAL_KEYPOINTS), iters=iters)
+    q, _kp, _scales, resid = fit_clip(H36M17(arr), H36M17.ids, iters=iters)
+    if resid > IK_RESIDUAL_WARNING:
+        print(f"warning: the joints fit the proxy with a mean residual of {resid * 1000:.0f} mm; check the joint "
+              "order (Human3.6M's: right leg first), the units (metres) and --up-axis", flush=True)
     return q
 
 

@@ -33,9 +33,8 @@ def mlp(n_in: int, hidden: int, n_layers: int) -> nn.Sequential:
 
 
 class OSDNet(nn.Module):
-    def __init__(self, state_dim: int, hidden: int = 512, n_layers: int = 3, feed_mass_matrix: bool = True,
-                 inertia_bias: bool = True, inertia_bias_scale: float = 0.01, total_mass: float = 69.89,
-                 rest_jacobian: torch.Tensor | None = None):
+    def __init__(self, state_dim: int, hidden: int, n_layers: int, feed_mass_matrix: bool, inertia_bias: bool,
+                 inertia_bias_scale: float, total_mass: float, rest_jacobian: torch.Tensor | None):
         """state_dim: length of the state vector (``features.state_vector_dim``);
         rest_jacobian: (2, 66, 3) transposed foot Jacobians at the rest pose, to initialise the
         Jacobian head's bias (so initial contact forces act on the root as forces should)."""

@@ -1,0 +1,78 @@
+"""The dynamics' parts against hand-worked cases: contact forces with the double-support compensation, and
+the sub-step rules (fixed vs re-evaluated PD error)."""
+
+from __future__ import annotations
+
+import components
+import pytest
+import torch
+
+from osdbench.core import state
+from osdbench.simulators.contacts import ContactModel
+from osdbench.simulators.integration import SubstepIntegrator
+
+
+def _jacobian() -> torch.Tensor:
+    """(1, 2, 66, 3): each foot's force acts on the root translation rows only (identity on dofs 0-2)."""
+    jac = torch.zeros(1, 2, state.QD_DIM, 3, dtype=torch.float64)
+    jac[0, :, 0:3, :] = torch.eye(3, dtype=torch.float64)
+    return jac
+
+
+def test_contact_force_is_the_probability_weighted_sum_of_the_foot_forces():
+    model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=False)
+    force = torch.tensor([[[1.0, 2.0, 10.0], [0.0, -1.0, 20.0]]], dtype=torch.float64)
+    rho = torch.tensor([[0.5, 0.25]], dtype=torch.float64)
+    lam = model.force(_jacobian(), rho, force)
+    # hand-worked: 0.5 [1, 2, 10] + 0.25 [0, -1, 20] = [0.5, 0.75, 10]
+    assert torch.allclose(lam[0, :3], torch.tensor([0.5, 0.75, 10.0], dtype=torch.float64))
+    assert torch.count_nonzero(lam[0, 3:]) == 0
+
+
+def test_double_support_removes_c_times_the_summed_probabilities():
+    model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=True)
+    force = torch.tensor([[[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]]], dtype=torch.float64)
+    both = torch.tensor([[0.8, 0.9]], dtype=torch.float64)   # both feet down: scaled by 1 - 0.15 (0.8 + 0.9)
+    one = torch.tensor([[0.8, 0.3]], dtype=torch.float64)    # one foot: no compensation
+    assert torch.isclose(model.force(_jacobian(), both, force)[0, 2], torch.tensor(17.0 * (1 - 0.15 * 1.7),
+                                                                                     dtype=torch.float64))
+    assert torch.isclose(model.force(_jacobian(), one, force)[0, 2], torch.tensor(11.0, dtype=torch.float64))
+
+
+@pytest.mark.parametrize("rule", ["fixed", "reevaluate"])
+def test_one_sub_step_is_one_explicit_euler_step_whatever_the_rule(rule):
+    dyn = components.dynamics("pd", "dynamics.control.joint_control=prescribed")
+    one = SubstepIntegrator(substeps=1, substep_error=rule, quat_mode="exp", velocity_limit=50.0)
+    q = state.identity_q(1, dtype=torch.float64)
+    target = q.clone()
+    target[:, state.JOINT_ANGLES] = 0.1
+    qd = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
+    kp, kd = torch.full_like(qd, 4.0), torch.zeros_like(qd)
+    m = torch.eye(state.QD_DIM, dtype=torch.float64)[None]
+    h = torch.zeros_like(qd)
+    qd_new, qdd, _ = one.velocity_update(dyn.law, q, target, qd, kp, kd, m, h, torch.zeros_like(qd), None, 0.1)
+    # prescribed joints follow the PD: qdd = kp * err = 0.4 rad/s^2, qd = 0.04 rad/s after dt = 0.1
+    assert torch.allclose(qdd[:, state.QD_JOINTS], torch.full((1, 60), 0.4, dtype=torch.float64))
+    assert torch.allclose(qd_new[:, state.QD_JOINTS], torch.full((1, 60), 0.04, dtype=torch.float64))
+
+
+def test_reevaluated_error_shrinks_as_the_sub_steps_approach_the_target():
+    """Two sub-steps: the fixed rule pushes twice with the start error; the re-evaluated rule's second push
+    uses the error left after the first half-step, so it ends with a smaller velocity."""
+    dyn = components.dynamics("pd", "dynamics.control.joint_control=prescribed")
+    q = state.identity_q(1, dtype=torch.float64)
+    target = q.clone()
+    target[:, state.JOINT_ANGLES] = 0.1
+    args = dict(qd=torch.zeros(1, state.QD_DIM, dtype=torch.float64))
+    kp = torch.full((1, state.QD_DIM), 400.0, dtype=torch.float64)
+    kd = torch.zeros_like(kp)
+    m = torch.eye(state.QD_DIM, dtype=torch.float64)[None]
+    zero = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
+    out = {}
+    for rule in ("fixed", "reevaluate"):
+        integ = SubstepIntegrator(substeps=2, substep_error=rule, quat_mode="exp", velocity_limit=50.0)
+        out[rule] = integ.velocity_update(dyn.law, q, target, args["qd"], kp, kd, m, zero, zero, None, 0.1)[0]
+    # hand-worked (dt/2 = 0.05): fixed qd = 2 * 0.05 * 400 * 0.1 = 4.0; re-evaluated: first push 2.0, pose
+    # moves 0.05 * 2.0 = 0.1 (the whole error), second push 0 -> 2.0
+    assert torch.allclose(out["fixed"][:, state.QD_JOINTS], torch.full((1, 60), 4.0, dtype=torch.float64))
+    assert torch.allclose(out["reevaluate"][:, state.QD_JOINTS], torch.full((1, 60), 2.0, dtype=torch.float64))
