@@ -134,7 +134,9 @@ _CITED = re.compile(r"(?<![\w./-])((?:docs|reports)/[\w./-]+\.md|[A-Z][A-Z_]+\.m
 
 def _sources():
     for pattern in ("osdbench/**/*.py", "tests/*.py", "tools/*.py", "configs/**/*.yaml", "docs/*.md", "*.md"):
-        yield from ROOT.glob(pattern)
+        for path in ROOT.glob(pattern):
+            if path.name != "test_architecture.py":  # its examples of the pattern are not citations
+                yield path
 
 
 def test_every_cited_document_exists():

@@ -99,7 +99,7 @@ def test_quantized_linear_formats_equal_a_product_with_the_rounded_weights():
     (oracle: a float64 product with W'), and W' stays close to W (int8: within half a step per row)."""
     import torch
 
-    from osdbench.jobs.bench import PRECISIONS, quantized_linear
+    from osdbench.jobs.bench.precision import PRECISIONS, quantized_linear
 
     g = torch.Generator().manual_seed(0)
     w, b, x = torch.randn(24, 40, generator=g), torch.randn(24, generator=g), torch.randn(1, 40, generator=g)
@@ -119,7 +119,7 @@ def test_quantized_linear_formats_equal_a_product_with_the_rounded_weights():
 def test_targets_table_reads_the_one_thread_rows():
     import pandas as pd
 
-    from osdbench.jobs.bench import targets_table
+    from osdbench.jobs.bench.render import targets_table
 
     df = pd.DataFrame([
         {"name": "online_latency/kalmannet", "size": "paper", "torch_threads": 1, "median": 2.9, "floor_us": 1000.0,

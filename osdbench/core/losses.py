@@ -74,11 +74,9 @@ def osdcap_loss(out: dict, batch: dict, fk, w, dt: float = 1.0, epoch: int = 0,
                 warmup_epochs: int = 0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """out: rollout dict (q, q_pred (B, T, 67), qdd (B, T, 66), contact_logit (B, T, 2));
     batch: q, keypoints, contacts. Returns (total, per-term dict of unweighted values)."""
-    form = str(w.get("form", "paper"))
+    form = str(w["form"])  # (trainer.loss.form, checked by the schema)
     if form == "authors":
         return authors_loss(out, batch, fk, w, epoch, warmup_epochs)
-    if form != "paper":
-        raise ValueError(f"trainer.loss.form must be 'authors' or 'paper', got {form!r}")
     q_gt, p_gt = batch["q"], batch["keypoints"]
     p_f = fk(out["q"])
     p_p = fk(out["q_pred"])
@@ -92,7 +90,7 @@ def osdcap_loss(out: dict, batch: dict, fk, w, dt: float = 1.0, epoch: int = 0,
         # with ``acc_per_frame`` the accelerations are in units per frame^2 (qdd dt^2), the unit of the Accel
         # metric; in 1/s^2 the term is ~1e2 and swamps the pose terms at the paper's weight
         "acc": (out["qdd"][:, 2:] - out["qdd"][:, 1:-1]).abs().sum(-1).mean()
-        * (dt * dt if w.get("acc_per_frame", True) else 1.0),
+        * (dt * dt if w["acc_per_frame"] else 1.0),
         "vel": (state.difference(q_gt[:, 1:], q_gt[:, :-1]).abs()
                 - state.difference(out["q"][:, 1:], out["q"][:, :-1]).abs()).abs().sum(-1).mean(),
         "friction": (torch.sigmoid(out["contact_logit"][:, 1:])

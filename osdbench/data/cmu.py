@@ -231,14 +231,14 @@ def cmu(cfg) -> list[Sequence]:
                         "shared/data/mocap (the CMU clips)")
     ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
     seqs = load_sequences(path)
-    test_clips = cfg.dataset.get("test_clips", "all")
+    test_clips = cfg.dataset.test_clips
     test_clips = test_clips if test_clips == "all" else [str(c) for c in test_clips]
     names = [s.meta["name"] for s in seqs]
     unknown = [] if test_clips == "all" else [c for c in test_clips if c not in names]
     if unknown:
         raise DataError(f"dataset.test_clips: unknown clip(s) {', '.join(unknown)}; the shipped clips are "
                         f"{', '.join(names)} (or `all`)")
-    draws = int(cfg.dataset.get("train_draws", 1))
+    draws = int(cfg.dataset.train_draws)
     rng = np.random.default_rng(int(cfg.dataset.seed))
     out = []
     for s in seqs:

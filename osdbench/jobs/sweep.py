@@ -336,7 +336,7 @@ def usable_cores() -> int:
 def resolve_workers(cfg, left: int) -> int:
     """``n_workers``: an integer, or ``auto`` = one worker per usable core; never more than the grid
     points left to run (at least 1)."""
-    n = cfg.get("n_workers", "auto")
+    n = cfg.n_workers
     n = usable_cores() if str(n) == "auto" else int(n)
     return max(1, min(n, max(1, left)))
 

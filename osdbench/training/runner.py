@@ -120,7 +120,7 @@ def make_logger(cfg, out: Path):
 
     from osdbench.plumbing.config import ConfigError
 
-    kind = str(cfg.get("logger", "csv"))
+    kind = str(cfg.logger)
     if kind not in LOGGERS:
         raise ConfigError(f"logger must be one of {', '.join(LOGGERS)}, got {kind!r}")
     package, extra = LOGGERS[kind]
@@ -146,7 +146,7 @@ def mlflow_uri(cfg) -> str:
 def resolve_threads(cfg) -> int:
     """``threads``: auto = 1 (one frame of the loop is hundreds of small ops: a second thread only adds
     synchronisation -- measured in the README's Performance section), or the integer given."""
-    n = cfg.get("threads", "auto")
+    n = cfg.threads
     return 1 if str(n) == "auto" else int(n)
 
 
@@ -285,7 +285,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         test_set = edm.test_set
     t0 = time.perf_counter()
     df, _ = evaluate(module.system, test_set, batch_size=int(cfg.trainer.batch_size),
-                     from_frame=int(cfg.get("eval_from_frame", 1)))
+                     from_frame=int(cfg.eval_from_frame))
     eval_time = time.perf_counter() - t0
     summary = summarize(df)
     result = {
