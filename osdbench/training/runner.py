@@ -308,7 +308,7 @@ def load_system(run: str | Path, compile: bool = False):
 
     Built from the run's ``config.yaml`` and ``checkpoints/final.ckpt``; ``compile=True`` sets the
     ``compile`` option (torch.compile of the loop step). For frame-by-frame use wrap it in
-    ``osdbench.method.system.OnlineTracker``.
+    ``osdbench.method.tracker.OnlineTracker``.
     """
     from osdbench.method.system import OSDSystem
 

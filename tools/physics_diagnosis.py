@@ -1,0 +1,189 @@
+"""Why does the physics not carry the motion? Instrumented rollouts of PD-only and OSDCap, untrained and after
+a few epochs, on the default data's test windows (issue 28, item 1).
+
+    python tools/physics_diagnosis.py                       # PD-only and OSDCap at 0, 1 and 4 epochs
+    python tools/physics_diagnosis.py --epochs 0,1,4,15 --out reports/physics_diagnosis
+
+For every (row, epochs) it trains the row with ``trainer.max_epochs=<epochs>`` (the default profile otherwise;
+0 = the untrained loop) and rolls it over the test windows with the dynamics' parts wrapped (nothing in the
+package changes), recording per step:
+
+* the root's height error z - z_gt and horizontal error |xy - xy_gt| against the ground truth over time;
+* the share of generalized-force entries at their clamp, per group (root translation / rotation / joints);
+* the network's vertical contact force over body weight, during ground-truth contact and outside it;
+* the PD tracking error |err| per group at the start of each frame (what the PD acts on);
+* how close the gains sit to their ceilings (kp / ceiling, per group).
+
+Writes ``<out>.md``, ``<out>.csv`` and ``<out>_root.png``. Every figure is from this run of this code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+ROWS = {
+    "PD (only)": ["filter=none", "dynamics=pd_inertia_bias"],
+    "OSDCap": ["filter=kalmannet", "dynamics=pd_inertia_bias"],
+}
+GROUPS = {"translation": slice(0, 3), "rotation": slice(3, 6), "joints": slice(6, 66)}
+
+
+class Probe:
+    """Wraps a system's dynamics parts (instance attributes shadowing the methods) and collects per-step values."""
+
+    def __init__(self, system):
+        self.system = system
+        self.records: dict[str, list] = {"clamp": [], "lam": [], "err": [], "kp_ratio": []}
+        dyn = system.dynamics
+        law, contacts, gains = dyn.law, dyn.contacts, dyn.gains
+        clamp, force, gain_fwd, vel = law.clamp, contacts.force, gains.forward, dyn.velocity_update
+        limit = law.force_limit
+
+        def clamp_probe(f, part=slice(None)):
+            if part == slice(None):
+                lim = limit.to(f)
+                at = (f.abs() >= lim * (1 - 1e-6)).float()
+                self.records["clamp"].append({g: float(at[:, s].mean()) for g, s in GROUPS.items()})
+            return clamp(f, part)
+
+        def force_probe(jac, rho, f):
+            lam = force(jac, rho, f)
+            self.records["lam"].append(lam.detach()[:, 2].clone())
+            return lam
+
+        def gains_probe(raw):
+            kp, kd = gain_fwd(raw)
+            ceil = torch.cat([gains.log_kp_ceiling]).exp().detach()
+            self.records["kp_ratio"].append({g: float((kp[:, s] / ceil[i]).mean()) for i, (g, s) in
+                                             enumerate(GROUPS.items())})
+            return kp, kd
+
+        def vel_probe(q_start, q_target, *a, **k):
+            from osdbench.core import state
+
+            err = state.difference(q_target, q_start).detach().abs()
+            self.records["err"].append({g: float(err[:, s].mean()) for g, s in GROUPS.items()})
+            return vel(q_start, q_target, *a, **k)
+
+        law.clamp, contacts.force, gains.forward, dyn.velocity_update = clamp_probe, force_probe, gains_probe, vel_probe
+
+
+def _system(row: str, overrides: list[str], epochs: int, runs: Path):
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.training.runner import load_system, run, run_dir
+
+    if epochs == 0:
+        torch.manual_seed(0)
+        return OSDSystem.from_config(compose(overrides)).eval(), 0.0
+    slug = "".join(ch for ch in row.lower() if ch.isalnum())
+    cfg = compose([*overrides, f"trainer.max_epochs={epochs}", f"runs_dir={runs}", f"name={slug}_{epochs}ep"])
+    t0 = time.time()
+    run(cfg, progress=False, print_table=False)
+    return load_system(run_dir(cfg)), time.time() - t0
+
+
+def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
+    """Instrumented rollout over the first ``n_windows`` test windows: (summary, per-frame curves)."""
+    from osdbench.core import metrics
+
+    probe = Probe(system)
+    obs = tens["observation"][:n_windows]
+    valid = tens["valid"][:n_windows] if "valid" in tens else None
+    with torch.no_grad():
+        out = system.rollout(obs, valid)
+        pred = system.fk(out["q"].float())
+    q, q_gt = out["q"].numpy(), tens["q"][:n_windows].numpy()
+    contacts = tens["contacts"][:n_windows].numpy()  # (B, T, 2)
+    dz = q[..., 2] - q_gt[..., 2]  # root height error (B, T), m
+    dxy = np.linalg.norm(q[..., :2] - q_gt[..., :2], axis=-1)
+    lam = torch.stack(probe.records["lam"], 1).numpy()  # (B, T - 1) vertical generalized contact force
+    dyn = system.dynamics
+    weight = 9.81 if dyn.force_per_unit_mass else 9.81 * dyn.total_mass
+    ratio = lam / weight
+    in_contact = contacts[:, 1:].max(-1) > 0.5
+    mpjpe = float(metrics.mpjpe(pred[:, 1:], tens["keypoints"][:n_windows][:, 1:]).mean())
+    mean = lambda recs, g: float(np.mean([r[g] for r in recs]))  # noqa: E731
+    t_end = dz.shape[1] - 1
+    summary = {
+        "mpjpe_mm": mpjpe,
+        **{f"height_err_mm@{t}": float(dz[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
+        **{f"horizontal_err_mm@{t}": float(dxy[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
+        "windows_end_20cm_low_%": float((dz[:, -1] < -0.2).mean() * 100),
+        **{f"at_clamp_%/{g}": 100 * mean(probe.records["clamp"], g) for g in GROUPS},
+        "vertical_force/weight in contact": float(ratio[in_contact].mean()) if in_contact.any() else float("nan"),
+        "vertical_force/weight no contact": float(ratio[~in_contact].mean()) if (~in_contact).any() else float("nan"),
+        **{f"pd_err/{g}": mean(probe.records["err"], g) for g in GROUPS},
+        **{f"kp/ceiling/{g}": mean(probe.records["kp_ratio"], g) for g in GROUPS},
+    }
+    curves = {"height_err_mm": dz.mean(0) * 1000, "horizontal_err_mm": dxy.mean(0) * 1000}
+    return summary, curves
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--epochs", default="0,1,4")
+    ap.add_argument("--rows", default=",".join(ROWS))
+    ap.add_argument("--windows", type=int, default=64, help="test windows rolled (the first N)")
+    ap.add_argument("--runs", default="runs/physics_diagnosis")
+    ap.add_argument("--out", default="reports/physics_diagnosis")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
+    from osdbench.training.runner import code_version
+
+    dm = MotionDataModule(compose([]))
+    dm.setup()
+    tens = dm.test_set.tensors
+    records, curves = [], {}
+    for row in a.rows.split(","):
+        for e in [int(x) for x in a.epochs.split(",")]:
+            system, train_s = _system(row, ROWS[row], e, Path(a.runs))
+            summary, c = diagnose(system, tens, a.windows)
+            records.append({"row": row, "epochs": e, "train_s": round(train_s, 1), **summary})
+            curves[(row, e)] = c
+            print(f"{row} after {e} epoch(s): MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
+    df = pd.DataFrame(records)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out.with_suffix(".csv"), index=False)
+    _plot(curves, out.parent / f"{out.name}_root.png")
+    cpu = platform.processor() or platform.machine()
+    head = (f"# Physics diagnosis (measured)\n\n`python tools/physics_diagnosis.py --epochs {a.epochs}` at code "
+            f"`{code_version()}`, default profile, synthetic default data, the first {a.windows} test windows, "
+            f"1 torch thread ({cpu}).\n\n")
+    table = df.set_index(["row", "epochs"]).T.to_markdown(floatfmt=".3g")
+    out.with_suffix(".md").write_text(head + table + "\n")
+    print(f"wrote {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {out.parent / (out.name + '_root.png')}")
+    return 0
+
+
+def _plot(curves, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for (row, e), c in curves.items():
+        for ax, key in zip(axes, ("height_err_mm", "horizontal_err_mm")):
+            ax.plot(c[key], label=f"{row}, {e} ep")
+    axes[0].set(xlabel="frame", ylabel="root z - z_gt [mm]", title="root height error (mean over windows)")
+    axes[1].set(xlabel="frame", ylabel="|xy - xy_gt| [mm]", title="horizontal root error")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
