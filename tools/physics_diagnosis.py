@@ -30,6 +30,7 @@ import pandas as pd
 import torch
 
 ROWS = {
+    "TRACE (observation)": ["filter=none", "dynamics=none"],
     "PD (only)": ["filter=none", "dynamics=pd_inertia_bias"],
     "OSDCap": ["filter=kalmannet", "dynamics=pd_inertia_bias"],
 }
@@ -41,7 +42,7 @@ class Probe:
 
     def __init__(self, system):
         self.system = system
-        self.records: dict[str, list] = {"clamp": [], "lam": [], "err": [], "kp_ratio": []}
+        self.records: dict[str, list] = {"clamp": [], "lam": [], "err": [], "kp_ratio": [], "omega_h": [], "zeta": []}
         dyn = system.dynamics
         law, contacts, gains = dyn.law, dyn.contacts, dyn.gains
         clamp, force, gain_fwd, vel = law.clamp, contacts.force, gains.forward, dyn.velocity_update
@@ -68,9 +69,22 @@ class Probe:
 
         def vel_probe(q_start, q_target, *a, **k):
             from osdbench.core import state
+            from osdbench.simulators.force_laws import AuthorsLaw
 
             err = state.difference(q_target, q_start).detach().abs()
             self.records["err"].append({g: float(err[:, s].mean()) for g, s in GROUPS.items()})
+            kp, kd, dt = a[1], a[2], a[7]  # (qd, kp, kd, m, h, lam, m_bias, dt)
+            m_inv = k.get("m_inv")
+            if isinstance(law, AuthorsLaw) and m_inv is not None:
+                # each dof as a damped oscillator: stiffness m_total kp, damping m_total kd, inertia 1 / (M^-1)_ii
+                inv = torch.diagonal(m_inv, dim1=-2, dim2=-1).detach()
+                omega = (dyn.total_mass * kp.detach() * inv).clamp_min(0).sqrt()
+                zeta = dyn.total_mass * kd.detach() * inv / (2 * omega.clamp_min(1e-9))
+                h = dt / dyn.integrator.substeps
+                self.records["omega_h"].append({g: (float((omega[:, s] * h).median()),
+                                                    float(((omega[:, s] * h) > 2).float().mean()))
+                                                for g, s in GROUPS.items()})
+                self.records["zeta"].append({g: float(zeta[:, s].median()) for g, s in GROUPS.items()})
             return vel(q_start, q_target, *a, **k)
 
         law.clamp, contacts.force, gains.forward, dyn.velocity_update = clamp_probe, force_probe, gains_probe, vel_probe
@@ -95,7 +109,8 @@ def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
     """Instrumented rollout over the first ``n_windows`` test windows: (summary, per-frame curves)."""
     from osdbench.core import metrics
 
-    probe = Probe(system)
+    simulates = system.dynamics.simulates
+    probe = Probe(system) if simulates else None
     obs = tens["observation"][:n_windows]
     valid = tens["valid"][:n_windows] if "valid" in tens else None
     with torch.no_grad():
@@ -105,26 +120,40 @@ def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
     contacts = tens["contacts"][:n_windows].numpy()  # (B, T, 2)
     dz = q[..., 2] - q_gt[..., 2]  # root height error (B, T), m
     dxy = np.linalg.norm(q[..., :2] - q_gt[..., :2], axis=-1)
+    gt_kp = tens["keypoints"][:n_windows]
+    per_frame = metrics.joint_errors(pred, gt_kp, "root").mean(-1).numpy() * 1000  # (B, T) root-relative mm
+    mpjpe = float(metrics.mpjpe(pred[:, 1:], gt_kp[:, 1:]).mean())
+    t_end = dz.shape[1] - 1
+    summary = {
+        "mpjpe_mm": mpjpe,
+        **{f"mpjpe_mm@{t}": float(per_frame[:, t].mean()) for t in (1, 5, 10, t_end)},
+        **{f"height_err_mm@{t}": float(dz[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
+        **{f"horizontal_err_mm@{t}": float(dxy[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
+        "windows_end_20cm_low_%": float((dz[:, -1] < -0.2).mean() * 100),
+    }
+    curves = {"height_err_mm": dz.mean(0) * 1000, "horizontal_err_mm": dxy.mean(0) * 1000,
+              "mpjpe_mm": per_frame.mean(0)}
+    if not simulates:
+        return summary, curves
     lam = torch.stack(probe.records["lam"], 1).numpy()  # (B, T - 1) vertical generalized contact force
     dyn = system.dynamics
     weight = 9.81 if dyn.force_per_unit_mass else 9.81 * dyn.total_mass
     ratio = lam / weight
     in_contact = contacts[:, 1:].max(-1) > 0.5
-    mpjpe = float(metrics.mpjpe(pred[:, 1:], tens["keypoints"][:n_windows][:, 1:]).mean())
     mean = lambda recs, g: float(np.mean([r[g] for r in recs]))  # noqa: E731
-    t_end = dz.shape[1] - 1
-    summary = {
-        "mpjpe_mm": mpjpe,
-        **{f"height_err_mm@{t}": float(dz[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
-        **{f"horizontal_err_mm@{t}": float(dxy[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
-        "windows_end_20cm_low_%": float((dz[:, -1] < -0.2).mean() * 100),
+    summary.update({
         **{f"at_clamp_%/{g}": 100 * mean(probe.records["clamp"], g) for g in GROUPS},
         "vertical_force/weight in contact": float(ratio[in_contact].mean()) if in_contact.any() else float("nan"),
         "vertical_force/weight no contact": float(ratio[~in_contact].mean()) if (~in_contact).any() else float("nan"),
         **{f"pd_err/{g}": mean(probe.records["err"], g) for g in GROUPS},
         **{f"kp/ceiling/{g}": mean(probe.records["kp_ratio"], g) for g in GROUPS},
-    }
-    curves = {"height_err_mm": dz.mean(0) * 1000, "horizontal_err_mm": dxy.mean(0) * 1000}
+    })
+    if probe.records["omega_h"]:
+        summary.update({f"omega*h median/{g}": float(np.mean([r[g][0] for r in probe.records["omega_h"]]))
+                        for g in GROUPS})
+        summary.update({f"omega*h>2 %/{g}": 100 * float(np.mean([r[g][1] for r in probe.records["omega_h"]]))
+                        for g in GROUPS})
+        summary.update({f"damping ratio median/{g}": mean(probe.records["zeta"], g) for g in GROUPS})
     return summary, curves
 
 
@@ -161,7 +190,11 @@ def main(argv=None) -> int:
     head = (f"# Physics diagnosis (measured)\n\n`python tools/physics_diagnosis.py --epochs {a.epochs}` at code "
             f"`{code_version()}`, default profile, synthetic default data, the first {a.windows} test windows, "
             f"1 torch thread ({cpu}).\n\n")
-    table = df.set_index(["row", "epochs"]).T.to_markdown(floatfmt=".3g")
+    from osdbench.plumbing.outputs import markdown_table
+
+    wide = df.set_index(["row", "epochs"]).T
+    wide.columns = [f"{r}, {e} ep" for r, e in wide.columns]
+    table = markdown_table(wide.reset_index().rename(columns={"index": "figure"}))
     out.with_suffix(".md").write_text(head + table + "\n")
     print(f"wrote {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {out.parent / (out.name + '_root.png')}")
     return 0
@@ -173,12 +206,13 @@ def _plot(curves, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for (row, e), c in curves.items():
-        for ax, key in zip(axes, ("height_err_mm", "horizontal_err_mm")):
+        for ax, key in zip(axes, ("mpjpe_mm", "height_err_mm", "horizontal_err_mm")):
             ax.plot(c[key], label=f"{row}, {e} ep")
-    axes[0].set(xlabel="frame", ylabel="root z - z_gt [mm]", title="root height error (mean over windows)")
-    axes[1].set(xlabel="frame", ylabel="|xy - xy_gt| [mm]", title="horizontal root error")
+    axes[0].set(xlabel="frame", ylabel="root-relative joint error [mm]", title="MPJPE over the window")
+    axes[1].set(xlabel="frame", ylabel="root z - z_gt [mm]", title="root height error (mean over windows)")
+    axes[2].set(xlabel="frame", ylabel="|xy - xy_gt| [mm]", title="horizontal root error")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
