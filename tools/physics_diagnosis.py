@@ -37,6 +37,50 @@ ROWS = {
 GROUPS = {"translation": slice(0, 3), "rotation": slice(3, 6), "joints": slice(6, 66)}
 
 
+def _zero_h(joints_only: bool):
+    def patch(step):
+        def wrapped(self, host):
+            m, h, com, m_inv = step(self, host)
+            h = h.clone()
+            h[:, 6 if joints_only else 0:] = 0.0
+            return m, h, com, m_inv
+        return wrapped
+    return patch
+
+
+def _minv_without_root_joint_coupling(step):
+    def wrapped(self, host):
+        m, h, com, m_inv = step(self, host)
+        m_inv = m_inv.clone()
+        m_inv[:, :6, 6:] = 0.0
+        m_inv[:, 6:, :6] = 0.0
+        return m, h, com, m_inv
+    return wrapped
+
+
+PRESCRIBED = ["dynamics.control.joint_control=prescribed", "dynamics.gains.kp_ceiling=[900,900,900]",
+              "dynamics.gains.kd_ceiling=[60,60,60]"]
+#: untrained PD-only variants (``--variants``): (overrides, a patch of RigidBodyPriors.step or None), each
+#: removing one suspect; what changes MPJPE says what keeps the untrained loop from tracking
+VARIANTS = {
+    "as configured (authors' law)": ([], None),
+    "kd ceilings x10": (["dynamics.gains.kd_ceiling=[15,1,0.5]"], None),
+    "kp ceilings x4": (["dynamics.gains.kp_ceiling=[100,48,6.4]"], None),
+    "joint kp 16, kd 1 (at the clamp)": (["dynamics.gains.kp_ceiling=[25,12,16]",
+                                          "dynamics.gains.kd_ceiling=[1.5,0.1,1]"], None),
+    "joint kp 16, kd 1, joint clamp 1e4": (["dynamics.gains.kp_ceiling=[25,12,16]",
+                                            "dynamics.gains.kd_ceiling=[1.5,0.1,1]",
+                                            "dynamics.control.force_clamp=[1500,500,10000]"], None),
+    "h = 0 (no gravity, Coriolis)": ([], _zero_h(False)),
+    "h = 0 on the joints only": ([], _zero_h(True)),
+    "M^-1 without root-joint coupling": ([], _minv_without_root_joint_coupling),
+    "no inertia-bias head (pd)": (["dynamics=pd"], None),
+    "Pinocchio foot Jacobians": (["dynamics.contacts.jacobian=pinocchio"], None),
+    "sub-step error fixed": (["dynamics.integration.substep_error=fixed"], None),
+    "prescribed law, kp 900, kd 60": (PRESCRIBED, None),
+}
+
+
 class Probe:
     """Wraps a system's dynamics parts (instance attributes shadowing the methods) and collects per-step values."""
 
@@ -164,6 +208,7 @@ def main(argv=None) -> int:
     ap.add_argument("--windows", type=int, default=64, help="test windows rolled (the first N)")
     ap.add_argument("--runs", default="runs/physics_diagnosis")
     ap.add_argument("--out", default="reports/physics_diagnosis")
+    ap.add_argument("--variants", action="store_true", help="also the untrained PD-only variants (VARIANTS)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     from osdbench.data.datamodule import MotionDataModule
@@ -176,11 +221,14 @@ def main(argv=None) -> int:
     records, curves = [], {}
     for row in a.rows.split(","):
         for e in [int(x) for x in a.epochs.split(",")]:
+            if row.startswith("TRACE") and e > 0:
+                continue  # nothing to train
             system, train_s = _system(row, ROWS[row], e, Path(a.runs))
             summary, c = diagnose(system, tens, a.windows)
             records.append({"row": row, "epochs": e, "train_s": round(train_s, 1), **summary})
             curves[(row, e)] = c
             print(f"{row} after {e} epoch(s): MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
+    variant_rows = _variants(tens, a.windows) if a.variants else []
     df = pd.DataFrame(records)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -195,9 +243,36 @@ def main(argv=None) -> int:
     wide = df.set_index(["row", "epochs"]).T
     wide.columns = [f"{r}, {e} ep" for r, e in wide.columns]
     table = markdown_table(wide.reset_index().rename(columns={"index": "figure"}))
-    out.with_suffix(".md").write_text(head + table + "\n")
+    text = head + table + "\n"
+    if variant_rows:
+        vdf = pd.DataFrame(variant_rows)
+        vdf.to_csv(out.parent / f"{out.name}_variants.csv", index=False)
+        keep = ["variant", "mpjpe_mm", "mpjpe_mm@5", "mpjpe_mm@49", "height_err_mm@49", "at_clamp_%/joints",
+                "pd_err/joints", "omega*h median/joints", "damping ratio median/joints"]
+        text += ("\n## Untrained PD-only, one suspect removed at a time\n\n"
+                 + markdown_table(vdf[[k for k in keep if k in vdf.columns]]) + "\n")
+    out.with_suffix(".md").write_text(text)
     print(f"wrote {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {out.parent / (out.name + '_root.png')}")
     return 0
+
+
+def _variants(tens, n_windows: int) -> list[dict]:
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.simulators.priors import RigidBodyPriors
+
+    rows, step = [], RigidBodyPriors.step
+    for name, (overrides, patch) in VARIANTS.items():
+        RigidBodyPriors.step = patch(step) if patch else step
+        try:
+            torch.manual_seed(0)
+            system = OSDSystem.from_config(compose([*ROWS["PD (only)"], *overrides])).eval()
+            summary, _ = diagnose(system, tens, n_windows)
+        finally:
+            RigidBodyPriors.step = step
+        rows.append({"variant": name, **summary})
+        print(f"variant {name}: MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
+    return rows
 
 
 def _plot(curves, path: Path) -> None:
