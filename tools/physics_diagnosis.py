@@ -235,7 +235,8 @@ def main(argv=None) -> int:
     df.to_csv(out.with_suffix(".csv"), index=False)
     _plot(curves, out.parent / f"{out.name}_root.png")
     cpu = platform.processor() or platform.machine()
-    head = (f"# Physics diagnosis (measured)\n\n`python tools/physics_diagnosis.py --epochs {a.epochs}` at code "
+    command = " ".join(["python tools/physics_diagnosis.py", *(argv if argv is not None else sys.argv[1:])])
+    head = (f"# Physics diagnosis (measured)\n\n`{command}` at code "
             f"`{code_version()}`, default profile, synthetic default data, the first {a.windows} test windows, "
             f"1 torch thread ({cpu}).\n\n")
     from osdbench.plumbing.outputs import markdown_table
