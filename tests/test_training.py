@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from omegaconf import OmegaConf
 import torch
 
 from osdbench.plumbing.config import compose
@@ -123,6 +124,16 @@ def test_authors_loss_hand_case():
     # PD-only rows: no prediction terms; the weighted sum is s * (5 L_t + 0.5 BCE + 1.0 L_v)
     expect = 1.6 * (5 * 0.01 / 2 + 0.5 * terms["contact"].item() + 1.0 * terms["velocity"].item())
     assert total.item() == pytest.approx(expect, rel=1e-5) and "t_predicted" not in terms
+    # the authors' PD-only term (tracking_t_term: state) covers the whole q: a joint angle off by 0.2 rad counts
+    off[1, 3, 10] += 0.2
+    w = OmegaConf.merge(cfg.trainer.loss, {"tracking_t_term": "state"})
+    _, full = authors_loss(out, batch, fk, w, epoch=0, warmup_epochs=1)
+    _, root = authors_loss(out, batch, fk, cfg.trainer.loss, epoch=0, warmup_epochs=1)
+    assert full["t_filtered"].item() == pytest.approx((0.01 + 0.2) / 2)
+    assert root["t_filtered"].item() == pytest.approx(0.01 / 2)
+    out["k_diag"] = torch.ones(2, 4, 67)  # a fusing row keeps the root term whatever the option says
+    fused_terms = authors_loss(out, batch, fk, w, epoch=0, warmup_epochs=1)[1]
+    assert fused_terms["t_filtered"].item() == pytest.approx(0.01 / 2)
 
 
 def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):

@@ -9,7 +9,9 @@ L_p: L1 over the root-relative keypoints (25 x 3); L_t: L1 of the root translati
 the per-keypoint L1 movements of the root-relative output and of the ground truth from frame to
 frame; (l1..l6) = (0.5, 5, 0.5, 5, 0.5, 1.0), s = 1.6 (``authors_weights``, ``authors_scale``). Rows
 without a Kalman filter (PD only) have no prediction terms and their velocity term is always on, as
-in the authors' PD loop.
+in the authors' PD loop. ``tracking_t_term``: what L_t covers for those rows -- ``root`` (ours: the root
+translation, as the fusing rows) or ``state`` (the authors' PD-only branch: the L1 of the whole 67-value
+state q against the ground truth's, joint angles and root rotation included).
 
 ``paper``:
 
@@ -51,9 +53,10 @@ def authors_loss(out: dict, batch: dict, fk, w, epoch: int, warmup_epochs: int):
     p_gt_ra = _root_relative(p_gt)
     l1 = lambda x, y: (x - y).abs().sum() / b  # noqa: E731 - the authors' nn.L1Loss(reduction="sum") / batch
     fused = out.get("k_diag") is not None
+    t_part = state.ROOT_POS if fused or w["tracking_t_term"] == "root" else slice(None)
     terms = {
         "p_filtered": l1(p_f[:, 1:], p_gt_ra[:, 1:]),
-        "t_filtered": l1(out["q"][:, 1:, state.ROOT_POS], q_gt[..., state.ROOT_POS]),
+        "t_filtered": l1(out["q"][:, 1:, t_part], q_gt[..., t_part]),
         "contact": F.binary_cross_entropy_with_logits(out["contact_logit"][:, 1:], batch["contacts"][:, 1:],
                                                       reduction="sum") / b,
         "velocity": l1((p_f[:, 1:] - p_f[:, :-1]).abs().sum(-1), (p_gt_ra[:, 1:] - p_gt_ra[:, :-1]).abs().sum(-1)),

@@ -80,6 +80,7 @@ RULES: tuple[Rule, ...] = (
     Rule("model.inertia_bias_scale", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("trainer.loss.form", "choice", "one of authors, paper", choices=("authors", "paper")),
     Rule("trainer.loss.acc_per_frame", "bool", "true or false"),
+    Rule("trainer.loss.tracking_t_term", "choice", "one of root, state", choices=("root", "state")),
     Rule("trainer.max_epochs", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("trainer.batch_size", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("trainer.lr", "number", "a finite number > 0", positive),
