@@ -128,7 +128,8 @@ def test_authors_loss_hand_case():
     off[1, 3, 10] += 0.2
     w = OmegaConf.merge(cfg.trainer.loss, {"tracking_t_term": "state"})
     _, full = authors_loss(out, batch, fk, w, epoch=0, warmup_epochs=1)
-    _, root = authors_loss(out, batch, fk, cfg.trainer.loss, epoch=0, warmup_epochs=1)
+    _, root = authors_loss(out, batch, fk, OmegaConf.merge(cfg.trainer.loss, {"tracking_t_term": "root"}), epoch=0,
+                           warmup_epochs=1)
     assert full["t_filtered"].item() == pytest.approx((0.01 + 0.2) / 2)
     assert root["t_filtered"].item() == pytest.approx(0.01 / 2)
     out["k_diag"] = torch.ones(2, 4, 67)  # a fusing row keeps the root term whatever the option says

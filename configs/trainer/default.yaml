@@ -17,8 +17,8 @@ loss:
   authors_weights: [0.5, 5.0, 0.5, 5.0, 0.5, 1.0]   # keypoints, translation (filtered); the same (predicted);
                                                     # contacts; velocity (after the warm-up epochs)
   authors_scale: 1.6
-  tracking_t_term: root # rows without a Kalman filter: L_t on the root translation (ours) | state: the L1 of the
-                        # whole state q, as the authors' PD-only branch (issue 28: not yet the default)
+  tracking_t_term: state # rows without a Kalman filter (PD only): state: L_t is the L1 of the whole state q, as the
+                         # authors' PD-only branch | root: the root translation only (ours before; CHANGELOG.md)
   w_p_filtered: 0.5     # omega1
   w_q_filtered: 0.1     # omega2
   w_p_predicted: 0.7    # omega3

@@ -9,9 +9,9 @@ L_p: L1 over the root-relative keypoints (25 x 3); L_t: L1 of the root translati
 the per-keypoint L1 movements of the root-relative output and of the ground truth from frame to
 frame; (l1..l6) = (0.5, 5, 0.5, 5, 0.5, 1.0), s = 1.6 (``authors_weights``, ``authors_scale``). Rows
 without a Kalman filter (PD only) have no prediction terms and their velocity term is always on, as
-in the authors' PD loop. ``tracking_t_term``: what L_t covers for those rows -- ``root`` (ours: the root
-translation, as the fusing rows) or ``state`` (the authors' PD-only branch: the L1 of the whole 67-value
-state q against the ground truth's, joint angles and root rotation included).
+in the authors' PD loop. ``tracking_t_term``: what L_t covers for those rows -- ``state`` (default, the authors'
+PD-only branch: the L1 of the whole 67-value state q against the ground truth's, joint angles and root
+rotation included) or ``root`` (the root translation, as the fusing rows; ours before issue 28).
 
 ``paper``:
 
