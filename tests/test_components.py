@@ -8,6 +8,7 @@ import ast
 import inspect
 import textwrap
 
+import components
 import pytest
 from omegaconf import OmegaConf
 
@@ -33,16 +34,12 @@ def _classes():
     return ([FILTERS.get(n) for n in FILTERS.names()] + [DYNAMICS.get(n) for n in DYNAMICS.names()] + PARTS)
 
 
-def _section(group: str, option: str) -> dict:
-    return OmegaConf.to_container(compose([f"{group}={option}"])[group], resolve=True)
-
-
 @pytest.mark.parametrize("group, registry", [("filter", FILTERS), ("dynamics", DYNAMICS)])
 def test_every_yaml_builds_its_component(group, registry):
     options = group_options(group)
     assert set(options) == set(registry.names()), "a YAML without a component or a component without a YAML"
     for option in options:
-        registry.build(_section(group, option), provided=PROVIDED)
+        registry.build(components.section(group, option), provided=PROVIDED)
 
 
 @pytest.mark.parametrize("cls", _classes(), ids=lambda c: c.__name__)
@@ -79,7 +76,7 @@ def test_build_applies_the_schema_of_its_section():
         FILTERS.build({"name": "median", "kernel": 4})
     with pytest.raises(ComponentError, match="filter.order.*below filter.window"):
         FILTERS.build({"name": "savgol", "window": 5, "order": 5})
-    bad = _section("dynamics", "pd")
+    bad = components.section("dynamics", "pd")
     bad["integration"]["substep_error"] = "sometimes"
     with pytest.raises(ComponentError, match="dynamics.integration.substep_error"):
         DYNAMICS.build(bad, provided=PROVIDED)
@@ -87,7 +84,7 @@ def test_build_applies_the_schema_of_its_section():
 
 def test_a_required_value_comes_from_the_system():
     with pytest.raises(ComponentError, match="needs 'feature_dim'"):
-        FILTERS.build(_section("filter", "kalmannet"))
+        FILTERS.build(components.section("filter", "kalmannet"))
 
 
 class _Reads(dict):

@@ -61,13 +61,15 @@ class PDDynamics(nn.Module):
         self.total_mass = self.character.total_mass
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
-        self.joint_control = control["joint_control"]
-        #: network foot forces are accelerations (scaled by the mass inside the clamp) in the authors' form
-        self.force_per_unit_mass = self.law.force_per_unit_mass
         self.gains = PDGains(**gains)
         self.contacts = ContactModel(**contacts, compensate_double_support=self.law.compensates_double_support)
         self.integrator = SubstepIntegrator(**integration)
         self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
+
+    @property
+    def force_per_unit_mass(self) -> bool:
+        """The network's foot forces are accelerations (scaled by the mass inside the clamp): the authors' law."""
+        return self.law.force_per_unit_mass
 
     def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float, end_pose: bool = True,
                         m_inv=None):
