@@ -25,20 +25,82 @@ from osdbench.data.schema import load_sequences
 from osdbench.data.trace import SMPL_FOR_JOINT, SMPL_TO_OURS
 from osdbench.data.windows import resample
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.core.skeleton import JOINT_NAMES, Skeleton
+from osdbench.core.skeleton import JOINT_NAMES, KEYPOINT_NAMES, Skeleton
 
 CAMS = ("54138969", "55011271", "58860488", "60457274")
 
 
-def known_motion(n50: int = 80, clip: str = "07_01") -> tuple[np.ndarray, np.ndarray]:
-    """A real walk (CMU clip, retargeted) at 50 Hz on the default skeleton: q (T, 67), keypoints (T, 26, 3)."""
+def known_motion(n: int = 80, clip: str = "07_01", fps: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
+    """A real walk (CMU clip, retargeted) at ``fps`` on the default skeleton: q (T, 67), keypoints (T, 26, 3)."""
     seq = next(s for s in load_sequences(asset_path()) if s.meta["name"] == clip)
-    seq.q = seq.q[: n50 // 2 + 1]
-    seq.keypoints, seq.observation, seq.contacts = (a[: n50 // 2 + 1] for a in
-                                                    (seq.keypoints, seq.observation, seq.contacts))
-    q = resample(seq, 50.0).q[:n50]
+    keep = int(np.ceil(n * seq.fps / fps)) + 1
+    seq.q = seq.q[:keep]
+    seq.keypoints, seq.observation, seq.contacts = (a[:keep] for a in (seq.keypoints, seq.observation, seq.contacts))
+    q = resample(seq, fps).q[:n]
     kp = forward_kinematics(torch.from_numpy(q), torch.from_numpy(Skeleton().offsets)).numpy()
     return q, kp
+
+
+# =========================================================================================
+# a walk on a floor: feet planted by construction
+# =========================================================================================
+def _rest_keypoints() -> np.ndarray:
+    return forward_kinematics(state.identity_q(1), torch.from_numpy(Skeleton().offsets)).numpy()[0]
+
+
+def planted_walk(fps: float, seconds: float, speed: float = 1.2, ankle_height: float = 0.07,
+                 stance_share: float = 0.6, stride: float = 1.2) -> tuple[np.ndarray, np.ndarray]:
+    """A walk along +y at ``speed`` on a floor at z = 0, built point by point on the proxy's bones:
+    keypoints (T, 26, 3) and the true stance (T, 2) bool (left, right): the foot planted and not moved
+    since the previous frame (the first frame compared with the second, as the paper's contact rule).
+
+    Each foot is planted for ``stance_share`` of a gait cycle (``stride`` / ``speed`` seconds; the right
+    foot half a cycle later): its ankle fixed ``ankle_height`` above the floor, its foot and toe points on
+    the floor (the foot pitched down, the toe flat); it swings to the next plant at constant horizontal speed on an arc
+    with the same foot shape, so no foot point is ever below the floor. Knees by two-link IK in the sagittal plane;
+    the upper body is the rest pose carried by the root."""
+    rest = _rest_keypoints()
+    n = int(round(seconds * fps)) + 1
+    t = np.arange(n) / fps
+    thigh = np.linalg.norm(rest[2] - rest[1])
+    shank = np.linalg.norm(rest[3] - rest[2])
+    foot_len = np.linalg.norm(rest[4] - rest[3])
+    toe_len = np.linalg.norm(rest[5] - rest[4])
+    half = 0.5 * stance_share * stride
+    hip_z = ankle_height + np.sqrt((0.985 * (thigh + shank)) ** 2 - half ** 2)
+    root = np.stack([np.zeros(n), speed * t, np.full(n, hip_z - (rest[1, 2] - rest[0, 2]))], -1)
+    kp = rest[None] + root[:, None] - rest[0]
+    period = stride / speed
+    stance = np.zeros((n, 2), bool)
+    foot_shape = np.array([[0, np.sqrt(foot_len ** 2 - ankle_height ** 2), -ankle_height],
+                           [0, np.sqrt(foot_len ** 2 - ankle_height ** 2) + toe_len, -ankle_height]])
+    for side, (hip_i, offset) in enumerate(((1, 0.0), (6, 0.5))):
+        cycle = t / period + offset
+        k, phase = np.floor(cycle), cycle % 1.0
+        plant = stride * (k + 0.5 * stance_share - offset)           # the ankle under the hip at mid-stance
+        swing = np.clip((phase - stance_share) / (1 - stance_share), 0, 1)
+        ankle = np.stack([kp[:, hip_i, 0], plant + stride * swing, ankle_height + 0.10 * np.sin(np.pi * swing)], -1)
+        still = np.linalg.norm(np.diff(ankle, axis=0), axis=-1) < 1e-9  # planted: not moved since the last frame
+        stance[:, side] = np.concatenate([still[:1], still])
+        hip = kp[:, hip_i]
+        d = ankle - hip
+        dist = np.linalg.norm(d, axis=-1, keepdims=True)
+        u = d / dist
+        fwd = np.array([0.0, 1.0, 0.0]) - (u @ np.array([0.0, 1.0, 0.0]))[:, None] * u
+        fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
+        cos_a = (thigh ** 2 + dist ** 2 - shank ** 2) / (2 * thigh * dist)
+        knee = hip + thigh * (cos_a * u + np.sqrt(1 - cos_a ** 2) * fwd)
+        kp[:, hip_i + 1], kp[:, hip_i + 2] = knee, ankle
+        kp[:, hip_i + 3], kp[:, hip_i + 4] = ankle + foot_shape[0], ankle + foot_shape[1]
+    return kp, stance
+
+
+def standing_q(kp: np.ndarray) -> np.ndarray:
+    """A stand-in TRACE subject for a walk given as points: the root where the walk's root is, upright,
+    zero joint angles (the feet tests do not read the observation)."""
+    q = state.identity_q(len(kp)).numpy()
+    q[:, state.ROOT_POS] = kp[:, 0]
+    return q
 
 
 def dataset_joints(kp: np.ndarray, joint_map: cv.JointMap) -> np.ndarray:
@@ -192,18 +254,47 @@ def write_h36m(root: Path, q: np.ndarray, kp: np.ndarray, subject: str = "S9", a
 
 
 # =========================================================================================
+# Fit3D and SportsPose joints, by the datasets' own definitions (not osdbench.data.conventions)
+# =========================================================================================
+#: COCO's 17 keypoints in COCO's order; the body joints sit on the proxy's keypoint of the same joint
+COCO17 = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
+          "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
+          "right_knee", "left_ankle", "right_ankle")
+COCO_HEAD = {"nose": [0, 0.10, 0.02], "left_eye": [-0.03, 0.09, 0.04], "right_eye": [0.03, 0.09, 0.04],
+             "left_ear": [-0.07, 0.0, 0.0], "right_ear": [0.07, 0.0, 0.0]}  # around the proxy's head (x right)
+#: Fit3D ``joints3d_25``: Human3.6M's 17 (pelvis, right leg, left leg, spine, thorax, neck, head, left arm,
+#: right arm), then two points per foot and hand — 17-18 on the right ankle, 19-20 on the left, 21-22 on
+#: the left wrist, 23-24 on the right (the limbs imar_vision_datasets_tools draws) — as proxy keypoints
+FIT3D25 = ("root", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle", "thorax", "neck", "head",
+           "head_top", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist",
+           "r_foot", "r_toe", "l_foot", "l_toe", "l_hand", "l_hand", "r_hand", "r_hand")
+
+
+def coco_joints(kp: np.ndarray) -> np.ndarray:
+    """Proxy keypoints (T, 26, 3) -> COCO-17 joints (T, 17, 3)."""
+    out = np.zeros((len(kp), 17, 3))
+    for j, name in enumerate(COCO17):
+        if name in COCO_HEAD:
+            out[:, j] = kp[:, KEYPOINT_NAMES.index("head")] + np.array(COCO_HEAD[name])
+        else:
+            side, part = name.split("_")
+            out[:, j] = kp[:, KEYPOINT_NAMES.index(f"{side[0]}_{part}")]
+    return out
+
+
+# =========================================================================================
 # Fit3D
 # =========================================================================================
 FIT3D_CAM = "60457274"
 
 
 def write_fit3d(root: Path, q: np.ndarray, kp: np.ndarray, subject: str = "s09", action: str = "squat",
-                extra_video_frames: int = 12, missing=()):
+                extra_video_frames: int = 12, missing=(), trace_layout: str = "authors"):
+    """``root``: the dataset's ``train/`` folder. TRACE results where the authors' data_gen.py keeps them,
+    ``root/../TRACE_results`` (``trace_layout="authors"``), or inside ``train/`` (``"inside"``)."""
     ang, centre = _look_at(2.0)
     r = cv.h36m_rotation(ang)
-    j25 = dataset_joints(kp, cv.FIT3D25)
-    j25[:, 17:21] = kp[:, [9, 10, 4, 5]]  # foot points near the feet, hand points near the hands
-    j25[:, 21:25] = kp[:, [17, 17, 22, 22]]
+    j25 = kp[:, [KEYPOINT_NAMES.index(n) for n in FIT3D25]]
     (root / subject / "joints3d_25").mkdir(parents=True, exist_ok=True)
     (root / subject / "joints3d_25" / f"{action}.json").write_text(json.dumps({"joints3d_25": j25.tolist()}))
     cam_dir = root / subject / "camera_parameters" / FIT3D_CAM
@@ -213,7 +304,8 @@ def write_fit3d(root: Path, q: np.ndarray, kp: np.ndarray, subject: str = "s09",
         "intrinsics_w_distortion": {"f": [[1000.0, 1000.0]], "c": [[450.0, 450.0]], "k": [[0.0, 0.0, 0.0]],
                                     "p": [[0.0, 0.0]]},
         "intrinsics_wo_distortion": {"f": [1000.0, 1000.0], "c": [450.0, 450.0]}}))
-    write_trace(root / "TRACE_results" / subject / FIT3D_CAM / action / f"{action}.mp4.npz", q,
+    trace_root = root.parent / "TRACE_results" if trace_layout == "authors" else root / "TRACE_results"
+    write_trace(trace_root / subject / FIT3D_CAM / action / f"{action}.mp4.npz", q,
                 cv.Camera(r, centre), missing, extra_frames=extra_video_frames)
 
 
@@ -221,20 +313,24 @@ def write_fit3d(root: Path, q: np.ndarray, kp: np.ndarray, subject: str = "s09",
 # SportsPose
 # =========================================================================================
 def write_sportspose(root: Path, q: np.ndarray, kp: np.ndarray, subject: str = "S12",
-                     recording: str = "tennis0020", camera_index: int = 3, rotations: int = 1):
+                     recording: str = "tennis0020", camera_index: int = 3, rotations: int = 1,
+                     fps: float = 90.0, timing: str = "times_ms"):
+    """``timing``: what ``<recording>_timing.pkl`` holds — ``times_ms`` (the capture clock at ``fps``, with
+    sub-millisecond jitter, from an epoch time, per camera, plus ``video_index``), ``video_index`` (the
+    frame counter only) or ``none`` (no timing file)."""
     session = root / "data" / "indoors" / subject
     act = session / recording.rstrip("0123456789")
     act.mkdir(parents=True, exist_ok=True)
-    coco = dataset_joints(kp, cv.COCO17)
-    head = kp[:, 24]
-    for name, off in (("nose", [0, 0.10, 0.02]), ("left_eye", [-0.03, 0.09, 0.04]), ("right_eye", [0.03, 0.09, 0.04]),
-                      ("left_ear", [-0.07, 0.0, 0.0]), ("right_ear", [0.07, 0.0, 0.0])):
-        coco[:, cv.COCO17_NAMES.index(name)] = head + np.array(off)
-    z_down = cv.up_rotation("-z")  # its own inverse
-    np.save(act / f"{recording}.npy", (coco @ z_down.T).astype(np.float32))
-    with open(act / f"{recording}_timing.pkl", "wb") as f:
-        pickle.dump({"video_path": ["indoors", subject, recording], "video_index": [np.arange(len(q))] * 4,
-                     "times_ms": [np.arange(len(q)) * 20.0] * 4}, f)
+    z_down = np.diag([-1.0, 1.0, -1.0])  # SportsPose's world: z down (x mirrored to stay right-handed)
+    np.save(act / f"{recording}.npy", (coco_joints(kp) @ z_down.T).astype(np.float32))
+    n = len(q)
+    jitter = np.random.default_rng(0).uniform(-0.3, 0.3, (4, n))
+    info = {"video_path": ["indoors", subject, recording], "video_index": [np.arange(n)] * 4}
+    if timing == "times_ms":
+        info["times_ms"] = [1.65e12 + 7.0 * c + np.arange(n) * 1000.0 / fps + jitter[c] for c in range(4)]
+    if timing != "none":
+        with open(act / f"{recording}_timing.pkl", "wb") as f:
+            pickle.dump(info, f)
     calib, rots = [], []
     for i in range(4):
         ang, centre = _look_at(0.7 + 1.3 * i)

@@ -1,6 +1,8 @@
 """Real-protocol loaders on faithful miniature copies of the real files (tests/real_formats.py): a known
 world-frame walk goes through the datasets' forward conventions and must come back out of the loaders."""
 
+import pickle
+
 import numpy as np
 import pytest
 import torch
@@ -12,6 +14,7 @@ from osdbench.cli import main
 from osdbench.plumbing.config import compose
 from osdbench.data import conventions as cv
 from osdbench.data import trace
+from osdbench.data.contacts import contact_labels
 from osdbench.data.fit3d import fit3d
 from osdbench.data.h36m import h36m
 from osdbench.data.schema import DataError
@@ -20,6 +23,9 @@ from osdbench.simulators.kinematics import forward_kinematics
 from osdbench.core.skeleton import KEYPOINT_NAMES, Skeleton
 
 IK = "dataset.ik_iters=300"
+#: the known motion (a CMU walk on the default bones) is not on a floor (its toes dip 7 cm below z = 0): the
+#: round trips of axes and joint orders fit it without the foot terms; the feet have their own tests
+NO_FEET = "dataset.ik_feet.enabled=false"
 
 
 @pytest.fixture(scope="module")
@@ -113,26 +119,135 @@ def test_h36m_subsampled_files(tmp_path, motion):
 
 def test_fit3d_roundtrip_video_longer_than_mocap(tmp_path, motion):
     q50, kp50 = motion
-    rf.write_fit3d(tmp_path, q50, kp50, extra_video_frames=12)
-    cfg = compose(["dataset=fit3d", f"dataset.root={tmp_path}", IK, "dataset.test_subjects=[s09]",
+    rf.write_fit3d(tmp_path / "train", q50, kp50, extra_video_frames=12)
+    cfg = compose(["dataset=fit3d", f"dataset.root={tmp_path / 'train'}", IK, NO_FEET, "dataset.test_subjects=[s09]",
                    "dataset.train_subjects=[]", "dataset.actions=[squat]"])
     seqs = fit3d(cfg)
     assert len(seqs) == 1 and seqs[0].meta["trace_rows_after_mocap"] == 12
     assert _check_roundtrip(seqs[0], q50, kp50, cv.FIT3D25).all()
 
 
-def test_sportspose_roundtrip_coco_z_down_rotated_view(tmp_path, motion):
+@pytest.mark.parametrize("layout", ["authors", "inside"])
+def test_fit3d_finds_trace_beside_train_without_keys(tmp_path, motion, layout, capsys):
+    """The authors' data_gen.py keeps fit3d/TRACE_results beside train/; TRACE_results inside train/ is the
+    fallback. `data check` names the folder it read."""
     q50, kp50 = motion
-    rf.write_sportspose(tmp_path, q50, kp50)
-    overrides = ["dataset=sportspose", f"dataset.root={tmp_path}", IK, "dataset.test_subjects=[S12]",
+    rf.write_fit3d(tmp_path / "fit3d" / "train", q50, kp50, trace_layout=layout)
+    args = ["dataset=fit3d", f"dataset.root={tmp_path / 'fit3d' / 'train'}", "dataset.test_subjects=[s09]",
+            "dataset.train_subjects=[]", "dataset.actions=[squat]"]
+    assert main(["data", "check"] + args) == 0
+    where = tmp_path / "fit3d" / ("TRACE_results" if layout == "authors" else "train/TRACE_results")
+    assert f"TRACE results: 1 file(s) under {where}" in capsys.readouterr().out
+
+
+def _expected_25hz(q90, kp90):
+    """The known motion (written at 90 Hz) at 25 Hz: interpolated at t = 0, 0.04, ... s."""
+    t90 = np.arange(len(kp90)) / 90.0
+    t25 = np.arange(int(np.floor(t90[-1] * 25 + 1e-9)) + 1) / 25.0
+    flat = kp90.reshape(len(kp90), -1)
+    return np.stack([np.interp(t25, t90, flat[:, i]) for i in range(flat.shape[1])], 1).reshape(len(t25), 26, 3)
+
+
+def test_sportspose_roundtrip_coco_z_down_rotated_view(tmp_path):
+    q90, kp90 = rf.known_motion(144, fps=90.0)
+    rf.write_sportspose(tmp_path, q90, kp90)
+    overrides = ["dataset=sportspose", f"dataset.root={tmp_path}", IK, NO_FEET, "dataset.test_subjects=[S12]",
                  "dataset.train_subjects=[]", "dataset.recordings=[tennis0020]"]
     cfg = compose(overrides)
     seqs = sportspose(cfg)
-    assert len(seqs) == 1 and seqs[0].meta["action"] == "tennis"
-    assert _check_roundtrip(seqs[0], q50, kp50, cv.COCO17).all()
+    seq, kp = seqs[0], _expected_25hz(q90, kp90)
+    assert len(seqs) == 1 and seq.meta["action"] == "tennis" and seq.meta["clock"] == "timestamps"
+    assert seq.n_frames == len(kp) and seq.fps == 25.0
+    ids = cv.COCO17.ids
+    assert np.linalg.norm(seq.keypoints[:, ids] - kp[:, ids], axis=-1).max() < 0.005
+    assert np.linalg.norm(_fk(seq.q)[:, ids] - kp[:, ids], axis=-1).mean() < 0.025
+    assert np.linalg.norm(_fk(seq.observation) - kp, axis=-1).max() < 0.005  # TRACE observation = the known motion
     # the rotation of the view matters: ignoring it puts the observation somewhere else
     bad = sportspose(compose(overrides + ["dataset.trace_video_rotated=false"]))
-    assert np.linalg.norm(bad[0].observation[:, :3] - seqs[0].observation[:, :3], axis=-1).mean() > 0.5
+    assert np.linalg.norm(bad[0].observation[:, :3] - seq.observation[:, :3], axis=-1).mean() > 0.5
+
+
+def _walking_pace(seq) -> float:
+    root = seq.keypoints[:, 0, :2]
+    return float(np.linalg.norm(root[-1] - root[0]) / ((seq.n_frames - 1) / seq.fps))
+
+
+SPORTSPOSE_ONE = ["dataset=sportspose", "dataset.test_subjects=[S12]", "dataset.train_subjects=[]",
+                  "dataset.recordings=[tennis0020]"]
+CLOCK_ONLY = ["dataset.ik_iters=20", NO_FEET]  # the pace is the measured root's: the fit does not matter
+
+
+@pytest.mark.parametrize("timing", ["times_ms", "video_index", "none"])
+def test_sportspose_90hz_recording_walks_at_its_pace(tmp_path, timing, caplog):
+    """A 1.2 m/s walk captured at 90 Hz loads at 1.2 m/s (within 2 %) with no configuration: on its
+    timestamps, on its frame counter, or without a timing file at the configured 90 Hz."""
+    kp, _ = rf.planted_walk(90.0, 3.0, speed=1.2)
+    rf.write_sportspose(tmp_path, rf.standing_q(kp), kp, fps=90.0, timing=timing)
+    with caplog.at_level("WARNING", logger="osdbench.data"):
+        seq = sportspose(compose(SPORTSPOSE_ONE + CLOCK_ONLY + [f"dataset.root={tmp_path}"]))[0]
+    assert abs(_walking_pace(seq) / 1.2 - 1) < 0.02, _walking_pace(seq)
+    assert seq.fps == 25.0 and seq.n_frames == 76
+    assert seq.meta["clock"] == ("90 Hz" if timing == "none" else "timestamps")
+    assert "clock runs at" not in caplog.text
+
+
+def test_sportspose_clock_mismatch_warns_and_authors_rate_is_slow(tmp_path, caplog):
+    kp, _ = rf.planted_walk(90.0, 3.0, speed=1.2)
+    rf.write_sportspose(tmp_path, rf.standing_q(kp), kp, fps=90.0)
+    base = SPORTSPOSE_ONE + CLOCK_ONLY + [f"dataset.root={tmp_path}"]
+    with caplog.at_level("WARNING", logger="osdbench.data"):
+        seq = sportspose(compose(base + ["dataset.source_fps=50"]))[0]
+    assert "times_ms[3]': the recording's clock runs at 90.0 Hz but dataset.source_fps is 50" in caplog.text
+    assert abs(_walking_pace(seq) / 1.2 - 1) < 0.02  # the timestamps win
+    # the authors' reading (50 Hz, odd frames): the same walk at 1.2 * 50 / 90 = 0.67 m/s
+    authors = sportspose(compose(base + ["dataset.timing=source_fps", "dataset.source_fps=50"]))[0]
+    assert abs(_walking_pace(authors) / (1.2 * 50 / 90) - 1) < 0.02
+
+
+def test_sportspose_bad_timing_file_names_the_field(tmp_path):
+    kp, _ = rf.planted_walk(90.0, 1.0)
+    rf.write_sportspose(tmp_path, rf.standing_q(kp), kp, fps=90.0)
+    timing = tmp_path / "data/indoors/S12/tennis/tennis0020_timing.pkl"
+    info = pickle.loads(timing.read_bytes())
+    info["times_ms"][3] = info["times_ms"][3][::-1].copy()
+    timing.write_bytes(pickle.dumps(info))
+    with pytest.raises(DataError, match=r"tennis0020_timing.pkl: field 'times_ms\[3\]': timestamps not increasing"):
+        sportspose(compose(SPORTSPOSE_ONE + [f"dataset.root={tmp_path}"]))
+
+
+@pytest.mark.parametrize("name", ["fit3d", "sportspose"])
+def test_ground_truth_feet_on_the_floor_after_ik(tmp_path, name):
+    """A walk whose feet are planted on the floor, written in the dataset's format: after the ground-truth
+    fit the lowest foot point during stance is within 1.5 cm of the floor, never more than 1 cm below it,
+    and the contact labels agree with the true ones (the paper's rule on the true feet) >= 95 %.
+    Without the foot terms the fit fails the floor check (the test can fail)."""
+    fps = 50.0 if name == "fit3d" else 90.0
+    kp, stance = rf.planted_walk(fps, 4.0, speed=1.2)
+    if name == "fit3d":
+        rf.write_fit3d(tmp_path / "train", rf.standing_q(kp), kp, extra_video_frames=0)
+        args = ["dataset=fit3d", f"dataset.root={tmp_path / 'train'}", "dataset.test_subjects=[s09]",
+                "dataset.train_subjects=[]", "dataset.actions=[squat]"]
+        load, rows = fit3d, np.arange(1, len(kp), 2)
+    else:
+        rf.write_sportspose(tmp_path, rf.standing_q(kp), kp, fps=fps)
+        args = SPORTSPOSE_ONE + [f"dataset.root={tmp_path}"]
+        load, rows = sportspose, None
+    truth = kp[rows] if rows is not None else _expected_25hz(None, kp)
+    true_contacts = contact_labels(truth)
+
+    def floor_figures(seq):
+        feet = seq.keypoints[:, [3, 4, 5, 8, 9, 10], 2].reshape(-1, 2, 3)
+        lowest = feet.min(-1)
+        return np.abs(lowest[true_contacts > 0]).max(), -feet.min(), (seq.contacts == true_contacts).mean()
+
+    seq = load(compose(args))[0]
+    assert seq.n_frames == len(truth)
+    on_floor, below, agree = floor_figures(seq)
+    assert on_floor <= 0.015 and below <= 0.010 and agree >= 0.95, (on_floor, below, agree)
+    assert seq.meta["contacts_from"] == "fitted feet" and seq.meta["below_floor_mm"] <= 10
+    free = load(compose(args + ["dataset.ik_feet.enabled=false"]))[0]
+    on_floor_free, below_free, _ = floor_figures(free)
+    assert on_floor_free > 0.015 or below_free > 0.010, (on_floor_free, below_free)
 
 
 def test_trace_reader_places_detections_and_picks_the_track(tmp_path, motion):
@@ -180,9 +295,12 @@ def test_data_build_and_check_commands(tmp_path, motion, capsys):
     rf.write_h36m_cameras(root, ["S9"])
     rf.write_h36m(root, q50, kp50)
     common = [f"dataset.root={root}", "dataset.ik_iters=50", "dataset.test_subjects=[S9]",
-              "dataset.train_subjects=[]", "dataset.subactions=[1]", f"cache_dir={tmp_path / 'cache'}"]
+              "dataset.train_subjects=[]", "dataset.subactions=[1]", f"cache_dir={tmp_path / 'cache'}",
+              f"reports_dir={tmp_path / 'reports'}"]
     assert main(["data", "build", "dataset=h36m", "dataset.actions=[Walking]"] + common) == 0
     assert "h36m: 1 sequences, 40 frames" in capsys.readouterr().out
+    fit = (tmp_path / "reports" / "h36m_ground_truth_fit.md").read_text()
+    assert "| S9_Walking-1_60457274 | test |" in fit and "measured feet" in fit  # H36M measures the toes
     assert main(["data", "check", "dataset=h36m", "dataset.actions=[Walking]"] + common) == 0
     # a second action of the protocol is missing: check lists it and exits 1, build refuses with the hint
     assert main(["data", "check", "dataset=h36m", "dataset.actions=[Walking,Greeting]"] + common) == 1
@@ -193,12 +311,13 @@ def test_data_build_and_check_commands(tmp_path, motion, capsys):
     for name, writer, extra in (
             ("fit3d", rf.write_fit3d, ["dataset.test_subjects=[s09]", "dataset.actions=[squat]"]),
             ("sportspose", rf.write_sportspose, ["dataset.test_subjects=[S12]", "dataset.recordings=[tennis0020]"])):
-        r = tmp_path / name
-        r.mkdir()
+        r = tmp_path / name / ("train" if name == "fit3d" else "")
+        r.mkdir(parents=True)
         writer(r, q50, kp50)
         args = [f"dataset={name}", f"dataset.root={r}", "dataset.ik_iters=50", "dataset.train_subjects=[]",
-                f"cache_dir={tmp_path / 'cache'}"] + extra
+                f"cache_dir={tmp_path / 'cache'}", f"reports_dir={tmp_path / 'reports'}"] + extra
         assert main(["data", "build"] + args) == 0
+        assert "below_floor_mm" in (tmp_path / "reports" / f"{name}_ground_truth_fit.md").read_text()
         assert main(["data", "check"] + args) == 0
 
 

@@ -1,13 +1,19 @@
 # Fit3D + TRACE outputs; the paper's protocol (appendix C) as the authors' data_gen.py builds it.
 # Set root to the folder holding the subject folders (Fit3D's train/); check it with `osdbench data check dataset=fit3d`.
+defaults:
+  - ik_feet: default
+  - _self_
+
 name: fit3d
 root: ${oc.env:OSDBENCH_FIT3D_ROOT,data/fit3d}
-trace_root: ${.root}/TRACE_results
+trace_root: ${.root}/../TRACE_results    # the authors' data_gen.py: fit3d/TRACE_results beside train/
 # tried in order; fields: root trace_root subject action camera
 trace_patterns:
   - "{trace_root}/{subject}/{camera}/{action}/{action}.mp4.npz"    # the authors' layout
   - "{trace_root}/{subject}/{camera}/{action}.mp4.npz"             # TRACE's own naming
   - "{trace_root}/{subject}/{action}.{camera}.npz"
+  - "{root}/TRACE_results/{subject}/{camera}/{action}/{action}.mp4.npz"   # inside train/
+  - "{root}/TRACE_results/{subject}/{camera}/{action}.mp4.npz"
 trace_track: auto
 trace_thorax: authors
 train_subjects: [s03, s04, s05, s07, s08, s10]

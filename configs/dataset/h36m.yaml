@@ -1,5 +1,9 @@
 # Human3.6M (h36m-fetch processing) + TRACE outputs; the paper's protocol (appendix C) as the authors'
 # data_gen.py builds it. Set root to your copy; `osdbench data check dataset=h36m` lists what is there.
+defaults:
+  - ik_feet: default
+  - _self_
+
 name: h36m
 root: ${oc.env:OSDBENCH_H36M_ROOT,data/h36m}
 metadata: ${.root}/metadata.xml          # cameras (and video names); else the authors' camera_h36m.npy

@@ -1,5 +1,9 @@
 # SportsPose + TRACE outputs; the paper's protocol (appendix C): fine-tune on 7 subjects, evaluate on 3.
 # Set root to the folder holding data/; check it with `osdbench data check dataset=sportspose`.
+defaults:
+  - ik_feet: default
+  - _self_
+
 name: sportspose
 root: ${oc.env:OSDBENCH_SPORTSPOSE_ROOT,data/sportspose}
 session: indoors
@@ -18,9 +22,11 @@ recordings: [jump0000, jump0001, jump0002, jump0003, jump0004, throw_baseball000
              throw_baseball0007, throw_baseball0008, throw_baseball0009, soccer0010, soccer0011, soccer0012,
              soccer0013, soccer0014, volley0015, volley0016, volley0017, volley0018, volley0019, tennis0020,
              tennis0021, tennis0022, tennis0023, tennis0024]
-# Not documented by the dataset: the authors treat it as 50 Hz (and keep the odd frames); the official
-# loader hard-codes 90 Hz (then the sequences are interpolated to 25 Hz).
-source_fps: 50.0
+# Time: each recording's own clock (<recording>_timing.pkl, times_ms of camera_index) when it has one;
+# source_fps only for recordings without it (90 Hz: the official loader's rate). The authors read the data as
+# 50 Hz keeping the odd frames: dataset.timing=source_fps dataset.source_fps=50 reproduces that.
+timing: timestamps           # timestamps | source_fps
+source_fps: 90.0
 decimation_offset: 1
 allow_missing: false
 align: recording

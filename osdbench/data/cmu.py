@@ -7,8 +7,7 @@ read with ``bvhio``; AMP clips with numpy (local quaternions xyzw + local transl
 
 Retargeting (``osdbench data retarget-cmu``): matched keypoints are resampled to 25 Hz and converted to
 our frame (metres, z up, y forward), then the proxy's q (T, 67) and a per-clip, per-bone log scale are
-fitted by batched differentiable IK in torch (Adam on all frames at once: keypoint error + temporal
-smoothness + joint-limit penalty). The mean keypoint error after fitting (the retargeting residual) is
+fitted by the batched IK of ``ik.py``. The mean keypoint error after fitting (the retargeting residual) is
 stored per clip. The result ships in the package (``assets/cmu_retargeted.npz``) with the CMU
 acknowledgement and the source repositories' licence notices (``assets/CMU_NOTICE.txt``).
 
@@ -29,10 +28,9 @@ import torch
 
 from osdbench.core import state
 from osdbench.plumbing.registry import DATASETS
-from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.core.skeleton import JOINT_LIMITS, JOINT_NAMES, Skeleton
 
 from .contacts import contact_labels, ground_height
+from .ik import fit_clip
 from .schema import DataError, Sequence
 
 log = logging.getLogger("osdbench.data")
@@ -110,66 +108,6 @@ def read_amp_keypoints(path: Path) -> tuple[np.ndarray, list[int], float]:
     ids = sorted(AMP)
     pos = g_pos[:, [names.index(AMP[k]) for k in ids]]
     return pos, ids, float(d["fps"])  # the heading is free: the root rotation is fitted
-
-
-def _limits_tensor():
-    lim = np.array([JOINT_LIMITS[n] for n in JOINT_NAMES])  # (20, 3, 2)
-    return torch.from_numpy(lim[..., 0]).reshape(60), torch.from_numpy(lim[..., 1]).reshape(60)
-
-
-def _initial_root(target: torch.Tensor, ids: list[int]) -> torch.Tensor:
-    """Root rotation vectors (T, 3) from the hips (right axis) and the spine (up axis: the thorax, or the
-    shoulders' midpoint for keypoint sets without one, e.g. COCO)."""
-    k = {kp: i for i, kp in enumerate(ids)}
-    right = target[:, k[6]] - target[:, k[1]]
-    upper = target[:, k[12]] if 12 in k else 0.5 * (target[:, k[14]] + target[:, k[19]])
-    up = upper - target[:, k[0]]
-    x = right / right.norm(dim=-1, keepdim=True)
-    z = up - (up * x).sum(-1, keepdim=True) * x
-    z = z / z.norm(dim=-1, keepdim=True)
-    y = torch.cross(z, x, dim=-1)
-    return state.quat_log(state.matrix_to_quat(torch.stack([x, y, z], -1)))
-
-
-def fit_clip(target: np.ndarray, ids: list[int], iters: int = 600, lr: float = 0.03,
-             smooth: float = 1.0, limit: float = 10.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Batched IK: target keypoints (T, K, 3) for keypoint ids -> (q (T, 67), keypoints (T, 26, 3),
-    bone log-scales (26,), mean keypoint residual in metres)."""
-    with torch.enable_grad():  # an optimisation: needs gradients whatever the caller disabled
-        return _fit_clip(target, ids, iters, lr, smooth, limit)
-
-
-def _fit_clip(target, ids, iters, lr, smooth, limit):
-    torch.manual_seed(0)
-    tgt = torch.from_numpy(target)
-    n = len(tgt)
-    base = torch.from_numpy(Skeleton().offsets)
-    root_pos = tgt[:, ids.index(0)].clone().requires_grad_()
-    root_rv = _initial_root(tgt, ids).clone().requires_grad_()
-    angles = torch.zeros(n, 60, dtype=torch.float64)
-    arm = [JOINT_NAMES.index(f"{s}_shoulder") * 3 + 2 for s in "lr"]
-    angles[:, arm[0]], angles[:, arm[1]] = -1.2, 1.2  # start with the arms down, not in a T-pose
-    angles.requires_grad_()
-    log_scale = torch.zeros(26, 1, dtype=torch.float64, requires_grad=True)
-    lo, hi = _limits_tensor()
-    opt = torch.optim.Adam([root_pos, root_rv, angles, log_scale], lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, iters)
-    for _ in range(iters):
-        opt.zero_grad()
-        q = state.compose_q(root_pos, state.quat_exp(root_rv), angles)
-        p = forward_kinematics(q, base * log_scale.exp())[:, ids]
-        err = (p - tgt).square().sum(-1).mean()
-        rough = (angles[2:] - 2 * angles[1:-1] + angles[:-2]).square().mean() if n > 2 else 0.0
-        viol = (torch.relu(lo - angles) + torch.relu(angles - hi)).square().mean()
-        loss = err + smooth * rough + limit * viol + 1e-3 * log_scale.square().mean()
-        loss.backward()
-        opt.step()
-        sched.step()
-    with torch.no_grad():
-        q = state.compose_q(root_pos, state.quat_exp(root_rv), angles)
-        kp = forward_kinematics(q, base * log_scale.exp())
-        resid = float((kp[:, ids] - tgt).norm(dim=-1).mean())
-    return q.numpy(), kp.numpy(), log_scale.detach().numpy()[:, 0], resid
 
 
 def retarget(mocap_root: Path, out_path: Path, iters: int = 600) -> list[dict]:

@@ -9,8 +9,12 @@ read by the dataset's own tools (imar_vision_datasets_tools ``util/dataset_util.
 * ``<s>/videos/<camera>/<action>.mp4`` (50 Hz), which can be longer than the mocap: like the tools
   (``read_video(...)[:seq_len]``) only its first T frames are used, so TRACE detections after the
   mocap's last frame are dropped;
-* TRACE results by ``dataset.trace_patterns`` (the authors': ``TRACE_results/<s>/<camera>/<action>/
-  <action>.mp4.npz``).
+* TRACE results by ``dataset.trace_patterns``: the authors' (``data_gen.py``) ``fit3d/TRACE_results/<s>/
+  <camera>/<action>/<action>.mp4.npz``, beside ``train/`` (``trace_root``'s default), then other layouts,
+  ``TRACE_results`` inside ``train/`` among them.
+
+Feet: the two foot points per foot of ``joints3d_25`` (their anatomical identity is not documented) give
+the measured sole height (the lower of the two) that the ground-truth fit follows (``ik.py``).
 
 Protocol (authors' ``data_gen.py``): camera 60457274, train s03 s04 s05 s07 s08 s10, test s09 s11,
 their 41 actions; 50 -> 25 Hz keeping the odd 0-based frames.
@@ -27,6 +31,12 @@ from . import conventions as cv
 from .real import Entry, RawRecording, check_units, register, require_dir, split_of
 from .schema import DataError
 from .trace import find_trace, trace_observation
+
+
+#: Fit3D's two foot points per foot (joints 19-20 hang from the left ankle, 17-18 from the right, as the
+#: dataset tools' limbs draw them), left then right: (2, 2) indices into the 25 joints
+FOOT_POINTS = np.array([[cv.FIT3D25_NAMES.index(f"{side}_foot_point_{i}") for i in (1, 2)]
+                        for side in ("left", "right")])
 
 
 def _json(path: Path) -> dict:
@@ -83,9 +93,11 @@ def entries(cfg) -> list[Entry]:
                                    action=action, camera=cam)
                 n = len(pts)
                 q_hat, tr = trace_observation(trace, n, camera, d)
-                return RawRecording(pts @ to_ours.T, cv.FIT3D25, q_hat, tr.valid, np.arange(n), float(d.source_fps), gt,
+                world = pts @ to_ours.T
+                return RawRecording(world, cv.FIT3D25, q_hat, tr.valid, np.arange(n), float(d.source_fps), gt,
                                     dict(meta, trace_file=str(trace), trace_track=tr.track_id,
-                                         trace_rows_after_mocap=tr.n_rows_beyond))
+                                         trace_rows_after_mocap=tr.n_rows_beyond),
+                                    sole_height=world[:, FOOT_POINTS, 2].min(-1))
 
             out.append(Entry(name, split, meta, read))
     return out

@@ -3,7 +3,7 @@
 Expected files (``dataset.root``; layout of the dataset's own loader, ``sportspose/dataset.py``):
 
 * ``data/<session>/<S>/<activity>/<activity>NNNN.npy``: (T, 17, 3) **COCO-17** joints, metres, world
-  with z pointing **down**; ``<activity>NNNN_timing.pkl`` beside it (``video_index`` per camera);
+  with z pointing **down**; ``<activity>NNNN_timing.pkl`` beside it (the recording's clock, below);
 * ``data/<session>/<S>/calib.pkl``: ``calibration`` (one dict {f, c, k, R, T, tpr} per camera, OpenCV
   x_c = R x_w + T) and ``numtimesrot90clockwise`` (per camera: the view is shown rotated);
 * TRACE results by ``dataset.trace_patterns`` (the authors': ``TRACE_results/indoors/<S>/<recording>/
@@ -14,9 +14,13 @@ Conversions: COCO -> our keypoints (root = mean of the hips, head = mean of the 
 camera rotated by ``numtimesrot90clockwise`` when ``trace_video_rotated`` (the video TRACE saw was upright).
 Mocap frame i is video frame i, as in the official loader.
 
-The frame rate is not documented by the dataset: the official loader hard-codes 90 Hz, the authors'
-code treats the data as 50 Hz and keeps the odd frames to get 25 Hz. ``source_fps`` defaults to the
-authors' 50; with 90 the sequences are resampled (interpolated) to 25 Hz instead.
+Time: each recording ships its own clock, ``<activity>NNNN_timing.pkl`` (``times_ms`` per camera, the
+capture time of each frame; ``video_index`` per camera, the frame counter). With ``dataset.timing:
+timestamps`` (default) the recording is resampled to 25 Hz on ``times_ms`` of the configured camera (or
+``video_index / source_fps`` without it); ``source_fps`` (90, the official loader's rate) is only the
+fallback for a recording without a timing file, and a clock more than 5 % off it is reported. The authors
+read SportsPose as 50 Hz and kept the odd frames (``dataset.timing=source_fps dataset.source_fps=50``
+reproduces that): on 90 Hz recordings their 25 Hz sequences are 45 Hz motion, 1.8x slow (docs/data.md).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from . import conventions as cv
-from .real import Entry, RawRecording, check_units, register, require_dir, split_of
+from .real import Entry, RawRecording, check_clock, check_units, register, require_dir, split_of
 from .schema import DataError
 from .trace import find_trace, trace_observation
 
@@ -63,7 +67,9 @@ def read_camera(path: Path, index: int, rotated: bool) -> cv.Camera:
     return camera
 
 
-def read_joints(path: Path, camera_index: int) -> np.ndarray:
+def read_joints(path: Path, camera_index: int, d) -> tuple[np.ndarray, np.ndarray | None]:
+    """The recording's COCO joints (T, 17, 3) and, with ``dataset.timing: timestamps`` and a timing file,
+    each row's time in seconds on the recording's own clock (else None: rows 1/source_fps apart)."""
     if not path.exists():
         raise DataError(f"{path}: file not found (expected (T, 17, 3) COCO joints, metres)")
     pts = np.load(path).astype(np.float64)
@@ -71,11 +77,24 @@ def read_joints(path: Path, camera_index: int) -> np.ndarray:
         raise DataError(f"{path}: field 'joints': expected shape (T, 17, 3) (COCO-17), got {pts.shape}")
     check_units(path, "joints", pts, "m")
     timing = path.with_name(path.stem + "_timing.pkl")
-    if timing.exists():
-        vi = _pickle(timing).get("video_index")
-        if vi is not None and len(vi) > camera_index and len(vi[camera_index]) < len(pts):
-            pts = pts[: len(vi[camera_index])]  # frames the video of this camera does not have
-    return pts
+    if not timing.exists():
+        return pts, None
+    t = _pickle(timing)
+    vi = t.get("video_index") if isinstance(t, dict) else None
+    if vi is not None and len(vi) > camera_index and len(vi[camera_index]) < len(pts):
+        pts = pts[: len(vi[camera_index])]  # frames the video of this camera does not have
+    if str(d.timing) != "timestamps":
+        return pts, None
+    for fld, scale in (("times_ms", 1e-3), ("video_index", 1.0 / float(d.source_fps))):
+        col = t.get(fld) if isinstance(t, dict) else None
+        if col is None:
+            continue
+        if len(col) <= camera_index or len(col[camera_index]) < len(pts):
+            raise DataError(f"{timing}: field '{fld}': expected one entry per camera with at least {len(pts)} "
+                            f"times for camera {camera_index}; set dataset.timing=source_fps to ignore the file")
+        times = np.asarray(col[camera_index], np.float64)[: len(pts)] * scale
+        return pts, check_clock(times, float(d.source_fps), timing, f"{fld}[{camera_index}]")
+    return pts, None
 
 
 def entries(cfg) -> list[Entry]:
@@ -98,15 +117,16 @@ def entries(cfg) -> list[Entry]:
 
             def read(subject=subject, rec=rec, activity=activity, number=number, meta=meta):
                 gt = session / subject / activity / f"{rec}.npy"
-                pts = read_joints(gt, cam)
+                pts, times = read_joints(gt, cam, d)
                 camera = read_camera(session / subject / "calib.pkl", cam, bool(d.trace_video_rotated))
                 trace = find_trace(d.trace_patterns, root=root, trace_root=d.trace_root, session=d.session,
                                    subject=subject, recording=rec, activity=activity, camera=cam, index=number)
                 n = len(pts)
                 q_hat, tr = trace_observation(trace, n, camera, d)
                 world = pts @ cv.up_rotation("-z").T
+                clock = "timestamps" if times is not None else f"{float(d.source_fps):g} Hz"
                 return RawRecording(world, cv.COCO17, q_hat, tr.valid, np.arange(n), float(d.source_fps), gt,
-                                    dict(meta, trace_file=str(trace), trace_track=tr.track_id))
+                                    dict(meta, trace_file=str(trace), trace_track=tr.track_id, clock=clock), times)
 
             out.append(Entry(name, split, meta, read))
     return out

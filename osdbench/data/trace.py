@@ -27,6 +27,7 @@ assumes) is accepted when its row count equals the frame count.
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -195,7 +196,7 @@ def find_trace(patterns, **fields) -> Path:
         if any("{" + k + "}" in str(p) for k in unknown):
             continue  # e.g. {video} without a metadata.xml naming the video
         try:
-            path = Path(str(p).format(**fields))
+            path = Path(os.path.normpath(str(p).format(**fields)))
         except (KeyError, IndexError) as e:
             raise DataError(f"dataset.trace_patterns: {p!r} uses an unknown field {e}; fields: "
                             f"{', '.join(sorted(fields))}") from None

@@ -11,7 +11,8 @@ from osdbench.core import state
 from .schema import Sequence, valid_mask
 
 
-def _resample_q(q: np.ndarray, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
+def resample_q(q: np.ndarray, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
+    """States (T, 67) at times ``src_t`` -> at ``dst_t``: linear for positions and angles, slerp for the root."""
     lin = np.stack([np.interp(dst_t, src_t, q[:, i]) for i in range(q.shape[1])], 1)
     quat = np.concatenate([q[:, state.ROOT_QUAT_XYZ], q[:, state.ROOT_QUAT_W]], 1)
     rot = Slerp(src_t, Rotation.from_quat(quat))(dst_t).as_quat()
@@ -34,7 +35,7 @@ def resample(seq: Sequence, fps: float) -> Sequence:
     kp = np.stack([np.stack([np.interp(dst_t, src_t, seq.keypoints[:, j, a]) for a in range(3)], -1)
                    for j in range(seq.keypoints.shape[1])], 1)
     nearest = np.clip(np.round(dst_t * seq.fps).astype(int), 0, seq.n_frames - 1)
-    return Sequence(_resample_q(seq.q, src_t, dst_t), kp, _resample_q(seq.observation, src_t, dst_t),
+    return Sequence(resample_q(seq.q, src_t, dst_t), kp, resample_q(seq.observation, src_t, dst_t),
                     seq.contacts[nearest], fps, dict(seq.meta), None if seq.valid is None else seq.valid[nearest])
 
 

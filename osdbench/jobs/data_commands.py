@@ -36,7 +36,36 @@ def build(cfg) -> int:
 
     print(f"{cfg.dataset.name}: {c['sequences']} sequences, {c['frames']} frames, "
           f"{time.perf_counter() - t0:.1f}s; cache {cache_path(cfg)}")
+    if any(FIT_COLUMNS[0] in s.meta for s in seqs):
+        write_fit_report(cfg, seqs)
     return 0
+
+
+#: the ground-truth fit of a real recording, as ``data.real.ground_truth`` records it in the sequence's meta
+FIT_COLUMNS = ("ik_residual_mm", "stance_floor_mm", "stance_floor_p95_mm", "below_floor_mm", "contact_agreement_%",
+               "contacts_from")
+
+
+def write_fit_report(cfg, seqs) -> Path:
+    """``reports/<dataset>_ground_truth_fit.md``: per recording, the IK residual, where the fitted feet sit
+    during the measured stance and how their contact labels agree with it."""
+    import pandas as pd
+
+    df = pd.DataFrame([{"recording": s.meta.get("name", ""), "split": s.meta.get("split", ""),
+                        "clock": s.meta.get("clock", ""), **{k: s.meta.get(k) for k in FIT_COLUMNS}} for s in seqs])
+    lines = [f"# Ground-truth fit: {cfg.dataset.name}", "",
+             "`osdbench data build`: the proxy fitted to the dataset's joints (osdbench/data/ik.py, "
+             "`dataset.ik_feet`). `ik_residual_mm`: mean distance to the measured joints; `stance_floor_*`: "
+             "the lowest fitted foot point's distance to the floor on frames where the measured joints put the "
+             "foot down (mean, 95th percentile); `below_floor_mm`: the deepest foot point under the floor; "
+             "`contact_agreement_%`: the paper's contact rule on the fitted feet vs that measured stance; "
+             "`contacts_from`: which of the two labels the sequence (fitted feet unless they fail "
+             "`ik_feet.accept_*`).", "", outputs.markdown_table(df), ""]
+    path = Path(cfg.reports_dir) / f"{cfg.dataset.name}_ground_truth_fit.md"
+    outputs.write_text(path, "\n".join(lines))
+    print(df.to_string(index=False))
+    print(f"wrote {path}")
+    return path
 
 
 def check(cfg) -> int:
@@ -52,7 +81,11 @@ def check(cfg) -> int:
     rows, problems = check_entries(builder.entries(cfg))
     df = pd.DataFrame(rows).fillna("")
     print(f"dataset {cfg.dataset.name} at {cfg.dataset.root}: {len(df)} recordings expected by the protocol")
+    traces = df.pop("trace_file") if "trace_file" in df else pd.Series(dtype=str)
     print(df.to_string(index=False))
+    folders = traces[traces != ""].map(lambda p: str(_trace_folder(Path(p)))).value_counts()
+    for folder, n in folders.items():
+        print(f"TRACE results: {n} file(s) under {folder}")
     counts = df["status"].value_counts().to_dict()
     print("summary: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     if problems:
@@ -61,6 +94,11 @@ def check(cfg) -> int:
             print(f"- {p}")
         return 1
     return 0
+
+
+def _trace_folder(path: Path) -> Path:
+    """The ``TRACE_results`` folder a TRACE file lies in (its parent when none is named so)."""
+    return next((p for p in path.parents if p.name == "TRACE_results"), path.parent)
 
 
 def show(cfg) -> int:

@@ -97,10 +97,10 @@ IK_RESIDUAL_WARNING = 0.02
 def to_states(arr: np.ndarray, kind: str, iters: int = 400) -> np.ndarray:
     """States (T, 67) from what read_input returned: Human3.6M-17 joints (their order: pelvis, right leg,
     left leg, spine, neck, head, arms, ``conventions.H36M17_NAMES``) are mapped to our keypoints by name and
-    fitted by the batched IK of the CMU retargeting; a mean residual above 2 cm is reported."""
+    fitted by the batched IK (``osdbench.data.ik``); a mean residual above 2 cm is reported."""
     if kind != "joints":
         return arr
-    from osdbench.data.cmu import fit_clip
+    from osdbench.data.ik import fit_clip
 
     q, _kp, _scales, resid = fit_clip(H36M17(arr), H36M17.ids, iters=iters)
     if resid > IK_RESIDUAL_WARNING:

@@ -52,6 +52,12 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.source_fps", "number", "a number > 0", positive),
     Rule("dataset.ik_iters", "int", "an integer >= 0", lambda v: v >= 0),
     Rule("dataset.decimation_offset", "int", "an integer >= 0", lambda v: v >= 0),
+    Rule("dataset.timing", "choice", "one of timestamps, source_fps", choices=("timestamps", "source_fps")),
+    Rule("dataset.ik_feet.enabled", "bool", "true or false"),
+    *(Rule(f"dataset.ik_feet.{k}", "number", "a finite number >= 0", lambda v: v >= 0)
+      for k in ("floor", "stance", "slide", "sole", "accept_stance_mm", "accept_below_mm")),
+    Rule("dataset.ik_feet.stance_height", "number", "a number > 0 (metres)", positive),
+    Rule("dataset.ik_feet.stance_speed", "number", "a number > 0 (m/s)", positive),
     Rule("dataset.train_draws", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
     Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),
