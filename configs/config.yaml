@@ -21,6 +21,13 @@ eval_from_frame: 1       # metrics over frames 1..T-1 of each window (the author
 character:
   inertia: authors       # authors: their URDF (revolute links 1e-5 kg, diag(0.1) kg m^2) | shapes: box/cylinder/sphere
 device: cpu              # cpu | cuda | auto
+# an observation outside these ranges is missing (flagged, held, no Kalman update): OnlineTracker and
+# `osdbench refine` (osdbench/core/state.py, Plausibility)
+plausibility:
+  root_radius: 100.0     # m from the world origin
+  max_angle: 12.57       # rad, any joint angle (two turns)
+  quat_norm_min: 0.5     # the root quaternion's norm
+  quat_norm_max: 1.5
 compile: false           # torch.compile the closed-loop step (faster steps; ~1-2 min of compiling per process)
 runs_dir: runs
 reports_dir: reports

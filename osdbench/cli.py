@@ -8,7 +8,8 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench report validity [eval_dataset=cmu] reports/validity.{csv,md,png}: ours vs the paper, relative to TRACE
     osdbench data build|show|check|calibrate [overrides]
-    osdbench refine RUN_DIR INPUT -o OUTPUT [--fps F] [--up-axis A] [--ground G]   a trained row over your own sequence
+    osdbench refine RUN_DIR INPUT -o OUTPUT [--fps F] [--up-axis A] [--units U] [--ground G]
+                                                  a trained row over your own sequence
     osdbench character export PATH.urdf
     osdbench bench [--quick] [--compile] [--sweep] [--parts P,Q]   reports/bench.csv + bench.md
 """
@@ -59,6 +60,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--fps", type=float, default=25.0, help="frame rate of the input (default 25)")
     r.add_argument("--up-axis", default="z", help="the input's up direction: z (ours), y, -z, or -y (an image "
                    "camera frame, e.g. TRACE's)")
+    r.add_argument("--units", default="m", choices=["m", "cm", "mm"],
+                   help="the input's length unit (default m); joints that do not span a body in it are refused")
     r.add_argument("--ground", default="refined", choices=["refined", "physics"],
                    help="refined (default): put the output on the floor by the input's rule (5th percentile of "
                         "the lowest foot point); physics: keep the heights the loop produced")
@@ -137,7 +140,7 @@ def _dispatch(args) -> int | None:
     if cmd == "refine":
         from osdbench.jobs import refine
 
-        return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis, args.ground)
+        return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis, args.ground, args.units)
     if cmd == "bench":
         from osdbench.jobs import bench
 

@@ -118,3 +118,44 @@ def test_refine_end_to_end_with_a_row_without_training(tmp_path):
     assert np.allclose(ka[..., 2] - kb[..., 2], a["height_shift_m"]) and b["height_shift_m"] == 0.0
     with pytest.raises(ValueError, match="--ground"):
         refine.refine(run, tmp_path / "up.npz", tmp_path / "c", fps=50.0, ground="floor")
+
+
+@pytest.mark.parametrize("fps", [0.0, -25.0, float("nan"), float("inf")])
+def test_refine_refuses_a_bad_rate_before_reading_anything(tmp_path, fps):
+    with pytest.raises(ValueError, match=r"--fps: .* expected a number > 0"):
+        refine.refine(tmp_path / "no-run", tmp_path / "no-input.npz", tmp_path / "out", fps=fps)
+
+
+def test_refine_checks_the_output_folder_first(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")  # a file where the output folder should be: nothing can be written under it
+    from osdbench.plumbing.outputs import OutputError
+
+    with pytest.raises(OutputError, match="file"):
+        refine.refine(tmp_path / "no-run", tmp_path / "no-input.npz", blocker / "out", fps=25.0)
+
+
+def test_refine_units_joints_in_centimetres(tmp_path):
+    """Joints in centimetres are refused with the unit they look like; --units cm takes them."""
+    _q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(5), 1.0, seconds=0.5)
+    joints = _h36m_joints(kp)
+    with pytest.raises(DataError, match=r"look like cm: pass --units cm"):
+        refine.in_metres(joints * 100.0, "joints", "m", "j.npy")
+    np.testing.assert_allclose(refine.in_metres(joints * 100.0, "joints", "cm", "j.npy"), joints)
+    with pytest.raises(DataError, match=r"look like mm: pass --units mm"):
+        refine.in_metres(joints * 1000.0, "joints", "cm", "j.npy")
+
+
+def test_refine_treats_implausible_frames_as_missing(capsys):
+    from osdbench.core import state
+    from osdbench.plumbing.config import root_section
+
+    plaus = state.Plausibility.from_config(root_section("plausibility"))
+    q = state.identity_q(6).numpy()
+    q[:, 0] = np.arange(6) * 0.1
+    q[3, 10] = 1e4  # a joint angle of 10^4 rad
+    held, valid = refine.plausible_frames(q, None, plaus, "in.npz")
+    assert valid.tolist() == [1, 1, 1, 0, 1, 1] and np.array_equal(held[3], q[2])
+    assert "1 of 6 frames are outside the physical ranges (first: frame 3)" in capsys.readouterr().out
+    with pytest.raises(DataError, match="no frame is a plausible state"):
+        refine.plausible_frames(q[3:4], None, plaus, "in.npz")

@@ -117,7 +117,7 @@ def test_tracker_treats_bad_frames_as_missing(filt, dyn):
     rng = np.random.default_rng(0)
     base = state.identity_q(1, dtype=torch.float32)[0]
     base[2] = 0.9
-    kinds = ["nan", "inf", "zero_quat", "huge_quat", "numpy64", "good"]
+    kinds = ["nan", "inf", "zero_quat", "huge_quat", "1e30", "angle_1e4", "root_1000m", "numpy64", "good"]
     for t in range(40):
         kind = "nan" if t == 0 else kinds[rng.integers(len(kinds))]  # the very first frame bad too
         x = base.clone() + 0.01 * torch.randn(67)
@@ -130,6 +130,12 @@ def test_tracker_treats_bad_frames_as_missing(filt, dyn):
             x[state.ROOT_QUAT_XYZ], x[state.ROOT_QUAT_W] = 0.0, 0.0
         elif kind == "huge_quat":
             x[state.ROOT_QUAT_W] = 40.0
+        elif kind == "1e30":  # absurd but finite
+            x[6 + rng.integers(60)] = 1e30
+        elif kind == "angle_1e4":
+            x[6 + rng.integers(60)] = 1e4
+        elif kind == "root_1000m":
+            x[0] = 1000.0
         frame = x.numpy().astype(np.float64) if kind == "numpy64" else x
         pose, valid = tracker.step(frame, return_valid=True)
         assert torch.isfinite(pose).all(), (t, kind)
@@ -140,6 +146,44 @@ def test_tracker_treats_bad_frames_as_missing(filt, dyn):
         tracker.step(torch.zeros(2, 67))
     tracker.reset()
     assert tracker.step(base[None].repeat(2, 1)).shape == (2, 67)
+
+
+@pytest.mark.parametrize("bad", ["1e30", "angle_1e4", "root_1000m"])
+def test_an_absurd_finite_frame_is_exactly_a_missing_one(bad, smoke_windows):
+    """A frame outside the physical ranges (osdbench.core.state.Plausibility) changes nothing but that it is
+    missing: every later output equals the run where the frame was NaN (held, no Kalman update)."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
+
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"]))
+    frames = smoke_windows[0, :30].clone()
+    absurd = frames.clone()
+    absurd[10, {"1e30": 9, "angle_1e4": 20, "root_1000m": 0}[bad]] = {"1e30": 1e30, "angle_1e4": 1e4,
+                                                                     "root_1000m": 1000.0}[bad]
+    missing = frames.clone()
+    missing[10, 0] = float("nan")
+    runs = []
+    for seq in (absurd, missing):
+        tracker = OnlineTracker(system)
+        runs.append(torch.stack([tracker.step(seq[t]) for t in range(len(seq))]))
+        assert not tracker.step(seq[10], return_valid=True)[1]
+    assert torch.isfinite(runs[0]).all() and torch.equal(runs[0], runs[1])
+    # and a plausible frame there is not the same as a missing one (the test can fail)
+    tracker = OnlineTracker(system)
+    clean = torch.stack([tracker.step(frames[t]) for t in range(len(frames))])
+    assert not torch.equal(clean[11:], runs[1][11:])
+
+
+def test_plausibility_ranges_come_from_the_config():
+    from osdbench.plumbing.config import root_section
+
+    ok = state.Plausibility.from_config(compose(["plausibility.root_radius=5"]).plausibility)
+    q = state.identity_q(3)
+    q[1, 0], q[2, 0] = 4.9, 5.1
+    assert ok(q).tolist() == [True, True, False]
+    assert state.Plausibility.from_config(root_section("plausibility")).root_radius == 100.0
+    with pytest.raises(ConfigError, match="plausibility.quat_norm_min"):
+        compose(["plausibility.quat_norm_min=2"])
 
 
 # ---- 9, 7: storage faults and races --------------------------------------------------------------------------

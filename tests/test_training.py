@@ -1,6 +1,7 @@
 """Training and evaluation of one row: determinism, outputs on disk, NaN handling, losses."""
 
 import json
+import os
 
 import pytest
 from omegaconf import OmegaConf
@@ -46,6 +47,34 @@ def test_rows_that_train_the_same_thing_share_the_weights(tmp_path, smoke_cache,
     runner.run(_cfg(tmp_path, smoke_cache, "name=table5/osdcap"), progress=False, print_table=False)
     runner.run(_cfg(tmp_path, smoke_cache, "name=table4/osdcap"), progress=False, print_table=False)
     assert len(calls) == 1  # table4 then reuses what table5 trained under the new version
+
+
+@pytest.mark.parametrize("damage", ["truncated", "zero_bytes", "bit_flip"])
+def test_a_damaged_checkpoint_is_retrained_never_reused(tmp_path, smoke_cache, monkeypatch, damage):
+    """Run folders hold copies, not links, of the shared trained weights; a damaged shared checkpoint is
+    found (torch's error or the recorded checksum) and trained again; load_system names a damaged file."""
+    from osdbench.training import runner
+
+    a = runner.run(_cfg(tmp_path, smoke_cache, "name=table3/osdcap"), progress=False, print_table=False)
+    shared = runner.trained_store(_cfg(tmp_path, smoke_cache), a["config_hash"]) / "final.ckpt"
+    own = tmp_path / "table3/osdcap" / "seed0" / "checkpoints" / "final.ckpt"
+    assert shared.exists() and os.stat(shared).st_ino != os.stat(own).st_ino  # a copy, not a hard link
+    raw = shared.read_bytes()
+    mid = len(raw) // 2
+    shared.write_bytes({"truncated": raw[:mid], "zero_bytes": b"",
+                        "bit_flip": raw[:mid] + bytes([raw[mid] ^ 1]) + raw[mid + 1:]}[damage])
+    calls, real_train = [], runner.train
+    monkeypatch.setattr(runner, "train", lambda *a, **k: calls.append(1) or real_train(*a, **k))
+    b = runner.run(_cfg(tmp_path, smoke_cache, "name=table5/osdcap"), progress=False, print_table=False)
+    assert calls == [1] and b["weights_from"] is None and b["metrics"] == a["metrics"]
+    assert own.read_bytes() == raw  # the other run's copy was never touched
+    runner.read_checkpoint(shared)  # retrained: the shared file is whole again
+    own.write_bytes(raw[:100])
+    with pytest.raises(runner.CheckpointError, match=r"final.ckpt: damaged checkpoint .* train it again"):
+        runner.load_system(own.parent.parent)
+    (own.parent.parent / "config.yaml").write_text("dataset: [unclosed\n")
+    with pytest.raises(runner.CheckpointError, match=r"config.yaml: not a run config osdbench can build"):
+        runner.load_system(own.parent.parent)
 
 
 def test_sweep_study_changes_with_the_code_version(monkeypatch):

@@ -21,6 +21,8 @@ All torch functions accept arbitrary leading dimensions ``(...)``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 
@@ -534,3 +536,29 @@ def align_quat_hemisphere(q: torch.Tensor, reference: torch.Tensor) -> torch.Ten
     quat = root_quat(q)
     dot = (quat * root_quat(reference)).sum(-1, keepdim=True)
     return with_root_quat(q, torch.where(dot < 0, -quat, quat))
+
+
+@dataclass(frozen=True)
+class Plausibility:
+    """The physical ranges of a state: ``ok = plausibility(q)`` for q (..., 67) -> (...,) bool.
+
+    A state is plausible when every value is finite, the root lies within ``root_radius`` metres of the
+    origin, every joint angle within ``max_angle`` radians, and the root quaternion's norm within
+    [``quat_norm_min``, ``quat_norm_max``]. Built from the ``plausibility`` section of the config."""
+
+    root_radius: float
+    max_angle: float
+    quat_norm_min: float
+    quat_norm_max: float
+
+    @classmethod
+    def from_config(cls, c) -> "Plausibility":
+        return cls(float(c.root_radius), float(c.max_angle), float(c.quat_norm_min), float(c.quat_norm_max))
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        # comparisons against NaN are false, so a NaN anywhere fails one of the range tests below as well
+        norm2 = root_quat(q).square().sum(-1)
+        return (torch.isfinite(q).all(-1)
+                & (root_position(q).square().sum(-1) <= self.root_radius ** 2)
+                & (q[..., JOINT_ANGLES].abs() <= self.max_angle).all(-1)
+                & (norm2 >= self.quat_norm_min ** 2) & (norm2 <= self.quat_norm_max ** 2))

@@ -21,6 +21,7 @@ centimetres, Z-X-Y Euler channels as our joints: Blender and ``bvhio`` read it) 
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -190,23 +191,84 @@ def plot(path: Path, kp_obs: np.ndarray, kp_ref: np.ndarray, fps: float, title: 
 GROUND_MODES = ("refined", "physics")
 
 
+#: metres per unit of ``--units``
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+#: a body's per-frame joint extent (metres) outside this range is not a person in metres
+BODY_EXTENT_M = (0.3, 3.0)
+
+
+def check_options(fps: float, up_axis: str, ground: str, units: str, output: str | Path) -> None:
+    """Refuse bad options before anything is read or computed (one line each, naming the option)."""
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"--fps: {fps!r} is not a frame rate; expected a number > 0 (Hz), e.g. --fps 30")
+    up_rotation(up_axis, "--up-axis")
+    if ground not in GROUND_MODES:
+        raise ValueError(f"--ground must be one of {', '.join(GROUND_MODES)}, got {ground!r}")
+    if units not in UNITS:
+        raise ValueError(f"--units must be one of {', '.join(UNITS)}, got {units!r}")
+    base = Path(output)
+    outputs.require_writable(base.parent if str(base.parent) else Path("."))
+
+
+def in_metres(arr: np.ndarray, kind: str, units: str, path) -> np.ndarray:
+    """Positions to metres by ``--units``; joints whose body extent does not look like a person in metres
+    are refused with the likely unit (``--units`` to say it)."""
+    arr = arr.copy()
+    if kind == "states":
+        arr[:, state.ROOT_POS] *= UNITS[units]
+        return arr
+    if kind != "joints":
+        return arr
+    arr *= UNITS[units]
+    extent = float(np.median(np.ptp(arr, axis=1).max(-1)))
+    lo, hi = BODY_EXTENT_M
+    if not lo <= extent <= hi:
+        guess = next((u for u, f in UNITS.items() if lo <= extent / UNITS[units] * f <= hi), None)
+        hint = f"; they look like {guess}: pass --units {guess}" if guess and guess != units else ""
+        raise DataError(f"{path}: the joints span {extent:.3g} m per frame in --units {units}, not a body "
+                        f"({lo:g}-{hi:g} m){hint}")
+    return arr
+
+
+def plausible_frames(q: np.ndarray, valid, plausibility, path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Frames outside the state's physical ranges (``plausibility``) become missing: their state holds the
+    last plausible one and ``valid`` is 0 there (a warning says how many)."""
+    from osdbench.data.schema import held_source
+
+    ok = plausibility(torch.from_numpy(q)).numpy()
+    if ok.all():
+        return q, valid
+    if not ok.any():
+        raise DataError(f"{path}: no frame is a plausible state (root within {plausibility.root_radius:g} m, joint "
+                        f"angles within {plausibility.max_angle:g} rad, unit root quaternion); check --units and "
+                        "the input's layout")
+    print(f"warning: {int((~ok).sum())} of {len(ok)} frames are outside the physical ranges (first: frame "
+          f"{int(np.flatnonzero(~ok)[0])}); they are treated as missing", flush=True)
+    valid = ok.astype(np.float64) if valid is None else np.asarray(valid) * ok
+    return q[held_source(ok)], valid
+
+
 def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
-           up_axis: str = "z", ground: str = "refined") -> dict:
+           up_axis: str = "z", ground: str = "refined", units: str = "m") -> dict:
     """Refine one sequence; returns the written paths and a summary. See the module docstring.
 
     ``ground``: ``refined`` (default) puts the refined motion on the floor by the same rule as the input
     (:func:`ground_height` of the refined keypoints at z = 0: a row trained elsewhere may carry a constant
-    height offset, e.g. feet ~5 cm up on CMU clips); ``physics`` keeps the heights the loop produced."""
-    if ground not in GROUND_MODES:
-        raise ValueError(f"--ground must be one of {', '.join(GROUND_MODES)}, got {ground!r}")
+    height offset, e.g. feet ~5 cm up on CMU clips); ``physics`` keeps the heights the loop produced.
+    ``units``: the input's length unit (m, cm, mm)."""
+    check_options(fps, up_axis, ground, units, output)
+    from osdbench.plumbing.config import root_section
     from osdbench.training.runner import load_system
 
     run_dir = Path(run_dir)
     cfg = OmegaConf.load(run_dir / "config.yaml") if (run_dir / "config.yaml").exists() else None
     system = load_system(run_dir)  # clear error when the run directory is not one
     rate = float(cfg.dataset.fps)
+    plausibility = state.Plausibility.from_config(cfg.plausibility if "plausibility" in cfg
+                                                  else root_section("plausibility"))
     arr, kind, valid = read_input(input_path, up_axis)
-    q_in = to_states(arr, kind)
+    q_in = to_states(in_metres(arr, kind, units, input_path), kind)
+    q_in, valid = plausible_frames(q_in, valid, plausibility, input_path)
     obs, valid = _resampled(q_in, valid, float(fps), rate)
     if len(obs) < MIN_FRAMES:
         raise DataError(f"{input_path}: {len(obs)} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
@@ -245,8 +307,9 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
             "height_shift_m": float(lift[2])}
 
 
-def main(run_dir: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined") -> int:
-    res = refine(run_dir, input_path, output, fps, up_axis, ground)
+def main(run_dir: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined",
+         units: str = "m") -> int:
+    res = refine(run_dir, input_path, output, fps, up_axis, ground, units)
     print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz): wrote {res['npz']}, "
           f"{res['bvh']}, {res['png']}")
     return 0

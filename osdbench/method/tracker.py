@@ -16,19 +16,24 @@ class OnlineTracker:
     returns the output pose of that frame, same shape. Offline filters (median, Gaussian) are refused:
     they need the whole sequence.
 
-    Every frame is checked: a row with a NaN/inf value or a root quaternion far from unit length
-    (|q| outside [0.5, 1.5], e.g. zero) is a **missing observation**: the last valid observation is held
-    (a neutral pose at the origin before any), the Kalman update is skipped (the physics prediction goes
-    on), and ``tracker.valid`` (B,) says which rows of the last frame were observed
-    (``step(..., return_valid=True)`` returns it too). A bad frame is never propagated into the state.
+    Every frame is checked against ``plausibility`` (:class:`osdbench.core.state.Plausibility`; default:
+    the ``plausibility`` section of ``configs/config.yaml``): a row with a NaN/inf value, a root far from
+    the origin (100 m), a joint angle beyond two turns or a root quaternion far from unit length is a
+    **missing observation**: the last valid observation is held (a neutral pose at the origin before any),
+    the Kalman update is skipped (the physics prediction goes on), and ``tracker.valid`` (B,) says which
+    rows of the last frame were observed (``step(..., return_valid=True)`` returns it too). A bad frame is
+    never propagated into the state.
     """
 
-    QUAT_NORM_RANGE = (0.5, 1.5)
-
-    def __init__(self, system: OSDSystem):
+    def __init__(self, system: OSDSystem, plausibility: state.Plausibility | None = None):
         if not system.online:
             raise ConfigurationError(f"filter={system.filter.name} is offline (whole-sequence smoothing); "
                                      "OnlineTracker needs an online filter")
+        if plausibility is None:
+            from osdbench.plumbing.config import root_section
+
+            plausibility = state.Plausibility.from_config(root_section("plausibility"))
+        self.plausibility = plausibility
         self.system = system.eval()
         self._dtype = next((p.dtype for p in system.parameters()), torch.float32)
         self.reset()
@@ -57,10 +62,7 @@ class OnlineTracker:
         if self._held is not None and obs.shape[0] != self._held.shape[0]:
             raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
                              "mid-sequence; call tracker.reset() to start new sequences")
-        # |q|^2 against the squared range: a NaN or inf norm compares false (no nan_to_num needed)
-        norm2 = state.root_quat(obs).square().sum(-1)
-        lo, hi = self.QUAT_NORM_RANGE
-        ok = torch.isfinite(obs).all(-1) & (norm2 > lo * lo) & (norm2 < hi * hi)
+        ok = self.plausibility(obs)
         held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
         # valid rows (all finite) pass unchanged (online results must equal the offline rollout's); bad rows
         # are held: ``where`` takes nothing from the unselected row, NaN included

@@ -37,6 +37,12 @@ def config_dir() -> Path:
     return Path(str(resources.files("osdbench.configs")))
 
 
+def root_section(key: str) -> DictConfig:
+    """One section of the root ``configs/config.yaml`` as shipped (no composing: for APIs used without a
+    composed config, e.g. ``OnlineTracker``'s default plausibility ranges)."""
+    return OmegaConf.load(config_dir() / "config.yaml")[key]
+
+
 def group_options(group: str) -> list[str]:
     """Valid option names of a config group (the YAML files in ``configs/<group>/``)."""
     folder = config_dir() / group

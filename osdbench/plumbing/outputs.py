@@ -26,6 +26,20 @@ def _explain(path: Path, e: OSError) -> str:
     return f"{path}: cannot write ({e.strerror or e})"
 
 
+def require_writable(folder: str | Path) -> Path:
+    """Create ``folder`` if needed and check a file can be written there, before long work starts;
+    :class:`OutputError` (one line, the folder and the fix) when it cannot."""
+    folder = Path(folder)
+    probe = folder / f".osdbench-write-check.{os.getpid()}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise OutputError(_explain(probe, e).replace(str(probe), str(folder), 1)) from None
+    return folder
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp_path)`` and move the result over ``path``; on any error nothing is left behind."""
     path = Path(path)

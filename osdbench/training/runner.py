@@ -96,16 +96,55 @@ def trained_store(cfg, thash: str) -> Path | None:
     return Path(cfg.runs_dir) / "trained" / f"{thash}-{tag}"
 
 
-def _link_or_copy(src: Path, dst: Path) -> None:
-    """dst becomes src's content, atomically (a hard link where the filesystem allows, else a copy)."""
+def _copy(src: Path, dst: Path) -> None:
+    """dst becomes a copy of src, atomically. A copy, never a hard link: one damaged file must not break
+    every run folder that reuses the same weights."""
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
     tmp.unlink(missing_ok=True)
-    try:
-        os.link(src, tmp)
-    except OSError:
-        shutil.copyfile(src, tmp)
+    shutil.copyfile(src, tmp)
     os.replace(tmp, dst)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint cannot be read, or does not fit its config; the message names the file and the fix."""
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_checkpoint(path: Path, sha256: str | None = None) -> dict:
+    """The ``state_dict`` of a Lightning checkpoint; :class:`CheckpointError` when the file is damaged
+    (unreadable, truncated, not a checkpoint, or not the file whose ``sha256`` was recorded)."""
+    fix = "delete it and run `osdbench run` with the same overrides to train it again"
+    if sha256 is not None and file_sha256(path) != sha256:
+        raise CheckpointError(f"{path}: damaged checkpoint (its checksum differs from the one recorded when it "
+                              f"was written); {fix}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        return ckpt["state_dict"]
+    except Exception as e:  # noqa: BLE001 - any failure to read it means the file is not a usable checkpoint
+        reason = str(e).splitlines()[0][:120] if str(e) else type(e).__name__
+        raise CheckpointError(f"{path}: damaged checkpoint ({reason}); {fix}") from None
+
+
+def _usable(path: Path, meta: dict) -> bool:
+    """Whether a recorded checkpoint can be reused: present and intact (a damaged one is logged and removed,
+    so it is trained again rather than reused)."""
+    if not path.exists():
+        return False
+    try:
+        read_checkpoint(path, meta.get("ckpt_sha256"))
+    except CheckpointError as e:
+        log.warning("%s; training it again", e)
+        path.unlink(missing_ok=True)
+        return False
+    return True
 
 
 #: logger= -> (the package its Lightning logger needs, the extra that installs it)
@@ -198,6 +237,8 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
         enable_model_summary=False, plugins=[_checkpoint_io()],
     )
     last = ckpt_dir / "last.ckpt"
+    if last.exists() and not _usable(last, {}):  # a damaged resume point: train from the start instead
+        log.warning("%s was damaged; training from the first epoch", last)
     t0 = time.perf_counter()
     try:
         trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.exists() else None)
@@ -248,13 +289,15 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         same = prev.get("hash") == thash and prev.get("code_version") == version
         store = trained_store(cfg, thash)
         shared = store / "final.ckpt" if store is not None else None
-        if not (final.exists() and same) and shared is not None and shared.exists() and not callbacks:
-            _link_or_copy(shared, final)  # another row (or ablation) trained exactly this already
-            prev = json.loads((store / "train.json").read_text())
-            outputs.write_text(meta_path, json.dumps(prev))
-            reused_from, same = str(store), True
-        if final.exists() and same:
-            module.load_state_dict(torch.load(final, map_location="cpu", weights_only=False)["state_dict"])
+        own = same and _usable(final, prev)
+        if not own and shared is not None and not callbacks:
+            shared_meta = json.loads((store / "train.json").read_text()) if (store / "train.json").exists() else {}
+            if _usable(shared, shared_meta):
+                _copy(shared, final)  # another row (or ablation) trained exactly this already
+                outputs.write_text(meta_path, json.dumps(shared_meta))
+                prev, reused_from, own = shared_meta, str(store), True
+        if own:
+            module.load_state_dict(read_checkpoint(final))
             train_time = float(prev.get("train_time_s", 0.0))
             log.info("reusing trained weights %s", reused_from or final)
         else:
@@ -267,10 +310,11 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
 
                 observers.append(TrialProgress(on_progress))
             train_time = train(cfg, module, dm, out, progress, callbacks, observers)
-            meta = {"hash": thash, "code_version": version, "train_time_s": train_time}
+            meta = {"hash": thash, "code_version": version, "train_time_s": train_time,
+                    "ckpt_sha256": file_sha256(final)}
             outputs.write_text(meta_path, json.dumps(meta))
             if shared is not None:
-                _link_or_copy(final, shared)
+                _copy(final, shared)
                 outputs.write_text(store / "train.json", json.dumps(meta))
     module.system.to("cpu")
     if on_progress is not None:
@@ -317,15 +361,30 @@ def load_system(run: str | Path, compile: bool = False):
     if not cfg_path.exists():
         raise FileNotFoundError(f"{cfg_path}: no run config here; pass a runs/<name>/seed<k>/ directory "
                                 "written by `osdbench run` or `osdbench sweep`")
-    cfg = OmegaConf.load(cfg_path)
-    cfg.compile = bool(compile)
-    system = OSDSystem.from_config(cfg)
+    try:
+        cfg = OmegaConf.load(cfg_path)
+        cfg.compile = bool(compile)
+        system = OSDSystem.from_config(cfg)
+    except Exception as e:  # noqa: BLE001 - not YAML, or not a config this version can build
+        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
+        raise CheckpointError(f"{cfg_path}: not a run config osdbench can build ({reason}); use the config.yaml "
+                              "`osdbench run` wrote there, or train the row again") from None
     if system.trainable:
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: this row has trained parts but no final checkpoint; run "
                                     "`osdbench run` with the same overrides to train it")
-        state = torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"]
-        system.load_state_dict({k.removeprefix("system."): v for k, v in state.items()})
+        meta_path = run / "train.json"
+        try:
+            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        except json.JSONDecodeError:
+            meta = {}
+        state = read_checkpoint(ckpt, meta.get("ckpt_sha256"))
+        try:
+            system.load_state_dict({k.removeprefix("system."): v for k, v in state.items()})
+        except RuntimeError as e:
+            first = str(e).splitlines()[1].strip() if len(str(e).splitlines()) > 1 else str(e)[:160]
+            raise CheckpointError(f"{ckpt}: the weights do not match {cfg_path} ({first}); keep the config.yaml "
+                                  "that was trained with them, or train the row again") from None
     return system.eval()
 
 
