@@ -178,6 +178,9 @@ def _dispatch(args) -> int | None:
     if cmd == "run":
         import torch
 
+        if any(o.lstrip("+").startswith("seeds=") for o in overrides):
+            raise ConfigError("osdbench run trains one seed: use seed=K (seeds=[...] is for `osdbench sweep`)")
+
         from osdbench.training.runner import resolve_threads, run
 
         torch.set_num_threads(resolve_threads(cfg))

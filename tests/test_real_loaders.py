@@ -321,6 +321,19 @@ def test_data_build_and_check_commands(tmp_path, motion, capsys):
         assert main(["data", "check"] + args) == 0
 
 
+def test_data_check_marks_a_corrupt_annot_bad_once(tmp_path, motion, capsys):
+    """A damaged annot.h5 is "bad" (not "missing"), and its problem is listed once, not once per camera."""
+    q50, kp50 = motion
+    rf.write_h36m_cameras(tmp_path, ["S9"])
+    rf.write_h36m(tmp_path, q50, kp50)
+    (tmp_path / "processed/S9/Walking-1/annot.h5").write_bytes(b"not hdf5" * 100)
+    assert main(["data", "check", "dataset=h36m", f"dataset.root={tmp_path}", "dataset.test_subjects=[S9]",
+                 "dataset.train_subjects=[]", "dataset.actions=[Walking]", "dataset.subactions=[1]",
+                 "dataset.train_cameras=[54138969,60457274]", "dataset.test_cameras=[54138969,60457274]"]) == 1
+    out = capsys.readouterr().out
+    assert " bad" in out and "missing" not in out and out.count("not a readable HDF5 file") == 1
+
+
 @pytest.mark.parametrize("name", ["h36m", "fit3d", "sportspose"])
 def test_missing_root_says_what_to_download(tmp_path, name):
     cfg = compose([f"dataset={name}", f"dataset.root={tmp_path / 'nowhere'}"])

@@ -305,3 +305,28 @@ def test_an_all_digit_commit_keeps_its_leading_zero(tmp_path):
     csv.write_text("row,seeds,n_params,dataset,profile,git_commit,mpjpe_mean,mpjpe_std\n"
                    "OSDCap,0 1 2,10,synthetic,default,0266380,45.7,0.1\n")
     assert read_table(csv)["git_commit"].iloc[0] == "0266380"
+
+
+def test_a_non_numeric_metric_cell_is_named(tmp_path):
+    from osdbench.jobs.report import read_table
+
+    csv = tmp_path / "t.csv"
+    csv.write_text("row,seeds,n_params,dataset,profile,git_commit,mpjpe_mean,mpjpe_std\n"
+                   "OSDCap,0 1 2,10,synthetic,default,0266380,n/a?,0.1\n")
+    with pytest.raises(ValueError, match=r"t.csv: column 'mpjpe_mean', row 'OSDCap': 'n/a\?' is not a number"):
+        read_table(csv)
+
+
+def test_sweep_status_creates_no_storage(tmp_path, capsys):
+    args = ["sweep", "ablation=ckf_ratios", "profile=smoke", f"runs_dir={tmp_path / 'runs'}", "--status"]
+    assert main(args) == 1 and "not started (no storage at" in capsys.readouterr().out
+    assert main(args[:-1] + [f"storage=sqlite:///{tmp_path / 'elsewhere' / 's.db'}", "--status"]) == 1
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "elsewhere").exists()
+
+
+def test_sweep_refuses_an_unwritable_reports_dir_before_training(tmp_path, capsys):
+    (tmp_path / "blocker").write_text("")
+    assert main(["sweep", "ablation=ckf_ratios", "profile=smoke", f"runs_dir={tmp_path / 'runs'}",
+                 f"reports_dir={tmp_path / 'blocker' / 'reports'}", "--no-progress"]) == 1
+    assert "a file stands where a folder is needed" in capsys.readouterr().err
+    assert not (tmp_path / "runs" / "trained").exists()

@@ -1,4 +1,4 @@
-"""Bad-input and fault cases for the ``osdbench`` command line, each run in a scratch folder.
+"""Bad-input and fault cases for the ``osdbench`` command line (and the Python API), each run in a scratch folder.
 
     python tools/fault_matrix.py [--only WORD] [--markdown]
 
@@ -14,8 +14,10 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,10 +31,12 @@ class Case:
     name: str
     args: list[str]
     rc: int | None               # expected exit status (None: any non-zero)
-    message: str = ""            # regex the single stderr line must match (errors)
+    message: str | None = ""     # regex the single stderr line must match (errors); None: stderr stays empty
     setup: Callable[[Path], None] | None = None
     check: Callable[[Path], bool] | None = None
     timeout: int = 240
+    python: bool = False         # args are a Python snippet (``python -c``), not CLI arguments: the API's cases
+    interrupt_after: float | None = None  # send SIGINT to the command's process group after this many seconds
 
 
 def _write(rel: str, text: str | bytes):
@@ -50,6 +54,93 @@ def _table(d: Path) -> bool:
 
 def _kept(rel: str, content: str) -> Callable[[Path], bool]:
     return lambda d: (d / rel).read_text() == content
+
+
+RUN = "runs/kalmannet-pd_inertia_bias/seed0"
+TRACKER_CASE = """
+import torch
+from osdbench.plumbing.config import compose
+from osdbench.method.system import OSDSystem
+from osdbench.method.tracker import OnlineTracker
+from osdbench.core import state
+system = OSDSystem.from_config(compose(["profile=smoke"]))
+frames = state.identity_q(20, dtype=torch.float32)
+frames[:, 2] = 0.9
+frames[:, 6:66] = 0.1 * torch.sin(torch.arange(20.0)[:, None] + torch.arange(60.0))
+bad, missing = frames.clone(), frames.clone()
+bad[10, {index}] = {value}
+missing[10, 0] = float("nan")
+runs = []
+for seq in (bad, missing):
+    tracker = OnlineTracker(system)
+    runs.append(torch.stack([tracker.step(seq[t]) for t in range(20)]))
+assert torch.isfinite(runs[0]).all() and torch.equal(runs[0], runs[1]), "the frame was not treated as missing"
+"""
+
+
+def _json(path: Path) -> dict:
+    import json
+
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _trained(d: Path, damage: str | None = None) -> None:
+    """A trained smoke row at ``RUN`` (trained once per matrix, then copied), an input ``in.npz`` of states and
+    ``joints_cm.npy`` (Human3.6M joints in centimetres); ``damage`` breaks one file the way a user meets it."""
+    import shutil
+
+    import numpy as np
+
+    cache = d.parent / "_trained"
+    if not cache.exists():
+        tmp = d.parent / "_training"
+        tmp.mkdir(exist_ok=True)
+        subprocess.run([sys.executable, "-m", "osdbench.cli", "run", *SMOKE], cwd=tmp, capture_output=True,
+                       timeout=600, env=dict(os.environ, OSDBENCH_CACHE=str(tmp / ".cache")))
+        tmp.rename(cache)
+    shutil.copytree(cache / "runs", d / "runs", dirs_exist_ok=True)
+    from osdbench.core import state
+    from osdbench.data.synthetic import generate_clip
+
+    q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(0), 1.0, seconds=1.0)
+    np.savez(d / "in.npz", q=q)
+    h36m17 = [0, 6, 7, 8, 1, 2, 3, 12, 23, 24, 25, 14, 15, 16, 19, 20, 21]  # Human3.6M's order in our keypoints
+    np.save(d / "joints_cm.npy", kp[:, h36m17] * 100.0)
+    run, ckpt = d / RUN, d / RUN / "checkpoints" / "final.ckpt"
+    if damage == "truncated":
+        ckpt.write_bytes(ckpt.read_bytes()[:1000])
+    elif damage == "empty":
+        ckpt.write_bytes(b"")
+    elif damage == "config":
+        (run / "config.yaml").write_text("dataset: [unclosed\n")
+    elif damage == "mismatch":
+        text = (run / "config.yaml").read_text()
+        (run / "config.yaml").write_text(text.replace("hidden: ", "hidden: 1", 1))
+    elif damage == "shared":
+        for p in (d / "runs" / "trained").rglob("final.ckpt"):
+            p.write_bytes(p.read_bytes()[:500])
+        shutil.rmtree(run)
+    del state
+
+
+def _h36m(d: Path, corrupt: bool) -> None:
+    """A Human3.6M folder (tests/real_formats.py) whose annot.h5 is damaged."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import real_formats as rf
+
+    root = d / "h36m"
+    root.mkdir()
+    q, kp = rf.known_motion(20)
+    rf.write_h36m_cameras(root, ["S9"])
+    rf.write_h36m(root, q, kp)
+    if corrupt:
+        (root / "processed" / "S9" / "Walking-1" / "annot.h5").write_bytes(b"not hdf5" * 100)
+
+
+def _bad_once(d: Path) -> bool:
+    """``data check`` on a damaged annot.h5: marked bad (not missing), its problem listed once."""
+    out = (d / "stdout.txt").read_text() if (d / "stdout.txt").exists() else ""
+    return " bad" in out and "missing" not in out and out.count("not a readable HDF5 file") == 1
 
 
 CASES = [
@@ -105,6 +196,72 @@ CASES = [
     Case("tune without study", ["tune"], 2, r"tune needs study="),
     Case("bench unknown part", ["bench", "--quick", "--parts", "nope", "--output", "b.csv"], 1, r"nope"),
     Case("unknown option", ["run", "--nope"], 2, r"unrecognized arguments"),
+    # keys the schema used to let through (issue 24)
+    *[Case(f"config {o}", ["config", *o.split()], 2, rf"config key '{k}'") for o, k in [
+        ("observation.dropout_rate=1.5", "observation.dropout_rate"),
+        ("model.observation_noise=-1", "model.observation_noise"),
+        ("model.complementary_alpha=5", "model.complementary_alpha"), ("filter=kalmannet filter.dropout=2.0",
+                                                                       "filter.dropout"),
+        ("seed=-1", "seed"), ("seeds=[-1]", "seeds"), ("study=ckf_ratio study.n_trials=0", "study.n_trials"),
+        ("study=ckf_ratio study.n_trials=-1", "study.n_trials"),
+        ("study=ckf_ratio study.n_trials=abc", "study.n_trials"),
+        ("study=ckf_ratio study.direction=up", "study.direction"),
+        ("dataset.n_test_subjects=8", "dataset.n_test_subjects"),
+        ("dataset=h36m dataset.trace_track=0", "dataset.trace_track"), ("trainer.loss.w_acc=-1", "trainer.loss.w_acc"),
+        ("plausibility.root_radius=0", "plausibility.root_radius")]],
+    Case("config filter.online (no such key)", ["config", "filter.online=true"], 2,
+         r"unknown config key 'filter.online'"),
+    Case("sweep seeds=[-1]", ["sweep", "ablation=ckf_ratios", "seeds=[-1]", *SMOKE, "--no-progress"], 2,
+         r"config key 'seeds'"),
+    Case("run seeds=[0,1]", ["run", "seeds=[0,1]", *SMOKE], 2, r"osdbench run trains one seed: use seed=K"),
+    Case("run device=cuda without a GPU", ["run", "device=cuda", *SMOKE], 1, r"device=cuda but no CUDA device"),
+    Case("sweep device=cuda without a GPU", ["sweep", "ablation=ckf_ratios", "device=cuda", *SMOKE, "--no-progress"],
+         1, r"device=cuda but no CUDA device"),
+    # checkpoints (issue 24)
+    Case("refine: truncated final.ckpt", ["refine", RUN, "in.npz", "-o", "out/x"], 1,
+         r"final.ckpt: damaged checkpoint .* train it again", setup=lambda d: _trained(d, damage="truncated")),
+    Case("refine: zero-byte final.ckpt", ["refine", RUN, "in.npz", "-o", "out/x"], 1,
+         r"final.ckpt: damaged checkpoint", setup=lambda d: _trained(d, damage="empty")),
+    Case("refine: config.yaml not YAML", ["refine", RUN, "in.npz", "-o", "out/x"], 1,
+         r"config.yaml: not (a run config osdbench can build|valid YAML)",
+         setup=lambda d: _trained(d, damage="config")),
+    Case("refine: config.yaml of another model size", ["refine", RUN, "in.npz", "-o", "out/x"], 1,
+         r"final.ckpt: the weights do not match .*config.yaml", setup=lambda d: _trained(d, damage="mismatch")),
+    Case("run reuses a damaged shared checkpoint", ["run", *SMOKE], 0, setup=lambda d: _trained(d, damage="shared"),
+         check=lambda d: _json(d / RUN / "metrics.json").get("weights_from") is None),
+    # refine's own options (issue 24)
+    *[Case(f"refine --fps {v}", ["refine", RUN, "in.npz", "-o", "out/x", "--fps", v], 1,
+           r"--fps: .* expected a number > 0", setup=lambda d: _trained(d)) for v in ("0", "-25", "nan")],
+    Case("refine -o under a file", ["refine", RUN, "in.npz", "-o", "blocker/x"], 1,
+         r"blocker.*(not writable|cannot write)", setup=lambda d: (_trained(d), _write("blocker", "")(d))),
+    Case("refine joints in centimetres", ["refine", RUN, "joints_cm.npy", "-o", "out/x"], 1,
+         r"joints_cm.npy: the joints span .* look like cm: pass --units cm", setup=lambda d: _trained(d)),
+    Case("refine joints in centimetres with --units cm",
+         ["refine", RUN, "joints_cm.npy", "-o", "out/x", "--units", "cm"], 0, setup=lambda d: _trained(d),
+         check=lambda d: (d / "out" / "x.npz").exists()),
+    # the online tracker (Python API): an absurd but finite frame is a missing one, exactly
+    *[Case(f"tracker: a frame with {what}", [TRACKER_CASE.format(index=i, value=v)], 0, python=True)
+      for what, i, v in (("1e30", 9, "1e30"), ("a joint angle of 1e4 rad", 20, "1e4"),
+                         ("the root at 1000 m", 0, "1000.0"))],
+    # late failures and the smaller points (issue 24)
+    Case("sweep: reports_dir cannot be created",
+         ["sweep", "ablation=ckf_ratios", *SMOKE, "reports_dir=blocker/reports", "--no-progress"], 1,
+         r"blocker/reports.*(not writable|cannot write)",
+         setup=_write("blocker", ""), check=lambda d: not (d / "runs" / "trained").exists()),
+    Case("Ctrl-C to a sweep's process group", ["sweep", "ablation=ckf_ratios", "profile=smoke", "n_workers=2",
+                                                "--no-progress"],
+         130, r"osdbench: interrupted .* run the same command again to resume", interrupt_after=25.0),
+    Case("report: a non-numeric metric cell", ["report", "ablation=ckf_ratios", "+plots=false"], 1,
+         r"ckf_ratios.csv: column 'mpjpe_mean', row 'TRACE': 'abc' is not a number",
+         setup=_write("reports/ckf_ratios.csv", "row,seeds,n_params,dataset,profile,git_commit,mpjpe_mean,mpjpe_std\n"
+                                                "TRACE,1,0,synthetic,default,abc123,abc,0\n")),
+    Case("sweep --status on a storage that does not exist", ["sweep", "ablation=ckf_ratios", *SMOKE, "--status",
+                                                              "storage=sqlite:///nowhere/s.db"], 1, None,
+         check=lambda d: not (d / "nowhere" / "s.db").exists()),
+    Case("data check: corrupt annot.h5", ["data", "check", "dataset=h36m", "dataset.root=h36m",
+                                          "dataset.test_subjects=[S9]", "dataset.train_subjects=[]",
+                                          "dataset.actions=[Walking]", "dataset.subactions=[1]"], 1, None,
+         setup=lambda d: _h36m(d, corrupt=True), check=_bad_once),
 ]
 
 
@@ -123,13 +280,26 @@ def run_case(case: Case, root: Path) -> tuple[str, str]:
         _corrupt_cache(d, env)
     if case.setup:
         case.setup(d)
+    command = [sys.executable, "-c", case.args[0]] if case.python else [sys.executable, "-m", "osdbench.cli",
+                                                                         *case.args]
     try:
-        p = subprocess.run([sys.executable, "-m", "osdbench.cli", *case.args], cwd=d, env=env,
-                           capture_output=True, text=True, timeout=case.timeout)
+        if case.interrupt_after is None:
+            p = subprocess.run(command, cwd=d, env=env, capture_output=True, text=True, timeout=case.timeout)
+        else:  # as a terminal's Ctrl-C: SIGINT to every process of the group (the workers too)
+            proc = subprocess.Popen(command, cwd=d, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True, start_new_session=True)
+            time.sleep(case.interrupt_after)
+            os.killpg(proc.pid, signal.SIGINT)
+            out, errs = proc.communicate(timeout=case.timeout)
+            p = subprocess.CompletedProcess(command, proc.returncode, out, errs)
     except subprocess.TimeoutExpired:
         return "hang", f"> {case.timeout} s"
+    (d / "stdout.txt").write_text(p.stdout)
     err = [line for line in p.stderr.strip().splitlines() if line.strip()]
-    err = [line for line in err if not re.match(r"^\[?[IW] \d{4}-|^.*(Warning|warn)\b", line)]
+    # log lines of optuna / Lightning, Python warnings ("path.py:12: message") and the dataset cache's progress
+    # line ("built synthetic: ...") are not the error line
+    err = [line for line in err if not re.match(r"^\[?[IW] \d{4}-|^.*(Warning|warn)\b|^\S+\.py:\d+: |^built \w+: ",
+                                                line)]
     if "Traceback" in p.stderr:
         return "traceback", err[-1] if err else ""
     if case.rc == 0:
@@ -139,7 +309,10 @@ def run_case(case: Case, root: Path) -> tuple[str, str]:
         return "silent", "exit 0"
     line = err[-1] if err else ""
     expected_rc = case.rc is None or p.returncode == case.rc
-    good = expected_rc and len(err) == 1 and re.search(case.message, line) and line.startswith("osdbench: error:")
+    if case.message is None:  # an error status with a report on stdout (e.g. `data check`, `--status`)
+        good = expected_rc and not err
+    else:
+        good = expected_rc and len(err) == 1 and re.search(case.message, line) and line.startswith("osdbench: ")
     if case.check is not None and not case.check(d):
         return "silent", "data lost: " + line
     return ("clear" if good else "unclear"), f"exit {p.returncode}: {line[:150]}"

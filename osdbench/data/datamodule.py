@@ -61,7 +61,8 @@ class MotionDataModule(L.LightningDataModule):
     def train_dataloader(self):
         if self.train_set is None:
             raise ValueError(f"dataset {self.cfg.dataset.name!r} has no training split; train on another "
-                             "dataset and evaluate with eval_only=true")
+                             f"dataset and evaluate on this one with eval_dataset={self.cfg.dataset.name}, or "
+                             "evaluate a row without training with +eval_only=true")
         return self._loader(self.train_set, True)
 
     def test_dataloader(self):

@@ -255,7 +255,7 @@ def check(entries: list[Entry]) -> tuple[list[dict], list[str]]:
         try:
             raw = e.read()
         except DataError as err:
-            row["status"] = "missing" if "not found" in str(err) else "bad"
+            row["status"] = "missing" if ": file not found" in str(err) else "bad"  # not "signature not found"
             problems.append(str(err))
         else:
             step = np.diff(raw.frames)
@@ -268,4 +268,4 @@ def check(entries: list[Entry]) -> tuple[list[dict], list[str]]:
                 problems.append(f"{e.name}: TRACE detected the subject in only {100 * raw.valid.mean():.0f}% of "
                                 "the frames; check the tracked person (dataset.trace_track)")
         rows.append(row)
-    return rows, problems
+    return rows, list(dict.fromkeys(problems))  # a file shared by several cameras is one problem, said once

@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 from osdbench.plumbing import outputs
 from osdbench.core import state
@@ -258,11 +257,11 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
     ``units``: the input's length unit (m, cm, mm)."""
     check_options(fps, up_axis, ground, units, output)
     from osdbench.plumbing.config import root_section
-    from osdbench.training.runner import load_system
+    from osdbench.training.runner import load_system, run_config
 
     run_dir = Path(run_dir)
-    cfg = OmegaConf.load(run_dir / "config.yaml") if (run_dir / "config.yaml").exists() else None
-    system = load_system(run_dir)  # clear error when the run directory is not one
+    system = load_system(run_dir)  # clear error when the run directory is not one, or its files are damaged
+    cfg = run_config(run_dir)
     rate = float(cfg.dataset.fps)
     plausibility = state.Plausibility.from_config(cfg.plausibility if "plausibility" in cfg
                                                   else root_section("plausibility"))

@@ -315,6 +315,14 @@ def read_table(csv_path: Path) -> pd.DataFrame:
                          "<metric>_mean/_std columns, as `osdbench sweep` writes)")
     if len(df) == 0:
         raise ValueError(f"{csv_path}: no rows; rerun `osdbench sweep` for this ablation")
+    numeric = [c for c in df.columns if c.endswith(("_mean", "_std")) or c == "n_params"]
+    for c in numeric:
+        values = pd.to_numeric(df[c], errors="coerce")
+        bad = np.flatnonzero(values.isna().to_numpy() & df[c].notna().to_numpy())
+        if bad.size:
+            raise ValueError(f"{csv_path}: column '{c}', row {df['row'].iloc[bad[0]]!r}: {df[c].iloc[bad[0]]!r} is "
+                             "not a number; fix the cell or rerun `osdbench sweep` for this ablation")
+        df[c] = values
     for m in _metrics_of(df):
         for i in np.flatnonzero(df[f"{m}_mean"].isna().to_numpy()):
             log.warning("%s: row %r has no value for %s (rendered as n/a)", csv_path, df["row"].iloc[i], m)

@@ -22,6 +22,7 @@ import logging
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
 import time
 import warnings
@@ -38,10 +39,13 @@ HEARTBEAT_S = 2
 GRACE_S = 6
 
 
-def storage_url(cfg) -> str:
+def storage_url(cfg, create: bool = True) -> str:
+    """The sweeps' Optuna storage: ``storage=`` or ``runs/sweeps.db`` (its folder created unless ``create``
+    is false, e.g. for ``--status``, which must not make an empty database)."""
     if cfg.get("storage"):
         return str(cfg.storage)
-    Path(cfg.runs_dir).mkdir(parents=True, exist_ok=True)
+    if create:
+        Path(cfg.runs_dir).mkdir(parents=True, exist_ok=True)
     return f"sqlite:///{Path(cfg.runs_dir).resolve() / 'sweeps.db'}"
 
 
@@ -309,7 +313,13 @@ def die_with_parent() -> None:
 def _worker_entry(overrides):
     die_with_parent()
     single_thread()
-    worker(overrides)
+    # Ctrl-C reaches the whole process group: the parent says how to resume and exits, and the workers die
+    # with it (PR_SET_PDEATHSIG) without a traceback each; their running trial is retried on resume
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        worker(overrides)
+    except KeyboardInterrupt:
+        sys.exit(130)
 
 
 def worker_job(overrides: list[str]) -> int:
@@ -384,7 +394,11 @@ def status(overrides: list[str]) -> int:
     from osdbench.plumbing.progress import describe, eta_seconds, format_eta
 
     cfg = compose(overrides)
-    storage = make_storage(storage_url(cfg))
+    url = storage_url(cfg, create=False)
+    if url.startswith("sqlite:///") and not Path(url[len("sqlite:///"):]).exists():
+        print(f"sweep {study_name(cfg, overrides)}: not started (no storage at {url[len('sqlite:///'):]})")
+        return 1
+    storage = make_storage(url)
     name = study_name(cfg, overrides)
     if name not in optuna.get_all_study_names(storage):
         print(f"sweep {name}: not started (storage {storage_url(cfg)})")
@@ -409,6 +423,12 @@ def main(overrides: list[str], progress: bool = True, show_status: bool = False)
 
     os.environ["OSDBENCH_CODE_VERSION"] = code_version()  # every worker and job of this sweep: one study
     cfg = compose(overrides)
+    from osdbench.plumbing.outputs import require_writable
+    from osdbench.training.runner import resolve_device
+
+    resolve_device(cfg)  # before any trial: device=cuda without a GPU
+    for folder in (cfg.reports_dir, cfg.runs_dir):  # before hours of training, not after
+        require_writable(folder)
     study = load_study(cfg, overrides)
     n_new = ensure_grid(study, cfg)
     done, running, left = progress_counts(study, cfg)

@@ -75,9 +75,13 @@ def study_identity(cfg, overrides: list[str]) -> tuple[list[str], list[str], str
 def main(overrides: list[str]) -> int:
     import yaml
 
-    from osdbench.training.runner import run
+    from osdbench.plumbing.outputs import require_writable
+    from osdbench.training.runner import resolve_device, run
 
     cfg = compose(overrides)
+    resolve_device(cfg)
+    for folder in (cfg.reports_dir, cfg.runs_dir):  # before the trials, not after
+        require_writable(folder)
     st = cfg.study
     base, study_base, name = study_identity(cfg, overrides)
     held_out = validation_overrides(cfg)

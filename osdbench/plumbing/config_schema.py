@@ -18,7 +18,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 @dataclass(frozen=True)
 class Rule:
     key: str
-    kind: str                                   # int | number | bool | choice | int_list | number_list | workers
+    kind: str  # int | number | bool | choice | int_list | number_list | workers | str | str_list | value
     allowed: str                                # the range, as the message says it
     ok: Callable[[Any], bool] = lambda v: True
     choices: tuple = ()
@@ -29,9 +29,9 @@ def positive(v):
 
 
 RULES: tuple[Rule, ...] = (
-    Rule("seed", "int", "an integer"),
-    Rule("seeds", "int_list", "a non-empty list of distinct integers, e.g. [0,1,2]",
-         lambda v: len(v) > 0 and len(set(v)) == len(v)),
+    Rule("seed", "int", "an integer in [0, 2^32)", lambda v: 0 <= v < 2 ** 32),
+    Rule("seeds", "int_list", "a non-empty list of distinct integers in [0, 2^32), e.g. [0,1,2]",
+         lambda v: len(v) > 0 and len(set(v)) == len(v) and all(0 <= x < 2 ** 32 for x in v)),
     Rule("device", "choice", "one of cpu, cuda, auto", choices=("cpu", "cuda", "auto")),
     Rule("compile", "bool", "true or false"),
     Rule("plausibility.root_radius", "number", "a number > 0 (metres)", positive),
@@ -122,6 +122,86 @@ RULES: tuple[Rule, ...] = (
     Rule("dynamics.priors.bias_velocity_scale", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("dynamics.priors.threads", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dynamics.inertia_bias", "bool", "true or false"),
+    # names, paths and storage
+    *(Rule(k, "str", "a non-empty string") for k in (
+        "name", "profile_name", "dataset.name", "filter.name", "dynamics.name", "model.name", "observation.name",
+        "ablation.name", "ablation.title", "study.name", "runs_dir", "reports_dir", "cache_dir", "dataset.root",
+        "dataset.metadata", "dataset.camera_npy", "dataset.session", "dataset.pose_field", "launcher.folder")),
+    Rule("storage", "value", "null or a database URL (sqlite:///..., postgresql://...)",
+         lambda v: v is None or (isinstance(v, str) and "://" in v)),
+    Rule("eval_dataset", "value", "null or a dataset name", lambda v: v is None or (isinstance(v, str) and v != "")),
+    # datasets
+    Rule("dataset.allow_missing", "bool", "true or false"),
+    Rule("dataset.trace_video_rotated", "bool", "true or false"),
+    Rule("dataset.trace_thorax", "choice", "one of authors, compose", choices=("authors", "compose")),
+    Rule("dataset.trace_track", "value", "auto or a track id >= 1",
+         lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and v >= 1)),
+    Rule("dataset.up_axis", "choice", "one of z, y, -z, -y", choices=("z", "y", "-z", "-y")),
+    Rule("dataset.camera", "value", "a camera name", lambda v: isinstance(v, (str, int)) and not isinstance(v, bool)),
+    Rule("dataset.camera_index", "int", "an integer >= 0", lambda v: v >= 0),
+    Rule("dataset.n_test_subjects", "int", "an integer >= 1 (below dataset.n_subjects)", lambda v: v >= 1),
+    Rule("dataset.subactions", "int_list", "a non-empty list of integers >= 1", lambda v: len(v) > 0 and min(v) >= 1),
+    *(Rule(f"dataset.{k}", "value", "a list of names", lambda v: isinstance(v, list) and all(
+        isinstance(x, (str, int)) and not isinstance(x, bool) for x in v))
+      for k in ("actions", "recordings", "train_subjects", "test_subjects", "train_cameras", "test_cameras")),
+    Rule("dataset.families", "str_list", "a non-empty list of motion families", lambda v: len(v) > 0),
+    Rule("dataset.test_clips", "value", "all or a list of clip names",
+         lambda v: v == "all" or (isinstance(v, list) and all(isinstance(x, str) for x in v))),
+    Rule("dataset.trace_patterns", "str_list", "a non-empty list of path patterns", lambda v: len(v) > 0),
+    Rule("dataset.trace_root", "str", "a folder path"),
+    # filters and the model
+    Rule("filter.fps", "number", "a number > 0 (Hz)", positive),
+    Rule("model.complementary_alpha", "value", "null or a number in [0, 1]",
+         lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1)),
+    Rule("model.complementary_learnable", "bool", "true or false"),
+    Rule("model.feed_mass_matrix", "bool", "true or false"),
+    Rule("model.learn_bone_lengths", "bool", "true or false"),
+    Rule("model.observation_noise", "number", "a finite number >= 0", lambda v: v >= 0),
+    # training
+    Rule("trainer.optimizer", "choice", "one of adamax, adam, adamw, sgd", choices=("adamax", "adam", "adamw", "sgd")),
+    Rule("trainer.precision", "value", "32, 64 or bf16-mixed", lambda v: v in (32, 64, "32", "64", "bf16-mixed")),
+    Rule("trainer.deterministic", "bool", "true or false"),
+    Rule("trainer.validate", "bool", "true or false"),
+    Rule("trainer.log_every_n_steps", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("trainer.loss.authors_scale", "number", "a finite number > 0", positive),
+    Rule("trainer.loss.authors_weights", "number_list", "a list of 6 finite numbers >= 0",
+         lambda v: len(v) == 6 and min(v) >= 0),
+    *(Rule(f"trainer.loss.{k}", "number", "a finite number >= 0", lambda v: v >= 0) for k in (
+        "w_p_filtered", "w_q_filtered", "w_p_predicted", "w_q_predicted", "w_contact", "w_acc", "w_vel",
+        "w_friction")),
+    # the observation model: every key is a noise scale >= 0 (validate below); these are shares or rates
+    *(Rule(f"observation.{k}", "number", "a number in [0, 1]", lambda v: 0 <= v <= 1) for k in (
+        "occluded_limb_share", "ground_snap", "foot_snap", "mean_pose_shrinkage")),
+    *(Rule(f"observation.{k}", "number", "a number in [0, 1) (a fraction of the frames)", lambda v: 0 <= v < 1)
+      for k in ("dropout_rate",)),
+    # studies (osdbench tune) and ablations (osdbench sweep)
+    Rule("study.direction", "choice", "one of minimize, maximize", choices=("minimize", "maximize")),
+    Rule("study.n_trials", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("study.objective", "str", "a metric name"),
+    Rule("study.pruning", "bool", "true or false"),
+    Rule("study.base_overrides", "str_list", "a list of overrides (key=value)", lambda v: all("=" in x for x in v)),
+    Rule("study.params.*.type", "choice", "one of float, int, categorical, float_list",
+         choices=("float", "int", "categorical", "float_list")),
+    Rule("study.params.*.choices", "value", "a non-empty list", lambda v: isinstance(v, list) and len(v) > 0),
+    Rule("study.params.*.low", "number", "a finite number"),
+    Rule("study.params.*.high", "number", "a finite number"),
+    Rule("study.params.*.log", "bool", "true or false"),
+    Rule("study.params.*.size", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("ablation.metrics", "str_list", "a non-empty list of metric names", lambda v: len(v) > 0),
+    Rule("ablation.rows", "value", "a list of rows, each {name: ..., overrides: [key=value, ...]}",
+         lambda v: isinstance(v, list) and len(v) > 0 and all(
+             isinstance(r, dict) and isinstance(r.get("name"), str) and isinstance(r.get("overrides", []), list)
+             for r in v)),
+    Rule("ablation.cost_column", "bool", "true or false"),
+    Rule("ablation.curve.metrics", "str_list", "a non-empty list of metric names", lambda v: len(v) > 0),
+    Rule("ablation.curve.x_label", "str", "a non-empty string"),
+    Rule("ablation.paper_by_dataset.*.*.*", "value", "a number (the paper's figure) or null",
+         lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))),
+    Rule("launcher.partition", "value", "null or a partition name", lambda v: v is None or isinstance(v, str)),
+    Rule("launcher.mem_gb", "number", "a number > 0 (GB)", positive),
+    Rule("launcher.additional_parameters", "value", "a mapping of extra SLURM options", lambda v: isinstance(v, dict)),
+    Rule("launcher.array_parallelism", "value", "null or an integer >= 1",
+         lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool) and v >= 1)),
 )
 #: observation-model keys that are not noise scales (everything else numeric there must be finite and >= 0)
 OBSERVATION_NON_SCALES = ("name",)
@@ -140,6 +220,12 @@ def _typed(kind: str, v: Any) -> tuple[bool, Any]:
 
 
 def _check(rule: Rule, v: Any) -> bool:
+    if rule.kind == "value":
+        return bool(rule.ok(v))
+    if rule.kind == "str":
+        return isinstance(v, str) and v != "" and bool(rule.ok(v))
+    if rule.kind == "str_list":
+        return isinstance(v, (list, tuple)) and all(isinstance(x, str) for x in v) and bool(rule.ok(list(v)))
     if rule.kind == "workers":
         return v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and v >= 1)
     if rule.kind == "choice":
@@ -158,7 +244,32 @@ def _check(rule: Rule, v: Any) -> bool:
 #: rules between two keys: (key, the other key, test of (value, other), what is allowed)
 RELATIONS: tuple[tuple[str, str, Callable[[Any, Any], bool], str], ...] = (
     ("filter.order", "filter.window", lambda order, window: order < window, "an integer below filter.window"),
+    ("dataset.n_test_subjects", "dataset.n_subjects", lambda n_test, n: n_test < n,
+     "an integer below dataset.n_subjects (the others train)"),
 )
+
+
+def matching(cfg: DictConfig, pattern: str):
+    """(key, value) of every key of ``cfg`` that ``pattern`` names; ``*`` stands for one level (a name in
+    a mapping), e.g. ``study.params.*.low``. A dotted name inside a mapping key (``params: {filter.ratio:
+    ...}``) counts as one level."""
+    def walk(node, parts, path):
+        if not parts:
+            yield ".".join(path), node
+            return
+        if not isinstance(node, DictConfig):
+            return
+        head, rest = parts[0], parts[1:]
+        keys = [str(k) for k in node.keys()] if head == "*" else ([head] if head in node else [])
+        for k in keys:
+            yield from walk(node[k], rest, path + [k])
+
+    if "*" not in pattern:
+        v = OmegaConf.select(cfg, pattern, default="__absent__")
+        if not (isinstance(v, str) and v == "__absent__"):
+            yield pattern, v
+        return
+    yield from walk(cfg, pattern.split("."), [])
 
 
 def validate_section(section: str, params: dict) -> list[str]:
@@ -173,14 +284,12 @@ def validate(cfg: DictConfig, prefix: str = "") -> list[str]:
     rules of keys under it."""
     problems = []
     for rule in RULES:
-        if not rule.key.startswith(prefix):
+        if not rule.key.startswith(prefix) and not prefix.startswith(rule.key.split("*")[0]):
             continue
-        if OmegaConf.select(cfg, rule.key, default="__absent__") == "__absent__":
-            continue
-        v = OmegaConf.select(cfg, rule.key)
-        v = OmegaConf.to_container(v) if isinstance(v, (DictConfig, ListConfig)) else v
-        if not _check(rule, v):
-            problems.append(f"config key '{rule.key}': {v!r} is not allowed; expected {rule.allowed}")
+        for key, v in matching(cfg, rule.key):
+            v = OmegaConf.to_container(v) if isinstance(v, (DictConfig, ListConfig)) else v
+            if not _check(rule, v):
+                problems.append(f"config key '{key}': {v!r} is not allowed; expected {rule.allowed}")
     for key, other, ok, allowed in RELATIONS:
         v, w = OmegaConf.select(cfg, key, default=None), OmegaConf.select(cfg, other, default=None)
         if key.startswith(prefix) and isinstance(v, int) and isinstance(w, int) and not ok(v, w):

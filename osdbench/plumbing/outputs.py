@@ -23,6 +23,9 @@ def _explain(path: Path, e: OSError) -> str:
     if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return (f"{path}: not writable ({e.strerror}); make {path.parent} writable or choose another folder "
                 "(reports_dir=..., runs_dir=...)")
+    if e.errno in (errno.ENOTDIR, errno.EEXIST):
+        return (f"{path}: cannot write there ({e.strerror}: a file stands where a folder is needed); move it or "
+                "choose another path")
     return f"{path}: cannot write ({e.strerror or e})"
 
 

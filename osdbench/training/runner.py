@@ -21,7 +21,7 @@ import warnings
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from osdbench.plumbing.config import compose
 from osdbench.data.datamodule import MotionDataModule
@@ -189,7 +189,8 @@ def resolve_threads(cfg) -> int:
     return 1 if str(n) == "auto" else int(n)
 
 
-def _device(cfg) -> str:
+def resolve_device(cfg) -> str:
+    """The device to train on; ValueError (one line) for device=cuda on a machine without one."""
     dev = str(cfg.device)
     if dev == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
@@ -226,7 +227,7 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
     callbacks_extra = list(callbacks or [])
     callbacks = ckpt_cb + callbacks_extra + list(observers or [])
     validate = bool(t.get("validate", False)) or bool(callbacks_extra)
-    dev = _device(cfg)
+    dev = resolve_device(cfg)
     trainer = L.Trainer(
         max_epochs=int(t.max_epochs), accelerator="gpu" if dev == "cuda" else "cpu", devices=1,
         gradient_clip_val=float(t.grad_clip), deterministic=bool(t.deterministic),
@@ -270,6 +271,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
 
     warnings.filterwarnings("ignore", ".*does not have many workers.*")
     warnings.filterwarnings("ignore", ".*LeafSpec.*")
+    resolve_device(cfg)  # device=cuda without a GPU is refused before anything, reused weights or not
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     out = run_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
@@ -347,6 +349,24 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
     return result
 
 
+def run_config(run: str | Path):
+    """The ``config.yaml`` of a run directory; one line naming the file when it is missing or not YAML."""
+    cfg_path = Path(run) / "config.yaml"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{cfg_path}: no run config here; pass a runs/<name>/seed<k>/ directory "
+                                "written by `osdbench run` or `osdbench sweep`")
+    try:
+        cfg = OmegaConf.load(cfg_path)
+    except Exception as e:  # noqa: BLE001 - yaml's scanner and parser errors, a binary file, ...
+        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
+        raise CheckpointError(f"{cfg_path}: not a run config osdbench can build ({reason}); use the config.yaml "
+                              "`osdbench run` wrote there, or train the row again") from None
+    if not isinstance(cfg, DictConfig):
+        raise CheckpointError(f"{cfg_path}: not a run config osdbench can build (not a mapping); use the "
+                              "config.yaml `osdbench run` wrote there, or train the row again")
+    return cfg
+
+
 def load_system(run: str | Path, compile: bool = False):
     """The trained ``OSDSystem`` of a run directory (``runs/<name>/seed<k>/``), in eval mode, on the CPU.
 
@@ -358,11 +378,8 @@ def load_system(run: str | Path, compile: bool = False):
 
     run = Path(run)
     cfg_path, ckpt = run / "config.yaml", run / "checkpoints" / "final.ckpt"
-    if not cfg_path.exists():
-        raise FileNotFoundError(f"{cfg_path}: no run config here; pass a runs/<name>/seed<k>/ directory "
-                                "written by `osdbench run` or `osdbench sweep`")
+    cfg = run_config(run)
     try:
-        cfg = OmegaConf.load(cfg_path)
         cfg.compile = bool(compile)
         system = OSDSystem.from_config(cfg)
     except Exception as e:  # noqa: BLE001 - not YAML, or not a config this version can build

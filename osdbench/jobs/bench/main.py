@@ -51,12 +51,12 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
     """Run the selected parts; with ``parts`` given, rows of the other parts already in the CSV are kept."""
     from tqdm.auto import tqdm
 
-    from osdbench.training.runner import _device
+    from osdbench.training.runner import resolve_device
 
     torch.set_grad_enabled(True)
     cfg = compose(overrides)
     selected = parse_parts(parts, compiled, sweep)
-    device = _device(cfg)
+    device = resolve_device(cfg)
     rows: list[dict] = []
     repeats, warmup = (5, 1) if quick else (100, 10)
     sizes = ["smoke"] if quick else ["default", "paper"]
