@@ -49,7 +49,7 @@ def test_rows_that_train_the_same_thing_share_the_weights(tmp_path, smoke_cache,
     assert len(calls) == 1  # table4 then reuses what table5 trained under the new version
 
 
-@pytest.mark.parametrize("damage", ["truncated", "zero_bytes", "bit_flip"])
+@pytest.mark.parametrize("damage", ["truncated", "bit_flip"])  # an empty file: tools/fault_matrix.py
 def test_a_damaged_checkpoint_is_retrained_never_reused(tmp_path, smoke_cache, monkeypatch, damage):
     """Run folders hold copies, not links, of the shared trained weights; a damaged shared checkpoint is
     found (torch's error or the recorded checksum) and trained again; load_system names a damaged file."""
