@@ -110,6 +110,16 @@ class CheckpointError(ValueError):
     """A checkpoint cannot be read, or does not fit its config; the message names the file and the fix."""
 
 
+def _reason(e: Exception, limit: int = 160) -> str:
+    """The first line of an exception's message (its type when it has none), for a one-line error."""
+    return str(e).splitlines()[0][:limit] if str(e) else type(e).__name__
+
+
+def _bad_run_config(cfg_path: Path, reason: str) -> CheckpointError:
+    return CheckpointError(f"{cfg_path}: not a run config osdbench can build ({reason}); use the config.yaml "
+                           "`osdbench run` wrote there, or train the row again")
+
+
 def file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -129,8 +139,7 @@ def read_checkpoint(path: Path, sha256: str | None = None) -> dict:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
         return ckpt["state_dict"]
     except Exception as e:  # noqa: BLE001 - any failure to read it means the file is not a usable checkpoint
-        reason = str(e).splitlines()[0][:120] if str(e) else type(e).__name__
-        raise CheckpointError(f"{path}: damaged checkpoint ({reason}); {fix}") from None
+        raise CheckpointError(f"{path}: damaged checkpoint ({_reason(e, 120)}); {fix}") from None
 
 
 def _usable(path: Path, meta: dict) -> bool:
@@ -358,12 +367,9 @@ def run_config(run: str | Path):
     try:
         cfg = OmegaConf.load(cfg_path)
     except Exception as e:  # noqa: BLE001 - yaml's scanner and parser errors, a binary file, ...
-        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
-        raise CheckpointError(f"{cfg_path}: not a run config osdbench can build ({reason}); use the config.yaml "
-                              "`osdbench run` wrote there, or train the row again") from None
+        raise _bad_run_config(cfg_path, _reason(e)) from None
     if not isinstance(cfg, DictConfig):
-        raise CheckpointError(f"{cfg_path}: not a run config osdbench can build (not a mapping); use the "
-                              "config.yaml `osdbench run` wrote there, or train the row again")
+        raise _bad_run_config(cfg_path, "not a mapping")
     return cfg
 
 
@@ -382,10 +388,8 @@ def load_system(run: str | Path, compile: bool = False):
     try:
         cfg.compile = bool(compile)
         system = OSDSystem.from_config(cfg)
-    except Exception as e:  # noqa: BLE001 - not YAML, or not a config this version can build
-        reason = str(e).splitlines()[0][:160] if str(e) else type(e).__name__
-        raise CheckpointError(f"{cfg_path}: not a run config osdbench can build ({reason}); use the config.yaml "
-                              "`osdbench run` wrote there, or train the row again") from None
+    except Exception as e:  # noqa: BLE001 - not a config this version can build
+        raise _bad_run_config(cfg_path, _reason(e)) from None
     if system.trainable:
         if not ckpt.exists():
             raise FileNotFoundError(f"{ckpt}: this row has trained parts but no final checkpoint; run "
