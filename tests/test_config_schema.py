@@ -34,9 +34,9 @@ def _configs():
             yield f"{group}={option}", compose([f"{group}={option}"])
 
 
-def test_every_key_of_every_yaml_has_a_rule():
+def _assert_every_key_ruled(configs):
     missing = {}
-    for where, cfg in _configs():
+    for where, cfg in configs:
         covered = _covered(cfg)
         for path in _leaves(cfg):
             dotted = ".".join(path)
@@ -47,6 +47,10 @@ def test_every_key_of_every_yaml_has_a_rule():
         f"{k} ({w})" for k, w in sorted(missing.items()))
 
 
+def test_every_key_of_every_yaml_has_a_rule():
+    _assert_every_key_ruled(_configs())
+
+
 def test_the_completeness_check_can_fail(monkeypatch):
     from osdbench.plumbing import config_schema
 
@@ -54,7 +58,7 @@ def test_the_completeness_check_can_fail(monkeypatch):
     monkeypatch.setattr(config_schema, "RULES", fewer)
     monkeypatch.setitem(globals(), "RULES", fewer)
     with pytest.raises(AssertionError, match=r"trainer.loss.w_acc \(root\)"):
-        test_every_key_of_every_yaml_has_a_rule()
+        _assert_every_key_ruled([("root", compose([]))])
 
 
 @pytest.mark.parametrize("override, key", [

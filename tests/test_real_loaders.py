@@ -245,7 +245,7 @@ def test_ground_truth_feet_on_the_floor_after_ik(tmp_path, name):
     on_floor, below, agree = floor_figures(seq)
     assert on_floor <= 0.015 and below <= 0.010 and agree >= 0.95, (on_floor, below, agree)
     assert seq.meta["contacts_from"] == "fitted feet" and seq.meta["below_floor_mm"] <= 10
-    free = load(compose(args + ["dataset.ik_feet.enabled=false"]))[0]
+    free = load(compose(args + ["dataset.ik_feet.enabled=false", "dataset.ik_iters=100"]))[0]
     on_floor_free, below_free, _ = floor_figures(free)
     assert on_floor_free > 0.015 or below_free > 0.010, (on_floor_free, below_free)
 
