@@ -31,6 +31,7 @@ from osdbench.plumbing.registry import DATASETS
 
 from .contacts import contact_labels, ground_height
 from .ik import fit_clip
+from .windows import interp_rows
 from .schema import DataError, Sequence
 
 log = logging.getLogger("osdbench.data")
@@ -55,9 +56,7 @@ AMP = {0: "pelvis", 1: "left_thigh", 2: "left_shin", 3: "left_foot", 6: "right_t
 def _resample_points(p: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.ndarray:
     t_in = np.arange(len(p)) / fps_in
     t_out = np.arange(int(np.floor(t_in[-1] * fps_out)) + 1) / fps_out
-    flat = p.reshape(len(p), -1)
-    return np.stack([np.interp(t_out, t_in, flat[:, i]) for i in range(flat.shape[1])], 1).reshape(
-        len(t_out), *p.shape[1:])
+    return interp_rows(t_out, t_in, p)
 
 
 def read_bvh_keypoints(path: Path, drop_first: bool) -> tuple[np.ndarray, list[int], float]:

@@ -93,6 +93,18 @@ def fit_clip(target: np.ndarray, ids: list[int], iters: int = 600, lr: float = 0
         return _fit_clip(target, ids, iters, lr, smooth, limit, feet)
 
 
+def _roughness(angles: torch.Tensor) -> torch.Tensor:
+    """Mean squared second difference over frames of angles (T, n) (0 for T <= 2)."""
+    if len(angles) <= 2:
+        return angles.new_zeros(())
+    return (angles[2:] - 2 * angles[1:-1] + angles[:-2]).square().mean()
+
+
+def _violation(angles: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
+    """Mean squared excess of angles (T, n) beyond their limits (n,)."""
+    return (torch.relu(lo - angles) + torch.relu(angles - hi)).square().mean()
+
+
 def _limits_tensor():
     lim = np.array([JOINT_LIMITS[n] for n in JOINT_NAMES])  # (20, 3, 2)
     return torch.from_numpy(lim[..., 0]).reshape(60), torch.from_numpy(lim[..., 1]).reshape(60)
@@ -151,9 +163,7 @@ def _fit_feet(q: torch.Tensor, bones: torch.Tensor, feet: FeetTerms, iters: int,
         opt.zero_grad()
         a = angles.index_copy(1, FOOT_ANGLES, free)
         kp = forward_kinematics(state.compose_q(root_pos, root_quat, a), bones)
-        rough = (free[2:] - 2 * free[1:-1] + free[:-2]).square().mean() if len(free) > 2 else 0.0
-        viol = (torch.relu(lo - free) + torch.relu(free - hi)).square().mean()
-        loss = feet_loss(kp, feet) + smooth * rough + limit * viol
+        loss = feet_loss(kp, feet) + smooth * _roughness(free) + limit * _violation(free, lo, hi)
         loss.backward()
         opt.step()
         sched.step()
@@ -180,9 +190,8 @@ def _fit_clip(target, ids, iters, lr, smooth, limit, feet):
         q = state.compose_q(root_pos, state.quat_exp(root_rv), angles)
         kp = forward_kinematics(q, base * log_scale.exp())
         err = (kp[:, ids] - tgt).square().sum(-1).mean()
-        rough = (angles[2:] - 2 * angles[1:-1] + angles[:-2]).square().mean() if n > 2 else 0.0
-        viol = (torch.relu(lo - angles) + torch.relu(angles - hi)).square().mean()
-        loss = err + smooth * rough + limit * viol + 1e-3 * log_scale.square().mean()
+        loss = (err + smooth * _roughness(angles) + limit * _violation(angles, lo, hi)
+                + 1e-3 * log_scale.square().mean())
         loss.backward()
         opt.step()
         sched.step()

@@ -149,18 +149,15 @@ def on_clock(raw: RawRecording, fps: float):
     (N, 67), valid (N,), sole_height (N, 2) or None). Joints and sole heights are interpolated linearly,
     the observation as a state (slerp for the root rotation); a resampled row is valid when both rows it
     lies between are."""
-    from .windows import resample_q
+    from .windows import interp_rows, resample_q
 
     t = raw.times
     t_out = np.arange(int(np.floor(t[-1] * fps + 1e-9)) + 1) / fps
-    flat = raw.joints.reshape(len(t), -1)
-    joints = np.stack([np.interp(t_out, t, flat[:, i]) for i in range(flat.shape[1])], 1).reshape(
-        len(t_out), *raw.joints.shape[1:])
+    joints = interp_rows(t_out, t, raw.joints)
     right = np.clip(np.searchsorted(t, t_out, side="left"), 0, len(t) - 1)
     left = np.clip(np.searchsorted(t, t_out, side="right") - 1, 0, len(t) - 1)
     valid = raw.valid[left] & raw.valid[right]
-    sole = None if raw.sole_height is None else np.stack(
-        [np.interp(t_out, t, raw.sole_height[:, f]) for f in range(2)], 1)
+    sole = None if raw.sole_height is None else interp_rows(t_out, t, raw.sole_height)
     return joints, resample_q(raw.observation, t, t_out), valid, sole
 
 

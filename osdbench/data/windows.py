@@ -11,9 +11,17 @@ from osdbench.core import state
 from .schema import Sequence, valid_mask
 
 
+def interp_rows(dst_t: np.ndarray, src_t: np.ndarray, arr: np.ndarray) -> np.ndarray:
+    """Rows of ``arr`` (T, ...) at times ``src_t`` -> (N, ...) at ``dst_t``, each value linearly interpolated
+    (``np.interp`` per column)."""
+    flat = arr.reshape(len(arr), -1)
+    out = np.stack([np.interp(dst_t, src_t, flat[:, i]) for i in range(flat.shape[1])], 1)
+    return out.reshape(len(dst_t), *arr.shape[1:])
+
+
 def resample_q(q: np.ndarray, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
     """States (T, 67) at times ``src_t`` -> at ``dst_t``: linear for positions and angles, slerp for the root."""
-    lin = np.stack([np.interp(dst_t, src_t, q[:, i]) for i in range(q.shape[1])], 1)
+    lin = interp_rows(dst_t, src_t, q)
     quat = np.concatenate([q[:, state.ROOT_QUAT_XYZ], q[:, state.ROOT_QUAT_W]], 1)
     rot = Slerp(src_t, Rotation.from_quat(quat))(dst_t).as_quat()
     return state.with_root_quat(torch.from_numpy(lin), torch.from_numpy(rot)).numpy()
@@ -32,8 +40,7 @@ def resample(seq: Sequence, fps: float) -> Sequence:
                         None if seq.valid is None else seq.valid[sl])
     src_t = np.arange(seq.n_frames) / seq.fps
     dst_t = np.arange(int(np.floor(src_t[-1] * fps)) + 1) / fps
-    kp = np.stack([np.stack([np.interp(dst_t, src_t, seq.keypoints[:, j, a]) for a in range(3)], -1)
-                   for j in range(seq.keypoints.shape[1])], 1)
+    kp = interp_rows(dst_t, src_t, seq.keypoints)
     nearest = np.clip(np.round(dst_t * seq.fps).astype(int), 0, seq.n_frames - 1)
     return Sequence(resample_q(seq.q, src_t, dst_t), kp, resample_q(seq.observation, src_t, dst_t),
                     seq.contacts[nearest], fps, dict(seq.meta), None if seq.valid is None else seq.valid[nearest])
