@@ -99,7 +99,6 @@ def _trained(d: Path, damage: str | None = None) -> None:
                        timeout=600, env=dict(os.environ, OSDBENCH_CACHE=str(tmp / ".cache")))
         tmp.rename(cache)
     shutil.copytree(cache / "runs", d / "runs", dirs_exist_ok=True)
-    from osdbench.core import state
     from osdbench.data.synthetic import generate_clip
 
     q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(0), 1.0, seconds=1.0)
@@ -120,7 +119,6 @@ def _trained(d: Path, damage: str | None = None) -> None:
         for p in (d / "runs" / "trained").rglob("final.ckpt"):
             p.write_bytes(p.read_bytes()[:500])
         shutil.rmtree(run)
-    del state
 
 
 def _h36m(d: Path, corrupt: bool) -> None:
