@@ -103,6 +103,41 @@ OURS_FOR_COCO = {
     "right_hip": "r_hip", "left_knee": "l_knee", "right_knee": "r_knee", "left_ankle": "l_ankle",
     "right_ankle": "r_ankle",
 }
+#: CMU motion capture rigs (``osdbench/data/mocap_files.py``): joint name in the file -> our keypoint.
+#: Hahne's BVH releases (31 joints): MotionBuilder naming (``cmu_mb2010``) and 3dsMax naming; Hahne's Daz
+#: release (``hip/abdomen/chest``, no toes); Reallusion's Character Creator rig (``CC_Base_*``, iClone) and
+#: NVIDIA's 15-body AMP humanoid. The neck and head points are the joints nearest in height to CMU's
+#: upperneck (~2 cm above the shoulders) and head (~10 cm); the Daz and CC rigs have no joint near the
+#: thorax point (7 cm below the shoulders: their chest / Spine02 sit 18-22 cm below), so thorax is not used.
+#: Toe joints are not used either: the proxy's foot and toe points lie level with its ankle, while a rig's toe
+#: joint sits ~8 cm below its ankle, so fitting both tilts the foot and sinks the ankle into the floor (131_01:
+#: 41 mm below); the feet come from the ankles and the foot terms of the fit (ik.FeetTerms), as for COCO.
+OURS_FOR_CMU_RIG = {
+    "hahne_mb2010": {"Hips": "root", "LeftUpLeg": "l_hip", "LeftLeg": "l_knee", "LeftFoot": "l_ankle",
+                     "RightUpLeg": "r_hip", "RightLeg": "r_knee", "RightFoot": "r_ankle",
+                     "Spine1": "thorax", "Neck1": "neck", "Head": "head",
+                     "LeftArm": "l_shoulder", "LeftForeArm": "l_elbow", "LeftHand": "l_wrist",
+                     "RightArm": "r_shoulder", "RightForeArm": "r_elbow", "RightHand": "r_wrist"},
+    "hahne_3dsmax": {"Hips": "root", "LeftHip": "l_hip", "LeftKnee": "l_knee", "LeftAnkle": "l_ankle",
+                     "RightHip": "r_hip", "RightKnee": "r_knee", "RightAnkle": "r_ankle",
+                     "Chest2": "thorax", "Neck": "neck", "Head": "head",
+                     "LeftShoulder": "l_shoulder", "LeftElbow": "l_elbow", "LeftWrist": "l_wrist",
+                     "RightShoulder": "r_shoulder", "RightElbow": "r_elbow", "RightWrist": "r_wrist"},
+    "daz": {"hip": "root", "lThigh": "l_hip", "lShin": "l_knee", "lFoot": "l_ankle", "rThigh": "r_hip",
+            "rShin": "r_knee", "rFoot": "r_ankle", "neck": "neck", "head": "head", "lShldr": "l_shoulder",
+            "lForeArm": "l_elbow", "lHand": "l_wrist", "rShldr": "r_shoulder", "rForeArm": "r_elbow",
+            "rHand": "r_wrist"},
+    "iclone": {"CC_Base_Hip": "root", "CC_Base_L_Thigh": "l_hip", "CC_Base_L_Calf": "l_knee",
+               "CC_Base_L_Foot": "l_ankle", "CC_Base_R_Thigh": "r_hip", "CC_Base_R_Calf": "r_knee",
+               "CC_Base_R_Foot": "r_ankle", "CC_Base_NeckTwist01": "neck", "CC_Base_Head": "head",
+               "CC_Base_L_Upperarm": "l_shoulder",
+               "CC_Base_L_Forearm": "l_elbow", "CC_Base_L_Hand": "l_wrist", "CC_Base_R_Upperarm": "r_shoulder",
+               "CC_Base_R_Forearm": "r_elbow", "CC_Base_R_Hand": "r_wrist"},
+    "amp": {"pelvis": "root", "left_thigh": "l_hip", "left_shin": "l_knee", "left_foot": "l_ankle",
+            "right_thigh": "r_hip", "right_shin": "r_knee", "right_foot": "r_ankle", "torso": "thorax",
+            "head": "neck", "left_upper_arm": "l_shoulder", "left_lower_arm": "l_elbow", "left_hand": "l_wrist",
+            "right_upper_arm": "r_shoulder", "right_lower_arm": "r_elbow", "right_hand": "r_wrist"},
+}
 #: derived keypoints: our keypoint = mean of these dataset joints
 COCO_DERIVED = {"root": ("left_hip", "right_hip"), "head": ("left_ear", "right_ear")}
 
@@ -167,6 +202,8 @@ UP_TO_OURS = {
     "y": np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]),   # (x, y_up, z) -> (x, -z, y)
     "-z": np.diag([-1.0, 1.0, -1.0]),                          # (x, y, z_down) -> (-x, y, -z)
     "-y": np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]),  # (x, y_down, z) -> (x, z, -y): an image camera
+    "x": np.array([[0, 1.0, 0], [0, 0, 1.0], [1.0, 0, 0]]),    # (x_up, y, z) -> (y, z, x)
+    "-x": np.array([[0, -1.0, 0], [0, 0, 1.0], [-1.0, 0, 0]]),  # (x_down, y, z) -> (-y, z, -x)
 }
 
 

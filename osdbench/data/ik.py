@@ -170,6 +170,14 @@ def _fit_feet(q: torch.Tensor, bones: torch.Tensor, feet: FeetTerms, iters: int,
     return angles.index_copy(1, FOOT_ANGLES, free.detach())
 
 
+def keypoints_of(q: np.ndarray, log_scale: np.ndarray) -> np.ndarray:
+    """Keypoints (T, 26, 3) of the proxy at q (T, 67) with the per-bone log scales (26,) a fit returned."""
+    base = torch.from_numpy(Skeleton().offsets)
+    scale = torch.as_tensor(np.asarray(log_scale, dtype=np.float64)).reshape(26, 1).exp()
+    with torch.no_grad():
+        return forward_kinematics(torch.as_tensor(np.asarray(q, dtype=np.float64)), base * scale).numpy()
+
+
 def _fit_clip(target, ids, iters, lr, smooth, limit, feet):
     torch.manual_seed(0)
     tgt = torch.from_numpy(target)

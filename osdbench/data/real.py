@@ -162,9 +162,12 @@ def on_clock(raw: RawRecording, fps: float):
 
 
 def ground_truth(points: np.ndarray, joint_map: JointMap, d, fps: float,
-                 sole_height: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+                 sole_height: np.ndarray | None = None, keep_measured: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Measured keypoints (T, K, 3) in ``joint_map.ids`` order -> (q (T, 67) fitted by IK, keypoints
-    (T, 26, 3), contacts (T, 2), fit report); ``d`` is the dataset config (``ik_iters``, ``ik_feet``)."""
+    (T, 26, 3), contacts (T, 2), fit report); ``d`` is the dataset config (``ik_iters``, ``ik_feet``).
+    ``keep_measured``: the measured keypoints replace the fitted ones (else every keypoint is the fit's,
+    ``ik.keypoints_of(q, report["bone_log_scale"])``)."""
     from .ik import ANKLE_KEYPOINTS, SOLE_KEYPOINTS, FeetTerms, feet_report, fit_clip, stance_from_joints
 
     f = d.ik_feet
@@ -172,9 +175,11 @@ def ground_truth(points: np.ndarray, joint_map: JointMap, d, fps: float,
     stance = stance_from_joints(ankles, fps, float(f.stance_height), float(f.stance_speed), sole_height)
     measured = all(k in joint_map.ids for pts in SOLE_KEYPOINTS for k in pts)  # Human3.6M measures toe and foot
     feet = FeetTerms.from_config(f, stance, sole_height) if bool(f.enabled) and not measured else None
-    q, kp, _, resid = fit_clip(points, joint_map.ids, iters=int(d.ik_iters), feet=feet)
-    kp[:, joint_map.ids] = points
-    report = {"ik_residual_mm": round(1000 * resid, 1), **feet_report(kp, stance)}
+    q, kp, log_scale, resid = fit_clip(points, joint_map.ids, iters=int(d.ik_iters), feet=feet)
+    if keep_measured:
+        kp[:, joint_map.ids] = points
+    report = {"ik_residual_mm": round(1000 * resid, 1), **feet_report(kp, stance),
+              "bone_log_scale": [round(float(s), 4) for s in log_scale]}
     labels = contact_labels(kp)
     report["contact_agreement_%"] = round(100 * float((labels == stance).mean()), 1)
     passes = measured or (report["stance_floor_p95_mm"] <= float(f.accept_stance_mm)

@@ -1,0 +1,171 @@
+"""Motion capture files -> keypoints in our frame, with the rig, units and up axis found and checked.
+
+Reads BVH files (``bvhio``) of every CMU rig in ``conventions.OURS_FOR_CMU_RIG`` and NVIDIA's AMP-humanoid
+``.npy`` clips (numpy + scipy rotations). Nothing about a file is taken on trust from its name:
+
+* **rig**: the first rig of the table whose joint names are all in the file;
+* **units**: the median thigh length (hip to knee) in file units is compared with a human thigh
+  (0.30-0.60 m) under each candidate unit (metre, centimetre, CMU's 1/0.45 inch, inch); exactly one must
+  fit, else :class:`DataError` names the file;
+* **up axis**: the axis along which the neck sits above the ankles, on average, by the largest margin;
+* **handedness**: with z up, the left hip minus the right hip crossed with up points forward, and the
+  knees bend forward of the hip-ankle line; a mirrored file (left and right exchanged) fails this;
+* **T-pose frames**: leading frames with both arms held horizontal and then a jump to the next pose (a
+  synthetic T-pose some releases prepend) are dropped and counted.
+
+Frame rates are *not* read here: BVH headers of some releases are wrong (Hahne's Daz salsa clips say 120
+Hz, the capture is 60 Hz), so the caller passes the rate its manifest records and checks the speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .conventions import OURS, OURS_FOR_CMU_RIG, UP_TO_OURS, JointMap
+from .schema import DataError
+
+#: candidate length units -> metres per file unit
+UNITS_M = {"m": 1.0, "cm": 0.01, "cmu": 0.0564444, "inch": 0.0254}
+THIGH_M = (0.30, 0.60)
+#: a frame is a T-pose when the shoulder-elbow-wrist heights agree within this (m), both arms (Hahne's
+#: prepended T-pose: 6-7 cm)
+TPOSE_TOL_M = 0.10
+MAX_TPOSE_FRAMES = 3
+#: ... and the first captured frame after it moves the keypoints by more than this on average (m)
+TPOSE_JUMP_M = 0.05
+
+
+@dataclass
+class MocapClip:
+    """Keypoints of one file in our frame: ``points`` (T, K, 3) metres, z up, in ``ids`` order."""
+
+    points: np.ndarray
+    ids: list[int]
+    rig: str
+    units: str
+    up: str
+    tpose_frames: int
+    forward_check: float  # mean of the two handedness tests (> 0: left is left)
+
+
+def detect_rig(names: set[str], path: Path) -> str:
+    for rig, table in OURS_FOR_CMU_RIG.items():
+        if set(table) <= names:
+            return rig
+    raise DataError(f"{path}: field 'HIERARCHY': no known rig has all its joints here; the rigs osdbench reads "
+                    f"are {', '.join(OURS_FOR_CMU_RIG)} (osdbench/data/conventions.py OURS_FOR_CMU_RIG); add "
+                    "the file's joint names there")
+
+
+def _col(jmap: JointMap, name: str) -> int:
+    return jmap.ids.index(OURS[name])
+
+
+def detect_units(raw: np.ndarray, jmap: JointMap, path: Path) -> str:
+    thigh = np.median(np.linalg.norm(raw[:, _col(jmap, "l_hip")] - raw[:, _col(jmap, "l_knee")], axis=-1))
+    fits = [u for u, m in UNITS_M.items() if THIGH_M[0] <= thigh * m <= THIGH_M[1]]
+    if len(fits) != 1:
+        raise DataError(f"{path}: field 'OFFSET': median thigh length {thigh:.3g} file units fits "
+                        f"{fits or 'no'} unit of {list(UNITS_M)} (a human thigh is 0.30-0.60 m); convert the "
+                        "file to metres or centimetres")
+    return fits[0]
+
+
+def detect_up(raw: np.ndarray, jmap: JointMap) -> str:
+    ankles = raw[:, [_col(jmap, "l_ankle"), _col(jmap, "r_ankle")]].mean(1)
+    rise = (raw[:, _col(jmap, "neck")] - ankles).mean(0)
+    axis = int(np.argmax(np.abs(rise)))
+    return ("" if rise[axis] > 0 else "-") + "xyz"[axis]
+
+
+def handedness(points: np.ndarray, jmap: JointMap) -> float:
+    """> 0 when left is left in (T, K, 3) z-up points: (l_hip - r_hip) x up and the knees' bend agree on
+    forward. Returns the cosine between the two forward estimates, averaged over frames with a bent knee."""
+    up = np.array([0.0, 0.0, 1.0])
+    lateral = points[:, _col(jmap, "l_hip")] - points[:, _col(jmap, "r_hip")]
+    forward_hips = np.cross(lateral, up)
+    bends = []
+    for side in ("l", "r"):
+        hip, knee, ankle = (points[:, _col(jmap, f"{side}_{j}")] for j in ("hip", "knee", "ankle"))
+        bends.append(knee - (hip + ankle) / 2)
+    bend = sum(bends)
+    bend[:, 2] = 0.0
+    size = np.linalg.norm(bend, axis=-1)
+    bent = size > 0.02
+    if not bent.any():
+        return 0.0
+    cos = (forward_hips[bent] * bend[bent]).sum(-1) / (np.linalg.norm(forward_hips[bent], axis=-1) * size[bent])
+    return float(np.mean(cos))
+
+
+def tpose_frames(points: np.ndarray, jmap: JointMap) -> int:
+    """Number of leading T-pose frames (both arms horizontal) in (T, K, 3) z-up points."""
+    flat = np.ones(len(points), bool)
+    for side in ("l", "r"):
+        z = points[:, [_col(jmap, f"{side}_{j}") for j in ("shoulder", "elbow", "wrist")], 2]
+        flat &= np.ptp(z, axis=1) < TPOSE_TOL_M
+    n = 0
+    while n < min(MAX_TPOSE_FRAMES, len(points) - 1) and flat[n]:
+        n += 1
+    # a prepended T-pose is followed by a jump to the first captured pose; a dancer's raised arms are not
+    jump = np.linalg.norm(points[n] - points[n - 1], axis=-1).mean() if n else 0.0
+    return n if jump > TPOSE_JUMP_M else 0
+
+
+def to_ours(raw: np.ndarray, jmap: JointMap, rig: str, path: Path) -> MocapClip:
+    """(T, K, 3) joint positions in file units and axes -> :class:`MocapClip` (checked)."""
+    units = detect_units(raw, jmap, path)
+    up = detect_up(raw, jmap)
+    points = raw * UNITS_M[units] @ UP_TO_OURS[up].T
+    check = handedness(points, jmap)
+    if check < 0:
+        raise DataError(f"{path}: field 'HIERARCHY': the left and right joints look exchanged (the knees bend "
+                        f"backwards of the left-right axis; cosine {check:.2f}); check the rig's joint map in "
+                        "conventions.OURS_FOR_CMU_RIG")
+    n = tpose_frames(points, jmap)
+    return MocapClip(points[n:], jmap.ids, rig, units, up, n, check)
+
+
+def read_bvh(path: Path) -> MocapClip:
+    """A BVH file of any rig in ``OURS_FOR_CMU_RIG`` -> its keypoints in our frame."""
+    import bvhio
+
+    root = bvhio.readAsHierarchy(str(path))
+    joints = {j[0].Name: j[0] for j in root.layout()}
+    rig = detect_rig(set(joints), path)
+    table = OURS_FOR_CMU_RIG[rig]
+    jmap = JointMap(tuple(table), table)
+    order = [jmap.names[src[0]] for src in jmap.sources]
+    raw = np.empty((len(root.Keyframes), len(order), 3))
+    for f in range(len(raw)):
+        root.loadPose(f)
+        raw[f] = [np.asarray(joints[n].PositionWorld, dtype=np.float64) for n in order]
+    return to_ours(raw, jmap, rig, path)
+
+
+def read_amp(path: Path) -> tuple[MocapClip, float]:
+    """NVIDIA poselib SkeletonMotion ``.npy`` -> (its keypoints in our frame, its fps)."""
+    from scipy.spatial.transform import Rotation
+
+    d = np.load(path, allow_pickle=True).item()
+    names = list(d["skeleton_tree"]["node_names"])
+    parents = np.asarray(d["skeleton_tree"]["parent_indices"]["arr"])
+    local_t = np.asarray(d["skeleton_tree"]["local_translation"]["arr"], dtype=np.float64)
+    rot = np.asarray(d["rotation"]["arr"], dtype=np.float64)  # (T, bodies, 4) xyzw, local
+    root_t = np.asarray(d["root_translation"]["arr"], dtype=np.float64)
+    g_rot: list = [None] * len(names)
+    g_pos = np.zeros(rot.shape[:2] + (3,))
+    for b in range(len(names)):  # parents precede children in poselib's order
+        r = Rotation.from_quat(rot[:, b])
+        if parents[b] < 0:
+            g_rot[b], g_pos[:, b] = r, root_t
+        else:
+            g_rot[b] = g_rot[parents[b]] * r
+            g_pos[:, b] = g_pos[:, parents[b]] + g_rot[parents[b]].apply(local_t[b])
+    table = OURS_FOR_CMU_RIG["amp"]
+    jmap = JointMap(tuple(table), table)
+    raw = g_pos[:, [names.index(jmap.names[src[0]]) for src in jmap.sources]]
+    return to_ours(raw, jmap, "amp", path), float(d["fps"])
