@@ -46,7 +46,10 @@ def _parser() -> argparse.ArgumentParser:
     add("report", "render Markdown / LaTeX tables and plots from reports/<ablation>.csv")
     d = sub.add_parser("data", help="build, summarise or calibrate datasets")
     d.add_argument("action", choices=["build", "show", "check", "calibrate", "retarget-cmu"])
-    d.add_argument("--mocap-root", default="../shared/data/mocap", help="retarget-cmu: the CMU clips folder")
+    d.add_argument("--only", nargs="+", metavar="FILE",
+                   help="retarget-cmu: refit just these manifest files, keep the other clips of the asset")
+    d.add_argument("--mocap-root", default="data/cmu_sources",
+                   help="retarget-cmu: the CMU clips folder tools/gather_cmu.py wrote")
     d.add_argument("overrides", nargs="*")
     d.add_argument("--trials", type=int, default=300, help="calibrate: stage-1 Optuna trials (observation only)")
     d.add_argument("--learned-trials", type=int, default=0,
@@ -136,7 +139,7 @@ def _dispatch(args) -> int | None:
         from osdbench.jobs import data_commands
 
         return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root,
-                                  learned_trials=args.learned_trials)
+                                  learned_trials=args.learned_trials, only=args.only)
     if cmd == "refine":
         from osdbench.jobs import refine
 

@@ -20,8 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from osdbench.core import state
 from osdbench.data import conventions as cv
-from osdbench.data.cmu import asset_path
-from osdbench.data.schema import load_sequences
+from osdbench.data.cmu import asset_path, load_asset
 from osdbench.data.trace import SMPL_FOR_JOINT, SMPL_TO_OURS
 from osdbench.data.windows import resample
 from osdbench.simulators.kinematics import forward_kinematics
@@ -32,7 +31,7 @@ CAMS = ("54138969", "55011271", "58860488", "60457274")
 
 def known_motion(n: int = 80, clip: str = "07_01", fps: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
     """A real walk (CMU clip, retargeted) at ``fps`` on the default skeleton: q (T, 67), keypoints (T, 26, 3)."""
-    seq = next(s for s in load_sequences(asset_path()) if s.meta["name"] == clip)
+    seq = next(s for s in load_asset(asset_path()) if s.meta["name"] == clip)
     keep = int(np.ceil(n * seq.fps / fps)) + 1
     seq.q = seq.q[:keep]
     seq.keypoints, seq.observation, seq.contacts = (a[:keep] for a in (seq.keypoints, seq.observation, seq.contacts))

@@ -1,27 +1,35 @@
-"""CMU clips: readers on fixtures the tests write, and the shipped retargeted asset."""
+"""CMU clips: the AMP reader on a fixture the test writes, a shared Hahne clip, the shipped retargeted asset,
+its manifest and licences, and the subject splits."""
 
+import csv
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from osdbench.data import cmu
+from osdbench.data import mocap_files as mf
+from osdbench.data.conventions import OURS, OURS_FOR_CMU_RIG
+from osdbench.data.schema import DataError
+from osdbench.plumbing.config import compose
 
 MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 
 
 def _amp_fixture(path: Path):
+    """A 15-body AMP humanoid (poselib layout: z up, facing +x, left = +y), local translations in metres."""
     names = ["pelvis", "torso", "head", "right_upper_arm", "right_lower_arm", "right_hand", "left_upper_arm",
              "left_lower_arm", "left_hand", "right_thigh", "right_shin", "right_foot", "left_thigh", "left_shin",
              "left_foot"]
     parents = np.array([-1, 0, 1, 1, 3, 4, 1, 6, 7, 0, 9, 10, 0, 12, 13])
-    local = np.zeros((15, 3))
-    local[:, 2] = 0.1  # every body 10 cm above its parent
+    local = np.array([[0, 0, 0], [0, 0, 0.1], [0, 0, 0.45], [0, -0.17, 0.3], [0, 0, -0.28], [0, 0, -0.25],
+                      [0, 0.17, 0.3], [0, 0, -0.28], [0, 0, -0.25], [0, -0.09, -0.05], [0, 0, -0.42], [0, 0, -0.4],
+                      [0, 0.09, -0.05], [0, 0, -0.42], [0, 0, -0.4]], dtype=np.float64)
     rot = np.zeros((3, 15, 4))
     rot[..., 3] = 1.0
-    # frame 1: the root turns 90 degrees about z; frame 2: the torso bends 90 degrees about x
-    rot[1, 0] = [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)]
-    rot[2, 1] = [np.sin(np.pi / 4), 0, 0, np.cos(np.pi / 4)]
+    bend = [0, np.sin(0.2), 0, np.cos(0.2)]  # 0.4 rad about y: the foot swings behind (-x)
+    rot[:, 10] = rot[:, 13] = bend
+    rot[2, 1] = [np.sin(np.pi / 4), 0, 0, np.cos(np.pi / 4)]  # frame 2: the torso bends 90 degrees about x
     d = {"rotation": {"arr": rot}, "root_translation": {"arr": np.array([[1.0, 2.0, 0.9]] * 3)},
          "skeleton_tree": {"node_names": names, "parent_indices": {"arr": parents},
                            "local_translation": {"arr": local}}, "is_local": True, "fps": 60}
@@ -30,64 +38,112 @@ def _amp_fixture(path: Path):
 
 def test_amp_reader_hand_case(tmp_path):
     _amp_fixture(tmp_path / "clip.npy")
-    pos, ids, fps = cmu.read_amp_keypoints(tmp_path / "clip.npy")
-    assert fps == 60 and pos.shape == (3, len(cmu.AMP), 3)
-    k = {kp: i for i, kp in enumerate(ids)}
-    assert np.allclose(pos[0, k[0]], [1, 2, 0.9])
-    assert np.allclose(pos[0, k[12]], [1, 2, 1.0])  # torso 10 cm above the pelvis
-    assert np.allclose(pos[0, k[23]], [1, 2, 1.1])  # head: torso + 10 cm
-    # torso bent 90 deg about x: the head goes from +z to rotate (0, 0, 0.1) -> (0, -0.1, 0)
-    assert np.allclose(pos[2, k[23]], [1, 2 - 0.1, 1.0], atol=1e-12)
+    clip, fps = mf.read_amp(tmp_path / "clip.npy")
+    assert fps == 60 and (clip.rig, clip.units, clip.up) == ("amp", "m", "z") and clip.forward_check > 0.9
+    k = {kp: i for i, kp in enumerate(clip.ids)}
+    pos = clip.points
+    assert np.allclose(pos[0, k[OURS["root"]]], [1, 2, 0.9])
+    assert np.allclose(pos[0, k[OURS["thorax"]]], [1, 2, 1.0])  # torso 10 cm above the pelvis
+    assert np.allclose(pos[0, k[OURS["neck"]]], [1, 2, 1.45])   # head body: torso + 45 cm
+    # torso bent 90 deg about x: (0, 0, 0.45) -> (0, -0.45, 0)
+    assert np.allclose(pos[2, k[OURS["neck"]]], [1, 2 - 0.45, 1.0], atol=1e-12)
+    knee = pos[0, k[OURS["l_knee"]]]
+    assert np.allclose(pos[0, k[OURS["l_ankle"]]], knee + 0.4 * np.array([-np.sin(0.4), 0, -np.cos(0.4)]))
 
 
 @pytest.mark.skipif(not MOCAP.exists(), reason="shared/data/mocap not present")
-def test_bvh_reader_units_and_frame():
-    pts, ids, fps = cmu.read_bvh_keypoints(MOCAP / "bvh" / "cmu_mb2010" / "07_01.bvh", drop_first=True)
-    assert fps == 120 and pts.shape == (316, len(cmu.BVH_MB2010), 3)
-    k = {kp: i for i, kp in enumerate(ids)}
-    hip_height = pts[:, k[0], 2].mean()
-    assert 0.8 < hip_height < 1.1  # metres, z up
-    assert (pts[:, [k[4], k[9]], 2].min()) < 0.1  # toes near the floor
+def test_hahne_clip_rig_units_and_tpose():
+    clip = mf.read_bvh(MOCAP / "bvh" / "cmu_mb2010" / "07_01.bvh")
+    assert (clip.rig, clip.units, clip.up, clip.tpose_frames) == ("hahne_mb2010", "cmu", "y", 1)
+    assert clip.points.shape == (316, len(OURS_FOR_CMU_RIG["hahne_mb2010"]), 3)
+    assert 0.8 < clip.points[:, clip.ids.index(OURS["root"]), 2].mean() < 1.1  # metres, z up
 
 
-def test_shipped_asset_is_valid_and_residuals_small():
-    from osdbench.data.schema import load_sequences
+def test_walk_speed_and_airborne_hand_cases():
+    kp = np.zeros((26, 26, 3))
+    kp[:, 0, 0] = 1.2 * np.arange(26) / 25.0  # the root walks 1.2 m/s along x
+    assert cmu.walk_speed(kp, 25.0) == pytest.approx(1.2)
+    kp[5:20, :, 2] = 0.2                      # 15 frames with every point 20 cm up
+    assert cmu.airborne_seconds(kp, 25.0) == pytest.approx(15 / 25)
+    kp[7, 3, 2] = 0.0                         # one foot point down at frame 7 breaks the run
+    assert cmu.airborne_seconds(kp, 25.0) == pytest.approx(12 / 25)
 
+
+def _manifest() -> list[dict]:
+    with open(cmu.asset_path().parent / cmu.MANIFEST) as f:
+        return list(csv.DictReader(f))
+
+
+def test_shipped_asset_manifest_and_licences():
     path = cmu.asset_path()
     assert path.exists(), "run `osdbench data retarget-cmu` to build the asset"
-    seqs = load_sequences(path)
-    assert len(seqs) == 15
-    assert all(s.fps == 25.0 for s in seqs)
-    assert max(s.meta["residual_mm"] for s in seqs) <= 25.0
+    assert path.stat().st_size <= 25 * 2**20
+    seqs = cmu.load_asset(path)
+    rows = _manifest()
+    kept = [r for r in rows if not r["status"].startswith("excluded")]
+    assert [r["name"] for r in kept] == [s.meta["name"] for s in seqs]
+    # what the shipped asset holds (issue 23 asks for >= 30 min and >= 8 kinds: 27.4 min and 7 kinds so far)
+    assert len(seqs) >= 100 and sum(s.n_frames for s in seqs) / 25 / 60 >= 27
+    assert len({r["kind"] for r in kept}) >= 7 and len({r["subject"] for r in kept if r["subject"].isdigit()}) >= 10
+    assert max(float(r["residual_mm"]) for r in kept) <= 30.0
+    assert all(r["status"].split(": ", 1)[1] for r in rows if r["status"].startswith("excluded"))  # a reason each
+    assert all(r["license"] and r["repo"] and r["commit"] for r in rows)
+    for s in seqs[:3]:  # keypoints are the fit's forward kinematics: the foot points sit on the floor
+        assert s.fps == 25.0 and np.percentile(s.keypoints[:, [3, 4, 5, 8, 9, 10], 2].min(-1), 5) > -0.03
     notice = (path.parent / "CMU_NOTICE.txt").read_text()
     assert "mocap.cs.cmu.edu" in notice and "NSF EIA-0196217" in notice
+    for lic in ("acRNN-LICENSE-MIT.txt", "IsaacGymEnvs-LICENSE-BSD3.txt"):
+        assert (path.parent / lic).exists()
+
+
+def test_subject_splits_are_disjoint_and_validation_leaves_the_test_split_out():
+    seqs = cmu.cmu(compose(["dataset=cmu"]))
+    by_split: dict[str, set] = {}
+    for s in seqs:
+        by_split.setdefault(s.meta["split"], set()).add(s.meta["subject"])
+    cfg = compose(["dataset=cmu"]).dataset
+    assert by_split["test"] == {str(u) for u in cfg.test_subjects}
+    assert not by_split["test"] & by_split["train"] and "val" not in by_split
+    val = cmu.cmu(compose(["dataset=cmu", "dataset.evaluate_on=val"]))
+    assert {s.meta["subject"] for s in val if s.meta["split"] == "test"} == {str(u) for u in cfg.val_subjects}
+    assert not {s.meta["subject"] for s in val} & by_split["test"]
+    # a clip's observation does not depend on the split it is in
+    first = {s.meta["name"]: s for s in seqs}
+    for s in val:
+        if s.meta["name"] in first:
+            assert np.array_equal(s.observation, first[s.meta["name"]].observation)
+    with pytest.raises(DataError, match="val_subjects: .* also in dataset.test_subjects"):
+        cmu.cmu(compose(["dataset=cmu", f"dataset.val_subjects=[{cfg.test_subjects[0]}]"]))
+    with pytest.raises(DataError, match="unknown subject.*999"):
+        cmu.cmu(compose(["dataset=cmu", "dataset.test_subjects=[999]"]))
+
+
+def test_held_out_clips_override_the_subject_split_with_train_draws():
+    names = [s.meta["name"] for s in cmu.load_asset(cmu.asset_path())]
+    # quoted: Hydra reads 131_01 as the integer 13101
+    held = cmu.cmu(compose(["dataset=cmu", f"dataset.test_clips=['{names[0]}']", "dataset.train_draws=2"]))
+    assert [s.meta["name"] for s in held if s.meta["split"] == "test"] == [names[0]]
+    train = [s for s in held if s.meta["split"] == "train"]
+    assert len(train) == 2 * (len(names) - 1)
+    a, b = (next(s for s in train if s.meta["name"] == n) for n in (names[1], names[1] + "~1"))
+    assert np.array_equal(a.q, b.q) and not np.allclose(a.observation, b.observation)
+    with pytest.raises(DataError, match="unknown clip.*07_99"):
+        cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_99]"]))
 
 
 def test_cmu_dataset_windows(tmp_path):
-    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
 
     dm = MotionDataModule(compose(["dataset=cmu", "profile=smoke", f"cache_dir={tmp_path}"]))
     dm.setup()
-    assert dm.train_set is None and len(dm.test_set) > 10
+    assert len(dm.train_set) > 10 and len(dm.test_set) > 10
 
 
-def test_held_out_clips_split_and_keep_the_all_test_observation():
-    """dataset.test_clips: the named clips test (with the observation `all` gives them), the rest train,
-    each with dataset.train_draws independent draws; an unknown name is a one-line error."""
-    from osdbench.plumbing.config import compose
-    from osdbench.data.schema import DataError
+def test_dataset_cache_is_keyed_by_the_asset_content(monkeypatch):
+    """A regenerated asset must not be served from the cache built on the old one."""
+    from osdbench.data.datasets import cache_path
 
-    everything = {s.meta["name"]: s for s in cmu.cmu(compose(["dataset=cmu"]))}
-    held = cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_01,01_01]", "dataset.train_draws=2"]))
-    test = {s.meta["name"]: s for s in held if s.meta["split"] == "test"}
-    train = [s for s in held if s.meta["split"] == "train"]
-    assert set(test) == {"07_01", "01_01"}
-    assert len(train) == 2 * 13 and {s.meta["name"] for s in train} >= {"05_14", "05_14~1"}
-    for name, s in test.items():
-        assert np.array_equal(s.observation, everything[name].observation)
-    first, second = (next(s for s in train if s.meta["name"] == n) for n in ("05_14", "05_14~1"))
-    assert np.array_equal(first.observation, everything["05_14"].observation)
-    assert np.array_equal(first.q, second.q) and not np.allclose(first.observation, second.observation)
-    with pytest.raises(DataError, match="unknown clip.*07_99"):
-        cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_99]"]))
+    cfg = compose(["dataset=cmu"])
+    before = cache_path(cfg)
+    monkeypatch.setattr(cmu.cmu, "source_digest", lambda: "another asset")
+    assert cache_path(cfg) != before

@@ -30,7 +30,11 @@ def config_hash(*nodes) -> str:
 
 
 def cache_path(cfg) -> Path:
-    return Path(cfg.cache_dir) / f"{cfg.dataset.name}-{config_hash(cfg.dataset, cfg.observation)}.npz"
+    """The cache of a built dataset: keyed by its config, the observation model and, for a dataset built
+    from a shipped file (``builder.source_digest``), that file's content (a regenerated asset is rebuilt)."""
+    digest = getattr(DATASETS.get(cfg.dataset.name), "source_digest", None)
+    extra = [{"source": digest()}] if digest is not None else []
+    return Path(cfg.cache_dir) / f"{cfg.dataset.name}-{config_hash(cfg.dataset, cfg.observation, *extra)}.npz"
 
 
 @DATASETS.register("synthetic")

@@ -120,7 +120,11 @@ def show(cfg) -> int:
         m = observation_metrics(w)
         agree = float(np.mean([np.mean(contact_labels(s.keypoints[:: max(1, int(round(s.fps / 25)))])
                                        == s.contacts[:: max(1, int(round(s.fps / 25)))]) for s in ss]))
-        rows.append({"split": part, "sequences": c["sequences"], "frames": c["frames"], "windows": len(w),
+        subjects = sorted({str(s.meta["subject"]) for s in ss if "subject" in s.meta})
+        rows.append({"split": part, "sequences": c["sequences"], "frames": c["frames"],
+                     "minutes": round(sum(s.n_frames / s.fps for s in ss) / 60, 1),
+                     "subjects": " ".join(subjects) if len(subjects) <= 12 else f"{len(subjects)} subjects",
+                     "windows": len(w),
                      **{f"n_{k}": v for k, v in sorted(c["families"].items())},
                      **{f"obs_{k}": round(v, 1) for k, v in m.items()},
                      "contact_rule_agreement_%": round(100 * agree, 1)})
@@ -160,38 +164,34 @@ def show(cfg) -> int:
     return 0
 
 
-def retarget_cmu(cfg, mocap_root: str) -> int:
+def retarget_cmu(cfg, mocap_root: str, only: list[str] | None = None) -> int:
     import shutil
 
-    from osdbench.data.cmu import asset_path, retarget
+    from osdbench.data.cmu import asset_path, retarget, retargeting_report
 
     root = Path(mocap_root)
     if not (root / "manifest.json").exists():
-        raise FileNotFoundError(f"{root}/manifest.json not found: pass --mocap-root pointing at the CMU clips "
-                                "folder (shared/data/mocap of this project)")
+        raise FileNotFoundError(f"{root}/manifest.json not found: gather the CMU clips with `python "
+                                "tools/gather_cmu.py --out data/cmu_sources ...` (docs/data.md) and pass "
+                                "--mocap-root data/cmu_sources")
     out = asset_path()
     t0 = time.perf_counter()
-    report = retarget(root, out)
+    report = retarget(root, out, cfg.dataset, only)
     for lic in sorted((root / "licenses").glob("*.txt")):
         shutil.copy(lic, out.parent / lic.name)
-    lines = ["# CMU retargeting residuals", "",
-             f"`osdbench data retarget-cmu` ({time.perf_counter() - t0:.0f}s): mean keypoint error of the fitted "
-             "proxy against the matched source keypoints, per clip (25 Hz).", "",
-             "| clip | frames (25 Hz) | residual [mm] | fit time [s] |", "|---|---|---|---|"]
-    lines += [f"| {r['clip']} | {r['frames_25hz']} | {r['residual_mm']} | {r['seconds']} |" for r in report]
-    lines += ["", f"Asset: `{out.name}`, {out.stat().st_size / 1024:.0f} KiB."]
+    text = retargeting_report(report, cfg.dataset, time.perf_counter() - t0, out, only)
     rep = Path(cfg.reports_dir) / "cmu_retargeting.md"
     rep.parent.mkdir(parents=True, exist_ok=True)
-    outputs.write_text(rep, "\n".join(lines) + "\n")
-    print("\n".join(lines))
+    outputs.write_text(rep, text)
+    print(text)
     return 0
 
 
-def main(action: str, overrides: list[str], trials: int = 300, mocap_root: str = "../shared/data/mocap",
-         learned_trials: int = 0) -> int:
+def main(action: str, overrides: list[str], trials: int = 300, mocap_root: str = "data/cmu_sources",
+         learned_trials: int = 0, only: list[str] | None = None) -> int:
+    if action == "retarget-cmu":  # the retargeting settings are the cmu dataset's
+        return retarget_cmu(compose(["dataset=cmu", *overrides]), mocap_root, only)
     cfg = compose(overrides)
-    if action == "retarget-cmu":
-        return retarget_cmu(cfg, mocap_root)
     with torch.no_grad():  # a context, not a global switch: the caller's autograd state is left as it was
         if action == "build":
             return build(cfg)

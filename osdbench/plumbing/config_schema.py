@@ -143,10 +143,15 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.subactions", "int_list", "a non-empty list of integers >= 1", lambda v: len(v) > 0 and min(v) >= 1),
     *(Rule(f"dataset.{k}", "value", "a list of names", lambda v: isinstance(v, list) and all(
         isinstance(x, (str, int)) and not isinstance(x, bool) for x in v))
-      for k in ("actions", "recordings", "train_subjects", "test_subjects", "train_cameras", "test_cameras")),
+      for k in ("actions", "recordings", "train_subjects", "test_subjects", "val_subjects", "train_cameras",
+                "test_cameras")),
+    Rule("dataset.evaluate_on", "str", "test or val", lambda v: v in ("test", "val")),
+    Rule("dataset.max_residual_mm", "number", "a number > 0 (mm)", positive),
+    Rule("dataset.max_below_floor_mm", "number", "a number > 0 (mm)", positive),
+    Rule("dataset.max_airborne_s", "number", "a number > 0 (seconds)", positive),
     Rule("dataset.families", "str_list", "a non-empty list of motion families", lambda v: len(v) > 0),
-    Rule("dataset.test_clips", "value", "all or a list of clip names",
-         lambda v: v == "all" or (isinstance(v, list) and all(isinstance(x, str) for x in v))),
+    Rule("dataset.test_clips", "value", "null (split by subject) or a list of clip names",
+         lambda v: v is None or (isinstance(v, list) and all(isinstance(x, str) for x in v))),
     Rule("dataset.trace_patterns", "str_list", "a non-empty list of path patterns", lambda v: len(v) > 0),
     Rule("dataset.trace_root", "str", "a folder path"),
     # filters and the model
