@@ -5,7 +5,8 @@
 * trainable rows are pruned per epoch with optuna-integration's ``PyTorchLightningPruningCallback``
   on the validation loss;
 * tuning never sees the test split: for the synthetic dataset the last training subject becomes the
-  validation split (``n_subjects`` is cut below the test subjects);
+  validation split (``n_subjects`` is cut below the test subjects); for cmu its validation subjects
+  (``dataset.val_subjects``) are evaluated and its test subjects dropped;
 * best parameters go to ``reports/tune_<study>.yaml``, with an importance (or, for one parameter, a
   response) plot ``reports/tune_<study>.png``.
 """
@@ -29,13 +30,23 @@ log = logging.getLogger("osdbench.jobs.tune")
 
 
 def validation_overrides(cfg) -> list[str]:
-    """Overrides that turn the last training subject into the evaluation split (no test data)."""
+    """Overrides that evaluate on a validation split (no test data): dataset=cmu's validation subjects, or
+    dataset=synthetic's last training subject held out."""
+    if cfg.dataset.name == "cmu":
+        return ["dataset.evaluate_on=val"]
     if cfg.dataset.name != "synthetic":
-        raise ConfigError(f"tune holds out a validation subject of dataset=synthetic; got dataset={cfg.dataset.name}")
+        raise ConfigError("tune evaluates on a validation split of dataset=cmu or dataset=synthetic; got "
+                          f"dataset={cfg.dataset.name}")
     first_test = min(int(s) for s in cfg.dataset.test_subjects)
     if first_test < 2:
         raise ConfigError("tune needs at least two training subjects before the first test subject")
     return [f"dataset.n_subjects={first_test}", f"dataset.test_subjects=[{first_test - 1}]"]
+
+
+def _split_name(cfg, held_out: list[str]) -> str:
+    if cfg.dataset.name == "cmu":
+        return "validation subjects " + " ".join(str(u) for u in cfg.dataset.val_subjects)
+    return "validation subject " + held_out[1].split("=")[1]
 
 
 def suggest(trial: optuna.Trial, params) -> list[str]:
@@ -117,7 +128,7 @@ def main(overrides: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     summary = {"study": name, "objective": str(st.objective), "best_value": float(best.value),
                "best_params": {k: float(v) if isinstance(v, float) else v for k, v in best.params.items()},
-               "n_trials": len(study.trials), "split": "validation subject " + held_out[1].split("=")[1]}
+               "n_trials": len(study.trials), "split": _split_name(cfg, held_out)}
     stem = f"tune_{st.name}{csv_suffix(cfg)}"  # smoke / other-dataset studies never replace the default's files
     outputs.write_text(out / f"{stem}.yaml", yaml.safe_dump(summary, sort_keys=False))
     plot_study(study, out / f"{stem}.png")
