@@ -253,11 +253,12 @@ def retargeting_report(rows: list[dict], d, seconds: float, asset: Path, only: l
              f"pace (90th percentile of the root's horizontal speed) is outside {WALK_SPEED[0]}-{WALK_SPEED[1]} "
              "m/s "
              "are flagged: a header at twice or half the capture rate shows there.", "",
-             "## Splits (by CMU subject)", "", "| split | clips | minutes | subjects | kinds |", "|---|---|---|---|---|"]
+             "## Splits (by CMU subject)", "", "| split | clips | minutes | subjects | kinds |",
+             "|---|---|---|---|---|"]
     for name in ("train", "val", "test"):
         part = kept[kept.split == name]
-        units = ", ".join(sorted(map(str, set(part.split_unit))))
-        lines.append(f"| {name} | {len(part)} | {part.minutes.sum():.1f} | {units} | {', '.join(sorted(set(part.kind)))} |")
+        units, kinds = (", ".join(sorted(map(str, set(part[c])))) for c in ("split_unit", "kind"))
+        lines.append(f"| {name} | {len(part)} | {part.minutes.sum():.1f} | {units} | {kinds} |")
     lines += ["", "## Clips", "", "| clip | CMU | kind | rig | units | up | T-pose | fps (header) | walk m/s | min "
               "| residual mm | below floor mm | stance floor p95 mm | airborne s | status |", "|" + "---|" * 15]
     for r in rows:
