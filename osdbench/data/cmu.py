@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from osdbench.core.metrics import FOOT_POINTS
 from osdbench.core.skeleton import CONTACT_KEYPOINTS
 from osdbench.plumbing.registry import DATASETS
 
@@ -62,8 +63,7 @@ def _resample_points(p: np.ndarray, fps_in: float, fps_out: float = FPS) -> np.n
 
 def airborne_seconds(kp: np.ndarray, fps: float, height: float = 0.15) -> float:
     """Longest run (s) with every foot point of both feet higher than ``height`` above the floor."""
-    feet = [k for foot in CONTACT_KEYPOINTS for k in foot]
-    up = kp[:, feet, 2].min(-1) > height
+    up = kp[:, FOOT_POINTS, 2].min(-1) > height
     best = run = 0
     for u in up:
         run = run + 1 if u else 0
@@ -74,8 +74,7 @@ def airborne_seconds(kp: np.ndarray, fps: float, height: float = 0.15) -> float:
 def below_floor_p5(kp: np.ndarray) -> float:
     """How far (mm) the lowest foot point is below the floor in the deepest 5 % of frames (a few bad capture
     frames do not exclude a clip; a foot through the floor for 5 % of it does)."""
-    feet = [k for foot in CONTACT_KEYPOINTS for k in foot]
-    return round(1000 * max(0.0, -float(np.percentile(kp[:, feet, 2].min(-1), 5))), 1)
+    return round(1000 * max(0.0, -float(np.percentile(kp[:, FOOT_POINTS, 2].min(-1), 5))), 1)
 
 
 def walk_speed(kp: np.ndarray, fps: float) -> float:
