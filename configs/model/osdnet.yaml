@@ -10,6 +10,9 @@ state_input: authors          # authors: [keypoints, q, qd, obs, pose error, con
                               # [q, qd, obs - q] (200); osdbench/core/features.py
 inertia_bias_scale: 0.01
 learn_bone_lengths: true      # bone lengths trained (init: the Human3.6M average), frozen at test (paper, authors)
+skeleton: subject             # subject: each sequence's own bones (the retargeting's / IK fit's bone_log_scale, the
+                              # synthetic subject's scale) scale the proxy's in the loop, the loss and the metrics |
+                              # average: the same average bones for every sequence (docs/decisions.md)
 complementary_alpha: 0.9      # low-pass (1 - a) prev + a obs on the observed joint angles (authors); null = off
 complementary_learnable: true
 observation_noise: 5.0e-3     # Gaussian noise on the observation in training (authors); 0 = off

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from osdbench.core.metrics import FOOT_POINTS
-from osdbench.core.skeleton import CONTACT_KEYPOINTS
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, Skeleton
 from osdbench.plumbing.registry import DATASETS
 
 from .ik import keypoints_of
@@ -308,6 +308,12 @@ def _splits(seqs: list[Sequence], d) -> list[str]:
     return ["test" if x == "test" else None if x == "val" else x for x in split]
 
 
+def subject_bones(meta: dict) -> np.ndarray:
+    """(26, 3) bone offsets of a clip's own skeleton: the proxy's average bones scaled by its fit's
+    ``bone_log_scale``."""
+    return Skeleton().offsets * np.exp(np.asarray(meta["bone_log_scale"], dtype=np.float64))[:, None]
+
+
 @DATASETS.register("cmu")
 def cmu(cfg) -> list[Sequence]:
     """The shipped retargeted clips with a TRACE-like observation (seeded per clip), split by subject
@@ -317,6 +323,7 @@ def cmu(cfg) -> list[Sequence]:
     from omegaconf import OmegaConf
 
     from . import observation as obs_model
+    from .datasets import scored_skeleton
 
     path = asset_path()
     if not path.exists():
@@ -326,15 +333,17 @@ def cmu(cfg) -> list[Sequence]:
     seqs = load_asset(path)
     splits = _splits(seqs, cfg.dataset)
     draws = int(cfg.dataset.train_draws)
+    subject = scored_skeleton(cfg) == "subject"
     rng = np.random.default_rng(int(cfg.dataset.seed))
     out = []
     for s, split in zip(seqs, splits):
         first = int(rng.integers(1 << 62))  # drawn for every clip, so a clip's observation never depends on the split
         if split is None:
             continue
+        bones = subject_bones(s.meta) if subject else None
         for k in range(draws if split == "train" else 1):
             gen = np.random.default_rng(first if k == 0 else [first, k])
-            obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints)
+            obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints, scored_bones=bones)
             seq = s if k == 0 else Sequence(s.q, s.keypoints, obs, s.contacts, s.fps, dict(s.meta))
             seq.observation, seq.valid = obs, cam.pop("valid", None)
             seq.meta.update(cam, split=split)

@@ -7,17 +7,22 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from osdbench.core.skeleton import N_KEYPOINTS
+
 from .datasets import load_dataset, split
 from .windows import make_windows, resample
 
-FIELDS = ("q", "keypoints", "observation", "contacts", "valid")
+FIELDS = ("q", "keypoints", "observation", "contacts", "valid", "bone_log_scale")
 
 
 class WindowDataset(Dataset):
     """Windows as float32 tensors; items are dicts with q (W, 67), keypoints (W, 26, 3),
-    observation (W, 67), contacts (W, 2), valid (W,) (1 = observed frame) and ``index``."""
+    observation (W, 67), contacts (W, 2), valid (W,) (1 = observed frame), bone_log_scale (26,) (the
+    sequence's own skeleton; zeros = the average proxy where ``arrays`` has none) and ``index``."""
 
     def __init__(self, arrays: dict[str, np.ndarray], names: list[str]):
+        arrays = dict(arrays)
+        arrays.setdefault("bone_log_scale", np.zeros((len(arrays["q"]), N_KEYPOINTS)))
         self.tensors = {k: torch.as_tensor(arrays[k], dtype=torch.float32) for k in FIELDS}
         self.names = names
 

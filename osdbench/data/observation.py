@@ -209,7 +209,7 @@ def _occluded_chain(quat_xyzw: np.ndarray, root: np.ndarray, cam_pos: np.ndarray
 
 
 def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints: np.ndarray | None = None,
-            bone_scale: float = 1.0) -> tuple[np.ndarray, dict]:
+            bone_scale: float = 1.0, scored_bones: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Apply the observation model to a ground-truth trajectory.
 
     Args:
@@ -217,9 +217,11 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
         rng: the per-sequence generator (deterministic datasets pass a seeded one).
         fps: frame rate of ``q`` (time constants in the config are seconds).
         cfg: the ``observation`` config (mapping with the keys of trace_like.yaml).
-        keypoints: (T, 26, 3) ground-truth keypoints (the subject's own bones); by the average skeleton
-            when not given. Only ``ground_snap`` reads them.
+        keypoints: (T, 26, 3) ground-truth keypoints (the subject's own bones); by ``scored_bones`` when not
+            given. Only ``ground_snap`` and ``foot_snap`` read them.
         bone_scale: the subject's bone scale (``depth_scale_gain`` places it at distance d / s**gain).
+        scored_bones: (26, 3) bone offsets the output is scored with (``model.skeleton``: the subject's own,
+            or the average proxy's when None); the feet are snapped, and bones swung, on these.
     Returns:
         (q_hat (T, 67), camera metadata dict).
     """
@@ -255,10 +257,10 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
     # joint angles: systematic (joint definitions, regression to the mean pose, lag), then jitter, slowly
     # varying bias and occlusion bursts
     ang = q[:, state.JOINT_ANGLES].reshape(t, 20, 3).copy()
-    average = torch.from_numpy(Skeleton.scaled(1.0).offsets)
+    scored = torch.from_numpy(Skeleton.scaled(1.0).offsets if scored_bones is None else np.asarray(scored_bones))
     if cfg["depth_pose_error"] > 0:
         delta = cfg["depth_pose_error"] * smooth_noise(rng, (t, 20), cfg["pose_bias_timescale"] * fps)
-        ang += depth_ambiguous_angles(q, cam_pos, delta, average)
+        ang += depth_ambiguous_angles(q, cam_pos, delta, scored)
     rest = mean_pose()
     ang = ang - cfg["mean_pose_shrinkage"] * (ang - rest)
     ang = causal_lag(ang, cfg["motion_lag"] * fps)
@@ -282,20 +284,20 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
 
     q_hat = state.compose_q(torch.from_numpy(pos), torch.from_numpy(quat), torch.from_numpy(ang)).numpy()
 
-    # feet against the ground: remove a share of the lowest foot point's height error (the average body, as
-    # the estimator's output is scored), then float the body above the ground
+    # feet against the ground: remove a share of the lowest foot point's height error (on the bones the
+    # estimator's output is scored with), then float the body above the ground
     if cfg["ground_snap"] > 0:
         if keypoints is None:
-            keypoints = forward_kinematics(qt, average).numpy()
-        err = _lowest_foot(q_hat, average) - keypoints[:, FOOT_POINTS, 2].min(-1)
+            keypoints = forward_kinematics(qt, scored).numpy()
+        err = _lowest_foot(q_hat, scored) - keypoints[:, FOOT_POINTS, 2].min(-1)
         sigma = cfg["ground_snap_timescale"] * fps
         if sigma > 0.5:
             err = gaussian_filter1d(err, sigma=sigma, mode="nearest")
         q_hat[:, state.ROOT_HEIGHT] -= cfg["ground_snap"] * err
     if cfg["foot_snap"] > 0:
         if keypoints is None:
-            keypoints = forward_kinematics(qt, average).numpy()
-        q_hat = plant_feet(q_hat, keypoints, cfg["foot_snap"], average)
+            keypoints = forward_kinematics(qt, scored).numpy()
+        q_hat = plant_feet(q_hat, keypoints, cfg["foot_snap"], scored)
     floating = cfg["float_height"] * (1.0 + 0.5 * smooth_noise(rng, (t,), 2.0 * fps))
     q_hat[:, state.ROOT_HEIGHT] += np.abs(floating)
     meta = {"camera_position": cam_pos.tolist(), "camera_axis": axis.tolist()}

@@ -7,7 +7,8 @@ A :class:`Sequence` holds (T frames)::
     observation  (T, 67)     the kinematics input q-hat (video estimator or the TRACE-like model)
     contacts     (T, 2)      foot contact labels (left, right) in {0, 1}
     fps          float > 0
-    meta         dict        subject, action, camera, source, ...
+    meta         dict        subject, action, camera, source, ...; the subject's skeleton as
+                             ``bone_log_scale`` (26,) or ``bone_scale`` (:func:`bone_log_scale`)
     valid        (T,)        optional: 1 where the observation exists, 0 where it is missing (the
                              estimator lost the subject; the observation there holds the last valid value
                              and the loop makes no Kalman update). None = every frame valid.
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from osdbench.core import state
+from osdbench.core.skeleton import N_KEYPOINTS
 
 QUAT_TOLERANCE = 1e-3
 
@@ -99,6 +101,14 @@ def validate_sequence(seq: Sequence, source: str = "<memory>") -> Sequence:
     if not np.isfinite(fps) or fps <= 0:
         _fail(source, "fps", f"expected a positive number, got {seq.fps!r}")
     return seq
+
+
+def bone_log_scale(meta: dict) -> np.ndarray:
+    """The sequence's own skeleton as per-bone log scales (26,) of the proxy's average bones: the retargeting
+    or IK fit's ``bone_log_scale``, else a uniform ``bone_scale`` (the synthetic subjects), else zeros."""
+    if "bone_log_scale" in meta:
+        return np.asarray(meta["bone_log_scale"], dtype=np.float64)
+    return np.full(N_KEYPOINTS, np.log(float(meta.get("bone_scale", 1.0))))
 
 
 # =========================================================================================

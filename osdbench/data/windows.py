@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from osdbench.core import state
 
-from .schema import Sequence, valid_mask
+from .schema import Sequence, bone_log_scale, valid_mask
 
 
 def interp_rows(dst_t: np.ndarray, src_t: np.ndarray, arr: np.ndarray) -> np.ndarray:
@@ -78,12 +78,14 @@ def make_windows(seqs: list[Sequence], window: int, stride: int, align: str) -> 
     root, the observation by its own; the height is kept); ``recording`` aligns each whole recording once
     (:func:`align_recording`) and then cuts it, so drift over the recording stays visible.
     Returns arrays: q (N, W, 67), keypoints (N, W, 26, 3), observation (N, W, 67), contacts (N, W, 2),
-    valid (N, W), seq_index (N,), start (N,).
+    valid (N, W), bone_log_scale (N, 26) (the sequence's own skeleton), seq_index (N,), start (N,).
     """
     if align not in ALIGNMENTS:
         raise ValueError(f"dataset.align must be one of {', '.join(ALIGNMENTS)}, got {align!r}")
-    out = {k: [] for k in ("q", "keypoints", "observation", "contacts", "valid", "seq_index", "start")}
+    out = {k: [] for k in ("q", "keypoints", "observation", "contacts", "valid", "bone_log_scale", "seq_index",
+                           "start")}
     for i, s in enumerate(seqs):
+        bones = bone_log_scale(s.meta)
         if align == "recording":
             s = align_recording(s)
         valid = valid_mask(s)
@@ -99,6 +101,7 @@ def make_windows(seqs: list[Sequence], window: int, stride: int, align: str) -> 
             out["observation"].append(obs)
             out["contacts"].append(s.contacts[sl])
             out["valid"].append(valid[sl])
+            out["bone_log_scale"].append(bones)
             out["seq_index"].append(i)
             out["start"].append(st)
     if not out["q"]:

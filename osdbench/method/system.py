@@ -62,6 +62,7 @@ class LoopState:
     contacts: torch.Tensor | None = None         # contact probabilities of the last step (B, 2)
     last_obs_diff: torch.Tensor | None = None    # observation - q of the last step (B, 67) (authors' gain input)
     last_innovation: torch.Tensor | None = None  # innovation of the last step (B, 67)
+    subject: torch.Tensor | None = None          # the sequences' bone log scales (B, 26); None = average bones
 
 
 @dataclass
@@ -118,6 +119,9 @@ class OSDSystem(nn.Module):
         # learned bone lengths belong to the rows that train (the TRACE-like rows keep the Human3.6M average)
         trains = self.dynamics.simulates or self.filter.learned
         self.fk = ForwardKinematics(learn_bone_lengths=bool(model["learn_bone_lengths"]) and trains)
+        #: subject: each sequence's own bones (its ``bone_log_scale``) in the loop, the loss and the metrics;
+        #: average: the proxy's average bones for every sequence
+        self.skeleton = str(model["skeleton"])
         self.net = None
         if self.dynamics.simulates:
             self._build_body_model(model, state_dim)
@@ -174,20 +178,34 @@ class OSDSystem(nn.Module):
         return self._compiled
 
     # ---------------------------------------------------------------------------------------
-    def _feet(self, q: torch.Tensor) -> torch.Tensor:
-        return self.fk(q, FOOT_POINTS)
+    def subject_bones(self, subject: torch.Tensor | None) -> torch.Tensor | None:
+        """What the loop's forward kinematics use of the sequences' bone log scales ``subject`` (B, 26):
+        them with ``model.skeleton=subject``, None (the average proxy) with ``average`` or when not given."""
+        return subject if self.skeleton == "subject" else None
 
-    def init_loop(self, obs0: torch.Tensor) -> LoopState:
-        """Start from the (pre-filtered) first observation (B, 67) at rest."""
+    def keypoints(self, q: torch.Tensor, subject: torch.Tensor | None = None) -> torch.Tensor:
+        """Keypoints (B, ..., 26, 3) of states q (B, ..., 67) on the sequences' skeletons ``subject`` (B, 26)
+        (per ``model.skeleton``): what the loss and the metrics compare with the ground truth."""
+        return self.fk(q, subject=self.subject_bones(subject))
+
+    def _feet(self, q: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
+        return self.fk(q, FOOT_POINTS, subject=subject)
+
+    def init_loop(self, obs0: torch.Tensor, subject: torch.Tensor | None = None) -> LoopState:
+        """Start from the (pre-filtered) first observation (B, 67) at rest; ``subject`` (B, 26): the
+        sequences' bone log scales (used with ``model.skeleton=subject``)."""
+        subject = self.subject_bones(subject)
+        if subject is not None:
+            subject = subject.to(obs0)
         q0 = state.normalize_root_quat(obs0)
         qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
         t0 = torch.zeros((), dtype=torch.long, device=q0.device)
         zeros = q0.new_zeros(q0.shape[0], state.Q_DIM)
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
-        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0), gs, t0, q0.clone(),
+        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0, subject), gs, t0, q0.clone(),
                          contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
-                         last_innovation=zeros.clone())
+                         last_innovation=zeros.clone(), subject=subject)
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -258,8 +276,8 @@ class OSDSystem(nn.Module):
         authors_state = self.state_input == "authors"
         # the state vector carries the centre of mass / M: the priors before the network
         priors = dyn.priors.step(host) if authors_state or self.net.feed_mass_matrix else None
-        keypoints = self.fk(ls.q) if authors_state else None
-        feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(ls.q)
+        keypoints = self.fk(ls.q, subject=ls.subject) if authors_state else None
+        feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(ls.q, ls.subject)
         feet_features = torch.cat([feet, (feet - ls.feet) / self.dt], -1).flatten(1)
         return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features)
 
@@ -322,15 +340,18 @@ class OSDSystem(nn.Module):
     @staticmethod
     def _next_state(ls, f: Frame, q_next, qd_new, obs_lp, rho, gain_state, obs_diff, innovation) -> LoopState:
         return LoopState(q=q_next, qd=qd_new, q_prev=ls.q, q_prior=f.q_pred, feet=f.feet, gain_state=gain_state,
-                         t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innovation)
+                         t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innovation,
+                         subject=ls.subject)
 
     @staticmethod
     def _outputs(f: Frame, q_next, qdd, net, k_diag) -> dict:
         return {"q_pred": f.q_pred, "q": q_next, "qdd": qdd, "contact_logit": net["contact_logit"], "k_diag": k_diag}
 
     # ---------------------------------------------------------------------------------------
-    def rollout(self, obs: torch.Tensor, valid: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """Run a whole batch of windows. obs (B, T, 67), valid (B, T) (1 = observed; None = all) -> dict of
+    def rollout(self, obs: torch.Tensor, valid: torch.Tensor | None = None,
+                subject: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Run a whole batch of windows. obs (B, T, 67), valid (B, T) (1 = observed; None = all), subject
+        (B, 26) the sequences' bone log scales (None = the average proxy) -> dict of
         (B, T, ...) tensors: q (output poses), and with dynamics q_pred, qdd (B, T, 66), contact_logit
         (B, T, 2), k_diag. Missing frames hold the last observed value in ``obs`` (the data schema's rule),
         which is what the rows without fusion output or track there."""
@@ -340,7 +361,7 @@ class OSDSystem(nn.Module):
         if valid is None:
             valid = torch.ones(obs.shape[:2], dtype=obs.dtype, device=obs.device)
         valid = valid.to(obs)
-        ls = self.init_loop(obs[:, 0])
+        ls = self.init_loop(obs[:, 0], subject)
         q0 = ls.q[:, None]
         outs = []
         for t in range(obs.shape[1] - 1):

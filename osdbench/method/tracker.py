@@ -23,9 +23,13 @@ class OnlineTracker:
     the Kalman update is skipped (the physics prediction goes on), and ``tracker.valid`` (B,) says which
     rows of the last frame were observed (``step(..., return_valid=True)`` returns it too). A bad frame is
     never propagated into the state.
+
+    ``subject``: the person's skeleton as bone log scales (26,) or (B, 26) of the proxy's average bones (an IK
+    fit's ``bone_log_scale``), used with ``model.skeleton=subject``; None = the average proxy.
     """
 
-    def __init__(self, system: OSDSystem, plausibility: state.Plausibility | None = None):
+    def __init__(self, system: OSDSystem, plausibility: state.Plausibility | None = None,
+                 subject=None):
         if not system.online:
             raise ConfigurationError(f"filter={system.filter.name} is offline (whole-sequence smoothing); "
                                      "OnlineTracker needs an online filter")
@@ -36,10 +40,12 @@ class OnlineTracker:
         self.plausibility = plausibility
         self.system = system.eval()
         self._dtype = next((p.dtype for p in system.parameters()), torch.float32)
-        self.reset()
+        self.reset(subject)
 
-    def reset(self):
-        """Forget the sequence: the next frame starts new sequences (any batch size)."""
+    def reset(self, subject=None):
+        """Forget the sequence: the next frame starts new sequences (any batch size), of the person whose bone
+        log scales are ``subject`` (26,) or (B, 26) (None = the average proxy)."""
+        self.subject = None if subject is None else torch.as_tensor(subject, dtype=self._dtype).reshape(-1, 26)
         self.ls = None
         self._obs_state = None
         self._t = -1
@@ -89,7 +95,8 @@ class OnlineTracker:
         if not sysm.dynamics.simulates:
             pose = y
         elif self.ls is None:
-            self.ls = sysm.init_loop(y)
+            subject = None if self.subject is None else self.subject.expand(y.shape[0], -1)
+            self.ls = sysm.init_loop(y, subject)
             pose = self.ls.q
         else:
             self.ls, out = sysm.step(self.ls, y, ok.to(y))

@@ -82,6 +82,7 @@ RULES: tuple[Rule, ...] = (
     Rule("model.state_input", "choice", "one of authors, compact", choices=("authors", "compact")),
     Rule("model.gain_input", "choice", "one of authors, compact", choices=("authors", "compact")),
     Rule("model.innovation", "choice", "one of product, linear", choices=("product", "linear")),
+    Rule("model.skeleton", "choice", "one of subject, average", choices=("subject", "average")),
     Rule("model.reset.rule", "choice", "one of authors, ours", choices=("authors", "ours")),
     Rule("model.reset.threshold", "number", "a finite number > 0 (rad)", positive),
     Rule("model.hidden", "int", "an integer >= 1", lambda v: v >= 1),

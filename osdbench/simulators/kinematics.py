@@ -112,6 +112,20 @@ class ForwardKinematics(nn.Module):
     def offsets(self) -> torch.Tensor:
         return self.base_offsets * self.log_scale.exp()
 
-    def forward(self, q: torch.Tensor, keypoints: tuple[int, ...] | None = None) -> torch.Tensor:
-        """q (..., 67) -> keypoints (..., 26, 3), or (..., len(keypoints), 3) for a subset."""
-        return forward_kinematics(q, self.offsets.to(q.dtype), keypoints=keypoints)
+    def forward(self, q: torch.Tensor, keypoints: tuple[int, ...] | None = None,
+                subject: torch.Tensor | None = None) -> torch.Tensor:
+        """q (B, ..., 67) -> keypoints (B, ..., 26, 3), or (B, ..., len(keypoints), 3) for a subset.
+
+        ``subject``: per-sequence bone log scales (B, 26) (the sequence's own skeleton, e.g. the retargeting's
+        fit), added to the learned ones: sequence b's bones are ``base * exp(log_scale + subject[b])``.
+        None = the same bones for every sequence."""
+        return forward_kinematics(q, self.offsets_for(subject, q.dim()).to(q.dtype), keypoints=keypoints)
+
+    def offsets_for(self, subject: torch.Tensor | None, q_dims: int = 2) -> torch.Tensor:
+        """Bone offsets (26, 3), or (B, 1 x (q_dims - 2), 26, 3) with per-sequence log scales ``subject``
+        (B, 26), shaped to broadcast against q (B, ..., 67) of ``q_dims`` dimensions."""
+        if subject is None:
+            return self.offsets
+        log_scale = self.log_scale[:, 0] + subject.to(self.log_scale.dtype)  # (B, 26)
+        bones = self.base_offsets * log_scale.exp()[..., None]                 # (B, 26, 3)
+        return bones.reshape(bones.shape[0], *([1] * (q_dims - 2)), *bones.shape[1:])

@@ -28,8 +28,9 @@ def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_ou
     for lo in range(0, n, batch_size):
         sl = slice(lo, min(n, lo + batch_size))
         obs = tens["observation"][sl]
-        out = system.rollout(obs, tens["valid"][sl] if "valid" in tens else None)
-        pred = system.fk(out["q"].float())
+        subject = tens["bone_log_scale"][sl] if "bone_log_scale" in tens else None
+        out = system.rollout(obs, tens["valid"][sl] if "valid" in tens else None, subject)
+        pred = system.keypoints(out["q"].float(), subject)
         f = slice(int(from_frame), None)
         m = compute_metrics(pred[:, f], tens["keypoints"][sl][:, f], tens["contacts"][sl][:, f], metrics)
         rows.append(pd.DataFrame({k: v.cpu().numpy() for k, v in m.items()}))

@@ -23,8 +23,13 @@ class OSDModule(L.LightningModule):
         return self.system.rollout(obs)
 
     def _loss(self, batch):
-        out = self.system.rollout(batch["observation"], batch.get("valid"))
-        return osdcap_loss(out, batch, self.system.fk, self.cfg.trainer.loss, self.system.dt,
+        subject = batch.get("bone_log_scale")
+        out = self.system.rollout(batch["observation"], batch.get("valid"), subject)
+
+        def keypoints(q):  # (B, T, 67) -> (B, T, 26, 3) on each window's own skeleton (model.skeleton)
+            return self.system.keypoints(q, subject)
+
+        return osdcap_loss(out, batch, keypoints, self.cfg.trainer.loss, self.system.dt,
                            epoch=self.current_epoch, warmup_epochs=int(self.cfg.trainer.warmup_epochs))
 
     def training_step(self, batch, batch_idx):
