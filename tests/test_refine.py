@@ -50,8 +50,9 @@ def test_h36m_joints_are_fitted_by_name_right_leg_first(tmp_path):
     joints = _h36m_joints(kp)
     np.save(tmp_path / "joints.npy", joints)
     arr, kind, _ = refine.read_input(tmp_path / "joints.npy", "z")
-    fitted = forward_kinematics(torch.from_numpy(refine.to_states(arr, kind, iters=200)),
-                                torch.from_numpy(Skeleton().offsets)).numpy()
+    q_fit, log_scale = refine.to_states(arr, kind, iters=200)
+    fitted = forward_kinematics(torch.from_numpy(q_fit),
+                                torch.from_numpy(Skeleton().offsets * np.exp(log_scale)[:, None])).numpy()
     got = _h36m_joints(fitted)
     err = np.linalg.norm(got - joints, axis=-1)  # (T, 17) m
     knees = [H36M17_AS_OURS.index("r_knee"), H36M17_AS_OURS.index("l_knee")]
@@ -118,6 +119,34 @@ def test_refine_end_to_end_with_a_row_without_training(tmp_path):
     assert np.allclose(ka[..., 2] - kb[..., 2], a["height_shift_m"]) and b["height_shift_m"] == 0.0
     with pytest.raises(ValueError, match="--ground"):
         refine.refine(run, tmp_path / "up.npz", tmp_path / "c", fps=50.0, ground="floor")
+
+
+def test_refine_keeps_the_persons_bones_through_the_outputs(tmp_path):
+    """Joints of a tall person (bones 1.15 x the average) refined by a row without training: the refined
+    keypoints keep the input's limb lengths, and the BVH read back by bvhio has them too (the average
+    proxy's would be 13 % short)."""
+    import bvhio
+    from omegaconf import OmegaConf
+
+    from osdbench.plumbing import outputs
+    from osdbench.plumbing.config import compose
+
+    run = tmp_path / "run"
+    run.mkdir()
+    outputs.write_text(run / "config.yaml", OmegaConf.to_yaml(compose(["filter=gaussian", "dynamics=none"])))
+    _q, kp, _c, _sk = generate_clip("walk", np.random.default_rng(4), 1.15, seconds=1.0)  # 50 Hz
+    np.save(tmp_path / "joints.npy", _h36m_joints(kp))
+    res = refine.refine(run, tmp_path / "joints.npy", tmp_path / "out", fps=50.0)
+    got = np.load(res["npz"])["keypoints"]
+    names = [KEYPOINT_NAMES.index(n) for n in ("l_knee", "l_ankle", "r_elbow", "r_wrist")]
+    shank = lambda p: np.linalg.norm(p[:, names[1]] - p[:, names[0]], axis=-1).mean()  # noqa: E731
+    forearm = lambda p: np.linalg.norm(p[:, names[3]] - p[:, names[2]], axis=-1).mean()  # noqa: E731
+    assert shank(got) == pytest.approx(shank(kp), rel=0.02) and forearm(got) == pytest.approx(forearm(kp), rel=0.03)
+    root = bvhio.readAsHierarchy(str(res["bvh"]))
+    joints = {j[0].Name: j[0] for j in root.layout()}
+    root.loadPose(0)
+    knee, ankle = (np.asarray(joints[n].PositionWorld, dtype=float) for n in ("l_knee", "l_ankle"))
+    assert np.linalg.norm(ankle - knee) / 100.0 == pytest.approx(shank(kp), rel=0.02)
 
 
 @pytest.mark.parametrize("fps", [0.0, -25.0, float("nan"), float("inf")])

@@ -31,8 +31,8 @@ def config_hash(*nodes) -> str:
 
 def scored_skeleton(cfg) -> str:
     """``model.skeleton`` (subject | average): the bones the poses are scored with, which the observation model
-    snaps the feet on."""
-    return str(OmegaConf.select(cfg, "model.skeleton", default="subject"))
+    snaps the feet on (``average`` for configs written before the key existed)."""
+    return str(OmegaConf.select(cfg, "model.skeleton", default="average"))
 
 
 def cache_path(cfg) -> Path:

@@ -9,12 +9,14 @@ Inputs (``read_input``):
   that retargets the CMU clips. A ``.npz`` names its array ``q`` / ``states`` or ``joints3d`` /
   ``joints`` / ``keypoints`` (or holds exactly one array).
 
+Joints input keeps the person's bones the IK fits (per-bone log scales): the loop, the refined keypoints and
+the BVH's offsets use them (``model.skeleton=subject``; a row trained before that key uses the average bones).
 The sequence is resampled from ``--fps`` to the row's rate, placed on the ground (the 5th percentile of
-its lowest foot point, average skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
+its lowest foot point, on its own skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
 are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
 by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
 ``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67),
-``keypoints`` (T, 26, 3), the ``observation`` it read, ``fps``), ``OUTPUT.bvh`` (the proxy character, Y up,
+``keypoints`` (T, 26, 3), the ``observation`` it read, ``fps``, ``bone_offsets`` (26, 3) of the skeleton), ``OUTPUT.bvh`` (the proxy character, Y up,
 centimetres, Z-X-Y Euler channels as our joints: Blender and ``bvhio`` read it) and ``OUTPUT.png``
 (observation vs refined: root path, lowest foot point height).
 """
@@ -94,19 +96,20 @@ def read_input(path: str | Path, up_axis: str) -> tuple[np.ndarray, str, np.ndar
 IK_RESIDUAL_WARNING = 0.02
 
 
-def to_states(arr: np.ndarray, kind: str, iters: int = 400) -> np.ndarray:
-    """States (T, 67) from what read_input returned: Human3.6M-17 joints (their order: pelvis, right leg,
-    left leg, spine, neck, head, arms, ``conventions.H36M17_NAMES``) are mapped to our keypoints by name and
-    fitted by the batched IK (``osdbench.data.ik``); a mean residual above 2 cm is reported."""
+def to_states(arr: np.ndarray, kind: str, iters: int = 400) -> tuple[np.ndarray, np.ndarray | None]:
+    """States (T, 67) and the person's bone log scales (26,) from what read_input returned: Human3.6M-17
+    joints (their order: pelvis, right leg, left leg, spine, neck, head, arms, ``conventions.H36M17_NAMES``)
+    are mapped to our keypoints by name and fitted by the batched IK (``osdbench.data.ik``), bones included;
+    a mean residual above 2 cm is reported. States come with no skeleton (None: the average proxy)."""
     if kind != "joints":
-        return arr
+        return arr, None
     from osdbench.data.ik import fit_clip
 
-    q, _kp, _scales, resid = fit_clip(H36M17(arr), H36M17.ids, iters=iters)
+    q, _kp, log_scale, resid = fit_clip(H36M17(arr), H36M17.ids, iters=iters)
     if resid > IK_RESIDUAL_WARNING:
         print(f"warning: the joints fit the proxy with a mean residual of {resid * 1000:.0f} mm; check the joint "
               "order (Human3.6M's: right leg first), the units (metres) and --up-axis", flush=True)
-    return q
+    return q, log_scale
 
 
 def _resampled(q: np.ndarray, valid, fps_in: float, fps_out: float):
@@ -266,26 +269,30 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
     plausibility = state.Plausibility.from_config(cfg.plausibility if "plausibility" in cfg
                                                   else root_section("plausibility"))
     arr, kind, valid = read_input(input_path, up_axis)
-    q_in = to_states(in_metres(arr, kind, units, input_path), kind)
+    q_in, log_scale = to_states(in_metres(arr, kind, units, input_path), kind)
+    # the person's bones (the IK's fit of joints input) through the loop and into the outputs
+    subject = None if log_scale is None else torch.as_tensor(log_scale, dtype=torch.float32)[None]
     q_in, valid = plausible_frames(q_in, valid, plausibility, input_path)
     obs, valid = _resampled(q_in, valid, float(fps), rate)
     if len(obs) < MIN_FRAMES:
         raise DataError(f"{input_path}: {len(obs)} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
                         f"refine needs at least {MIN_FRAMES} (is --fps right?)")
-    # on the ground and aligned at frame 0, as the benchmark's recordings; the input's feet are those of the
-    # average skeleton (the estimator's), not the row's learned bones (which would move the input's ground)
-    fk, fk_input = system.fk, ForwardKinematics()
+    # on the ground and aligned at frame 0, as the benchmark's recordings; the input's feet are those of its
+    # own skeleton (the IK's bones, or the average one), not the row's learned bones (which would move the
+    # input's ground)
+    fk_input = ForwardKinematics()
     with torch.no_grad():
-        floor = ground_height(fk_input(torch.from_numpy(obs).float()).numpy())
+        floor = ground_height(fk_input(torch.from_numpy(obs).float()[None], subject=subject)[0].numpy())
     shift = np.r_[obs[0, state.ROOT_POS][:2], floor]
     obs = obs.copy()
     obs[:, state.ROOT_POS] -= shift
     with torch.no_grad():
         vt = None if valid is None else torch.from_numpy(valid).float()[None]
-        out = system.rollout(torch.from_numpy(obs).float()[None], vt)
+        out = system.rollout(torch.from_numpy(obs).float()[None], vt, subject)
         q_ref = out["q"][0].double()
-        kp_ref = fk(q_ref.float()).double().numpy()
-        kp_obs = fk_input(torch.from_numpy(obs).float()).double().numpy()
+        kp_ref = system.keypoints(q_ref.float()[None], subject)[0].double().numpy()
+        kp_obs = fk_input(torch.from_numpy(obs).float()[None], subject=subject)[0].double().numpy()
+        bones = system.fk.offsets_for(system.subject_bones(subject)).detach().double().numpy().reshape(-1, 26, 3)[0]
     # back to the input's horizontal placement; heights on the ground z = 0 (the physics' plane)
     back = np.r_[shift[:2], 0.0]
     lift = np.r_[0.0, 0.0, -ground_height(kp_ref) if ground == "refined" else 0.0]
@@ -298,8 +305,8 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
     base = base.with_suffix("") if base.suffix in (".npz", ".bvh", ".png") else base
     base.parent.mkdir(parents=True, exist_ok=True)
     npz = base.with_suffix(".npz")
-    np.savez(npz, q=q_ref, keypoints=kp_ref, observation=obs, fps=rate)
-    bvh = write_bvh(base.with_suffix(".bvh"), q_ref, fk.offsets.detach().double().numpy(), rate)
+    np.savez(npz, q=q_ref, keypoints=kp_ref, observation=obs, fps=rate, bone_offsets=bones)
+    bvh = write_bvh(base.with_suffix(".bvh"), q_ref, bones, rate)
     png = plot(base.with_suffix(".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
                f"{cfg.filter.name} + {cfg.dynamics.name} ({run_dir})")
     return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind,

@@ -121,7 +121,7 @@ class OSDSystem(nn.Module):
         self.fk = ForwardKinematics(learn_bone_lengths=bool(model["learn_bone_lengths"]) and trains)
         #: subject: each sequence's own bones (its ``bone_log_scale``) in the loop, the loss and the metrics;
         #: average: the proxy's average bones for every sequence
-        self.skeleton = str(model["skeleton"])
+        self.skeleton = str(model.get("skeleton", "average"))  # absent from runs trained before it: their protocol
         self.net = None
         if self.dynamics.simulates:
             self._build_body_model(model, state_dim)
