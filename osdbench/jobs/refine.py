@@ -16,8 +16,9 @@ its lowest foot point, on its own skeleton, at z = 0) and aligned at frame 0 as 
 are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
 by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
 ``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67),
-``keypoints`` (T, 26, 3), the ``observation`` it read, ``fps``, ``bone_offsets`` (26, 3) of the skeleton), ``OUTPUT.bvh`` (the proxy character, Y up,
-centimetres, Z-X-Y Euler channels as our joints: Blender and ``bvhio`` read it) and ``OUTPUT.png``
+``keypoints`` (T, 26, 3), the ``observation`` it read, ``fps``, ``bone_offsets`` (26, 3) of the skeleton),
+``OUTPUT.bvh`` (the proxy character, Y up, centimetres, Z-X-Y Euler channels as our joints: Blender and
+``bvhio`` read it) and ``OUTPUT.png``
 (observation vs refined: root path, lowest foot point height).
 """
 
