@@ -251,3 +251,35 @@ def test_curve_plot_and_cost_column_render_from_a_csv(tmp_path):
     assert "cost [µs/frame]" not in (tmp_path / "dropout.md").read_text()  # only where the ablation asks
     md = report.to_markdown(df, "t", cost=True)
     assert "| online | cost [µs/frame] |" in md and "| yes | 12.5 |" in md
+
+
+@pytest.mark.parametrize("skeleton", ["subject", "average"])
+def test_cmu_calibration_set_is_training_subjects_scored_on_the_scored_bones(skeleton):
+    """The cmu calibration set holds training subjects only; a quiet observation scores zero on the clips' own
+    bones and the rigs' bone differences (tens of mm) on the average proxy's."""
+    from osdbench.jobs import calibration
+    from osdbench.plumbing.config import compose
+
+    cfg = compose(["dataset=cmu", "dataset.calibration_every=12", f"model.skeleton={skeleton}"])
+    clips = calibration.calibration_clips(cfg)
+    held = {str(s) for s in list(cfg.dataset.test_subjects) + list(cfg.dataset.val_subjects)}
+    assert clips and not {s.meta["subject"] for s, _scale, _seed in clips} & held
+    m = calibration.score_observation(cfg, clips, QUIET)
+    if skeleton == "subject":
+        assert m["mpjpe"] < 0.01 and m["mpjpe_g"] < 0.01
+    else:
+        assert m["mpjpe"] > 20.0
+
+
+def test_ground_snap_on_the_scored_bones():
+    """With ``scored_bones`` (the subject's own), the feet are snapped where those bones put them: exact on
+    them, off by the leg-length difference on the average bones."""
+    q, kp, _, sk = generate_clip("walk", np.random.default_rng(5), 1.06, seconds=3.0)
+    cfg = {**QUIET, "ground_snap": 1.0, "ground_snap_timescale": 0.0, "pose_bias": 0.08}
+    bones = Skeleton.scaled(1.06).offsets
+    q_hat, _ = obs.observe(q, np.random.default_rng(0), 50.0, cfg, keypoints=kp, scored_bones=bones)
+    low = forward_kinematics(torch.from_numpy(q_hat), torch.from_numpy(bones)).numpy()[:, FOOT, 2].min(-1)
+    np.testing.assert_allclose(low, kp[:, FOOT, 2].min(-1), atol=1e-9)
+    average = torch.from_numpy(Skeleton.scaled(1.0).offsets)
+    low_avg = forward_kinematics(torch.from_numpy(q_hat), average).numpy()[:, FOOT, 2].min(-1)
+    assert np.abs(low_avg - kp[:, FOOT, 2].min(-1)).mean() > 0.01

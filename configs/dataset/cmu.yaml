@@ -17,6 +17,7 @@ val_subjects: ["131", "8", "3", "143"]
 evaluate_on: test            # test | val: the validation subjects are evaluated and the test subjects dropped
 test_clips: null             # a list of clip names overrides the subject split: those test, all others train
 train_draws: 1               # independent observation draws per training clip (each its own sequence)
+calibration_every: 1         # `osdbench data calibrate dataset=cmu` scores every k-th training clip, whole (1: all)
 # retargeting (`osdbench data retarget-cmu`): the IK and the exclusion rules of reports/cmu_retargeting.md
 ik_iters: 400
 max_residual_mm: 30.0        # a clip whose mean keypoint residual after the fit exceeds this is excluded

@@ -35,12 +35,12 @@ from pathlib import Path
 import numpy as np
 
 from osdbench.core.metrics import FOOT_POINTS
-from osdbench.core.skeleton import CONTACT_KEYPOINTS, Skeleton
+from osdbench.core.skeleton import CONTACT_KEYPOINTS
 from osdbench.plumbing.registry import DATASETS
 
 from .ik import keypoints_of
 from .mocap_files import read_amp, read_bvh
-from .schema import DataError, Sequence
+from .schema import DataError, Sequence, bone_offsets
 from .windows import interp_rows
 
 log = logging.getLogger("osdbench.data")
@@ -308,10 +308,9 @@ def _splits(seqs: list[Sequence], d) -> list[str]:
     return ["test" if x == "test" else None if x == "val" else x for x in split]
 
 
-def subject_bones(meta: dict) -> np.ndarray:
-    """(26, 3) bone offsets of a clip's own skeleton: the proxy's average bones scaled by its fit's
-    ``bone_log_scale``."""
-    return Skeleton().offsets * np.exp(np.asarray(meta["bone_log_scale"], dtype=np.float64))[:, None]
+def training_clips(seqs: list[Sequence], d) -> list[Sequence]:
+    """The clips of the training subjects (``dataset`` config ``d``'s splits), without observation draws."""
+    return [s for s, split in zip(seqs, _splits(seqs, d)) if split == "train"]
 
 
 @DATASETS.register("cmu")
@@ -340,7 +339,7 @@ def cmu(cfg) -> list[Sequence]:
         first = int(rng.integers(1 << 62))  # drawn for every clip, so a clip's observation never depends on the split
         if split is None:
             continue
-        bones = subject_bones(s.meta) if subject else None
+        bones = bone_offsets(s.meta) if subject else None
         for k in range(draws if split == "train" else 1):
             gen = np.random.default_rng(first if k == 0 else [first, k])
             obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints, scored_bones=bones)

@@ -111,6 +111,14 @@ def bone_log_scale(meta: dict) -> np.ndarray:
     return np.full(N_KEYPOINTS, np.log(float(meta.get("bone_scale", 1.0))))
 
 
+def bone_offsets(meta: dict) -> np.ndarray:
+    """(26, 3) bone offsets of the sequence's own skeleton: the proxy's average bones scaled by
+    :func:`bone_log_scale`."""
+    from osdbench.core.skeleton import Skeleton
+
+    return Skeleton().offsets * np.exp(bone_log_scale(meta))[:, None]
+
+
 # =========================================================================================
 # storage
 # =========================================================================================

@@ -2,16 +2,19 @@
 
 Two stages, both Optuna studies in one SQLite file (``runs/calibration.db``), so a killed calibration resumes:
 
-1. **observation** (cheap, no training): the raw observation of a calibration set (4 subjects x the 6
-   families x 2 clips, seeds separate from the benchmark's) is scored against the ground truth under the
-   benchmark's protocol (``dataset.align``, window, rate); the objective is the weighted sum of squared
-   relative errors to the paper's TRACE row of Table 1 and of Table 5 (:data:`TARGETS`). The slowly varying
-   pose error is fitted as one magnitude E, split into a constant part (``definition_offset`` = E s) and a
-   random part (``pose_bias`` = E sqrt(1 - s^2)) by the systematic share s, which stage 1 holds fixed (the
-   raw observation's metrics cannot tell the two apart).
+1. **observation** (cheap, no training): the raw observation of a calibration set is scored against the
+   ground truth under the benchmark's protocol (``dataset.align``, window, rate, ``model.skeleton``). The
+   set: ``dataset=synthetic``, 4 subjects x the 6 families x 2 clips; ``dataset=cmu``, every
+   ``dataset.calibration_every``-th clip of the training subjects, whole (a recording aligned at frame 0 has
+   a smaller error in its first seconds); observation seeds separate from the benchmark's in both. The
+   objective is the weighted sum of squared relative errors to the paper's TRACE row of Table 1 and of
+   Table 5 (:data:`TARGETS`). The slowly varying pose error is fitted as one magnitude E, split into a
+   constant part (``definition_offset`` = E s) and a random part (``pose_bias`` = E sqrt(1 - s^2)) by the
+   systematic share s, which stage 1 holds fixed (the raw observation's metrics cannot tell the two apart).
 2. **learned** (``--learned-trials N``, trains): the one learned target the issue allows, cKF 1/1 of
    Table 4: its MPJPE relative to the TRACE row (paper 59.9 / 78.4). A grid over s, one training each on the
-   default profile (seed 0, stage 1's parameters otherwise); the s closest to the paper's ratio wins.
+   default profile (seed 0, stage 1's parameters otherwise), scored on the validation split where the
+   dataset has one (cmu); the s closest to the paper's ratio wins.
 
 Parameters not fitted are chosen and say why in :data:`CHOSEN`.
 """
@@ -59,8 +62,12 @@ CHOSEN = {
                                  "the raw observation's averages, so it is not fitted"),
 }
 LEARNED_GRID = (0.0, 0.3, 0.55, 0.8)
-#: bump when calibration_clips changes what it generates
-CALIBRATION_SET_VERSION = 2
+#: bump when calibration_clips changes what it generates or how it is scored
+CALIBRATION_SET_VERSION = 3
+#: the datasets a calibration set can be drawn from, and the words the report uses for it
+CALIBRATION_SETS = {"synthetic": "4 synthetic subjects x 6 families x 2 clips (separate seeds from the benchmark)",
+                    "cmu": "every dataset.calibration_every-th clip of the CMU training subjects, whole "
+                           "(observation seeds separate from the benchmark's)"}
 
 
 def split_pose_error(pose_error: float, share: float) -> dict[str, float]:
@@ -75,9 +82,9 @@ def systematic_share(ocfg) -> float:
     return d / max(np.hypot(d, b), 1e-12)
 
 
-def observation_metrics(windows, names=None) -> dict[str, float]:
-    """Raw-observation metrics (means over windows) of a WindowDataset, with the average skeleton's bones
-    (as the TRACE rows are scored)."""
+def observation_metrics(windows, names=None, skeleton: str = "subject") -> dict[str, float]:
+    """Raw-observation metrics (means over windows) of a WindowDataset, on the bones the TRACE rows are scored
+    with (``model.skeleton``: each window's own, or the average skeleton's)."""
     import torch
 
     from osdbench.core.metrics import ALL_METRICS, compute_metrics
@@ -85,7 +92,8 @@ def observation_metrics(windows, names=None) -> dict[str, float]:
 
     t = windows.tensors
     with torch.no_grad():
-        pred = ForwardKinematics()(t["observation"])
+        subject = t["bone_log_scale"] if skeleton == "subject" else None
+        pred = ForwardKinematics()(t["observation"], subject=subject)
         m = compute_metrics(pred, t["keypoints"], t["contacts"], names or ALL_METRICS)
     return {k: float(np.nanmean(v.numpy())) for k, v in m.items()}
 
@@ -94,34 +102,47 @@ def objective_value(m: dict[str, float]) -> float:
     return float(sum(w * ((m[k] - v) / v) ** 2 for k, (v, w) in TARGETS.items()))
 
 
-def calibration_clips(dcfg):
-    """4 subjects x families x 2 clips, from a generator separate from the benchmark's: [(q, kp, contacts,
-    bone scale, observation seed)]."""
-    from osdbench.data.synthetic import generate_clip, subject_scales
+def calibration_clips(cfg):
+    """The calibration set of ``cfg.dataset`` (:data:`CALIBRATION_SETS`), with observation seeds from a
+    generator separate from the benchmark's: [(Sequence without observation, bone scale for the depth
+    ambiguity, observation seed)]."""
+    from osdbench.data.schema import Sequence
 
+    dcfg = cfg.dataset
     rng = np.random.default_rng(int(dcfg.seed) + 999)
     clips = []
+    if dcfg.name == "cmu":
+        from osdbench.data.cmu import asset_path, load_asset, training_clips
+
+        for s in training_clips(load_asset(asset_path()), dcfg)[::int(dcfg.calibration_every)]:
+            clips.append((s, 1.0, int(rng.integers(1 << 62))))  # the benchmark's cmu observation: no scale gain
+        return clips
+    from osdbench.data.synthetic import GENERATION_FPS, generate_clip, subject_scales
+
     for scale in subject_scales(4, float(dcfg.bone_scale_sd)):  # stratified, as the benchmark's subjects
         for fam in dcfg.families:
             for _ in range(2):
                 crng = np.random.default_rng(rng.integers(1 << 62))
                 q, kp, c, _ = generate_clip(fam, crng, scale, float(dcfg.clip_seconds))
-                clips.append((q, kp, c, float(scale), int(crng.integers(1 << 62))))
+                seq = Sequence(q, kp, q, c, GENERATION_FPS, {"bone_scale": float(scale)})
+                clips.append((seq, float(scale), int(crng.integers(1 << 62))))
     return clips
 
 
 def score_observation(cfg, clips, ocfg: dict) -> dict[str, float]:
     from osdbench.data import observation as obs_model
     from osdbench.data.datamodule import windows_for
-    from osdbench.data.schema import Sequence
-    from osdbench.data.synthetic import GENERATION_FPS
+    from osdbench.data.datasets import scored_skeleton
+    from osdbench.data.schema import Sequence, bone_offsets
 
+    skeleton = scored_skeleton(cfg)
     seqs = []
-    for q, kp, c, scale, seed in clips:
-        q_hat, _ = obs_model.observe(q, np.random.default_rng(seed), GENERATION_FPS, ocfg, keypoints=kp,
-                                     bone_scale=scale)
-        seqs.append(Sequence(q, kp, q_hat, c, GENERATION_FPS, {}))
-    return observation_metrics(windows_for(seqs, cfg))
+    for s, scale, seed in clips:
+        q_hat, _ = obs_model.observe(s.q, np.random.default_rng(seed), s.fps, ocfg, keypoints=s.keypoints,
+                                     bone_scale=scale,
+                                     scored_bones=bone_offsets(s.meta) if skeleton == "subject" else None)
+        seqs.append(Sequence(s.q, s.keypoints, q_hat, s.contacts, s.fps, s.meta))
+    return observation_metrics(windows_for(seqs, cfg), skeleton=skeleton)
 
 
 def _storage(cfg) -> str:
@@ -135,7 +156,7 @@ def fit_observation(cfg, trials: int, share: float, progress: bool = True):
 
     base = OmegaConf.to_container(cfg.observation, resolve=True)
     base.update({k: v for k, (v, _why) in CHOSEN.items()})
-    clips = calibration_clips(cfg.dataset)
+    clips = calibration_clips(cfg)
 
     def values(params: dict) -> dict:
         p = dict(params)
@@ -151,7 +172,7 @@ def fit_observation(cfg, trials: int, share: float, progress: bool = True):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     # a new objective or calibration set is a new study (old trials were scored on something else)
     weights = hashlib.sha256(json.dumps([TARGETS, CALIBRATION_SET_VERSION, OmegaConf.to_container(
-        cfg.dataset, resolve=True)], sort_keys=True).encode()).hexdigest()[:6]
+        cfg.dataset, resolve=True), str(cfg.model.skeleton)], sort_keys=True).encode()).hexdigest()[:6]
     study = optuna.create_study(study_name=f"observation-calibration-share{share:.3f}-{weights}", storage=_storage(cfg),
                                 direction="minimize", sampler=optuna.samplers.TPESampler(seed=0, multivariate=True),
                                 load_if_exists=True)
@@ -182,7 +203,9 @@ def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progr
         obs = {**observation, **split_pose_error(total, share)}
         obs_over = [f"observation.{k}={v!r}" if isinstance(v, str) else f"observation.{k}={v}"
                     for k, v in obs.items() if k != "name" and not isinstance(v, (list, dict))]
-        return compose(list(overrides) + row_overrides + obs_over + [
+        # scored on the validation split where the dataset has one (never its test split)
+        split = ["dataset.evaluate_on=val"] if "evaluate_on" in cfg.dataset else []
+        return compose(list(overrides) + row_overrides + obs_over + split + [
             f"name=calibration/{name.replace('/', '_')}/share{share:.2f}", "seed=0"])
 
     def objective(trial):
@@ -198,7 +221,7 @@ def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progr
 
         dm = MotionDataModule(rcfg)
         dm.setup()
-        trace = observation_metrics(dm.test_set, ("mpjpe",))["mpjpe"]
+        trace = observation_metrics(dm.test_set, ("mpjpe",), skeleton=str(rcfg.model.skeleton))["mpjpe"]
         ckf = float(res["metrics"]["mpjpe"]["mean"])
         trial.set_user_attr("ckf_mpjpe", ckf)
         trial.set_user_attr("trace_mpjpe", trace)
@@ -225,12 +248,13 @@ def _yaml_values(observation: dict) -> dict:
 
 
 def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int = 0, progress: bool = True) -> int:
-    """Run stage 1 (and stage 2 when ``learned_trials`` > 0); write reports/calibration.{md,yaml}."""
+    """Run stage 1 (and stage 2 when ``learned_trials`` > 0); write reports/calibration.{md,yaml}
+    (``calibration_<dataset>.{md,yaml}`` for a dataset other than synthetic)."""
     import yaml
 
-    if cfg.dataset.name != "synthetic":
-        raise ValueError("calibration runs on dataset=synthetic (the dataset the observation model serves); "
-                         f"got dataset={cfg.dataset.name}")
+    if cfg.dataset.name not in CALIBRATION_SETS:
+        raise ValueError(f"calibration runs on dataset={' or dataset='.join(CALIBRATION_SETS)} (the datasets the "
+                         f"observation model serves); got dataset={cfg.dataset.name}")
     t0 = time.perf_counter()
     share = systematic_share(cfg.observation)
     study, observation, m = fit_observation(cfg, trials, share, progress)
@@ -245,14 +269,16 @@ def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int 
     values = _yaml_values(observation)
     out = Path(cfg.reports_dir)
     out.mkdir(parents=True, exist_ok=True)
-    outputs.write_text(out / "calibration.yaml", yaml.safe_dump(values, sort_keys=False))
+    stem = "calibration" if cfg.dataset.name == "synthetic" else f"calibration_{cfg.dataset.name}"
+    outputs.write_text(out / f"{stem}.yaml", yaml.safe_dump(values, sort_keys=False))
     lines = ["# Observation-model calibration", "",
              f"`osdbench data calibrate --trials {trials} --learned-trials {learned_trials}` "
              f"({time.perf_counter() - t0:.0f}s this run). Stage 1: Optuna TPE (multivariate), "
              f"{len(study.trials)} trials in all, objective = weighted sum of squared relative errors to the "
-             "paper's TRACE rows of Table 1 and Table 5, on a calibration set of 4 synthetic subjects x 6 "
-             "families x 2 clips (separate seeds from the benchmark), under the benchmark's protocol "
-             f"(align={cfg.dataset.align}, {cfg.dataset.window}-frame windows at {cfg.dataset.fps:g} Hz).", "",
+             f"paper's TRACE rows of Table 1 and Table 5, on a calibration set of {CALIBRATION_SETS[cfg.dataset.name]}"
+             ", under the benchmark's protocol "
+             f"(align={cfg.dataset.align}, {cfg.dataset.window}-frame windows at {cfg.dataset.fps:g} Hz, "
+             f"model.skeleton={cfg.model.skeleton}).", "",
              "| metric | raw observation (calibrated) | paper TRACE | ratio | weight |", "|---|---|---|---|---|"]
     for k, (v, w) in TARGETS.items():
         lines.append(f"| {k} | {m[k]:.1f} | {v} | {m[k] / v:.2f} | {w if w else 'reported: ' + NOT_TARGETS[k]} |")
@@ -260,7 +286,9 @@ def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int 
     if learned:
         lines += ["## Stage 2: the learned target (cKF 1/1 MPJPE / TRACE MPJPE; paper "
                   f"{LEARNED_ROW[2]:.3f})", "",
-                  "One training per systematic share s (default profile, seed 0, the benchmark's own test split):", "",
+                  "One training per systematic share s (default profile, seed 0, scored on "
+                  + ("the validation split" if "evaluate_on" in cfg.dataset else "the benchmark's own test split")
+                  + "):", "",
                   "| share s | cKF 1/1 MPJPE | TRACE MPJPE | ratio | paper |", "|---|---|---|---|---|"]
         for s, r, ckf, trace in learned:
             lines.append(f"| {s:.2f} | {ckf:.1f} | {trace:.1f} | {r:.3f} | {LEARNED_ROW[2]:.3f} |")
@@ -277,7 +305,7 @@ def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int 
         else:
             how = f"stage 1 (range {RANGES[k][0]}–{RANGES[k][1]})"
         lines.append(f"| {k} | {v} | {how} |")
-    outputs.write_text(out / "calibration.md", "\n".join(lines) + "\n")
+    outputs.write_text(out / f"{stem}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     print(json.dumps({"objective": objective_value(m), "share": share}))
     return 0

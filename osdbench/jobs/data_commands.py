@@ -117,7 +117,7 @@ def show(cfg) -> int:
             continue
         c = summary_counts(ss)
         w = windows_for(ss, cfg)
-        m = observation_metrics(w)
+        m = observation_metrics(w, skeleton=str(cfg.model.skeleton))
         agree = float(np.mean([np.mean(contact_labels(s.keypoints[:: max(1, int(round(s.fps / 25)))])
                                        == s.contacts[:: max(1, int(round(s.fps / 25)))]) for s in ss]))
         subjects = sorted({str(s.meta["subject"]) for s in ss if "subject" in s.meta})

@@ -63,6 +63,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.ik_feet.stance_height", "number", "a number > 0 (metres)", positive),
     Rule("dataset.ik_feet.stance_speed", "number", "a number > 0 (m/s)", positive),
     Rule("dataset.train_draws", "int", "an integer >= 1", lambda v: v >= 1),
+    Rule("dataset.calibration_every", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
     Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),
     Rule("character.inertia", "choice", "one of authors, shapes", choices=("authors", "shapes")),
