@@ -1,0 +1,160 @@
+"""How many optimizer steps does a row need? Validation metrics of PD-only and OSDCap against optimizer steps,
+one training per row evaluated along the way (issue 28, item 2).
+
+    python tools/learning_curve.py                                  # dataset=cmu, validation split, to 2000 steps
+    python tools/learning_curve.py --steps 0,50,100 --rows "PD (only)" profile=smoke   # a quick look
+
+Each row trains once with the default profile's recipe except its length: ``trainer.max_epochs`` is set so
+the run reaches the last step of ``--steps``, the learning rate warms up over the profile's
+``trainer.warmup_epochs`` and then stays (no milestone decay: a curve of one run, not of runs of each
+length). At every listed step the current weights are rolled over the evaluation split
+(``dataset.evaluate_on=val``: the validation subjects, never the test split) and scored. Writes
+``<out>.csv``, ``<out>.md`` and ``<out>.png``; names the CPU and the thread count. Every figure is from this
+run of this code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import torch
+from lightning.pytorch.callbacks import Callback
+
+ROWS = {
+    "PD (only)": ["filter=none", "dynamics=pd_inertia_bias"],
+    "OSDCap": ["filter=kalmannet", "dynamics=pd_inertia_bias"],
+}
+METRICS = ("mpjpe", "mpjpe_g", "grp", "pck", "gd", "skating")
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+class StepEvaluator(Callback):
+    """At each global step of ``steps`` score the module's system on ``dataset`` (a WindowDataset) and keep the
+    row; stops training after the last one."""
+
+    def __init__(self, steps: list[int], dataset, batch_size: int, from_frame: int, row: str):
+        self.steps, self.dataset, self.row = steps, dataset, row
+        self.batch_size, self.from_frame = batch_size, from_frame
+        self.records: list[dict] = []
+        self.t0 = time.perf_counter()
+
+    def score(self, system, step: int) -> None:
+        from osdbench.training.evaluate import evaluate, summarize
+
+        was_training = system.training
+        df, _ = evaluate(system, self.dataset, batch_size=self.batch_size, from_frame=self.from_frame)
+        system.train(was_training)
+        m = summarize(df)
+        self.records.append({"row": self.row, "step": step, "train_s": round(time.perf_counter() - self.t0, 1),
+                             **{k: round(m[k]["mean"], 2) for k in METRICS if k in m}})
+        print(f"{self.row} step {step}: " + ", ".join(f"{k} {self.records[-1].get(k)}" for k in METRICS),
+              flush=True)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        step = int(trainer.global_step)
+        if step in self.steps and not any(r["step"] == step for r in self.records):
+            self.score(pl_module.system, step)
+        if step >= self.steps[-1]:
+            trainer.should_stop = True
+
+
+def curve(row: str, steps: list[int], overrides: list[str], runs: Path) -> list[dict]:
+    import lightning as L
+
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
+    from osdbench.training.lightning_module import OSDModule
+    from osdbench.training.runner import train
+
+    base = compose(["dataset=cmu", "dataset.evaluate_on=val", *ROWS[row], *overrides])
+    dm = MotionDataModule(base)
+    dm.setup()
+    per_epoch = math.ceil(len(dm.train_set) / int(base.trainer.batch_size))
+    if base.trainer.limit_train_batches is not None and float(base.trainer.limit_train_batches) >= 1:
+        per_epoch = min(per_epoch, int(base.trainer.limit_train_batches))
+    epochs = max(1, math.ceil(steps[-1] / per_epoch))
+    cfg = compose(["dataset=cmu", "dataset.evaluate_on=val", *ROWS[row], *overrides,
+                   f"trainer.max_epochs={epochs}", f"trainer.milestones=[{epochs + 1}]",
+                   f"name=learning_curve/{row.replace(' ', '_').replace('(', '').replace(')', '')}"])
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    module = OSDModule(cfg)
+    ev = StepEvaluator(steps, dm.test_set, int(cfg.trainer.batch_size), int(cfg.eval_from_frame), row)
+    if 0 in steps:
+        ev.score(module.system, 0)
+    out = runs / cfg.name
+    out.mkdir(parents=True, exist_ok=True)
+    for f in (out / "checkpoints").glob("*.ckpt"):
+        f.unlink()  # a curve always trains from the start
+    train(cfg, module, dm, out, progress=False, observers=[ev])
+    last = max(r["step"] for r in ev.records)
+    if last < steps[-1]:  # the data ran out before the last listed step (rounding): score where it stopped
+        ev.score(module.system, last)
+    return ev.records
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", default=",".join(ROWS), help=f"comma-separated, of {', '.join(ROWS)}")
+    ap.add_argument("--steps", default="0,25,50,100,200,400,800,1200,1600,2000")
+    ap.add_argument("--runs-dir", default="runs")
+    ap.add_argument("--out", default="reports/learning_curve")
+    ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    steps = sorted({int(s) for s in a.steps.split(",")})
+    rows = [r.strip() for r in a.rows.split(",") if r.strip()]
+    unknown = [r for r in rows if r not in ROWS]
+    if unknown:
+        print(f"--rows: unknown row(s) {', '.join(unknown)}; known: {', '.join(ROWS)}", file=sys.stderr)
+        return 2
+    from osdbench.plumbing.outputs import markdown_table
+
+    t0 = time.perf_counter()
+    records = [r for row in rows for r in curve(row, steps, list(a.overrides), Path(a.runs_dir))]
+    df = pd.DataFrame(records)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out.with_suffix(".csv"), index=False)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for row, g in df.groupby("row", sort=False):
+        axes[0].plot(g["step"], g["mpjpe"], marker="o", label=row)
+        axes[1].plot(g["step"], g["grp"], marker="o", label=row)
+    for ax, name in zip(axes, ("MPJPE [mm]", "GRP [mm]")):
+        ax.set_xlabel("optimizer steps")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=110)
+    cmd = "python tools/learning_curve.py " + " ".join(sys.argv[1:])
+    lines = ["# Learning curves (measured)", "",
+             f"`{cmd}`: one training per row, scored on the validation split at each listed step; "
+             f"{_cpu()}, 1 torch thread, {time.perf_counter() - t0:.0f} s in all.", "",
+             markdown_table(df), ""]
+    out.with_suffix(".md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
