@@ -251,6 +251,12 @@ def test_curve_plot_and_cost_column_render_from_a_csv(tmp_path):
     assert "cost [µs/frame]" not in (tmp_path / "dropout.md").read_text()  # only where the ablation asks
     md = report.to_markdown(df, "t", cost=True)
     assert "| online | cost [µs/frame] |" in md and "| yes | 12.5 |" in md
+    mixed = df.assign(row=["OSDCap | synthetic -> real"] + rows[1:], dataset=["cmu"] + ["synthetic"] * (len(rows) - 1))
+    md = report.to_markdown(mixed, "t")
+    first = next(line for line in md.splitlines() if line.startswith("| OSDCap"))
+    header = next(line for line in md.splitlines() if line.startswith("| row"))
+    assert first.replace("\\|", "").count("|") == header.count("|")  # the name's pipe stays inside its cell
+    assert "evaluated on `cmu` / `synthetic`" in md
 
 
 @pytest.mark.parametrize("skeleton", ["subject", "average"])

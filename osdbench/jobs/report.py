@@ -121,7 +121,8 @@ def to_markdown(df: pd.DataFrame, title: str, cost: bool = False) -> str:
     lines = [f"### {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     best = {m: _best(df, m) for m in metrics}
     for i, r in df.iterrows():
-        cells = [str(r["row"]) + ("" if r.get("online", True) else " (offline)"), _fmt_params(r["n_params"])]
+        name = str(r["row"]).replace("|", "\\|")  # a pipe in a row's name would split its cell
+        cells = [name + ("" if r.get("online", True) else " (offline)"), _fmt_params(r["n_params"])]
         if cost:
             cells += ["yes" if r.get("online", True) else "no", f"{r['cost_us_per_frame']:.1f}"]
         row_multi = " " in str(r["seeds"])  # a one-seed row has no spread to show
@@ -136,7 +137,10 @@ def to_markdown(df: pd.DataFrame, title: str, cost: bool = False) -> str:
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(df["git_commit"].astype(str)))
     seed_sets = list(dict.fromkeys(df["seeds"].astype(str)))
     seeds = seed_sets[0] if len(seed_sets) == 1 else "per row (" + " / ".join(seed_sets) + ")"
-    lines += ["", f"Ours: dataset `{r0['dataset']}`, profile `{r0['profile']}`, seeds {seeds}, commit(s) "
+    datasets = list(dict.fromkeys(df["dataset"].astype(str)))
+    data = (f"dataset `{datasets[0]}`" if len(datasets) == 1 else
+            "evaluated on " + " / ".join(f"`{d}`" for d in datasets) + " (per row: its name)")
+    lines += ["", f"Ours: {data}, profile `{r0['profile']}`, seeds {seeds}, commit(s) "
               f"{commits}. Mean ± std over seeds where a row has several. In parentheses: the paper's number "
               "(Human3.6M / its dataset), not ours. "
               "Bold: best of ours per column. Accel is mm/frame² (the paper labels it mm/s²)."
