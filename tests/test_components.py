@@ -98,6 +98,10 @@ class _Reads(dict):
         self.seen.add(self.prefix + k)
         return super().__getitem__(k)
 
+    def get(self, k, default=None):
+        self.seen.add(self.prefix + k)
+        return super().get(k, default)
+
 
 def _leaves(d, prefix=""):
     for k, v in d.items():

@@ -107,12 +107,61 @@ def curve(row: str, steps: list[int], overrides: list[str], runs: Path) -> list[
     return ev.records
 
 
+def reference(overrides: list[str]) -> dict:
+    """The observation's metrics on the same evaluation split (the TRACE-like row: nothing trained)."""
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.training.evaluate import evaluate, summarize
+
+    cfg = compose(["dataset=cmu", "dataset.evaluate_on=val", "filter=none", "dynamics=none", *overrides])
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    df, _ = evaluate(OSDSystem.from_config(cfg), dm.test_set, from_frame=int(cfg.eval_from_frame))
+    m = summarize(df)
+    return {"row": "observation (TRACE-like)", "step": 0, "train_s": 0.0,
+            **{k: round(m[k]["mean"], 2) for k in METRICS if k in m}, "windows": len(df)}
+
+
+def write_report(df: pd.DataFrame, ref: dict, out: Path, cmd: str, seconds: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from osdbench.plumbing.outputs import markdown_table
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out.with_suffix(".csv"), index=False)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, metric, name in zip(axes, ("mpjpe", "grp"), ("MPJPE [mm]", "GRP [mm]")):
+        for row, g in df.groupby("row", sort=False):
+            ax.plot(g["step"], g[metric], marker="o", label=row)
+        ax.axhline(ref[metric], color="k", ls="--", lw=1, label=ref["row"])
+        ax.set_xlabel("optimizer steps")
+        ax.set_ylabel(name)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=110)
+    lines = ["# Learning curves (measured)", "",
+             f"`{cmd}`: one training per row, scored on the validation split ({ref['windows']} windows) at each "
+             f"listed step; {_cpu()}, 1 torch thread, {seconds:.0f} s. The observation on the same windows: "
+             + ", ".join(f"{k} {ref[k]}" for k in METRICS) + ".", "",
+             markdown_table(df), ""]
+    out.with_suffix(".md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", default=",".join(ROWS), help=f"comma-separated, of {', '.join(ROWS)}")
     ap.add_argument("--steps", default="0,25,50,100,200,400,800,1200,1600,2000")
     ap.add_argument("--runs-dir", default="runs")
     ap.add_argument("--out", default="reports/learning_curve")
+    ap.add_argument("--from-csv", nargs="+", default=None, metavar="CSV",
+                    help="no training: merge curves measured by earlier runs (rows side by side in processes)")
     ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")
     a = ap.parse_args()
     torch.set_num_threads(1)
@@ -122,37 +171,15 @@ def main() -> int:
     if unknown:
         print(f"--rows: unknown row(s) {', '.join(unknown)}; known: {', '.join(ROWS)}", file=sys.stderr)
         return 2
-    from osdbench.plumbing.outputs import markdown_table
-
     t0 = time.perf_counter()
-    records = [r for row in rows for r in curve(row, steps, list(a.overrides), Path(a.runs_dir))]
-    df = pd.DataFrame(records)
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out.with_suffix(".csv"), index=False)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for row, g in df.groupby("row", sort=False):
-        axes[0].plot(g["step"], g["mpjpe"], marker="o", label=row)
-        axes[1].plot(g["step"], g["grp"], marker="o", label=row)
-    for ax, name in zip(axes, ("MPJPE [mm]", "GRP [mm]")):
-        ax.set_xlabel("optimizer steps")
-        ax.set_ylabel(name)
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(out.with_suffix(".png"), dpi=110)
+    if a.from_csv:
+        df = pd.concat([pd.read_csv(p) for p in a.from_csv], ignore_index=True)
+        seconds = float(df.groupby("row")["train_s"].max().max())  # the longest of the side-by-side runs
+    else:
+        df = pd.DataFrame([r for row in rows for r in curve(row, steps, list(a.overrides), Path(a.runs_dir))])
+        seconds = time.perf_counter() - t0
     cmd = "python tools/learning_curve.py " + " ".join(sys.argv[1:])
-    lines = ["# Learning curves (measured)", "",
-             f"`{cmd}`: one training per row, scored on the validation split at each listed step; "
-             f"{_cpu()}, 1 torch thread, {time.perf_counter() - t0:.0f} s in all.", "",
-             markdown_table(df), ""]
-    out.with_suffix(".md").write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_report(df, reference(list(a.overrides)), Path(a.out), cmd, seconds)
     return 0
 
 

@@ -322,7 +322,6 @@ def cmu(cfg) -> list[Sequence]:
     from omegaconf import OmegaConf
 
     from . import observation as obs_model
-    from .datasets import scored_skeleton
 
     path = asset_path()
     if not path.exists():
@@ -332,7 +331,7 @@ def cmu(cfg) -> list[Sequence]:
     seqs = load_asset(path)
     splits = _splits(seqs, cfg.dataset)
     draws = int(cfg.dataset.train_draws)
-    subject = scored_skeleton(cfg) == "subject"
+    subject = obs_model.scored_skeleton(cfg) == "subject"
     rng = np.random.default_rng(int(cfg.dataset.seed))
     out = []
     for s, split in zip(seqs, splits):

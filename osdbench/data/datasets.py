@@ -29,19 +29,13 @@ def config_hash(*nodes) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
-def scored_skeleton(cfg) -> str:
-    """``model.skeleton`` (subject | average): the bones the poses are scored with, which the observation model
-    snaps the feet on (``average`` for configs written before the key existed)."""
-    return str(OmegaConf.select(cfg, "model.skeleton", default="average"))
-
-
 def cache_path(cfg) -> Path:
     """The cache of a built dataset: keyed by its config, the observation model, the scored skeleton and, for a
     dataset built from a shipped file (``builder.source_digest``), that file's content (a regenerated asset is
     rebuilt)."""
     digest = getattr(DATASETS.get(cfg.dataset.name), "source_digest", None)
     extra = [{"source": digest()}] if digest is not None else []
-    extra.append({"scored_skeleton": scored_skeleton(cfg)})
+    extra.append({"scored_skeleton": obs_model.scored_skeleton(cfg)})
     return Path(cfg.cache_dir) / f"{cfg.dataset.name}-{config_hash(cfg.dataset, cfg.observation, *extra)}.npz"
 
 
@@ -52,7 +46,7 @@ def synthetic(cfg) -> list[Sequence]:
     obs_cfg = OmegaConf.to_container(cfg.observation, resolve=True)
     test_subjects = set(int(s) for s in cfg.dataset.test_subjects)
 
-    subject = scored_skeleton(cfg) == "subject"
+    subject = obs_model.scored_skeleton(cfg) == "subject"
 
     def observe(q, kp, rng, skeleton, fps):
         q_hat, cam = obs_model.observe(q, rng, fps, obs_cfg, keypoints=kp, bone_scale=skeleton.overall_scale(),

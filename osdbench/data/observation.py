@@ -66,6 +66,13 @@ SYSTEMATIC_DEFAULTS = {"definition_offset": 0.0, "definition_seed": 0, "mean_pos
                        "depth_pose_error": 0.0, "foot_snap": 0.0, "dropout_rate": 0.0, "dropout_burst": 5}
 
 
+def scored_skeleton(cfg) -> str:
+    """``model.skeleton`` of a root config (subject | average): the bones the poses are scored with, which the
+    observation model snaps the feet on (``average`` for configs written before the key existed)."""
+    model = cfg.get("model") or {}
+    return str(model.get("skeleton", "average"))
+
+
 def mean_pose() -> np.ndarray:
     """(20, 3) joint angles of the mean pose the estimator regresses toward: standing, arms hanging
     (shoulders lowered 1.35 rad, elbows flexed 0.25 rad, as the synthetic motions' relaxed arms)."""

@@ -132,10 +132,9 @@ def calibration_clips(cfg):
 def score_observation(cfg, clips, ocfg: dict) -> dict[str, float]:
     from osdbench.data import observation as obs_model
     from osdbench.data.datamodule import windows_for
-    from osdbench.data.datasets import scored_skeleton
     from osdbench.data.schema import Sequence, bone_offsets
 
-    skeleton = scored_skeleton(cfg)
+    skeleton = obs_model.scored_skeleton(cfg)
     seqs = []
     for s, scale, seed in clips:
         q_hat, _ = obs_model.observe(s.q, np.random.default_rng(seed), s.fps, ocfg, keypoints=s.keypoints,
