@@ -39,6 +39,39 @@ def test_double_support_removes_c_times_the_summed_probabilities():
     assert torch.isclose(model.force(_jacobian(), one, force)[0, 2], torch.tensor(11.0, dtype=torch.float64))
 
 
+def test_authors_jacobian_pushes_the_root_with_the_foot_force_and_keeps_the_other_rows():
+    """``jacobian: authors``: the root-translation rows are the identity whatever the head predicts there;
+    the root-rotation and joint rows are the head's."""
+    model = ContactModel(jacobian="authors", grf_compensation=0.15, compensate_double_support=False)
+    predicted = torch.randn(1, 2, state.QD_DIM, 3, dtype=torch.float64)
+    jac = model.jacobians(None, None, predicted)
+    assert torch.equal(jac[0, :, :3], torch.eye(3, dtype=torch.float64).expand(2, 3, 3))
+    assert torch.equal(jac[:, :, 3:], predicted[:, :, 3:])
+    force = torch.tensor([[[1.0, 2.0, 10.0], [0.0, 0.0, 0.0]]], dtype=torch.float64)
+    lam = model.force(jac, torch.tensor([[1.0, 0.0]], dtype=torch.float64), force)
+    assert torch.allclose(lam[0, :3], force[0, 0])   # the left foot's force on the root, as a force
+    # on the other rows: J_left^T f, the head's rows times the force (hand-worked as a matrix product)
+    assert torch.allclose(lam[0, 3:], predicted[0, 0, 3:] @ force[0, 0])
+
+
+@pytest.mark.parametrize(("jacobian", "turns_the_root"), [("authors", False), ("predicted", True)])
+def test_untrained_contact_forces_turn_the_root_only_from_the_rest_pose_start(jacobian, turns_the_root):
+    """Untrained, the authors' Jacobian head starts near zero: the feet's forces support the root without a
+    torque on it; ``predicted`` starts at the rest pose's Jacobians, whose lever arms turn it."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.jacobian={jacobian}"]))
+    q = state.identity_q(1)
+    jac = system.dynamics.contacts.jacobians(system.dynamics.character, q,
+                                             system.net.jacobian_head.bias.detach().view(1, 2, state.QD_DIM, 3))
+    force = torch.tensor([[[0.0, 0.0, 9.81], [0.0, 0.0, 0.0]]])      # the left foot alone carries the body
+    lam = system.dynamics.contacts.force(jac, torch.tensor([[1.0, 0.0]]), force)
+    assert torch.isclose(lam[0, 2], torch.tensor(9.81))
+    torque = lam[0, state.QD_ROOT_ANG].abs().max()
+    assert (torque > 0.5) if turns_the_root else (torque < 1e-6), torque
+
+
 @pytest.mark.parametrize("rule", ["fixed", "reevaluate"])
 def test_one_sub_step_is_one_explicit_euler_step_whatever_the_rule(rule):
     dyn = components.dynamics("pd", "dynamics.control.joint_control=prescribed")

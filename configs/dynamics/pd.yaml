@@ -16,7 +16,9 @@ gains:                           # PD gains = ceiling * sigmoid(x / T), per grou
   temperature: 1.0
   learnable: true                # the ceilings are trained (authors)
 contacts:
-  jacobian: predicted            # predicted (paper: OSDNet's head) | pinocchio (exact foot Jacobians)
+  jacobian: authors              # authors: root-translation rows the identity, the other 63 from OSDNet's head
+                                 # starting near zero | predicted: all 66 from the head starting at the rest
+                                 # pose's Jacobians (ours before issue 28) | pinocchio: exact, at the pose
   grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors' law only)
 integration:
   substeps: 2                    # the authors' two half-steps (dt/2)

@@ -36,8 +36,9 @@ class OSDNet(nn.Module):
     def __init__(self, state_dim: int, hidden: int, n_layers: int, feed_mass_matrix: bool, inertia_bias: bool,
                  inertia_bias_scale: float, total_mass: float, rest_jacobian: torch.Tensor | None):
         """state_dim: length of the state vector (``features.state_vector_dim``);
-        rest_jacobian: (2, 66, 3) transposed foot Jacobians at the rest pose, to initialise the
-        Jacobian head's bias (so initial contact forces act on the root as forces should)."""
+        rest_jacobian: (2, 66, 3) transposed foot Jacobians at the rest pose to start the Jacobian head's
+        bias at (``dynamics.contacts.jacobian: predicted``), or None: the bias starts at zero (``authors``:
+        the root-translation rows are the identity outside the head, ``contacts.py``)."""
         super().__init__()
         self.feed_mass_matrix = feed_mass_matrix
         n_in = state_dim + (state.QD_DIM**2 if feed_mass_matrix else 0)

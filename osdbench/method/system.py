@@ -145,8 +145,9 @@ class OSDSystem(nn.Module):
     def _build_body_model(self, model: dict, state_dim: int) -> None:
         """OSDNet, the complementary low-pass and the training noise of the rows that simulate."""
         dyn = self.dynamics
-        rest = state.identity_q(1, dtype=torch.float64)
-        rest_j = foot_jacobians(dyn.character, rest)[0].float()
+        # the Jacobian head starts at the rest pose's Jacobians (jacobian: predicted) or near zero
+        rest_j = (foot_jacobians(dyn.character, state.identity_q(1, dtype=torch.float64))[0].float()
+                  if dyn.contacts.starts_at_rest_pose else None)
         self.net = OSDNet(state_dim, hidden=int(model["hidden"]), n_layers=int(model["n_layers"]),
                           feed_mass_matrix=bool(model["feed_mass_matrix"]), inertia_bias=dyn.inertia_bias,
                           inertia_bias_scale=float(model["inertia_bias_scale"]),

@@ -1,8 +1,16 @@
 """Contact forces (paper eq. 8): ``lam = sum_c J_c^T rho_c f_c`` over the two feet.
 
-Configured by ``dynamics.contacts``: where the Jacobians come from (``jacobian: predicted``, OSDNet's head
-as in the paper, or ``pinocchio``, the exact foot-point Jacobians) and the authors' learnable
-double-support compensation (``grf_compensation``), which only the authors' force law applies.
+Configured by ``dynamics.contacts``: where the Jacobians come from (``jacobian``, below) and the authors'
+learnable double-support compensation (``grf_compensation``), which only the authors' force law applies.
+
+``jacobian``:
+
+* ``authors`` -- the root-translation rows are the identity (a foot force pushes the root as a force) and
+  the root-rotation and joint rows (63 of 66) come from OSDNet's head, starting near zero (the authors'
+  ``common/networks.py``): untrained, the ground supports the body without torques on it;
+* ``predicted`` -- all 66 rows from the head, starting at the rest pose's exact Jacobians (ours before
+  issue 28: untrained, the feet's forces also turn the root and the legs as at the rest pose);
+* ``pinocchio`` -- the exact foot-point Jacobians at the current pose.
 """
 
 from __future__ import annotations
@@ -23,9 +31,18 @@ class ContactModel(nn.Module):
         self.grf_compensation = nn.Parameter(torch.tensor(float(grf_compensation)),
                                              requires_grad=self.compensate_double_support)
 
+    @property
+    def starts_at_rest_pose(self) -> bool:
+        """The head's bias starts at the rest pose's Jacobians (``predicted``), else near zero."""
+        return self.jacobian == "predicted"
+
     def jacobians(self, character: Character, q: torch.Tensor, predicted: torch.Tensor) -> torch.Tensor:
-        """(B, 2, 66, 3) transposed linear foot Jacobians: the network's ``predicted`` ones, or Pinocchio's
-        at the middle point of each foot."""
+        """(B, 2, 66, 3) transposed linear foot Jacobians from the network's ``predicted`` (B, 2, 66, 3):
+        those with the root-translation rows set to the identity (``authors``), those as they are
+        (``predicted``), or Pinocchio's at the middle point of each foot (``pinocchio``)."""
+        if self.jacobian == "authors":
+            eye = torch.eye(3, dtype=predicted.dtype, device=predicted.device)
+            return torch.cat([eye.expand(*predicted.shape[:2], 3, 3), predicted[:, :, 3:]], 2)
         if self.jacobian == "predicted":
             return predicted
         return foot_jacobians(character, q)
