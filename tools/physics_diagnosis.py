@@ -15,6 +15,11 @@ package changes), recording per step:
 * how close the gains sit to their ceilings (kp / ceiling, per group).
 
 Writes ``<out>.md``, ``<out>.csv`` and ``<out>_root.png``. Every figure is from this run of this code.
+
+``--trained "PD (only)=RUN,OSDCap=RUN" --overrides dataset=cmu,dataset.evaluate_on=val`` asks of trained
+weights (a run directory, or a Lightning checkpoint of the row built with the overrides) what holds the body
+up: the root's vertical acceleration split into the physical part (M + eps I)^-1 F and the learned inertia
+bias's part M^b F (eq. 9), and the same rollout with M^b removed. Writes ``<out>_support.md`` / ``.csv``.
 """
 
 from __future__ import annotations
@@ -76,6 +81,7 @@ VARIANTS = {
     "M^-1 without root-joint coupling": ([], _minv_without_root_joint_coupling),
     "no inertia-bias head (pd)": (["dynamics=pd"], None),
     "Pinocchio foot Jacobians": (["dynamics.contacts.jacobian=pinocchio"], None),
+    "Jacobian head from the rest pose (predicted)": (["dynamics.contacts.jacobian=predicted"], None),
     "sub-step error fixed": (["dynamics.integration.substep_error=fixed"], None),
     "prescribed law, kp 900, kd 60": (PRESCRIBED, None),
 }
@@ -134,6 +140,88 @@ class Probe:
         law.clamp, contacts.force, gains.forward, dyn.velocity_update = clamp_probe, force_probe, gains_probe, vel_probe
 
 
+class SupportProbe:
+    """What accelerates the root vertically, per sub-step (the authors' force law): the physical part
+    (M + eps I)^-1 F and the inertia bias's part M^b F of qdd_z, with F = clamp(m (a + lam) - h).
+    ``without_bias``: the law applies (M + eps I)^-1 alone (M^b removed from the rollout)."""
+
+    def __init__(self, system, without_bias: bool = False):
+        from osdbench.simulators.force_laws import AuthorsLaw, matvec
+
+        law = system.dynamics.law
+        if not isinstance(law, AuthorsLaw):
+            raise SystemExit("--trained reads the authors' force law (dynamics.control.joint_control=authors)")
+        self.records: list[torch.Tensor] = []
+        inverse, parts = law.inverse_inertia, {}
+
+        def inverse_probe(m, m_bias, m_inv=None):
+            plain = inverse(m, None, m_inv)
+            parts["plain"], parts["bias"] = plain, m_bias
+            return plain if without_bias or m_bias is None else plain + m_bias
+
+        def acceleration_probe(err, qd, kp, kd, m, h, lam, m_bias, m_inv=None):
+            f = law.clamp(law.total_mass * (kp * err - kd * qd + lam) - h)
+            physical = matvec(parts["plain"], f)[:, 2]
+            applied = parts["bias"] is not None and not without_bias
+            bias = matvec(parts["bias"], f)[:, 2] if applied else torch.zeros_like(physical)
+            self.records.append(torch.stack([physical, bias, f[:, 2]], -1).detach())
+            return matvec(m_inv, f)
+
+        law.inverse_inertia, law.acceleration = inverse_probe, acceleration_probe
+
+
+def _checkpoint_system(row: str, checkpoint: str, data: list[str]):
+    """A run directory's trained system (its own config), or the row's system (``data`` overrides) with the
+    weights of a Lightning checkpoint file (``state_dict`` keys ``system.*``)."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.training.runner import load_system
+
+    if Path(checkpoint).is_dir():
+        return load_system(checkpoint)
+    key = next((k for k in ROWS if row.startswith(k)), None)  # "PD (only), 800 steps" -> the PD (only) row
+    if key is None:
+        raise SystemExit(f"--trained {row}={checkpoint}: a checkpoint file's label starts with a row: {list(ROWS)}")
+    system = OSDSystem.from_config(compose([*data, *ROWS[key]]))
+    sd = torch.load(checkpoint, map_location="cpu", weights_only=False)["state_dict"]
+    system.load_state_dict({k.split(".", 1)[1]: v for k, v in sd.items() if k.startswith("system.")})
+    return system.eval()
+
+
+def support(system, tens, n_windows: int, without_bias: bool) -> dict:
+    """Rollout with :class:`SupportProbe`: MPJPE, the root height error at the window's end, the vertical
+    contact force over body weight and the root's vertical acceleration by part (m/s^2, means)."""
+    from osdbench.core import metrics
+
+    probe = SupportProbe(system, without_bias)
+    lam_probe = Probe(system)
+    subject = tens["bone_log_scale"][:n_windows] if "bone_log_scale" in tens else None  # the scored bones
+    with torch.no_grad():
+        out = system.rollout(tens["observation"][:n_windows], None, subject)
+        pred = system.keypoints(out["q"].float(), subject)
+    rec = torch.cat(probe.records)
+    lam = torch.stack(lam_probe.records["lam"], 1).numpy()
+    in_contact = tens["contacts"][:n_windows, 1:].numpy().max(-1) > 0.5
+    dz = out["q"][:, -1, 2] - tens["q"][:n_windows, -1, 2].to(out["q"])
+    return {"mpjpe_mm": float(metrics.mpjpe(pred[:, 1:], tens["keypoints"][:n_windows, 1:]).mean()),
+            "height_err_mm@end": float(dz.mean() * 1000),
+            "vertical_force/weight in contact": float((lam / 9.81)[in_contact].mean()),
+            "root qdd_z physical (M^-1 F)": float(rec[:, 0].mean()),
+            "root qdd_z inertia bias (M^b F)": float(rec[:, 1].mean()),
+            "root F_z / (m g)": float(rec[:, 2].mean() / (9.81 * system.dynamics.total_mass))}
+
+
+def _trained_support(specs: str, data: list[str], tens, n_windows: int) -> pd.DataFrame:
+    rows = []
+    for spec in specs.split(","):
+        row, checkpoint = spec.split("=", 1)
+        for without_bias in (False, True):
+            summary = support(_checkpoint_system(row, checkpoint, data), tens, n_windows, without_bias)
+            rows.append({"row": row, "M^b": "removed" if without_bias else "as trained", **summary})
+            print(f"{row}, M^b {rows[-1]['M^b']}: MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
+    return pd.DataFrame(rows)
+
+
 def _system(row: str, overrides: list[str], epochs: int, runs: Path):
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
@@ -157,13 +245,19 @@ def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
     probe = Probe(system) if simulates else None
     obs = tens["observation"][:n_windows]
     valid = tens["valid"][:n_windows] if "valid" in tens else None
+    subject = tens["bone_log_scale"][:n_windows] if "bone_log_scale" in tens else None  # the scored bones
     with torch.no_grad():
-        out = system.rollout(obs, valid)
-        pred = system.fk(out["q"].float())
+        out = system.rollout(obs, valid, subject)
+        pred = system.keypoints(out["q"].float(), subject)
     q, q_gt = out["q"].numpy(), tens["q"][:n_windows].numpy()
     contacts = tens["contacts"][:n_windows].numpy()  # (B, T, 2)
     dz = q[..., 2] - q_gt[..., 2]  # root height error (B, T), m
     dxy = np.linalg.norm(q[..., :2] - q_gt[..., :2], axis=-1)
+    from osdbench.core import state
+
+    qt, qg = torch.from_numpy(q), torch.from_numpy(q_gt).to(torch.from_numpy(q).dtype)
+    rot_err = state.quat_log(state.quat_mul(state.root_quat(qt), state.quat_conjugate(state.root_quat(qg))))
+    rot_err = rot_err.norm(dim=-1).numpy()  # (B, T) angle of the root rotation's error, rad
     gt_kp = tens["keypoints"][:n_windows]
     per_frame = metrics.joint_errors(pred, gt_kp, "root").mean(-1).numpy() * 1000  # (B, T) root-relative mm
     mpjpe = float(metrics.mpjpe(pred[:, 1:], gt_kp[:, 1:]).mean())
@@ -173,6 +267,7 @@ def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
         **{f"mpjpe_mm@{t}": float(per_frame[:, t].mean()) for t in (1, 5, 10, t_end)},
         **{f"height_err_mm@{t}": float(dz[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
         **{f"horizontal_err_mm@{t}": float(dxy[:, t].mean() * 1000) for t in (1, 5, 10, t_end)},
+        **{f"root_rotation_err_rad@{t}": float(rot_err[:, t].mean()) for t in (1, 5, 10, t_end)},
         "windows_end_20cm_low_%": float((dz[:, -1] < -0.2).mean() * 100),
     }
     curves = {"height_err_mm": dz.mean(0) * 1000, "horizontal_err_mm": dxy.mean(0) * 1000,
@@ -209,26 +304,33 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", default="runs/physics_diagnosis")
     ap.add_argument("--out", default="reports/physics_diagnosis")
     ap.add_argument("--variants", action="store_true", help="also the untrained PD-only variants (VARIANTS)")
+    ap.add_argument("--trained", default=None,
+                    help='"LABEL=RUN_DIR or ROW=CHECKPOINT,...": what holds trained weights up')
+    ap.add_argument("--overrides", default="", help="comma-separated config overrides for the data and the "
+                    "rows, e.g. dataset=cmu,dataset.evaluate_on=val (default: the default data's test split)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     from osdbench.data.datamodule import MotionDataModule
     from osdbench.plumbing.config import compose
     from osdbench.training.runner import code_version
 
-    dm = MotionDataModule(compose([]))
+    data = [o for o in a.overrides.split(",") if o]
+    dm = MotionDataModule(compose(data))
     dm.setup()
     tens = dm.test_set.tensors
+    if a.trained:
+        return _write_support(_trained_support(a.trained, data, tens, a.windows), Path(a.out), argv, a.windows)
     records, curves = [], {}
     for row in a.rows.split(","):
         for e in [int(x) for x in a.epochs.split(",")]:
             if row.startswith("TRACE") and e > 0:
                 continue  # nothing to train
-            system, train_s = _system(row, ROWS[row], e, Path(a.runs))
+            system, train_s = _system(row, [*data, *ROWS[row]], e, Path(a.runs))
             summary, c = diagnose(system, tens, a.windows)
             records.append({"row": row, "epochs": e, "train_s": round(train_s, 1), **summary})
             curves[(row, e)] = c
             print(f"{row} after {e} epoch(s): MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
-    variant_rows = _variants(tens, a.windows) if a.variants else []
+    variant_rows = _variants(tens, a.windows, data) if a.variants else []
     df = pd.DataFrame(records)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -237,7 +339,8 @@ def main(argv=None) -> int:
     cpu = platform.processor() or platform.machine()
     command = " ".join(["python tools/physics_diagnosis.py", *(argv if argv is not None else sys.argv[1:])])
     head = (f"# Physics diagnosis (measured)\n\n`{command}` at code "
-            f"`{code_version()}`, default profile, synthetic default data, the first {a.windows} test windows, "
+            f"`{code_version()}`, default profile, {', '.join(data) or 'the default data'}, the first {a.windows} "
+            "evaluation windows, "
             f"1 torch thread ({cpu}).\n\n")
     from osdbench.plumbing.outputs import markdown_table
 
@@ -248,7 +351,8 @@ def main(argv=None) -> int:
     if variant_rows:
         vdf = pd.DataFrame(variant_rows)
         vdf.to_csv(out.parent / f"{out.name}_variants.csv", index=False)
-        keep = ["variant", "mpjpe_mm", "mpjpe_mm@5", "mpjpe_mm@49", "height_err_mm@49", "at_clamp_%/joints",
+        keep = ["variant", "mpjpe_mm", "mpjpe_mm@5", "mpjpe_mm@49", "root_rotation_err_rad@5", "height_err_mm@49",
+                "at_clamp_%/joints",
                 "pd_err/joints", "omega*h median/joints", "damping ratio median/joints"]
         text += ("\n## Untrained PD-only, one suspect removed at a time\n\n"
                  + markdown_table(vdf[[k for k in keep if k in vdf.columns]]) + "\n")
@@ -257,7 +361,24 @@ def main(argv=None) -> int:
     return 0
 
 
-def _variants(tens, n_windows: int) -> list[dict]:
+def _write_support(df: pd.DataFrame, out: Path, argv, n_windows: int) -> int:
+    from osdbench.plumbing.outputs import markdown_table
+    from osdbench.training.runner import code_version
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = out.parent / f"{out.name}_support"
+    df.to_csv(path.with_suffix(".csv"), index=False)
+    command = " ".join(["python tools/physics_diagnosis.py", *(argv if argv is not None else sys.argv[1:])])
+    path.with_suffix(".md").write_text(
+        f"# What holds trained weights up (measured)\n\n`{command}` at code `{code_version()}`, the first "
+        f"{n_windows} evaluation windows, 1 torch thread ({platform.processor() or platform.machine()}). "
+        "Root vertical acceleration in m/s^2 (means over sub-steps); F_z the net generalized force on the "
+        "root's height over body weight (-1: free fall).\n\n" + markdown_table(df) + "\n")
+    print(f"wrote {path.with_suffix('.md')}")
+    return 0
+
+
+def _variants(tens, n_windows: int, data: list[str]) -> list[dict]:
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
     from osdbench.simulators.priors import RigidBodyPriors
@@ -267,7 +388,7 @@ def _variants(tens, n_windows: int) -> list[dict]:
         RigidBodyPriors.step = patch(step) if patch else step
         try:
             torch.manual_seed(0)
-            system = OSDSystem.from_config(compose([*ROWS["PD (only)"], *overrides])).eval()
+            system = OSDSystem.from_config(compose([*data, *ROWS["PD (only)"], *overrides])).eval()
             summary, _ = diagnose(system, tens, n_windows)
         finally:
             RigidBodyPriors.step = step
