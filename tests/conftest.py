@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -53,3 +56,28 @@ def smoke_windows(smoke_cache):
 
 #: columns of an ablation CSV that are wall times (they differ between otherwise identical runs)
 TIMING_COLUMNS = ["train_time_s", "cost_us_per_frame"]
+
+
+# a tiny but complete sweep: smoke profile, short windows, two training batches
+TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
+
+
+def _cli(*args, env=None):
+    return [sys.executable, "-m", "osdbench.cli", *args]
+
+
+def _sweep_args(tmp, extra=(), cache=None):
+    """The tiny sweep's command line, writing under ``tmp``; ``cache``: a dataset cache to read (default
+    ``tmp/cache``)."""
+    return ["sweep", "ablation=ckf_ratios", *TINY, f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports",
+            f"cache_dir={cache or f'{tmp}/cache'}", "--no-progress", *extra]
+
+
+@pytest.fixture(scope="session")
+def uninterrupted(tmp_path_factory):
+    """The tiny ckf_ratios sweep run once, start to end, by two worker processes sharing the study (the
+    reference of the resume and scale-out tests)."""
+    tmp = tmp_path_factory.mktemp("sweep_full")
+    out = subprocess.run(_cli(*_sweep_args(tmp, ["n_workers=2"])), capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return tmp

@@ -1,7 +1,9 @@
 """CMU clips: the AMP reader on a fixture the test writes, a shared Hahne clip, the shipped retargeted asset,
 its manifest and licences, and the subject splits."""
 
+import copy
 import csv
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +98,28 @@ def test_shipped_asset_manifest_and_licences():
         assert (path.parent / lic).exists()
 
 
-def test_subject_splits_are_disjoint_and_validation_leaves_the_test_split_out():
+_LOAD_ASSET = cmu.load_asset
+
+
+@functools.lru_cache(maxsize=1)
+def _shortest_clip_per_subject() -> tuple:
+    """The shipped asset cut to each subject's shortest clip: the split logic meets every subject, and a
+    build takes a fraction of the full asset's observation draws."""
+    best: dict = {}
+    for s in _LOAD_ASSET(cmu.asset_path()):
+        u = s.meta["subject"]
+        if u not in best or s.n_frames < best[u].n_frames:
+            best[u] = s
+    return tuple(best.values())
+
+
+@pytest.fixture
+def one_clip_per_subject(monkeypatch):
+    """``cmu.cmu`` reads :func:`_shortest_clip_per_subject` (fresh copies: a build writes into its clips)."""
+    monkeypatch.setattr(cmu, "load_asset", lambda path: copy.deepcopy(list(_shortest_clip_per_subject())))
+
+
+def test_subject_splits_are_disjoint_and_validation_leaves_the_test_split_out(one_clip_per_subject):
     seqs = cmu.cmu(compose(["dataset=cmu"]))
     by_split: dict[str, set] = {}
     for s in seqs:
@@ -118,8 +141,8 @@ def test_subject_splits_are_disjoint_and_validation_leaves_the_test_split_out():
         cmu.cmu(compose(["dataset=cmu", "dataset.test_subjects=[999]"]))
 
 
-def test_held_out_clips_override_the_subject_split_with_train_draws():
-    names = [s.meta["name"] for s in cmu.load_asset(cmu.asset_path())]
+def test_held_out_clips_override_the_subject_split_with_train_draws(one_clip_per_subject):
+    names = [s.meta["name"] for s in _shortest_clip_per_subject()]
     # quoted: Hydra reads 131_01 as the integer 13101
     held = cmu.cmu(compose(["dataset=cmu", f"dataset.test_clips=['{names[0]}']", "dataset.train_draws=2"]))
     assert [s.meta["name"] for s in held if s.meta["split"] == "test"] == [names[0]]
@@ -131,12 +154,15 @@ def test_held_out_clips_override_the_subject_split_with_train_draws():
         cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_99]"]))
 
 
-def test_cmu_dataset_windows(tmp_path):
+def test_cmu_dataset_windows(tmp_path, one_clip_per_subject):
     from osdbench.data.datamodule import MotionDataModule
 
     dm = MotionDataModule(compose(["dataset=cmu", "profile=smoke", f"cache_dir={tmp_path}"]))
     dm.setup()
-    assert len(dm.train_set) > 10 and len(dm.test_set) > 10
+    for ds in (dm.train_set, dm.test_set):
+        t = ds.tensors
+        assert len(ds) > 0 and t["observation"].shape[1:] == (int(dm.cfg.dataset.window), 67)
+        assert t["bone_log_scale"].shape == (len(ds), 26) and t["bone_log_scale"].abs().sum() > 0
 
 
 def test_dataset_cache_is_keyed_by_the_asset_content(monkeypatch):

@@ -222,7 +222,7 @@ def test_ground_truth_feet_on_the_floor_after_ik(tmp_path, name):
     and the contact labels agree with the true ones (the paper's rule on the true feet) >= 95 %.
     Without the foot terms the fit fails the floor check (the test can fail)."""
     fps = 50.0 if name == "fit3d" else 90.0
-    kp, stance = rf.planted_walk(fps, 4.0, speed=1.2)
+    kp, stance = rf.planted_walk(fps, 2.2, speed=1.2)  # two gait cycles and a bit: two stances per foot
     if name == "fit3d":
         rf.write_fit3d(tmp_path / "train", rf.standing_q(kp), kp, extra_video_frames=0)
         args = ["dataset=fit3d", f"dataset.root={tmp_path / 'train'}", "dataset.test_subjects=[s09]",

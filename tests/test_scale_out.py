@@ -13,9 +13,8 @@ import pytest
 from optuna.trial import TrialState
 
 from osdbench.plumbing.config import compose
-from test_sweep import TINY, _cli, _sweep_args, uninterrupted  # noqa: F401  (the module fixture)
 
-from .conftest import TIMING_COLUMNS
+from .conftest import TIMING_COLUMNS, TINY, _cli, _sweep_args
 
 
 def _grid_points(url: str) -> list[tuple[int, int]]:
@@ -52,8 +51,9 @@ def postgres_url(tmp_path):
     server.cleanup()
 
 
+@pytest.mark.slow  # ~55 s: a PostgreSQL server and two sweeps (the sqlite kill -9 resume runs by default)
 def test_two_sweep_processes_share_a_postgresql_study_through_a_kill_9(tmp_path, postgres_url,
-                                                                       uninterrupted):  # noqa: F811
+                                                                       uninterrupted):
     """Two `osdbench sweep` processes against one PostgreSQL database, as two machines would; one is killed
     with -9 mid-trial and restarted. Every grid point completes exactly once; the table equals SQLite's."""
     args = _sweep_args(tmp_path, [f"storage='{postgres_url}'", "n_workers=1"])
@@ -119,7 +119,8 @@ def test_missing_postgres_driver_is_one_line(monkeypatch):
 
 
 # ---- 3: submitit ------------------------------------------------------------------------------------------------
-def test_local_submitit_jobs_complete_one_grid(tmp_path, uninterrupted):  # noqa: F811
+@pytest.mark.slow  # ~70 s: two submitit jobs run the whole grid (the launcher's parameters are tested by default)
+def test_local_submitit_jobs_complete_one_grid(tmp_path, uninterrupted):
     pytest.importorskip("submitit")
     out = subprocess.run(_cli(*_sweep_args(tmp_path, ["launcher=local", "launcher.workers=2"])),
                          capture_output=True, text=True, timeout=900, env={**os.environ, "OMP_NUM_THREADS": "1"})

@@ -3,7 +3,6 @@
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -13,19 +12,7 @@ import pandas as pd
 import pytest
 from optuna.trial import TrialState
 
-from tests.conftest import TIMING_COLUMNS
-
-# a tiny but complete sweep: smoke profile, short windows, two training batches
-TINY = ["profile=smoke", "dataset.window=20", "dataset.stride=20", "trainer.limit_train_batches=2"]
-
-
-def _cli(*args, env=None):
-    return [sys.executable, "-m", "osdbench.cli", *args]
-
-
-def _sweep_args(tmp, extra=()):
-    return ["sweep", "ablation=ckf_ratios", *TINY, f"runs_dir={tmp}/runs", f"reports_dir={tmp}/reports",
-            f"cache_dir={tmp}/cache", "--no-progress", *extra]
+from tests.conftest import TIMING_COLUMNS, TINY, _cli, _sweep_args
 
 
 def _completed(tmp) -> list[tuple[int, int]]:
@@ -37,14 +24,6 @@ def _completed(tmp) -> list[tuple[int, int]]:
         return []
     study = optuna.load_study(study_name=names[0], storage=url)
     return [(t.params["row"], t.params["seed"]) for t in study.get_trials(states=(TrialState.COMPLETE,))]
-
-
-@pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("sweep_full")
-    out = subprocess.run(_cli(*_sweep_args(tmp)), capture_output=True, text=True, timeout=900)
-    assert out.returncode == 0, out.stdout + out.stderr
-    return tmp
 
 
 def test_sweep_writes_table_4(uninterrupted):
@@ -97,7 +76,8 @@ def test_report_renders(uninterrupted):
 
 
 def test_sweep_resumes_after_kill_9(tmp_path, uninterrupted):
-    proc = subprocess.Popen(_cli(*_sweep_args(tmp_path)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    args = _sweep_args(tmp_path, cache=uninterrupted / "cache")  # the dataset built once, by the reference
+    proc = subprocess.Popen(_cli(*args), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     deadline = time.time() + 600
     def poll():
@@ -113,7 +93,7 @@ def test_sweep_resumes_after_kill_9(tmp_path, uninterrupted):
     proc.wait()
     before = _completed(tmp_path)
     assert 3 <= len(before) < 8
-    out = subprocess.run(_cli(*_sweep_args(tmp_path)), capture_output=True, text=True, timeout=900)
+    out = subprocess.run(_cli(*args), capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stdout + out.stderr
     after = _completed(tmp_path)
     assert sorted(after) == [(r, 0) for r in range(8)]  # every grid point exactly once
@@ -123,12 +103,13 @@ def test_sweep_resumes_after_kill_9(tmp_path, uninterrupted):
     pd.testing.assert_frame_equal(a, b)
 
 
-def test_two_workers_share_one_study(tmp_path):
-    out = subprocess.run(_cli(*_sweep_args(tmp_path, ["n_workers=2"])), capture_output=True, text=True,
-                         timeout=900)
-    assert out.returncode == 0, out.stdout + out.stderr
-    done = _completed(tmp_path)
-    assert sorted(done) == [(r, 0) for r in range(8)]  # no grid point ran twice
+def test_two_workers_share_one_study(uninterrupted):
+    """The reference sweep ran with n_workers=2: every grid point completed once, none twice, none failed."""
+    url = f"sqlite:///{Path(uninterrupted, 'runs', 'sweeps.db').resolve()}"
+    (name,) = optuna.get_all_study_names(url)
+    trials = optuna.load_study(study_name=name, storage=url).get_trials()
+    assert sorted(_completed(uninterrupted)) == [(r, 0) for r in range(8)]
+    assert not [t.number for t in trials if t.state == TrialState.FAIL]
 
 
 def test_tune_ckf_ratio_writes_best_params(tmp_path):
