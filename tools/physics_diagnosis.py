@@ -142,8 +142,8 @@ class Probe:
 
 class SupportProbe:
     """What accelerates the root vertically, per sub-step (the authors' force law): the physical part
-    (M + eps I)^-1 F and the inertia bias's part M^b F of qdd_z, with F = clamp(m (a + lam) - h).
-    ``without_bias``: the law applies (M + eps I)^-1 alone (M^b removed from the rollout)."""
+    (M + eps I)^-1 F and the inertia bias's part M^b F of qdd_z, F the law's clamped force (read from its
+    ``clamp``). ``without_bias``: the law applies (M + eps I)^-1 alone (M^b removed from the rollout)."""
 
     def __init__(self, system, without_bias: bool = False):
         from osdbench.simulators.force_laws import AuthorsLaw, matvec
@@ -152,22 +152,26 @@ class SupportProbe:
         if not isinstance(law, AuthorsLaw):
             raise SystemExit("--trained reads the authors' force law (dynamics.control.joint_control=authors)")
         self.records: list[torch.Tensor] = []
-        inverse, parts = law.inverse_inertia, {}
+        inverse, clamp, acceleration, parts = law.inverse_inertia, law.clamp, law.acceleration, {}
 
         def inverse_probe(m, m_bias, m_inv=None):
             plain = inverse(m, None, m_inv)
-            parts["plain"], parts["bias"] = plain, m_bias
-            return plain if without_bias or m_bias is None else plain + m_bias
+            parts["plain"], parts["bias"] = plain, None if without_bias else m_bias
+            return plain if parts["bias"] is None else plain + m_bias
 
-        def acceleration_probe(err, qd, kp, kd, m, h, lam, m_bias, m_inv=None):
-            f = law.clamp(law.total_mass * (kp * err - kd * qd + lam) - h)
+        def clamp_probe(f, part=slice(None)):
+            parts["force"] = clamp(f, part)
+            return parts["force"]
+
+        def acceleration_probe(*args, **kwargs):
+            qdd = acceleration(*args, **kwargs)
+            f = parts["force"]
             physical = matvec(parts["plain"], f)[:, 2]
-            applied = parts["bias"] is not None and not without_bias
-            bias = matvec(parts["bias"], f)[:, 2] if applied else torch.zeros_like(physical)
+            bias = torch.zeros_like(physical) if parts["bias"] is None else matvec(parts["bias"], f)[:, 2]
             self.records.append(torch.stack([physical, bias, f[:, 2]], -1).detach())
-            return matvec(m_inv, f)
+            return qdd
 
-        law.inverse_inertia, law.acceleration = inverse_probe, acceleration_probe
+        law.inverse_inertia, law.clamp, law.acceleration = inverse_probe, clamp_probe, acceleration_probe
 
 
 def _checkpoint_system(row: str, checkpoint: str, data: list[str]):
@@ -175,7 +179,7 @@ def _checkpoint_system(row: str, checkpoint: str, data: list[str]):
     weights of a Lightning checkpoint file (``state_dict`` keys ``system.*``)."""
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
-    from osdbench.training.runner import load_system
+    from osdbench.training.runner import load_system, read_checkpoint
 
     if Path(checkpoint).is_dir():
         return load_system(checkpoint)
@@ -183,8 +187,8 @@ def _checkpoint_system(row: str, checkpoint: str, data: list[str]):
     if key is None:
         raise SystemExit(f"--trained {row}={checkpoint}: a checkpoint file's label starts with a row: {list(ROWS)}")
     system = OSDSystem.from_config(compose([*data, *ROWS[key]]))
-    sd = torch.load(checkpoint, map_location="cpu", weights_only=False)["state_dict"]
-    system.load_state_dict({k.split(".", 1)[1]: v for k, v in sd.items() if k.startswith("system.")})
+    state = read_checkpoint(Path(checkpoint))
+    system.load_state_dict({k.removeprefix("system."): v for k, v in state.items() if k.startswith("system.")})
     return system.eval()
 
 
@@ -255,8 +259,8 @@ def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
     dxy = np.linalg.norm(q[..., :2] - q_gt[..., :2], axis=-1)
     from osdbench.core import state
 
-    qt, qg = torch.from_numpy(q), torch.from_numpy(q_gt).to(torch.from_numpy(q).dtype)
-    rot_err = state.quat_log(state.quat_mul(state.root_quat(qt), state.quat_conjugate(state.root_quat(qg))))
+    q_t, q_gt_t = out["q"], tens["q"][:n_windows].to(out["q"])
+    rot_err = state.quat_log(state.quat_mul(state.root_quat(q_t), state.quat_conjugate(state.root_quat(q_gt_t))))
     rot_err = rot_err.norm(dim=-1).numpy()  # (B, T) angle of the root rotation's error, rad
     gt_kp = tens["keypoints"][:n_windows]
     per_frame = metrics.joint_errors(pred, gt_kp, "root").mean(-1).numpy() * 1000  # (B, T) root-relative mm
