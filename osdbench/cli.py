@@ -8,8 +8,10 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench report validity [eval_dataset=cmu] reports/validity.{csv,md,png}: ours vs the paper, relative to TRACE
     osdbench data build|show|check|calibrate [overrides]
-    osdbench refine RUN_DIR INPUT -o OUTPUT [--fps F] [--up-axis A] [--units U] [--ground G]
-                                                  a trained row over your own sequence
+    osdbench refine INPUT -o OUTPUT [--model default|RUN_DIR] [--fps F] [--up-axis A] [--units U] [--view]
+                                                  the shipped model (or a trained row) over your own sequence
+    osdbench model export RUN_DIR --command C | show [MODEL]
+                                                  a trained run as a shipped model; a model's card
     osdbench view OUTPUT.npz [-o OUT] [--truth T.npz] [--no-gif]
                                                   an animation (GIF) and a self-contained 3D page (HTML) of it
     osdbench character export PATH.urdf
@@ -56,12 +58,15 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--trials", type=int, default=300, help="calibrate: stage-1 Optuna trials (observation only)")
     d.add_argument("--learned-trials", type=int, default=0,
                    help="calibrate: stage-2 grid points (each trains cKF 1/1 once, minutes on 2 cores)")
-    r = sub.add_parser("refine", help="run a trained row over your own sequence (npz + BVH + PNG)",
+    r = sub.add_parser("refine", help="refine your own sequence with the shipped model or a trained row "
+                       "(npz + BVH + PNG)",
                        description="Refine a TRACE .npz, a .npz/.npy of states (T, 67) or joints (Human3.6M or "
-                       "COCO (T, 17, 3), SMPL (T, 24, 3)), or a .bvh, with a trained run: writes OUTPUT.npz, "
-                       "OUTPUT.bvh, OUTPUT.png.")
-    r.add_argument("run_dir", help="a trained run: runs/<name>/seed<k>/ (config.yaml + checkpoints/final.ckpt)")
-    r.add_argument("input", help="the sequence to refine (.npz, .npy or .bvh)")
+                       "COCO (T, 17, 3), SMPL (T, 24, 3)), or a .bvh: writes OUTPUT.npz, OUTPUT.bvh, OUTPUT.png. "
+                       "The shipped default model (docs/models.md) needs no training.")
+    r.add_argument("paths", nargs="+", metavar="INPUT", help="the sequence to refine (.npz, .npy or .bvh); the "
+                   "older form `refine RUN_DIR INPUT` names a run first")
+    r.add_argument("--model", default=None, help="default (the shipped model; the default), another shipped model, "
+                   "a model folder (osdbench model export) or a run folder runs/<name>/seed<k>/")
     r.add_argument("-o", "--output", required=True, help="output path stem (OUTPUT.npz, .bvh, .png)")
     r.add_argument("--fps", type=float, default=25.0, help="frame rate of the input (default 25)")
     r.add_argument("--up-axis", default="z", help="the input's up direction: z (ours), y, -z, or -y (an image "
@@ -84,6 +89,16 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--truth", default=None, help="an .npz with the ground truth's keypoints (T, 26, 3) on the same "
                    "frames: per-frame MPJPE on the page")
     v.add_argument("--no-gif", action="store_true", help="only the HTML page")
+    m = sub.add_parser("model", help="shipped models: export a trained run as one, or show a model's card",
+                       description="export RUN_DIR: write the run as a model folder (default: the package's "
+                       "osdbench/models/<name>/); show [MODEL]: print a model's card (docs/models.md).")
+    m.add_argument("action", choices=["export", "show"])
+    m.add_argument("target", nargs="?", default=None, help="export: the run folder; show: a model name or folder "
+                   "(default: default)")
+    m.add_argument("--name", default="default", help="export: the model's name (default: default)")
+    m.add_argument("--out", default=None, help="export: the folder to write (default: osdbench/models/<name>/)")
+    m.add_argument("--command", default=None, dest="train_command",
+                   help="export: the command that trained the run (recorded in the card; required)")
     c = sub.add_parser("character", help="the proxy character")
     c.add_argument("action", choices=["export", "info"])
     c.add_argument("path", nargs="?", default="proxy.urdf")
@@ -138,6 +153,20 @@ def main(argv: list[str] | None = None) -> int:
         raise
 
 
+def _refine_paths(args) -> tuple[str, str]:
+    """(model, input) of ``refine [RUN_DIR] INPUT [--model M]``."""
+    if len(args.paths) > 2:
+        raise ValueError(f"refine: expected INPUT (or RUN_DIR INPUT), got {len(args.paths)} paths: "
+                         f"{' '.join(args.paths)}")
+    if len(args.paths) == 2:
+        if args.model is not None:
+            raise ValueError("refine: name the model once: `refine INPUT --model M` or `refine RUN_DIR INPUT`")
+        return args.paths[0], args.paths[1]
+    from osdbench.method.pretrained import DEFAULT
+
+    return args.model or DEFAULT, args.paths[0]
+
+
 def _dispatch(args) -> int | None:
     cmd = args.command
     if cmd == "character":
@@ -159,8 +188,20 @@ def _dispatch(args) -> int | None:
     if cmd == "refine":
         from osdbench.jobs import refine
 
-        return refine.main(args.run_dir, args.input, args.output, args.fps, args.up_axis, args.ground, args.units,
+        model, input_path = _refine_paths(args)
+        return refine.main(model, input_path, args.output, args.fps, args.up_axis, args.ground, args.units,
                            view=args.view, fmt=args.fmt)
+    if cmd == "model":
+        from osdbench.jobs import model_export
+
+        if args.action == "show":
+            print(model_export.show(args.target or "default"))
+            return 0
+        if not args.target or not args.train_command:
+            raise ValueError("model export: expected RUN_DIR and --command 'the osdbench run ... that trained it'")
+        out = model_export.export(args.target, args.train_command, args.name, args.out)
+        print(f"wrote {out} (card.json, config.yaml, weights.pt)")
+        return 0
     if cmd == "view":
         from osdbench.jobs import view
 

@@ -42,6 +42,18 @@ class OnlineTracker:
         self._dtype = next((p.dtype for p in system.parameters()), torch.float32)
         self.reset(subject)
 
+    @classmethod
+    def from_pretrained(cls, model: str = "default", subject=None) -> "OnlineTracker":
+        """A tracker of a shipped model (``default``: ``docs/models.md``) or a model folder, with that model's
+        ``plausibility`` ranges; no training, no run folder. Weights that do not fit this code are one
+        :class:`osdbench.method.pretrained.PretrainedError` line naming both versions."""
+        from osdbench.method.pretrained import load_pretrained
+
+        loaded = load_pretrained(model)
+        ranges = loaded.config.get("plausibility")
+        plausibility = state.Plausibility.from_config(ranges) if ranges is not None else None
+        return cls(loaded.system, plausibility, subject)
+
     def reset(self, subject=None):
         """Forget the sequence: the next frame starts new sequences (any batch size), of the person whose bone
         log scales are ``subject`` (26,) or (B, 26) (None = the average proxy)."""

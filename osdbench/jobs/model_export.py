@@ -1,0 +1,61 @@
+"""``osdbench model export RUN_DIR`` / ``osdbench model show [MODEL]``: a trained run as a shipped model.
+
+Export reads the run's ``config.yaml``, ``checkpoints/final.ckpt`` and ``metrics.json`` (through
+:func:`osdbench.training.runner.load_system`, so a damaged run is one line) and writes a model folder
+(:mod:`osdbench.method.pretrained`): the card records the training ``command`` (``--command``), the commit the
+run was trained at, its dataset and observation model, and its test-split metrics. Without ``--out`` it
+replaces the package's model ``--name`` (``osdbench/models/<name>/``), which ``osdbench refine INPUT`` and
+``OnlineTracker.from_pretrained()`` load.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from osdbench.method import pretrained
+
+#: test-split metrics copied from the run into the card
+CARD_METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "grp", "accel", "gd", "skating")
+
+
+def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, out: str | Path | None = None) -> Path:
+    from osdbench.training.runner import load_system, run_config
+
+    run_dir = Path(run_dir)
+    system = load_system(run_dir)
+    cfg = run_config(run_dir)
+    metrics_path = run_dir / "metrics.json"
+    if not metrics_path.exists():
+        raise FileNotFoundError(f"{metrics_path}: the run has not been evaluated; run `osdbench run` with its "
+                                "overrides first (the card records its test metrics)")
+    result = json.loads(metrics_path.read_text())
+    commit = str(result.get("git_commit", "unknown"))
+    if commit.endswith("-dirty") or commit == "unknown":
+        raise ValueError(f"{metrics_path}: trained at commit {commit!r}; a shipped model must come from a "
+                         "committed checkout (commit, then train it again)")
+    summary = result.get("metrics", {})
+    card = {
+        "name": name, "command": command, "git_commit": commit, "trained_from_run": str(run_dir),
+        "filter": str(cfg.filter.name), "dynamics": str(cfg.dynamics.name), "dataset": str(cfg.dataset.name),
+        "observation": str(cfg.observation.name), "profile": str(cfg.get("profile_name", "?")),
+        "fps": float(cfg.dataset.fps), "train_time_s": float(result.get("train_time_s", 0.0)),
+        "n_params": int(result.get("n_params", 0)), "test_split": str(cfg.dataset.get("evaluate_on", "test")),
+        "test_metrics": {k: round(summary[k]["mean"], 2) for k in CARD_METRICS if k in summary},
+    }
+    target = Path(out) if out is not None else pretrained.MODELS_DIR / name
+    return pretrained.write_model(target, system, OmegaConf.create(OmegaConf.to_container(cfg, resolve=True)), card)
+
+
+def show(model: str = pretrained.DEFAULT) -> str:
+    """The model card as text (and whether it fits this code: it is loaded)."""
+    loaded = pretrained.load_pretrained(model)
+    card = loaded.card
+    lines = [f"{loaded.path}: {card.get('filter')} + {card.get('dynamics')}, trained on {card.get('dataset')} "
+             f"({card.get('observation')} observations) by {pretrained.model_code(card)}",
+             f"  command: {card.get('command')}"]
+    lines += [f"  test {k}: {v:.1f}" for k, v in card.get("test_metrics", {}).items()]
+    lines += [f"  {k}: {v}" for k, v in card.items() if k == "held_out"]
+    return "\n".join(lines)

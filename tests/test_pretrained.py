@@ -1,0 +1,121 @@
+"""Shipped models (``osdbench.method.pretrained``): a model folder loads to the system it was written from,
+refine and the online tracker use one with no run folder, and a model that does not fit this code is one line
+naming both versions -- never a state-dict traceback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from osdbench.method import pretrained
+from osdbench.method.system import OSDSystem
+from osdbench.method.tracker import OnlineTracker
+from osdbench.plumbing.config import compose
+
+CARD = {"name": "tiny", "command": "osdbench run profile=smoke"}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A model folder of an untrained smoke-size OSDCap (weights perturbed, so loading them is visible)."""
+    torch.manual_seed(3)
+    cfg = compose(["profile=smoke"])
+    system = OSDSystem.from_config(cfg)
+    with torch.no_grad():
+        for p in system.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+    out = pretrained.write_model(tmp_path_factory.mktemp("model") / "tiny", system, cfg, CARD)
+    return out, system
+
+
+def _copy(src, dst):
+    dst.mkdir()
+    for name in (pretrained.CARD, pretrained.CONFIG, pretrained.WEIGHTS):
+        (dst / name).write_bytes((src / name).read_bytes())
+    return dst
+
+
+def test_a_model_folder_loads_to_the_system_it_was_written_from(tiny):
+    path, system = tiny
+    loaded = pretrained.load_pretrained(path)
+    ours, theirs = system.state_dict(), loaded.system.state_dict()
+    assert ours.keys() == theirs.keys()
+    assert all(torch.equal(ours[k].float(), theirs[k].float()) for k in ours)
+    assert loaded.card["command"] == CARD["command"] and loaded.card["format"] == pretrained.FORMAT
+    assert loaded.card["osdbench"] and loaded.card["git_commit"]
+    assert not loaded.system.training
+
+
+def test_the_online_tracker_from_a_model_equals_the_offline_rollout(tiny):
+    path, _system = tiny
+    loaded = pretrained.load_pretrained(path)
+    from osdbench.data.synthetic import generate_clip
+
+    q, *_ = generate_clip("walk", np.random.default_rng(0), 1.0, seconds=0.4)
+    obs = torch.from_numpy(q[::2]).float()
+    tracker = OnlineTracker.from_pretrained(str(path))
+    online = torch.stack([tracker.step(o) for o in obs])
+    with torch.no_grad():
+        offline = loaded.system.rollout(obs[None])["q"][0]
+    assert torch.allclose(online, offline, atol=1e-5)
+
+
+@pytest.mark.parametrize("damage, says", [
+    ("config", "size mismatch"),       # the config builds another layout than the weights
+    ("weights", "Missing key"),        # a weight the code needs is not in the file
+    ("format", "model format 99"),     # written by a newer osdbench
+])
+def test_a_model_that_does_not_fit_is_one_line_naming_both_versions(tiny, tmp_path, damage, says):
+    path, _system = tiny
+    bad = _copy(path, tmp_path / "bad")
+    card = json.loads((bad / pretrained.CARD).read_text())
+    card["osdbench"], card["git_commit"] = "0.0.9", "abc1234"
+    (bad / pretrained.CARD).write_text(json.dumps(card))
+    if damage == "config":
+        cfg = OmegaConf.load(bad / pretrained.CONFIG)
+        cfg.model.hidden = 48
+        (bad / pretrained.CONFIG).write_text(OmegaConf.to_yaml(cfg))
+    elif damage == "weights":
+        w = torch.load(bad / pretrained.WEIGHTS, weights_only=True)
+        w.pop(sorted(w)[0])
+        torch.save(w, bad / pretrained.WEIGHTS)
+    else:
+        card["format"] = 99
+        (bad / pretrained.CARD).write_text(json.dumps(card))
+    with pytest.raises(pretrained.PretrainedError) as e:
+        pretrained.load_pretrained(bad)
+    msg = str(e.value)
+    assert "\n" not in msg and says in msg, msg
+    assert "osdbench 0.0.9 (commit abc1234)" in msg and pretrained.this_code() in msg, msg
+    assert "osdbench run profile=smoke" in msg  # how to get weights that fit
+
+
+def test_a_name_that_is_no_model_is_one_line():
+    with pytest.raises(pretrained.PretrainedError, match="not a shipped model"):
+        pretrained.load_pretrained("no-such-model")
+
+
+def test_refine_and_model_show_use_a_model_folder_from_the_command_line(tiny, tmp_path):
+    path, _system = tiny
+    from osdbench.data.synthetic import generate_clip
+
+    q, *_ = generate_clip("walk", np.random.default_rng(2), 1.0, seconds=0.6)
+    np.savez(tmp_path / "walk.npz", q=q)
+    run = [sys.executable, "-m", "osdbench.cli"]
+    r = subprocess.run([*run, "refine", str(tmp_path / "walk.npz"), "-o", str(tmp_path / "out"), "--fps", "50",
+                        "--model", str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "model tiny" in r.stdout and (tmp_path / "out.npz").exists()
+    r = subprocess.run([*run, "model", "show", str(path)], capture_output=True, text=True)
+    assert r.returncode == 0 and "osdbench run profile=smoke" in r.stdout, r.stderr
+    bad = _copy(path, tmp_path / "bad")
+    (bad / pretrained.WEIGHTS).write_bytes(b"not a tensor file")
+    r = subprocess.run([*run, "refine", str(tmp_path / "walk.npz"), "-o", str(tmp_path / "x"), "--model", str(bad)],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "weights.pt: unreadable weights" in r.stderr, r.stderr
