@@ -51,7 +51,7 @@ def test_h36m_joints_are_fitted_by_name_right_leg_first(tmp_path):
     np.save(tmp_path / "joints.npy", joints)
     seq = refine.read_input(tmp_path / "joints.npy", "z")
     assert seq.kind == "h36m17"
-    q_fit, log_scale = refine.to_states(seq, iters=200)
+    q_fit, log_scale = refine.to_states(seq, 50.0, iters=200)
     fitted = forward_kinematics(torch.from_numpy(q_fit),
                                 torch.from_numpy(Skeleton().offsets * np.exp(log_scale)[:, None])).numpy()
     got = _h36m_joints(fitted)

@@ -81,11 +81,11 @@ def _written(tmp_path, fmt, q, kp):
         refine.write_bvh(path, q, Skeleton().offsets, 50.0)
         return path
     path = tmp_path / f"clip_{fmt}.npz"
-    np.savez(path, joints3d=smpl24_of(kp) if fmt == "smpl24" else coco17_of(kp))
+    np.savez(path, joints3d={"smpl24": smpl24_of, "coco17": coco17_of, "h36m17": _h36m17_of}[fmt](kp))
     return path
 
 
-@pytest.mark.parametrize("fmt", ["smpl24", "coco17", "bvh"])
+@pytest.mark.parametrize("fmt", ["smpl24", "coco17", "h36m17", "bvh"])
 def test_each_format_round_trips(tmp_path, clip, passthrough, fmt):
     q, kp = clip
     path = _written(tmp_path, fmt, q, kp)
@@ -104,6 +104,10 @@ def test_each_format_round_trips(tmp_path, clip, passthrough, fmt):
     truth = kp[::2][: len(out), list(EVAL_KEYPOINTS)]  # 50 -> 25 Hz
     mpjpe = np.linalg.norm((out - out[:, :1]) - (truth - truth[:, :1]), axis=-1).mean()  # root-relative
     assert mpjpe < 0.010, (fmt, mpjpe)
+    # and where it was: on the same floor (a foot the IK cannot see must not point its toes through the floor
+    # and lift the grounded body), at the same place
+    mpjpe_g = np.linalg.norm(out - truth, axis=-1).mean()
+    assert mpjpe_g < 0.015, (fmt, mpjpe_g)
 
 
 def test_coco_is_told_from_human36m_by_its_eyes(clip):
@@ -122,7 +126,7 @@ def test_swapped_legs_in_smpl_order_are_caught(tmp_path, clip, capsys):
     swap = [SMPL24_NAMES.index(n) for n in ("right_hip", "left_hip", "right_knee", "left_knee")]
     joints[:, [swap[1], swap[0], swap[3], swap[2]]] = joints[:, swap]
     np.savez(tmp_path / "swapped.npz", joints3d=joints)
-    refine.to_states(refine.read_input(tmp_path / "swapped.npz", "z"), iters=200)
+    refine.to_states(refine.read_input(tmp_path / "swapped.npz", "z"), 50.0, iters=200)
     assert "smpl24 joints fit the proxy with a mean residual" in capsys.readouterr().out
 
 
@@ -157,4 +161,5 @@ def test_summary_says_frames_per_second(tmp_path, clip, passthrough, capsys):
     q, _kp = clip
     np.savez(tmp_path / "states.npz", q=q)
     assert refine.main(str(passthrough), str(tmp_path / "states.npz"), str(tmp_path / "o"), 50.0, "z") == 0
-    assert re.search(r"refined 25 frames \(states input, 25 Hz\) in [\d.]+ s \(\d+ frames/s\)", capsys.readouterr().out)
+    assert re.search(r"refined 25 frames \(states input, 25 Hz; \S+\) in [\d.]+ s \(\d+ frames/s\)",
+                     capsys.readouterr().out)

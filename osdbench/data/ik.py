@@ -125,13 +125,17 @@ def _initial_root(target: torch.Tensor, ids: list[int]) -> torch.Tensor:
     return state.quat_log(state.matrix_to_quat(torch.stack([x, y, z], -1)))
 
 
-def feet_loss(kp: torch.Tensor, feet: FeetTerms) -> torch.Tensor:
-    """The foot terms for fitted keypoints (T, 26, 3) (module docstring)."""
-    all_points = [k for foot in CONTACT_KEYPOINTS for k in foot]
-    floor = torch.relu(-kp[:, all_points, 2]).square().mean()
-    sole = kp[:, [k for pts in SOLE_KEYPOINTS for k in pts]].reshape(len(kp), 2, 2, 3)  # (T, foot, point, xyz)
-    stance = torch.from_numpy(feet.stance).to(kp.dtype)  # (T, 2)
-    ground = torch.zeros_like(stance) if feet.sole_height is None else torch.from_numpy(feet.sole_height).to(kp.dtype)
+#: the 6 foot points (each foot's ankle, foot and toe, left then right) in the order :func:`feet_loss` reads
+FOOT_POINT_IDS = tuple(k for foot in CONTACT_KEYPOINTS for k in foot)
+
+
+def feet_loss(points: torch.Tensor, feet: FeetTerms) -> torch.Tensor:
+    """The foot terms (module docstring) for fitted foot points (T, 6, 3) in :data:`FOOT_POINT_IDS` order."""
+    floor = torch.relu(-points[..., 2]).square().mean()
+    sole = points.reshape(len(points), 2, 3, 3)[:, :, 1:]  # (T, foot, point, xyz): the foot and toe points
+    stance = torch.from_numpy(feet.stance).to(points.dtype)  # (T, 2)
+    ground = (torch.zeros_like(stance) if feet.sole_height is None
+              else torch.from_numpy(feet.sole_height).to(points.dtype))
     n_st = stance.sum().clamp(min=1.0)
     on_floor = ((sole[..., 2] - ground[..., None]).square().sum(-1) * stance).sum() / n_st
     both = stance[1:] * stance[:-1]
@@ -163,8 +167,8 @@ def _fit_feet(q: torch.Tensor, bones: torch.Tensor, feet: FeetTerms, iters: int,
     for _ in range(iters):
         opt.zero_grad()
         a = angles.index_copy(1, FOOT_ANGLES, free)
-        kp = forward_kinematics(state.compose_q(root_pos, root_quat, a), bones)
-        loss = feet_loss(kp, feet) + smooth * _roughness(free) + limit * _violation(free, lo, hi)
+        points = forward_kinematics(state.compose_q(root_pos, root_quat, a), bones, keypoints=FOOT_POINT_IDS)
+        loss = feet_loss(points, feet) + smooth * _roughness(free) + limit * _violation(free, lo, hi)
         loss.backward()
         opt.step()
         sched.step()

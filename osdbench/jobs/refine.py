@@ -1,4 +1,8 @@
-"""``osdbench refine RUN_DIR INPUT -o OUTPUT``: run a trained row over a user's own estimator output.
+"""``osdbench refine INPUT -o OUTPUT [--model default|RUN_DIR]``: a trained row over a user's own estimator output.
+
+The row is the shipped default model (``osdbench/models/default``, ``docs/models.md``: nothing to train) unless
+``--model`` names another shipped model, a model folder (``osdbench model export``) or a run folder
+(``runs/<name>/seed<k>/`` of ``osdbench run``).
 
 Inputs (``read_input``; ``--format`` names the layout, ``auto`` finds it from the shape):
 
@@ -15,7 +19,8 @@ Inputs (``read_input``; ``--format`` names the layout, ``auto`` finds it from th
 
 Joints input keeps the person's bones the IK fits (per-bone log scales): the loop, the refined keypoints and
 the BVH's offsets use them (``model.skeleton=subject``; a row trained before that key uses the average bones).
-The sequence is resampled from ``--fps`` to the row's rate, placed on the ground (the 5th percentile of
+The sequence is resampled from ``--fps`` to the row's rate (joints before the IK, so a 50 Hz input is
+fitted at 25 Hz), placed on the ground (the 5th percentile of
 its lowest foot point, on its own skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
 are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
 by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
@@ -161,11 +166,12 @@ def read_input(path: str | Path, up_axis: str, fmt: str = "auto") -> Input:
 IK_RESIDUAL_WARNING = 0.02
 
 
-def to_states(seq: Input, iters: int = 400) -> tuple[np.ndarray, np.ndarray | None]:
+def to_states(seq: Input, fps: float, iters: int = 400) -> tuple[np.ndarray, np.ndarray | None]:
     """States (T, 67) and the person's bone log scales (26,) from what :func:`read_input` returned: joints
     are mapped to our keypoints by name (``conventions``: Human3.6M's order puts the right leg first) and
-    fitted by the batched IK (``osdbench.data.ik``), bones included; a mean residual above 2 cm is
-    reported. States come with no skeleton (None: the average proxy)."""
+    fitted by the batched IK (``osdbench.data.ik``), bones included, with the real datasets' foot terms where
+    the input has no foot points (:func:`foot_terms`); a mean residual above 2 cm is reported. States come
+    with no skeleton (None: the average proxy). ``fps``: the input's frame rate (the stance rule's speeds)."""
     if not seq.joints:
         return seq.values, None
     if seq.kind == "bvh":
@@ -173,11 +179,39 @@ def to_states(seq: Input, iters: int = 400) -> tuple[np.ndarray, np.ndarray | No
     else:
         jmap = JOINT_FORMATS[seq.kind]
         target, ids = jmap(seq.values), jmap.ids
-    q, log_scale, resid = fit_long(target, ids, iters)
+    feet, floor = foot_terms(target, ids, fps)
+    target = target - np.r_[0.0, 0.0, floor]
+    q, log_scale, resid = fit_long(target, ids, iters, feet=feet)
+    q = q.copy()
+    q[:, state.ROOT_HEIGHT] += floor
     if resid > IK_RESIDUAL_WARNING:
         print(f"warning: the {seq.kind} joints fit the proxy with a mean residual of {resid * 1000:.0f} mm; check "
               "the joint order (--format), the units (--units) and --up-axis", flush=True)
     return q, log_scale
+
+
+def foot_terms(target: np.ndarray, ids: list[int], fps: float):
+    """(foot terms or None, floor height in metres) for joints (T, K, 3) at our keypoints ``ids``. Without
+    measured foot and toe points (Human3.6M-17, COCO, SMPL's ankles, the BVH rigs) the IK cannot see how a
+    foot is turned, and a free foot points its toes down (the refined body then grounds on them, centimetres
+    high): the fit gets the foot terms the real datasets' ground truth gets (``configs/dataset/ik_feet``: no
+    foot point below the floor, a planted foot flat and still), with the floor put under the lower ankle's 5th
+    percentile (the proxy's ankle lies level with its foot points) and the stance found from the ankles."""
+    from omegaconf import OmegaConf
+
+    from osdbench.data.ik import ANKLE_KEYPOINTS, SOLE_KEYPOINTS, FeetTerms, stance_from_joints
+    from osdbench.plumbing.config import config_dir
+
+    if all(k in ids for pts in SOLE_KEYPOINTS for k in pts) or not all(k in ids for k in ANKLE_KEYPOINTS):
+        return None, 0.0
+    c = OmegaConf.load(config_dir() / "dataset" / "ik_feet" / "default.yaml")
+    if not bool(c.enabled):
+        return None, 0.0
+    ankles = target[:, [ids.index(k) for k in ANKLE_KEYPOINTS]]  # (T, 2, 3)
+    floor = float(np.percentile(ankles[..., 2].min(-1), 5))
+    grounded = ankles - np.r_[0.0, 0.0, floor]
+    stance = stance_from_joints(grounded, float(fps), float(c.stance_height), float(c.stance_speed))
+    return FeetTerms.from_config(c, stance, None), floor
 
 
 def _resampled(q: np.ndarray, valid, fps_in: float, fps_out: float):
@@ -285,26 +319,36 @@ def check_options(fps: float, up_axis: str, ground: str, units: str, output: str
 IK_CHUNK = 1000
 
 
-def fit_long(target: np.ndarray, ids: list[int], iters: int, chunk: int | None = None
+def fit_long(target: np.ndarray, ids: list[int], iters: int, chunk: int | None = None, feet=None
              ) -> tuple[np.ndarray, np.ndarray, float]:
     """IK of joints (T, K, 3) of any length in bounded memory: up to ``chunk`` frames at once (default
     :data:`IK_CHUNK`). Longer inputs get their bones from ``chunk`` frames spread evenly over the whole
-    recording, then their poses chunk by chunk with those bones held (a progress bar on stderr). Returns
-    (q (T, 67), bone log scales (26,), mean residual in metres)."""
+    recording, then their poses chunk by chunk with those bones held (a progress bar on stderr). ``feet``: the
+    fit's foot terms (``ik.FeetTerms``, per frame: cut with the chunks). Returns (q (T, 67), bone log scales
+    (26,), mean residual in metres)."""
+    from dataclasses import replace
+
     from tqdm.auto import tqdm
 
     from osdbench.data.ik import fit_clip
 
     chunk = IK_CHUNK if chunk is None else int(chunk)
+    def feet_of(rows, slide: bool = True):
+        if feet is None:
+            return None
+        return replace(feet, stance=feet.stance[rows], slide_weight=feet.slide_weight if slide else 0.0)
+
     if len(target) <= chunk:
-        q, _kp, log_scale, resid = fit_clip(target, ids, iters=iters)
+        q, _kp, log_scale, resid = fit_clip(target, ids, iters=iters, feet=feet)
         return q, log_scale, resid
     sample = np.linspace(0, len(target) - 1, chunk).round().astype(int)
-    _q, _kp, log_scale, _r = fit_clip(target[sample], ids, iters=iters)
+    # the bones from frames far apart: no slide term between them
+    _q, _kp, log_scale, _r = fit_clip(target[sample], ids, iters=iters, feet=feet_of(sample, slide=False))
     parts, resids = [], []
     starts = range(0, len(target), chunk)
     for lo in tqdm(starts, desc="IK", unit="chunk", leave=False):
-        q, _kp, _ls, r = fit_clip(target[lo:lo + chunk], ids, iters=iters, log_scale=log_scale)
+        q, _kp, _ls, r = fit_clip(target[lo:lo + chunk], ids, iters=iters, log_scale=log_scale,
+                                  feet=feet_of(slice(lo, lo + chunk)))
         parts.append(q)
         resids.append(r * len(q))
     return np.concatenate(parts), log_scale, float(sum(resids) / len(target))
@@ -355,38 +399,95 @@ def _frame_bar(frames: int):
     return tqdm(total=frames - 1, desc="refine", unit="frame", leave=False, disable=frames < 2000)
 
 
-def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
-           up_axis: str = "z", ground: str = "refined", units: str = "m", fmt: str = "auto") -> dict:
-    """Refine one sequence; returns the written paths and a summary. See the module docstring.
+def load_row(model: str | Path) -> tuple[torch.nn.Module, object, str]:
+    """(system, resolved config, label) of ``model``: a run folder (``config.yaml`` + checkpoints, read by
+    ``load_system``), else a shipped model's name or a model folder (``osdbench.method.pretrained``)."""
+    from osdbench.method import pretrained
+    from osdbench.training.runner import load_system, run_config
+
+    path = Path(model)
+    if (path / "config.yaml").exists() and not (path / pretrained.CARD).exists():
+        return load_system(path), run_config(path), str(path)
+    loaded = pretrained.load_pretrained(model)
+    return loaded.system, loaded.config, f"model {loaded.card.get('name', path.name)}"
+
+
+@dataclass
+class Fitted:
+    """refine's input as states at the row's rate: ``q`` (T, 67), ``valid`` (T,) or None, the person's bone
+    log scales ``log_scale`` (26,) (joints input) or None (the average proxy), the input's ``kind``."""
+
+    q: np.ndarray
+    valid: np.ndarray | None
+    log_scale: np.ndarray | None
+    kind: str
+
+
+def fit_input(input_path: str | Path, fps: float, rate: float, plausibility, up_axis: str = "z", units: str = "m",
+              fmt: str = "auto") -> Fitted:
+    """Read an input (:func:`read_input`, :func:`in_metres`) and bring it to states at ``rate`` Hz: joints are
+    resampled first (linearly, from ``fps``), then fitted by the IK at the row's rate (:func:`to_states`: half
+    the frames of a 50 Hz input); states are resampled as states (slerp for the root). Frames outside the
+    physical ranges become missing (:func:`plausible_frames`)."""
+    seq = read_input(input_path, up_axis, fmt)
+    seq.values = in_metres(seq.values, seq.kind, units, input_path)
+    if seq.joints:
+        seq.values = _resampled_points(seq.values, float(fps), float(rate))
+        _check_length(len(seq.values), input_path, fps, rate)
+        q, log_scale = to_states(seq, rate)
+        q, valid = plausible_frames(q, None, plausibility, input_path)
+    else:
+        q, log_scale = seq.values, None
+        q, valid = plausible_frames(q, seq.valid, plausibility, input_path)
+        q, valid = _resampled(q, valid, float(fps), float(rate))
+    _check_length(len(q), input_path, fps, rate)
+    return Fitted(q, valid, log_scale, seq.kind)
+
+
+def _check_length(frames: int, input_path, fps: float, rate: float) -> None:
+    if frames < MIN_FRAMES:
+        raise DataError(f"{input_path}: {frames} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
+                        f"refine needs at least {MIN_FRAMES} (is --fps right?)")
+
+
+def _resampled_points(points: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
+    """Joints (T, J, 3) at ``fps_in`` -> at ``fps_out`` over the same span (linear interpolation)."""
+    from osdbench.data.windows import interp_rows
+
+    if abs(fps_in - fps_out) < 1e-9:
+        return points
+    t = np.arange(len(points)) / fps_in
+    t_out = np.arange(int(np.floor(t[-1] * fps_out + 1e-9)) + 1) / fps_out
+    return interp_rows(t_out, t, points)
+
+
+def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
+           up_axis: str = "z", ground: str = "refined", units: str = "m", fmt: str = "auto",
+           fitted: Fitted | None = None) -> dict:
+    """Refine one sequence with ``model`` (``default``, another shipped model, a model folder or a run folder:
+    :func:`load_row`); returns the written paths and a summary. See the module docstring.
 
     ``ground``: ``refined`` (default) puts the refined motion on the floor by the same rule as the input
     (:func:`ground_height` of the refined keypoints at z = 0: a row trained elsewhere may carry a constant
     height offset, e.g. feet ~5 cm up on CMU clips); ``physics`` keeps the heights the loop produced.
-    ``units``: the input's length unit (m, cm, mm); ``fmt``: the input's layout (``FORMATS``; auto: by shape)."""
+    ``units``: the input's length unit (m, cm, mm); ``fmt``: the input's layout (``FORMATS``; auto: by shape).
+    ``fitted``: the input already brought to the row's rate (:func:`fit_input`), to refine one input with
+    several rows without fitting it again."""
     started = time.perf_counter()
     check_options(fps, up_axis, ground, units, output)
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     from osdbench.plumbing.config import root_section
-    from osdbench.training.runner import load_system, run_config
 
-    run_dir = Path(run_dir)
-    system = load_system(run_dir)  # clear error when the run directory is not one, or its files are damaged
-    cfg = run_config(run_dir)
+    system, cfg, label = load_row(model)  # one line when it is not a model, its files are damaged or do not fit
     rate = float(cfg.dataset.fps)
     plausibility = state.Plausibility.from_config(cfg.plausibility if "plausibility" in cfg
                                                   else root_section("plausibility"))
-    seq = read_input(input_path, up_axis, fmt)
-    seq.values = in_metres(seq.values, seq.kind, units, input_path)
-    q_in, log_scale = to_states(seq)
-    kind, valid = seq.kind, seq.valid
+    if fitted is None:
+        fitted = fit_input(input_path, fps, rate, plausibility, up_axis, units, fmt)
+    obs, valid, log_scale, kind = fitted.q, fitted.valid, fitted.log_scale, fitted.kind
     # the person's bones (the IK's fit of joints input) through the loop and into the outputs
     subject = None if log_scale is None else torch.as_tensor(log_scale, dtype=torch.float32)[None]
-    q_in, valid = plausible_frames(q_in, valid, plausibility, input_path)
-    obs, valid = _resampled(q_in, valid, float(fps), rate)
-    if len(obs) < MIN_FRAMES:
-        raise DataError(f"{input_path}: {len(obs)} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
-                        f"refine needs at least {MIN_FRAMES} (is --fps right?)")
     # on the ground and aligned at frame 0, as the benchmark's recordings; the input's feet are those of its
     # own skeleton (the IK's bones, or the average one), not the row's learned bones (which would move the
     # input's ground)
@@ -418,21 +519,22 @@ def refine(run_dir: str | Path, input_path: str | Path, output: str | Path, fps:
     np.savez(npz, q=q_ref, keypoints=kp_ref, observation=obs, input_keypoints=kp_obs, fps=rate, bone_offsets=bones)
     bvh = write_bvh(base.with_suffix(".bvh"), q_ref, bones, rate)
     png = plot(base.with_suffix(".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
-               f"{cfg.filter.name} + {cfg.dynamics.name} ({run_dir})")
+               f"{cfg.filter.name} + {cfg.dynamics.name} ({label})")
     seconds = time.perf_counter() - started
-    return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind,
+    return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind, "model": label,
             "height_shift_m": float(lift[2]), "seconds": seconds}
 
 
-def main(run_dir: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined",
+def main(model: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined",
          units: str = "m", view: bool = False, fmt: str = "auto") -> int:
-    res = refine(run_dir, input_path, output, fps, up_axis, ground, units, fmt)
+    res = refine(model, input_path, output, fps, up_axis, ground, units, fmt)
     if view:
         from osdbench.jobs.view import view as write_view
 
         res.update(write_view(res["npz"]))
     views = "".join(f", {res[k]}" for k in ("gif", "html") if k in res)
-    print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz) in {res['seconds']:.1f} s "
+    print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz; {res['model']}) in "
+          f"{res['seconds']:.1f} s "
           f"({res['frames'] / max(res['seconds'], 1e-9):.0f} frames/s): wrote {res['npz']}, {res['bvh']}, "
           f"{res['png']}{views}")
     return 0
