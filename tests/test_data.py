@@ -191,3 +191,49 @@ def test_missing_observation_means_no_kalman_update():
     assert torch.allclose(out_missing["q"][:, 3:], out_missing["q_pred"][:, 3:], atol=1e-6)
     assert torch.allclose(out_missing["q"][:, :3], out_seen["q"][:, :3])
     assert (out_seen["q"][:, 3:, 0] - out_missing["q"][:, 3:, 0]).abs().min() > 0.05
+
+
+def _observation_cfg(name: str) -> dict:
+    from omegaconf import OmegaConf
+
+    from osdbench.plumbing.config import compose
+
+    return OmegaConf.to_container(compose([f"observation={name}"]).observation, resolve=True)
+
+
+def test_domain_randomisation_draws_each_sequence_its_own_estimator():
+    """observation=randomized: each sequence's noise scales are the calibrated ones times one intensity and a
+    factor per key, within the configured ranges, shares at most 1, and a fixed offset of its own; the same
+    generator gives the same draw, and trace_like (randomize: null) draws nothing extra."""
+    from osdbench.data import observation as ob
+
+    base = {**ob.SYSTEMATIC_DEFAULTS, **_observation_cfg("trace_like")}
+    rnd = {**ob.SYSTEMATIC_DEFAULTS, **_observation_cfg("randomized")}
+    spec = rnd["randomize"]
+    lo = spec["intensity"][0] * spec["per_key"][0]
+    hi = spec["intensity"][1] * spec["per_key"][1]
+    draws = [ob.randomized(rnd, np.random.default_rng(s)) for s in range(40)]
+    for d in draws:
+        for k in spec["keys"]:
+            ratio = d[k] / base[k]
+            assert lo - 1e-9 <= ratio <= hi + 1e-9 or (k in ob.SHARES and d[k] == 1.0), (k, ratio)
+    jitter = np.array([d["jitter"] / base["jitter"] for d in draws])
+    assert jitter.min() < 0.3 and jitter.max() > 2.0  # the range is used, not one value
+    assert len({d["definition_seed"] for d in draws}) == len(draws)
+    assert ob.randomized(rnd, np.random.default_rng(5)) == ob.randomized(rnd, np.random.default_rng(5))
+    assert ob.randomized(base, np.random.default_rng(5)) is base
+    q, *_ = generate_clip("walk", np.random.default_rng(0), 1.0, seconds=1.0)
+    a, _ = ob.observe(q, np.random.default_rng(1), 50.0, base)
+    b, _ = ob.observe(q, np.random.default_rng(1), 50.0, {k: v for k, v in base.items() if k != "randomize"})
+    np.testing.assert_array_equal(a, b)  # a config from before the key observes exactly as before
+    c, _ = ob.observe(q, np.random.default_rng(1), 50.0, rnd)
+    assert not np.allclose(a, c)
+
+
+def test_randomising_a_key_the_observation_model_lacks_is_one_line():
+    from osdbench.data import observation as ob
+
+    rnd = {**ob.SYSTEMATIC_DEFAULTS, **_observation_cfg("randomized")}
+    rnd["randomize"] = {**rnd["randomize"], "keys": ["jitter", "jiter"]}
+    with pytest.raises(ValueError, match=r"observation.randomize.keys: 'jiter' not a numeric key"):
+        ob.randomized(rnd, np.random.default_rng(0))

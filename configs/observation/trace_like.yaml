@@ -33,3 +33,5 @@ foot_snap: 0.78045              # share of each grounded foot's height error rem
 # missing frames (0 by default; the dropout ablation sweeps them)
 dropout_rate: 0.0               # fraction of frames without an observation (held last value, valid = 0)
 dropout_burst: 5                # frames at 25 Hz, mean length of a gap
+# domain randomisation: null here (one estimator); observation=randomized draws each sequence's own
+randomize: null

@@ -31,6 +31,12 @@ random
 * bursts of ~10 frames of large, correlated errors on one limb chain (self-occlusion);
 * root-rotation noise and occasional root-rotation failures (a wrong heading for a few frames);
 
+domain randomisation (``randomize``: ``configs/observation/randomized.yaml``)
+* each sequence draws its own estimator: every noise scale named in ``randomize.keys`` is multiplied by one
+  per-sequence intensity and one factor per key (both log-uniform over their ranges; shares clipped to 1),
+  and ``definition_seed`` is drawn per sequence, so the systematic part differs from one sequence to the next
+  and a model trained on it cannot learn one estimator's bias (:func:`randomized`);
+
 missing frames
 * ``dropout_rate`` of the frames lost in bursts of ``dropout_burst`` frames (:func:`dropout_mask`): there the
   observation holds the last observed value and the sequence's ``valid`` mask is 0, as the real loaders
@@ -63,7 +69,10 @@ _JIDX = {n: i for i, n in enumerate(JOINT_NAMES)}
 SYSTEMATIC_DEFAULTS = {"definition_offset": 0.0, "definition_seed": 0, "mean_pose_shrinkage": 0.0,
                        "motion_lag": 0.0, "depth_scale_gain": 0.0, "depth_jitter": 0.0,
                        "occluded_limb_share": 0.0, "ground_snap": 0.0, "ground_snap_timescale": 0.3,
-                       "depth_pose_error": 0.0, "foot_snap": 0.0, "dropout_rate": 0.0, "dropout_burst": 5}
+                       "depth_pose_error": 0.0, "foot_snap": 0.0, "dropout_rate": 0.0, "dropout_burst": 5,
+                       "randomize": None}
+#: keys that are shares (a fraction of an error removed or kept): a randomised value is clipped to 1
+SHARES = ("occluded_limb_share", "ground_snap", "foot_snap", "mean_pose_shrinkage")
 
 
 def scored_skeleton(cfg) -> str:
@@ -71,6 +80,37 @@ def scored_skeleton(cfg) -> str:
     observation model snaps the feet on (``average`` for configs written before the key existed)."""
     model = cfg.get("model") or {}
     return str(model.get("skeleton", "average"))
+
+
+def _log_uniform(rng: np.random.Generator, bounds, size=None):
+    lo, hi = (float(b) for b in bounds)
+    return np.exp(rng.uniform(np.log(lo), np.log(hi), size=size))
+
+
+def randomized(cfg: dict, rng: np.random.Generator) -> dict:
+    """This sequence's observation parameters under ``cfg["randomize"]`` (domain randomisation): each key of
+    ``randomize.keys`` times ``intensity * factor`` (the intensity one log-uniform draw over
+    ``randomize.intensity`` for the sequence, the factor one over ``randomize.per_key`` for each key; shares
+    clipped to 1), and with ``randomize.definition_seed`` a fixed offset of its own. Draws nothing when
+    ``randomize`` is empty, so a config without it observes exactly as before."""
+    spec = cfg.get("randomize")
+    if not spec:
+        return cfg
+    out = dict(cfg)
+    intensity = _log_uniform(rng, spec["intensity"])
+    keys = list(spec["keys"])
+    unknown = [k for k in keys if not isinstance(cfg.get(k), (int, float)) or isinstance(cfg.get(k), bool)]
+    if unknown:
+        raise ValueError(f"observation.randomize.keys: {', '.join(map(repr, unknown))} not a numeric key of the "
+                         "observation config; name keys of configs/observation/trace_like.yaml")
+    factors = _log_uniform(rng, spec["per_key"], size=len(keys))
+    for k, f in zip(keys, factors):
+        out[k] = float(cfg[k]) * intensity * f
+        if k in SHARES:
+            out[k] = min(out[k], 1.0)
+    if spec.get("definition_seed"):
+        out["definition_seed"] = int(rng.integers(1 << 31))
+    return out
 
 
 def mean_pose() -> np.ndarray:
@@ -223,7 +263,8 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
         q: (T, 67) ground truth.
         rng: the per-sequence generator (deterministic datasets pass a seeded one).
         fps: frame rate of ``q`` (time constants in the config are seconds).
-        cfg: the ``observation`` config (mapping with the keys of trace_like.yaml).
+        cfg: the ``observation`` config (mapping with the keys of trace_like.yaml; with ``randomize``, this
+            sequence's parameters are drawn first: :func:`randomized`).
         keypoints: (T, 26, 3) ground-truth keypoints (the subject's own bones); by ``scored_bones`` when not
             given. Only ``ground_snap`` and ``foot_snap`` read them.
         bone_scale: the subject's bone scale (``depth_scale_gain`` places it at distance d / s**gain).
@@ -232,7 +273,7 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
     Returns:
         (q_hat (T, 67), camera metadata dict).
     """
-    cfg = {**SYSTEMATIC_DEFAULTS, **dict(cfg)}
+    cfg = randomized({**SYSTEMATIC_DEFAULTS, **dict(cfg)}, rng)
     t = q.shape[0]
     qt = torch.from_numpy(q)
     pos = q[:, state.ROOT_POS].copy()

@@ -202,6 +202,12 @@ RULES: tuple[Rule, ...] = (
         "occluded_limb_share", "ground_snap", "foot_snap", "mean_pose_shrinkage")),
     *(Rule(f"observation.{k}", "number", "a number in [0, 1) (a fraction of the frames)", lambda v: 0 <= v < 1)
       for k in ("dropout_rate",)),
+    Rule("observation.randomize", "value", "null or a mapping {intensity, per_key, keys, definition_seed}",
+         lambda v: v is None or isinstance(v, dict)),
+    *(Rule(f"observation.randomize.{k}", "number_list", "a list [low, high] with 0 < low <= high",
+           lambda v: len(v) == 2 and 0 < v[0] <= v[1]) for k in ("intensity", "per_key")),
+    Rule("observation.randomize.keys", "str_list", "a list of the observation's noise-scale keys"),
+    Rule("observation.randomize.definition_seed", "bool", "true or false"),
     # studies (osdbench tune) and ablations (osdbench sweep)
     Rule("study.direction", "choice", "one of minimize, maximize", choices=("minimize", "maximize")),
     Rule("study.n_trials", "int", "an integer >= 1", lambda v: v >= 1),
@@ -232,7 +238,7 @@ RULES: tuple[Rule, ...] = (
          lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool) and v >= 1)),
 )
 #: observation-model keys that are not noise scales (everything else numeric there must be finite and >= 0)
-OBSERVATION_NON_SCALES = ("name",)
+OBSERVATION_NON_SCALES = ("name", "randomize")
 
 
 def _typed(kind: str, v: Any) -> tuple[bool, Any]:

@@ -1,0 +1,191 @@
+"""A refiner on estimators it was not trained with: held-out CMU clips through several observation models,
+each refined by ``osdbench refine`` exactly as a user runs it, scored against the clip's ground truth.
+
+    python tools/shipped_model_eval.py [--model default|RUN_DIR ...] [--noise clean per_frame ...]
+                                       [--clips N] [--out reports/shipped_model]
+    python tools/shipped_model_eval.py --sample 06_01 per_frame tests/data/cmu_06_01_h36m17.npz
+
+For every test-subject clip of ``dataset=cmu`` (the subject split: none of them trained any row) and every
+observation model:
+
+* ``clean``: the ground-truth joints, no noise (the round trip through IK, loop and outputs, bones kept);
+* ``per_frame``, ``temporal``, ``occlusion``: joint-space estimator errors (``osdbench/data/joint_noise.py``),
+  written as Human3.6M-17 joints (``joints3d``, metres) -- what a user's estimator writes;
+* ``trace_like``: the benchmark's own (calibrated, angle-space) observation, written as states (T, 67): the
+  family a row is trained on, for reference.
+
+Each input is refined by every ``--model``; the input row is what refine read (its IK fit, grounded), scored
+the same way. Metrics over frames 1 ... T-1 of each clip (the benchmark's), frame-weighted over clips.
+Writes ``<out>.csv`` (per clip), ``<out>_summary.csv`` and ``<out>.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from omegaconf import OmegaConf
+
+from osdbench.plumbing import outputs
+
+METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "accel", "gd", "skating")
+NOISE = ("clean", "per_frame", "temporal", "occlusion", "trace_like")
+
+
+def test_clips(n: int | None):
+    """The ground truth of the cmu test subjects' clips (``Sequence``: q, keypoints on the subject's bones)."""
+    from osdbench.data.cmu import _splits, asset_path, load_asset
+    from osdbench.plumbing.config import compose
+
+    cfg = compose(["dataset=cmu"])
+    seqs = load_asset(asset_path())
+    clips = [s for s, split in zip(seqs, _splits(seqs, cfg.dataset)) if split == "test"]
+    return clips[:n] if n else clips, cfg
+
+
+def h36m17_of(keypoints: np.ndarray) -> np.ndarray:
+    """(T, 17, 3) Human3.6M-17 joints at our keypoints (every one of the 17 has one: ``OURS_FOR_H36M``)."""
+    from osdbench.data.conventions import H36M17_NAMES, OURS, OURS_FOR_H36M
+
+    return keypoints[:, [OURS[OURS_FOR_H36M[n]] for n in H36M17_NAMES]]
+
+
+def limbs_h36m17() -> dict[str, list[int]]:
+    from osdbench.data.conventions import H36M17_NAMES
+
+    i = {n: k for k, n in enumerate(H36M17_NAMES)}
+    return {f"{side}_{part}": [i[f"{side_name}{j}"] for j in joints]
+            for side, side_name in (("l", "Left"), ("r", "Right"))
+            for part, joints in (("leg", ("UpLeg", "Leg", "Foot")), ("arm", ("Arm", "ForeArm", "Hand")))}
+
+
+def write_input(path: Path, clip, noise: str, rng: np.random.Generator, ocfg: dict) -> Path:
+    from osdbench.data import joint_noise, observation
+
+    if noise == "trace_like":
+        q_hat, _ = observation.observe(clip.q, rng, clip.fps, ocfg, keypoints=clip.keypoints)
+        np.savez(path, q=q_hat)
+    else:
+        joints = joint_noise.noisy_joints(h36m17_of(clip.keypoints), noise, rng, clip.fps, limbs_h36m17())
+        np.savez(path, joints3d=joints)
+    return path
+
+
+def score(pred: np.ndarray, gt: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
+    import torch
+
+    from osdbench.core.metrics import compute_metrics
+
+    t = lambda a: torch.from_numpy(np.asarray(a, dtype=np.float32))[None, 1:]  # noqa: E731
+    return {k: float(v.mean()) for k, v in compute_metrics(t(pred), t(gt), t(contacts), METRICS).items()}
+
+
+def evaluate(models: list[str], noises: list[str], n_clips: int | None) -> pd.DataFrame:
+    from tqdm.auto import tqdm
+
+    from osdbench.core.state import Plausibility
+    from osdbench.jobs.refine import fit_input, refine
+    from osdbench.plumbing.config import root_section
+
+    plausibility = Plausibility.from_config(root_section("plausibility"))
+    clips, cfg = test_clips(n_clips)
+    ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = [(c, n) for n in noises for c in range(len(clips))]
+        for c, noise in tqdm(jobs, desc="clips", unit="clip"):
+            clip = clips[c]
+            rng = np.random.default_rng([c, NOISE.index(noise) if noise in NOISE else 99])
+            src = write_input(Path(tmp) / f"{c}-{noise}.npz", clip, noise, rng, ocfg)
+            t0 = time.perf_counter()
+            fitted = fit_input(src, clip.fps, clip.fps, plausibility)  # once for every model (the rows run at 25 Hz)
+            fit_s = time.perf_counter() - t0
+            for m, model in enumerate(models):
+                t0 = time.perf_counter()
+                res = refine(model, src, Path(tmp) / f"{c}-{noise}-{m}", fps=clip.fps, fitted=fitted)
+                if res["fps"] != clip.fps:
+                    raise SystemExit(f"{model}: runs at {res['fps']:g} Hz; this tool fits inputs at the clips' "
+                                     f"{clip.fps:g} Hz")
+                out = np.load(res["npz"])
+                base = {"clip": clip.meta["name"], "kind": clip.meta.get("kind", ""), "noise": noise,
+                        "frames": len(out["keypoints"])}
+                if m == 0:
+                    rows.append({**base, "model": "input", **score(out["input_keypoints"], clip.keypoints,
+                                                                    clip.contacts)})
+                rows.append({**base, "model": model, "fit_s": fit_s, "loop_s": time.perf_counter() - t0,
+                             **score(out["keypoints"], clip.keypoints, clip.contacts)})
+    return pd.DataFrame(rows)
+
+
+def summary(df: pd.DataFrame) -> pd.DataFrame:
+    """Frame-weighted means per (noise, model), the input first."""
+    w = df["frames"] - 1
+
+    def agg(g):
+        ww = w.loc[g.index]
+        return pd.Series({k: float(np.average(g[k], weights=ww)) for k in METRICS} | {"clips": len(g)})
+
+    out = df.groupby(["noise", "model"], sort=False)[list(METRICS)].apply(agg).reset_index()
+    return out
+
+
+def write_sample(clip_name: str, noise: str, path: Path) -> None:
+    """A held-out clip through ``noise`` as Human3.6M-17 joints (``joints3d``, float32, metres, z up, 25 Hz),
+    and its ground truth beside it (``<stem>_truth.npz``: ``keypoints`` (T, 26, 3), for ``osdbench view
+    --truth``)."""
+    clips, _cfg = test_clips(None)
+    names = [c.meta["name"] for c in clips]
+    if clip_name not in names:
+        raise SystemExit(f"--sample: {clip_name} is not a test clip ({', '.join(names)})")
+    c = names.index(clip_name)
+    clip = clips[c]
+    rng = np.random.default_rng([c, NOISE.index(noise)])
+    from osdbench.data import joint_noise
+
+    joints = joint_noise.noisy_joints(h36m17_of(clip.keypoints), noise, rng, clip.fps, limbs_h36m17())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, joints3d=joints.astype(np.float32))
+    np.savez_compressed(path.with_name(path.stem + "_truth.npz"), keypoints=clip.keypoints.astype(np.float32))
+    print(f"wrote {path} ({len(joints)} frames at {clip.fps:g} Hz, {noise}) and its ground truth")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sample", nargs=3, metavar=("CLIP", "NOISE", "PATH"), default=None,
+                   help="only write one clip's noisy joints and its ground truth (the README's example input)")
+    p.add_argument("--model", nargs="+", default=["default"], help="models or run folders (default: default)")
+    p.add_argument("--noise", nargs="+", default=list(NOISE), choices=NOISE)
+    p.add_argument("--clips", type=int, default=None, help="only the first N test clips")
+    p.add_argument("--out", default="reports/shipped_model")
+    a = p.parse_args(argv)
+    if a.sample:
+        write_sample(a.sample[0], a.sample[1], Path(a.sample[2]))
+        return 0
+    from osdbench.plumbing.versions import git_commit
+
+    started = time.perf_counter()
+    df = evaluate(a.model, a.noise, a.clips)
+    base = Path(a.out)
+    outputs.write_table(df, base.with_suffix(".csv"), index=False, float_format="%.4g")
+    summ = summary(df)
+    outputs.write_table(summ, base.with_name(base.name + "_summary.csv"), index=False, float_format="%.4g")
+    head = ["# Refining estimators the model was not trained with (held-out CMU clips)", "",
+            f"Generated by `python tools/shipped_model_eval.py --model {' '.join(a.model)}` at code "
+            f"`{git_commit()}` in {time.perf_counter() - started:.0f} s: the {df['clip'].nunique()} clips of the "
+            "cmu test subjects, each through the observation models below, refined by `osdbench refine`; `input` "
+            "is what refine read (its IK fit, grounded). Frames 1 ... T-1, frame-weighted; mm, skating in %. "
+            "Observation models: `osdbench/data/joint_noise.py` (joint space, never trained on) and `trace_like` "
+            "(the benchmark's, the family the rows train on).", "", ""]
+    table = outputs.markdown_table(summ)
+    outputs.write_text(base.with_suffix(".md"), "\n".join(head) + table + "\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
