@@ -119,3 +119,29 @@ def test_refine_and_model_show_use_a_model_folder_from_the_command_line(tiny, tm
     r = subprocess.run([*run, "refine", str(tmp_path / "walk.npz"), "-o", str(tmp_path / "x"), "--model", str(bad)],
                        capture_output=True, text=True)
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "weights.pt: unreadable weights" in r.stderr, r.stderr
+
+
+EXAMPLE = "tests/data/cmu_06_01_h36m17.npz"
+
+
+def test_the_shipped_model_fits_this_code_and_improves_the_example(tmp_path):
+    """The package's default model loads under this code (a change that breaks its layout fails here, not in a
+    user's hands) and, on the README's example (a held-out CMU walk through a per-frame estimator's error it
+    was never trained on), lowers the error of the input it read, root-relative and global."""
+    from pathlib import Path
+
+    from osdbench.jobs import refine
+
+    root = Path(__file__).resolve().parents[1]
+    assert "default" in pretrained.shipped()
+    res = refine.refine("default", root / EXAMPLE, tmp_path / "walk")
+    out = np.load(res["npz"])
+    truth = np.load(root / EXAMPLE.replace(".npz", "_truth.npz"))["keypoints"]
+
+    def errors(kp):
+        kp, gt = kp[1:], truth[1 : len(kp)]  # frame 0 is the loop's start (the benchmark's protocol)
+        rel = np.linalg.norm((kp - kp[:, :1]) - (gt - gt[:, :1]), axis=-1).mean()
+        return rel, np.linalg.norm(kp - gt, axis=-1).mean()
+
+    (mpjpe_in, g_in), (mpjpe_out, g_out) = errors(out["input_keypoints"]), errors(out["keypoints"])
+    assert mpjpe_out < mpjpe_in and g_out < g_in, (mpjpe_in, mpjpe_out, g_in, g_out)

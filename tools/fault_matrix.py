@@ -138,6 +138,24 @@ def _trained(d: Path, damage: str | None = None) -> None:
         shutil.rmtree(run)
 
 
+def _model_folder(d: Path, hidden: int | None = None) -> None:
+    """``model/``: the trained smoke row as a model folder (``pretrained.write_model``), its card naming another
+    osdbench; ``hidden`` rewrites its config to another layer size (weights that no longer fit)."""
+    from omegaconf import OmegaConf
+
+    from osdbench.method import pretrained
+    from osdbench.training.runner import load_system, run_config
+
+    _trained(d)
+    out = pretrained.write_model(d / "model", load_system(d / RUN), run_config(d / RUN),
+                                 {"name": "smoke", "command": "osdbench run profile=smoke", "osdbench": "0.0.9",
+                                  "git_commit": "abc1234"})
+    if hidden is not None:
+        cfg = OmegaConf.load(out / pretrained.CONFIG)
+        cfg.model.hidden = hidden
+        (out / pretrained.CONFIG).write_text(OmegaConf.to_yaml(cfg))
+
+
 def _h36m(d: Path, corrupt: bool) -> None:
     """A Human3.6M folder (tests/real_formats.py) whose annot.h5 is damaged."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -261,6 +279,16 @@ CASES = [
     Case("refine a BVH of an unknown rig", ["refine", RUN, "x.bvh", "-o", "out/x"], 1,
          r"x.bvh: field 'HIERARCHY': no known rig", setup=lambda d: (_trained(d), _write("x.bvh", UNKNOWN_BVH)(d))),
     Case("view a file that is not there", ["view", "nothing.npz"], 1, r"nothing.npz: no such file"),
+    # shipped models (issue 26)
+    Case("refine --model a folder that is no model", ["refine", "in.npz", "-o", "out/x", "--model", "nothing"], 1,
+         r"nothing: not a shipped model", setup=lambda d: _trained(d)),
+    Case("refine RUN_DIR INPUT --model M: two models", ["refine", RUN, "in.npz", "-o", "out/x", "--model", "default"],
+         1, r"name the model once", setup=lambda d: _trained(d)),
+    Case("refine --model with weights of another layout", ["refine", "in.npz", "-o", "out/x", "--model", "model"], 1,
+         r"model: written by osdbench 0.0.9 \(commit abc1234\), does not fit this osdbench .*size mismatch.*"
+         r"osdbench run profile=smoke", setup=lambda d: _model_folder(d, hidden=40)),
+    Case("refine --model a model folder", ["refine", "in.npz", "-o", "out/x", "--model", "model", "--fps", "50"], 0,
+         None, setup=lambda d: _model_folder(d), check=lambda d: (d / "out" / "x.npz").exists()),
     Case("view an npz that is not a refine output", ["view", "in.npz"], 1,
          r"in.npz: missing field\(s\) keypoints, observation.* run `osdbench refine", setup=lambda d: _trained(d)),
     Case("refine --view then view --truth of another length",

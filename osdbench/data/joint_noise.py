@@ -84,12 +84,14 @@ def occlusion(joints, rng, fps, cam_pos, axis, limbs):
 
 
 def noisy_joints(joints: np.ndarray, model: str, rng: np.random.Generator, fps: float,
-                 limbs: dict[str, list[int]]) -> np.ndarray:
+                 limbs: dict[str, list[int]], scale: float = 1.0) -> np.ndarray:
     """(T, J, 3) joints seen through the joint-space model ``model`` (a key of :data:`JOINT_NOISE`; ``clean``
-    returns them unchanged), with a camera drawn as the benchmark's (3.5-6 m away, 0.8-1.8 m high)."""
+    returns them unchanged), with a camera drawn as the benchmark's (3.5-6 m away, 0.8-1.8 m high); ``scale``
+    multiplies the error it adds (the same draw, larger or smaller)."""
     if model == "clean":
         return joints.copy()
     if model not in JOINT_NOISE:
         raise ValueError(f"joint noise model {model!r}: expected one of clean, {', '.join(JOINT_NOISE)}")
     cam_pos, axis = camera_pose(rng, joints[0].mean(0), (3.5, 6.0), (0.8, 1.8))
-    return JOINT_NOISE[model](joints, rng, fps, cam_pos, axis, limbs)
+    noisy = JOINT_NOISE[model](joints, rng, fps, cam_pos, axis, limbs)
+    return joints + float(scale) * (noisy - joints)

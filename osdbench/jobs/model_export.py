@@ -56,6 +56,9 @@ def show(model: str = pretrained.DEFAULT) -> str:
     lines = [f"{loaded.path}: {card.get('filter')} + {card.get('dynamics')}, trained on {card.get('dataset')} "
              f"({card.get('observation')} observations) by {pretrained.model_code(card)}",
              f"  command: {card.get('command')}"]
-    lines += [f"  test {k}: {v:.1f}" for k, v in card.get("test_metrics", {}).items()]
-    lines += [f"  {k}: {v}" for k, v in card.items() if k == "held_out"]
+    metrics = card.get("test_metrics", {})
+    if metrics:
+        lines.append(f"  {card.get('dataset')} {card.get('test_split', 'test')} split: "
+                     + ", ".join(f"{k} {v:.1f}" for k, v in metrics.items()))
+    lines.append("  held-out estimators: docs/models.md")
     return "\n".join(lines)

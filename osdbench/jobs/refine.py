@@ -185,8 +185,8 @@ def to_states(seq: Input, fps: float, iters: int = 400) -> tuple[np.ndarray, np.
     q = q.copy()
     q[:, state.ROOT_HEIGHT] += floor
     if resid > IK_RESIDUAL_WARNING:
-        print(f"warning: the {seq.kind} joints fit the proxy with a mean residual of {resid * 1000:.0f} mm; check "
-              "the joint order (--format), the units (--units) and --up-axis", flush=True)
+        print(f"warning: the {seq.kind} joints fit the proxy with a mean residual of {resid * 1000:.0f} mm: very "
+              "noisy joints, or check the joint order (--format), the units (--units) and --up-axis", flush=True)
     return q, log_scale
 
 
