@@ -99,6 +99,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--out", default=None, help="export: the folder to write (default: osdbench/models/<name>/)")
     m.add_argument("--command", default=None, dest="train_command",
                    help="export: the command that trained the run (recorded in the card; required)")
+    m.add_argument("--known-issue", default=None,
+                   help="export: one line the card keeps and refine prints with every use (where it is known to fail)")
     c = sub.add_parser("character", help="the proxy character")
     c.add_argument("action", choices=["export", "info"])
     c.add_argument("path", nargs="?", default="proxy.urdf")
@@ -199,7 +201,7 @@ def _dispatch(args) -> int | None:
             return 0
         if not args.target or not args.train_command:
             raise ValueError("model export: expected RUN_DIR and --command 'the osdbench run ... that trained it'")
-        out = model_export.export(args.target, args.train_command, args.name, args.out)
+        out = model_export.export(args.target, args.train_command, args.name, args.out, args.known_issue)
         print(f"wrote {out} (card.json, config.yaml, weights.pt)")
         return 0
     if cmd == "view":

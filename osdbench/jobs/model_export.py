@@ -21,7 +21,10 @@ from osdbench.method import pretrained
 CARD_METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "grp", "accel", "gd", "skating")
 
 
-def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, out: str | Path | None = None) -> Path:
+def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, out: str | Path | None = None,
+           known_issue: str | None = None) -> Path:
+    """Write the run as a model folder (module docstring); ``known_issue``: one line the card keeps and refine
+    prints whenever the model is used (what a user must know, e.g. where it is measured to fail)."""
     from osdbench.training.runner import load_system, run_config
 
     run_dir = Path(run_dir)
@@ -45,6 +48,8 @@ def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, ou
         "n_params": int(result.get("n_params", 0)), "test_split": str(cfg.dataset.get("evaluate_on", "test")),
         "test_metrics": {k: round(summary[k]["mean"], 2) for k in CARD_METRICS if k in summary},
     }
+    if known_issue:
+        card["known_issue"] = str(known_issue)
     target = Path(out) if out is not None else pretrained.MODELS_DIR / name
     return pretrained.write_model(target, system, OmegaConf.create(OmegaConf.to_container(cfg, resolve=True)), card)
 
@@ -60,5 +65,7 @@ def show(model: str = pretrained.DEFAULT) -> str:
     if metrics:
         lines.append(f"  {card.get('dataset')} {card.get('test_split', 'test')} split: "
                      + ", ".join(f"{k} {v:.1f}" for k, v in metrics.items()))
+    if card.get("known_issue"):
+        lines.append(f"  known issue: {card['known_issue']}")
     lines.append("  held-out estimators: docs/models.md")
     return "\n".join(lines)

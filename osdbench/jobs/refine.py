@@ -409,6 +409,8 @@ def load_row(model: str | Path) -> tuple[torch.nn.Module, object, str]:
     if (path / "config.yaml").exists() and not (path / pretrained.CARD).exists():
         return load_system(path), run_config(path), str(path)
     loaded = pretrained.load_pretrained(model)
+    if loaded.card.get("known_issue"):  # what the model card says a user must know (docs/models.md)
+        print(f"note: model {loaded.card.get('name', path.name)}: {loaded.card['known_issue']}", flush=True)
     return loaded.system, loaded.config, f"model {loaded.card.get('name', path.name)}"
 
 
