@@ -33,7 +33,7 @@ from omegaconf import OmegaConf
 
 from osdbench.plumbing import outputs
 
-METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "accel", "gd", "skating")
+from refine_roundtrip import METRICS, score  # noqa: E402 - the round trip's scoring (tools/ is on the path)
 NOISE = ("clean", "per_frame", "temporal", "occlusion", "trace_like")
 
 
@@ -74,15 +74,6 @@ def write_input(path: Path, clip, noise: str, rng: np.random.Generator, ocfg: di
         joints = joint_noise.noisy_joints(h36m17_of(clip.keypoints), noise, rng, clip.fps, limbs_h36m17(), scale)
         np.savez(path, joints3d=joints)
     return path
-
-
-def score(pred: np.ndarray, gt: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
-    import torch
-
-    from osdbench.core.metrics import compute_metrics
-
-    t = lambda a: torch.from_numpy(np.asarray(a, dtype=np.float32))[None, 1:]  # noqa: E731
-    return {k: float(v.mean()) for k, v in compute_metrics(t(pred), t(gt), t(contacts), METRICS).items()}
 
 
 def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: float = 1.0) -> pd.DataFrame:
