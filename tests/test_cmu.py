@@ -56,7 +56,7 @@ def test_amp_reader_hand_case(tmp_path):
 @pytest.mark.skipif(not MOCAP.exists(), reason="shared/data/mocap not present")
 def test_hahne_clip_rig_units_and_tpose():
     clip = mf.read_bvh(MOCAP / "bvh" / "cmu_mb2010" / "07_01.bvh")
-    assert (clip.rig, clip.units, clip.up, clip.tpose_frames) == ("hahne_mb2010", "cmu", "y", 1)
+    assert (clip.rig, clip.units, clip.up, clip.lead_frames) == ("hahne_mb2010", "cmu", "y", 1)
     assert clip.points.shape == (316, len(OURS_FOR_CMU_RIG["hahne_mb2010"]), 3)
     assert 0.8 < clip.points[:, clip.ids.index(OURS["root"]), 2].mean() < 1.1  # metres, z up
 

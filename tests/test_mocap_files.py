@@ -69,7 +69,7 @@ def _tpose():
 def test_daz_rig_units_up_axis_and_tpose_found_from_the_file(tmp_path):
     path = write_bvh(tmp_path / "daz.bvh", DAZ, [_tpose()] + _walk_frames())
     clip = mf.read_bvh(path)
-    assert (clip.rig, clip.units, clip.up, clip.tpose_frames) == ("daz", "cm", "y", 1)
+    assert (clip.rig, clip.units, clip.up, clip.lead_frames) == ("daz", "cm", "y", 1)
     assert clip.points.shape == (4, 15, 3) and clip.forward_check > 0.9
     col = {k: i for i, k in enumerate(clip.ids)}
     p = clip.points[0]
@@ -125,13 +125,13 @@ def test_unknown_rig_names_the_table(tmp_path):
 def test_raised_arms_without_a_jump_are_not_a_tpose(tmp_path):
     """A dancer holding the arms out from the first frame on keeps those frames (no jump to another pose)."""
     clip = mf.read_bvh(write_bvh(tmp_path / "arms.bvh", DAZ, [dict(_tpose(), **f) for f in _walk_frames()]))
-    assert clip.tpose_frames == 0 and len(clip.points) == 4
+    assert clip.lead_frames == 0 and len(clip.points) == 4
 
 
 def _manifest_entry(file: str, subject: str, kind: str = "dance") -> dict:
     return {"file": file, "rig": "daz", "fps": 60.0, "fps_header": 60.0, "subject": subject, "kind": kind,
             "cmu": f"fixture {file}", "trial": None, "description": "", "repo": "tests", "path": file,
-            "commit": "0" * 40, "repo_license": "MIT", "license": "CMU mocap terms", "tpose_frames": 0}
+            "commit": "0" * 40, "repo_license": "MIT", "license": "CMU mocap terms", "lead_frames": 0}
 
 
 def test_retarget_end_to_end_and_refit_only_one_clip(tmp_path):
@@ -160,3 +160,21 @@ def test_retarget_end_to_end_and_refit_only_one_clip(tmp_path):
     assert len(again) == 2 and np.array_equal(first[a], second[a]) and not np.array_equal(first[b], second[b])
     with pytest.raises(DataError, match="--only: c.bvh not in"):
         cmu.retarget(tmp_path, asset, d, only=["c.bvh"])
+
+
+def test_a_leading_frame_facing_elsewhere_is_dropped(tmp_path):
+    """acRNN's Indian-dance clips open with a reference frame whose root rotation is zeroed (87-180 degrees from
+    the first captured frame): that frame is not motion. A heading turned by 180 degrees about the up axis
+    (Y in this file) before the walk frames is dropped; the walk's own heading is kept."""
+    walk = [dict(f, hip=(0, 0, 180)) for f in _walk_frames()]  # the capture faces -Z
+    clip = mf.read_bvh(write_bvh(tmp_path / "ref.bvh", DAZ, [_walk_frames(1)[0]] + walk))
+    assert clip.lead_frames == 1 and len(clip.points) == 4
+    col = clip.ids.index(OURS["l_hip"])
+    assert clip.points[0, col, 0] == pytest.approx(-0.09)  # the kept first frame faces the capture's way
+
+
+def test_a_steady_turn_is_kept(tmp_path):
+    """A body turning 30 degrees a frame (under the 45-degree rule) keeps every frame."""
+    frames = [dict(f, hip=(0, 0, 30 * i)) for i, f in enumerate(_walk_frames(5))]
+    clip = mf.read_bvh(write_bvh(tmp_path / "turn.bvh", DAZ, frames))
+    assert clip.lead_frames == 0 and len(clip.points) == 5

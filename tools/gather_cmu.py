@@ -95,7 +95,7 @@ def shared_entries(shared: Path, out: Path) -> list[dict]:
                         "cmu": e["cmu"], "trial": trial, "subject": subject, "description": e.get("desc", ""),
                         "kind": kind_of(e.get("desc", "") + " " + e.get("kind", "")), "fps": float(e["fps"]),
                         "fps_header": float(e["fps"]),
-                        "tpose_frames": int(bool(e.get("first_frame_is_synthetic_tpose"))),
+                        "lead_frames": int(bool(e.get("first_frame_is_synthetic_tpose"))),
                         "license": CMU_TERMS})
     return entries
 
@@ -121,7 +121,7 @@ def acrnn_entries(clone: Path, out: Path) -> tuple[list[dict], int]:
                         "cmu": f"{folder} {n:02d} (subject {subject})", "trial": None, "subject": subject,
                         "split_unit": "60+61" if folder == "salsa" else subject, "subject_basis": basis,
                         "description": f"{folder} (acRNN train_data_bvh/{folder})", "kind": kind, "fps": fps,
-                        "fps_header": round(1 / _bvh_header(data)[1], 3), "tpose_frames": 0, "license": CMU_TERMS})
+                        "fps_header": round(1 / _bvh_header(data)[1], 3), "lead_frames": 0, "license": CMU_TERMS})
     return entries, missing
 
 
@@ -144,7 +144,7 @@ def iclone_entries(clone: Path, out: Path) -> tuple[list[dict], int]:
                         "trial": f"{s:02d}_{t:02d}", "subject": str(s), "description": row["Motion Description"],
                         "kind": kind_of(row["Motion Description"]), "fps": round(1 / _bvh_header(data)[1], 3),
                         "fps_header": round(1 / _bvh_header(data)[1], 3), "fps_captured": float(row["framerate"]),
-                        "tpose_frames": 0, "license": CMU_TERMS})
+                        "lead_frames": 0, "license": CMU_TERMS})
     return entries, missing
 
 

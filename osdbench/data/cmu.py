@@ -4,7 +4,7 @@ Sources (``tools/gather_cmu.py`` gathers them into one folder with a ``manifest.
 Motion Capture Database): Hahne's BVH releases (31 joints, MotionBuilder and 3dsMax naming; Daz naming),
 Reallusion Character Creator BVH (iClone) and NVIDIA's AMP-humanoid ``.npy`` clips. ``mocap_files.py``
 reads each file into keypoints in our frame (rig, units, up axis and handedness found from the file,
-T-pose frames dropped); the frame rate is the manifest's (some headers are wrong), checked against a
+T-pose and reference frames dropped); the frame rate is the manifest's (some headers are wrong), checked against a
 walking pace for walks.
 
 Retargeting (``osdbench data retarget-cmu``): the keypoints are resampled to 25 Hz and set on the floor,
@@ -50,7 +50,7 @@ MANIFEST = "cmu_manifest.csv"
 #: a walk's root speed outside this range (m/s) means the manifest's frame rate is wrong
 WALK_SPEED = (0.5, 2.5)
 MANIFEST_COLUMNS = ("name", "cmu", "subject", "split_unit", "split", "kind", "description", "minutes", "residual_mm",
-                    "below_floor_mm", "stance_floor_p95_mm", "airborne_s", "rig", "units", "up", "tpose_frames",
+                    "below_floor_mm", "stance_floor_p95_mm", "airborne_s", "rig", "units", "up", "lead_frames",
                     "fps", "fps_header", "walk_speed_mps", "status", "repo", "path", "commit", "repo_license",
                     "license", "seconds")
 
@@ -113,7 +113,7 @@ def retarget_clip(entry: dict, root: Path, d) -> tuple[Sequence | None, dict]:
            "split_unit": entry.get("split_unit", entry["subject"]), "kind": entry["kind"],
            "description": entry.get("description", ""), "minutes": round(len(q) / FPS / 60, 2),
            "residual_mm": fit["ik_residual_mm"], "rig": clip.rig, "units": clip.units, "up": clip.up,
-           "tpose_frames": clip.tpose_frames, "fps": fps, "fps_header": entry.get("fps_header", fps),
+           "lead_frames": clip.lead_frames, "fps": fps, "fps_header": entry.get("fps_header", fps),
            "walk_speed_mps": None if speed is None else round(speed, 2),
            **{k: entry[k] for k in ("repo", "path", "commit", "repo_license", "license")},
            "below_floor_mm": below_floor_p5(kp), "stance_floor_p95_mm": fit["stance_floor_p95_mm"],
@@ -188,7 +188,7 @@ def _manifest_rows(path: Path) -> list[dict]:
         for k in ("minutes", "residual_mm", "below_floor_mm", "stance_floor_p95_mm", "airborne_s", "fps",
                   "fps_header"):
             r[k] = float(r[k])
-        r["tpose_frames"] = int(r["tpose_frames"])
+        r["lead_frames"] = int(r["lead_frames"])
         r["walk_speed_mps"] = float(r["walk_speed_mps"]) if r["walk_speed_mps"] else None
     return rows
 
@@ -258,11 +258,11 @@ def retargeting_report(rows: list[dict], d, seconds: float, asset: Path, only: l
         part = kept[kept.split == name]
         units, kinds = (", ".join(sorted(map(str, set(part[c])))) for c in ("split_unit", "kind"))
         lines.append(f"| {name} | {len(part)} | {part.minutes.sum():.1f} | {units} | {kinds} |")
-    lines += ["", "## Clips", "", "| clip | CMU | kind | rig | units | up | T-pose | fps (header) | walk m/s | min "
-              "| residual mm | below floor mm | stance floor p95 mm | airborne s | status |", "|" + "---|" * 15]
+    lines += ["", "## Clips", "", "| clip | CMU | kind | rig | units | up | lead frames | fps (header) | walk m/s "
+              "| min | residual mm | below floor mm | stance floor p95 mm | airborne s | status |", "|" + "---|" * 15]
     for r in rows:
         lines.append(f"| {r['name']} | {r['cmu']} | {r['kind']} | {r['rig']} | {r['units']} | {r['up']} | "
-                     f"{r['tpose_frames']} | {r['fps']:g} ({r['fps_header']:g}) | {r['walk_speed_mps'] or ''} | "
+                     f"{r['lead_frames']} | {r['fps']:g} ({r['fps_header']:g}) | {r['walk_speed_mps'] or ''} | "
                      f"{r['minutes']} | {r['residual_mm']} | {r['below_floor_mm']} | {r['stance_floor_p95_mm']} | "
                      f"{r['airborne_s']} | {r['status']} |")
     lines += ["", f"Asset: `{asset.name}`, {asset.stat().st_size / 2**20:.1f} MiB; manifest `{MANIFEST}` beside it."]

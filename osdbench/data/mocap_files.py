@@ -10,8 +10,11 @@ Reads BVH files (``bvhio``) of every CMU rig in ``conventions.OURS_FOR_CMU_RIG``
 * **up axis**: the axis along which the neck sits above the ankles, on average, by the largest margin;
 * **handedness**: with z up, the left hip minus the right hip crossed with up points forward, and the
   knees bend forward of the hip-ankle line; a mirrored file (left and right exchanged) fails this;
-* **T-pose frames**: leading frames with both arms held horizontal and then a jump to the next pose (a
-  synthetic T-pose some releases prepend) are dropped and counted.
+* **lead frames** (not capture, dropped and counted): leading frames with both arms held horizontal and then
+  a jump to the next pose (a synthetic T-pose some releases prepend), and leading frames whose body heading
+  differs from the next frame's by more than :data:`MAX_HEADING_STEP_DEG` (a reference frame: acRNN's
+  Indian-dance clips 04, 06, 08, 13 and 14 start with the root's rotation zeroed, 87-180 degrees from the
+  first captured frame).
 
 Frame rates are *not* read here: BVH headers of some releases are wrong (Hahne's Daz salsa clips say 120
 Hz, the capture is 60 Hz), so the caller passes the rate its manifest records and checks the speed.
@@ -34,6 +37,11 @@ THIGH_M = (0.30, 0.60)
 #: prepended T-pose: 6-7 cm)
 TPOSE_TOL_M = 0.10
 MAX_TPOSE_FRAMES = 3
+#: a leading frame whose heading (the hip line's yaw) differs from the next frame's by more than this is not
+#: capture: no one turns 45 degrees between two frames of a >= 24 Hz capture (19 rad/s, 3 turns a second);
+#: the fastest turns of the CMU clips here are under 12 degrees a frame at their own rates, bar a few salsa
+#: frames (up to 57 degrees at 60 Hz, mid-clip: marker glitches, left alone)
+MAX_HEADING_STEP_DEG = 45.0
 #: ... and the first captured frame after it moves the keypoints by more than this on average (m)
 TPOSE_JUMP_M = 0.05
 
@@ -47,7 +55,7 @@ class MocapClip:
     rig: str
     units: str
     up: str
-    tpose_frames: int
+    lead_frames: int  # leading frames dropped (a T-pose, a reference frame)
     forward_check: float  # mean of the two handedness tests (> 0: left is left)
 
 
@@ -115,6 +123,23 @@ def tpose_frames(points: np.ndarray, jmap: JointMap) -> int:
     return n if jump > TPOSE_JUMP_M else 0
 
 
+def heading(points: np.ndarray, jmap: JointMap) -> np.ndarray:
+    """(T,) yaw (rad) of the hip line (left hip - right hip) of (T, K, 3) z-up points."""
+    lateral = points[:, _col(jmap, "l_hip")] - points[:, _col(jmap, "r_hip")]
+    return np.arctan2(lateral[:, 1], lateral[:, 0])
+
+
+def lead_frames(points: np.ndarray, jmap: JointMap) -> int:
+    """Number of leading frames of (T, K, 3) z-up points that are not capture: a T-pose run
+    (:func:`tpose_frames`), then any frames whose heading jumps by more than :data:`MAX_HEADING_STEP_DEG` to
+    the next frame's (at most :data:`MAX_TPOSE_FRAMES` in all)."""
+    n = tpose_frames(points, jmap)
+    turn = np.abs(np.angle(np.exp(1j * np.diff(heading(points, jmap)))))  # wrapped to [0, pi]
+    while n < min(MAX_TPOSE_FRAMES, len(points) - 1) and turn[n] > np.radians(MAX_HEADING_STEP_DEG):
+        n += 1
+    return n
+
+
 def to_ours(raw: np.ndarray, jmap: JointMap, rig: str, path: Path) -> MocapClip:
     """(T, K, 3) joint positions in file units and axes -> :class:`MocapClip` (checked)."""
     units = detect_units(raw, jmap, path)
@@ -125,7 +150,7 @@ def to_ours(raw: np.ndarray, jmap: JointMap, rig: str, path: Path) -> MocapClip:
         raise DataError(f"{path}: field 'HIERARCHY': the left and right joints look exchanged (the knees bend "
                         f"backwards of the left-right axis; cosine {check:.2f}); check the rig's joint map in "
                         "conventions.OURS_FOR_CMU_RIG")
-    n = tpose_frames(points, jmap)
+    n = lead_frames(points, jmap)
     return MocapClip(points[n:], jmap.ids, rig, units, up, n, check)
 
 
