@@ -173,3 +173,38 @@ def test_dataset_cache_is_keyed_by_the_asset_content(monkeypatch):
     before = cache_path(cfg)
     monkeypatch.setattr(cmu.cmu, "source_digest", lambda: "another asset")
     assert cache_path(cfg) != before
+
+
+def test_a_per_epoch_draw_schedule_trains_each_epoch_on_a_fresh_observation_draw(tmp_path, one_clip_per_subject):
+    """``dataset.draw_schedule=per_epoch``: epoch e sees every training clip once, in draw e mod train_draws
+    (the windows of draws 0, 1, 0), through a real Lightning fit; ``all`` sees every draw in each epoch."""
+    import lightning as L
+
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.training.lightning_module import OSDModule
+    from osdbench.training.runner import train
+
+    class Seen(L.Callback):
+        def __init__(self):
+            self.by_epoch: dict[int, set] = {}
+
+        def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
+            self.by_epoch.setdefault(trainer.current_epoch, set()).update(batch["index"].tolist())
+
+    def fit(schedule):
+        cfg = compose(["dataset=cmu", "profile=smoke", "dataset.train_draws=2", f"dataset.draw_schedule={schedule}",
+                       "trainer.max_epochs=3", "trainer.milestones=[4]", "trainer.batch_size=64",
+                       f"cache_dir={tmp_path}", f"runs_dir={tmp_path}/runs"])
+        dm, seen = MotionDataModule(cfg), Seen()
+        dm.setup()
+        train(cfg, OSDModule(cfg), dm, tmp_path / "runs" / schedule, progress=False, observers=[seen])
+        return dm.train_set, seen.by_epoch
+
+    ds, seen = fit("per_epoch")
+    draws = {d: set(np.flatnonzero(ds.draws == d).tolist()) for d in (0, 1)}
+    assert draws[0] and draws[1] and len(draws[0]) == len(draws[1])
+    assert [seen[e] for e in range(3)] == [draws[0], draws[1], draws[0]]
+    clip = lambda i: ds.names[i].split("~")[0].split("@")[0]  # noqa: E731
+    assert {clip(i) for i in draws[0]} == {clip(i) for i in draws[1]}
+    _, seen_all = fit("all")
+    assert all(seen_all[e] == draws[0] | draws[1] for e in range(3))

@@ -109,3 +109,66 @@ def test_reevaluated_error_shrinks_as_the_sub_steps_approach_the_target():
     # moves 0.05 * 2.0 = 0.1 (the whole error), second push 0 -> 2.0
     assert torch.allclose(out["fixed"][:, state.QD_JOINTS], torch.full((1, 60), 4.0, dtype=torch.float64))
     assert torch.allclose(out["reevaluate"][:, state.QD_JOINTS], torch.full((1, 60), 2.0, dtype=torch.float64))
+
+
+@pytest.mark.parametrize("damping, expected_qdd", [("absolute", -2.0), ("relative", 0.0)])
+def test_relative_damping_lets_a_body_move_with_its_target(damping, expected_qdd):
+    """Hand case: joints at their target and moving with it at 1 rad/s (the target advanced 0.1 rad in dt =
+    0.1 s). Absolute damping (the authors') decelerates them by kd qd = 2 rad/s^2, so the body falls behind;
+    relative damping pulls toward the target's velocity and leaves them alone."""
+    dyn = components.dynamics("pd", "dynamics.control.joint_control=prescribed",
+                              f"dynamics.control.damping={damping}", "dynamics.integration.substeps=1")
+    target = state.identity_q(1, dtype=torch.float64)
+    target_prev = target.clone()
+    target_prev[:, state.JOINT_ANGLES] = -0.1
+    qd = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
+    qd[:, state.QD_JOINTS] = 1.0
+    kp, kd = torch.full_like(qd, 4.0), torch.full_like(qd, 2.0)
+    m = torch.eye(state.QD_DIM, dtype=torch.float64)[None]
+    zero = torch.zeros_like(qd)
+    qd_ref = dyn.damping_reference(target, target_prev, 0.1)
+    assert (qd_ref is None) == (damping == "absolute")
+    if qd_ref is not None:
+        assert torch.allclose(qd_ref[:, state.QD_JOINTS], torch.ones(1, 60, dtype=torch.float64))
+    _, qdd, _ = dyn.velocity_update(target, target, qd, kp, kd, m, zero, zero, None, 0.1, qd_ref=qd_ref)
+    assert torch.allclose(qdd[:, state.QD_JOINTS], torch.full((1, 60), expected_qdd, dtype=torch.float64))
+
+
+def test_stance_slip_velocity_hand_cases():
+    """Left foot down (rho 1) sliding at (0.3, -0.2) m/s while the right swings: the slip is the left foot's
+    horizontal velocity; both feet half down, moving at (1, 0) and (0, 1): their average times 0.5; no foot
+    down: no slip; the vertical part is never touched."""
+    from osdbench.simulators.contacts import stance_slip_velocity
+
+    now = torch.zeros(1, 2, 3, 3)
+    nxt = now.clone()
+    nxt[:, 0, :, :] = torch.tensor([0.03, -0.02, 0.05])  # dt = 0.1 -> (0.3, -0.2, 0.5) m/s
+    nxt[:, 1, :, :] = torch.tensor([0.2, 0.0, 0.1])
+    slip = stance_slip_velocity(now, nxt, torch.tensor([[1.0, 0.0]]), 0.1)
+    assert torch.allclose(slip, torch.tensor([[0.3, -0.2, 0.0]]), atol=1e-6)
+    nxt[:, 0], nxt[:, 1] = torch.tensor([0.1, 0.0, 0.0]), torch.tensor([0.0, 0.1, 0.0])
+    slip = stance_slip_velocity(now.flatten(1, 2), nxt.flatten(1, 2), torch.tensor([[0.5, 0.5]]), 0.1)
+    assert torch.allclose(slip, torch.tensor([[0.25, 0.25, 0.0]]), atol=1e-6)
+    assert torch.equal(stance_slip_velocity(now, nxt, torch.zeros(1, 2), 0.1), torch.zeros(1, 3))
+
+
+@pytest.mark.parametrize("no_slip", [False, True])
+def test_a_planted_foot_stays_put_in_the_prediction_with_no_slip(no_slip):
+    """Through the system: a body at rest with the left leg swinging back at 2 rad/s about the hip and the
+    left foot in contact. The next prediction integrates the corrected velocity: with ``no_slip`` the left
+    foot's points keep their horizontal place (the root moves forward instead); without, the foot slides."""
+    from osdbench.core.skeleton import CONTACT_KEYPOINTS
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.no_slip={no_slip}"]))
+    q = state.identity_q(1)
+    qd = torch.zeros(1, state.QD_DIM)
+    qd[:, 6:9] = 2.0  # the left hip's three angles
+    out = system._plant_feet(q, qd, torch.tensor([[1.0, 0.0]]), None)
+    left = list(CONTACT_KEYPOINTS[0])
+    before = system.fk(q)[:, left, :2]
+    after = system.fk(system.dynamics.integrator.predict(q, out, system.dt))[:, left, :2]
+    moved = (after - before).mean(1).norm()
+    assert (moved < 1e-4) if no_slip else (moved > 1e-2), float(moved)
+    assert torch.equal(out[:, 2:], qd[:, 2:])  # only the root's horizontal velocity changes

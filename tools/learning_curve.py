@@ -43,6 +43,17 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
+def epoch_windows(dm):
+    """Indices of the training windows one epoch of ``dm`` (a set-up MotionDataModule) runs over: all, or one
+    observation draw's (``dataset.draw_schedule: per_epoch``)."""
+    import numpy as np
+
+    from osdbench.data.datamodule import draw_of_epoch
+
+    ds = dm.train_set
+    return draw_of_epoch(ds.draws, 0) if dm.draw_schedule == "per_epoch" else np.arange(len(ds))
+
+
 class StepEvaluator(Callback):
     """At each global step of ``steps`` score the module's system on ``dataset`` (a WindowDataset) and keep the
     row; stops training after the last one."""
@@ -84,7 +95,7 @@ def curve(row: str, steps: list[int], overrides: list[str], runs: Path) -> list[
     base = compose(["dataset=cmu", "dataset.evaluate_on=val", *ROWS[row], *overrides])
     dm = MotionDataModule(base)
     dm.setup()
-    per_epoch = math.ceil(len(dm.train_set) / int(base.trainer.batch_size))
+    per_epoch = math.ceil(len(epoch_windows(dm)) / int(base.trainer.batch_size))
     if base.trainer.limit_train_batches is not None and float(base.trainer.limit_train_batches) >= 1:
         per_epoch = min(per_epoch, int(base.trainer.limit_train_batches))
     epochs = max(1, math.ceil(steps[-1] / per_epoch))

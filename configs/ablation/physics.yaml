@@ -5,6 +5,9 @@
 # root-translation rows to the identity and start the rest near zero, the default `authors`).
 # `prescribed`: the joints follow the PD acceleration, the root the floating-base rows of eq. 1, with gains
 # as accelerations per unit error (kp 900, kd 60: critically damped at 30 rad/s).
+# `relative damping`: the PD damps the velocity toward the target's own (-kd (qd - qd_target)) instead of toward
+# zero; `no slip`: the feet in contact do not slide (the root's horizontal velocity corrected after each frame);
+# `fresh draw per epoch`: each epoch trains on a new draw of the observation noise (reports/root_diagnosis.md).
 name: physics
 title: "Physics that carries the motion (validation subjects)"
 metrics: [mpjpe, mpjpe_g, mpjpe_pa, pck, grp, accel, gd, skating]
@@ -25,8 +28,23 @@ rows:
     overrides: [dataset=cmu, dataset.evaluate_on=val, filter=none, dynamics=pd_inertia_bias,
                 dynamics.contacts.jacobian=predicted, dynamics.control.joint_control=prescribed,
                 "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
+  - name: "PD (only) | relative damping"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, filter=none, dynamics=pd_inertia_bias,
+                dynamics.control.damping=relative]
+  - name: "PD (only) | no slip"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, filter=none, dynamics=pd_inertia_bias,
+                dynamics.contacts.no_slip=true]
   - name: "OSDCap"
     overrides: [dataset=cmu, dataset.evaluate_on=val, filter=kalmannet, dynamics=pd_inertia_bias]
+  - name: "OSDCap | relative damping"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, filter=kalmannet, dynamics=pd_inertia_bias,
+                dynamics.control.damping=relative]
+  - name: "OSDCap | no slip"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, filter=kalmannet, dynamics=pd_inertia_bias,
+                dynamics.contacts.no_slip=true]
+  - name: "OSDCap | fresh draw per epoch"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, filter=kalmannet, dynamics=pd_inertia_bias,
+                dataset.train_draws=4, dataset.draw_schedule=per_epoch]
   - name: "OSDCap | predicted Jacobians"
     overrides: [dataset=cmu, dataset.evaluate_on=val, filter=kalmannet, dynamics=pd_inertia_bias,
                 dynamics.contacts.jacobian=predicted]

@@ -17,6 +17,8 @@ val_subjects: ["131", "8", "3", "143"]
 evaluate_on: test            # test | val: the validation subjects are evaluated and the test subjects dropped
 test_clips: null             # a list of clip names overrides the subject split: those test, all others train
 train_draws: 1               # independent observation draws per training clip (each its own sequence)
+draw_schedule: all           # all: every draw in each epoch | per_epoch: epoch e trains on draw e mod train_draws
+                             # (a fresh noise realisation each epoch: nothing to memorise; reports/root_diagnosis.md)
 calibration_every: 1         # `osdbench data calibrate dataset=cmu` scores every k-th training clip, whole (1: all)
 # retargeting (`osdbench data retarget-cmu`): the IK and the exclusion rules of reports/cmu_retargeting.md
 ik_iters: 400

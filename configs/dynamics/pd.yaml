@@ -8,6 +8,8 @@ control:                         # the force law (osdbench/simulators/force_laws
                                  # before parity: joints follow the PD acceleration, root by floating-base rows) | torque
   torque_scaling: mass_matrix    # joint_control=torque only: mass_matrix | total_mass
   force_clamp: [1500.0, 500.0, 100.0]   # per group: root translation / rotation / joints (authors)
+  damping: absolute              # absolute: -kd qd (authors: a body moving at v trails its target by kd v / kp) |
+                                 # relative: -kd (qd - the target's velocity) (reports/root_diagnosis.md)
 gains:                           # PD gains = ceiling * sigmoid(x / T), per group translation / rotation / joints
   # The authors' code initialises [25, 12, 1.6] / [1.5, 0.1, 0.05] (the paper's text says kp [30, 14, 1.9]).
   # With control.joint_control=prescribed the gains are accelerations per unit error: use [900]*3 / [60]*3.
@@ -20,6 +22,8 @@ contacts:
                                  # starting near zero | predicted: all 66 from the head starting at the rest
                                  # pose's Jacobians (ours before issue 28) | pinocchio: exact, at the pose
   grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors' law only)
+  no_slip: false                 # true: the feet in contact do not slide (the root's horizontal velocity corrected
+                                 # after each frame's simulation; not in the authors' loop; reports/root_diagnosis.md)
 integration:
   substeps: 2                    # the authors' two half-steps (dt/2)
   substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed

@@ -318,7 +318,8 @@ def cmu(cfg) -> list[Sequence]:
     """The shipped retargeted clips with a TRACE-like observation (seeded per clip), split by subject
     (``dataset.test_subjects`` / ``val_subjects``, the rest train; see :func:`_splits`).
     ``dataset.train_draws``: independent observation draws per training clip (each its own sequence,
-    ``<name>~<k>``; evaluation clips get one)."""
+    ``<name>~<k>``, ``meta["draw"] = k``; evaluation clips get one; ``dataset.draw_schedule`` says whether an
+    epoch trains on all of them or on one: :class:`osdbench.data.datamodule.MotionDataModule`)."""
     from omegaconf import OmegaConf
 
     from . import observation as obs_model
@@ -344,7 +345,7 @@ def cmu(cfg) -> list[Sequence]:
             obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints, scored_bones=bones)
             seq = s if k == 0 else Sequence(s.q, s.keypoints, obs, s.contacts, s.fps, dict(s.meta))
             seq.observation, seq.valid = obs, cam.pop("valid", None)
-            seq.meta.update(cam, split=split)
+            seq.meta.update(cam, split=split, draw=k)
             if k:
                 seq.meta["name"] = f"{s.meta['name']}~{k}"
             out.append(seq)

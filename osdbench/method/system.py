@@ -36,7 +36,7 @@ from osdbench.core.skeleton import CONTACT_KEYPOINTS
 from osdbench.method.loop_rules import INNOVATIONS, RESET_RULES
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
-from osdbench.simulators.contacts import foot_jacobians
+from osdbench.simulators.contacts import foot_jacobians, stance_slip_velocity
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.speed import symmetric_fold
 
@@ -257,7 +257,9 @@ class OSDSystem(nn.Module):
         gate = valid[:, None].to(k)  # a missing observation: no update, K (valid x) = (valid K) x
         innovation = self.innovation.innovation(obs_c, hq, d.innovation if self.gain_input == "authors" else None)
         q_filt = self.innovation.update(f.q_pred, k, innovation * gate)       # eq. 3
-        qd_new, qdd, _, rho = self._simulate(ls, f, net, q_start=f.q_pred, q_target=q_filt, qd=qd, end_pose=False)
+        qd_new, qdd, _, rho = self._simulate(ls, f, net, q_start=f.q_pred, q_target=q_filt, qd=qd, end_pose=False,
+                                             q_target_prev=ls.q)
+        qd_new = self._plant_feet(q_filt, qd_new, rho, ls.subject)
         new = self._next_state(ls, f, q_filt, qd_new, obs_lp, rho, gain_state, d.obs, d.innovation)
         k_diag = torch.diagonal(k, dim1=-2, dim2=-1) * gate
         return new, self._outputs(f, q_filt, qdd, net, k_diag)
@@ -274,8 +276,9 @@ class OSDSystem(nn.Module):
         # the PD tracks the (low-passed) observation (the sub-step rule picks the start pose and the output)
         rule = self.dynamics.integrator.error_rule
         qd_new, qdd, q_end, rho = self._simulate(ls, f, net, q_start=rule.tracking_start(q, f.q_pred),
-                                                 q_target=obs_lp, qd=qd, end_pose=True)
+                                                 q_target=obs_lp, qd=qd, end_pose=True, q_target_prev=ls.obs_lp)
         q_next = rule.tracking_output(q_end, f.q_pred)
+        qd_new = self._plant_feet(q_next, qd_new, rho, ls.subject)
         new = self._next_state(ls, f, q_next, qd_new, obs_lp, rho, None, ls.last_obs_diff, ls.last_innovation)
         return new, self._outputs(f, q_next, qdd, net, None)
 
@@ -336,9 +339,10 @@ class OSDSystem(nn.Module):
         return self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
                                 mass_matrix=f.priors[0] if self.gain_reads_mass else None)
 
-    def _simulate(self, ls: LoopState, f: Frame, net: dict, q_start, q_target, qd, end_pose: bool):
+    def _simulate(self, ls: LoopState, f: Frame, net: dict, q_start, q_target, qd, end_pose: bool, q_target_prev):
         """PD toward q_target + contact forces -> forward dynamics -> velocity (eq. 7-10): (qd_{t+1}, mean
-        qdd (B, 66), the sub-steps' end pose (B, 67), contact probabilities (B, 2))."""
+        qdd (B, 66), the sub-steps' end pose (B, 67), contact probabilities (B, 2)). ``q_target_prev``: the
+        last frame's target (the damping's reference velocity with ``dynamics.control.damping: relative``)."""
         dyn = self.dynamics
         # the priors here when the network did not need them: Pinocchio runs while a GPU works through the step
         m, h, _, m_inv = f.priors if f.priors is not None else dyn.priors.step(f.host)
@@ -347,8 +351,20 @@ class OSDSystem(nn.Module):
         jac = dyn.contacts.jacobians(dyn.character, ls.q, net["jacobian"])
         lam = dyn.contacts.force(jac, rho, net["force"])
         qd_new, qdd, q_end = dyn.velocity_update(q_start, q_target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
-                                                 end_pose=end_pose, m_inv=m_inv)
+                                                 end_pose=end_pose, m_inv=m_inv,
+                                                 qd_ref=dyn.damping_reference(q_target, q_target_prev, self.dt))
         return qd_new, qdd, q_end, rho
+
+    def _plant_feet(self, q: torch.Tensor, qd: torch.Tensor, rho: torch.Tensor, subject) -> torch.Tensor:
+        """With ``dynamics.contacts.no_slip``: the velocity qd (B, 66) the next prediction integrates from q
+        (B, 67), its root's horizontal part corrected so the feet in contact (probabilities rho (B, 2)) do not
+        slide (:func:`stance_slip_velocity`): the body moves by its legs while a foot is down."""
+        if not self.dynamics.contacts.no_slip:
+            return qd
+        dyn = self.dynamics
+        feet_next = self._feet(dyn.integrator.predict(q, qd, self.dt), subject)
+        slip = stance_slip_velocity(self._feet(q, subject), feet_next, rho, self.dt)
+        return qd - F.pad(slip, (0, state.QD_DIM - 3))
 
     @staticmethod
     def _next_state(ls, f: Frame, q_next, qd_new, obs_lp, rho, gain_state, obs_diff, innovation) -> LoopState:

@@ -23,10 +23,27 @@ from .character import Character
 from .rigid_body import contact_jacobians
 
 
+def stance_slip_velocity(feet_now: torch.Tensor, feet_next: torch.Tensor, rho: torch.Tensor, dt: float
+                         ) -> torch.Tensor:
+    """The horizontal velocity (B, 3; z = 0) at which the feet in contact slide over a frame: each foot's
+    mean point velocity (``feet_now`` -> ``feet_next``, (B, 2, k, 3) or (B, 2k, 3), left foot first, as
+    ``CONTACT_KEYPOINTS``), averaged over the feet weighted by their contact probabilities ``rho`` (B, 2), times
+    the largest of them (no foot down: no slip). Subtracting it from the root's linear velocity plants them."""
+    b = feet_now.shape[0]
+    v = ((feet_next - feet_now) / dt).reshape(b, 2, -1, 3).mean(2)  # (B, 2, 3) per foot
+    w = rho.clamp(0.0, 1.0)
+    slip = (w.unsqueeze(-1) * v).sum(1) / w.sum(1, keepdim=True).clamp_min(1e-6) * w.amax(1, keepdim=True)
+    return torch.cat([slip[:, :2], torch.zeros_like(slip[:, 2:])], -1)
+
+
 class ContactModel(nn.Module):
-    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool):
+    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool,
+                 no_slip: bool = False):
         super().__init__()
         self.jacobian = jacobian
+        #: the feet in contact do not slide: the root's horizontal velocity is corrected after each frame's
+        #: simulation (:func:`stance_slip_velocity`); False in the authors' loop (and in configs before it)
+        self.no_slip = bool(no_slip)
         self.compensate_double_support = bool(compensate_double_support)
         self.grf_compensation = nn.Parameter(torch.tensor(float(grf_compensation)),
                                              requires_grad=self.compensate_double_support)

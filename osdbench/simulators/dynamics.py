@@ -17,8 +17,10 @@ section             part                                         module
 
 from __future__ import annotations
 
+import torch
 from torch import nn
 
+from osdbench.core import state
 from osdbench.plumbing.registry import DYNAMICS
 
 from .character import Character
@@ -61,6 +63,10 @@ class PDDynamics(nn.Module):
         self.inertia_bias = bool(inertia_bias)
         self.character = Character(inertia=character_inertia)
         self.total_mass = self.character.total_mass
+        control = dict(control)
+        #: what the PD's damping pulls the velocity toward: ``absolute`` (zero, the authors' -kd qd) or
+        #: ``relative`` (the target's own velocity, -kd (qd - qd_target)); absent from configs before it
+        self.damping = str(control.pop("damping", "absolute"))
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
         self.gains = PDGains(**gains)
@@ -73,11 +79,20 @@ class PDDynamics(nn.Module):
         """The network's foot forces are accelerations (scaled by the mass inside the clamp): the authors' law."""
         return self.law.force_per_unit_mass
 
+    def damping_reference(self, q_target: torch.Tensor, q_target_prev: torch.Tensor, dt: float):
+        """The velocity (B, 66) the damping pulls toward for a PD target moving from ``q_target_prev`` to
+        ``q_target`` (B, 67) over the frame: None with ``control.damping: absolute`` (the authors' -kd qd: a
+        body moving at v keeps a standing error kd v / kp behind its target), the target's velocity with
+        ``relative`` (-kd (qd - qd_target): no standing error at a constant velocity)."""
+        if self.damping == "absolute":
+            return None
+        return state.difference(q_target, q_target_prev) / dt
+
     def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float, end_pose: bool = True,
-                        m_inv=None):
+                        m_inv=None, qd_ref=None):
         """One frame's sub-steps under this model's force law (:meth:`SubstepIntegrator.velocity_update`)."""
         return self.integrator.velocity_update(self.law, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt,
-                                               end_pose=end_pose, m_inv=m_inv)
+                                               end_pose=end_pose, m_inv=m_inv, qd_ref=qd_ref)
 
 
 # ``pd_inertia_bias`` is ``pd`` with ``inertia_bias: true`` in its YAML (OSDNet then has the inertia-bias head)

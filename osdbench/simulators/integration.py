@@ -58,13 +58,15 @@ class SubstepIntegrator:
         return state.integrate(q, qd, dt, self.quat_mode)
 
     def velocity_update(self, law: ForceLaw, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float,
-                        end_pose: bool = True, m_inv=None):
+                        end_pose: bool = True, m_inv=None, qd_ref=None):
         """New velocity (B, 66), the mean acceleration (B, 66) over the frame and the pose (B, 67) the
         sub-steps reach from ``q_start`` (``end_pose=False``: the last sub-step's pose is not integrated --
         a fusing row never reads it -- and the third value is the pose before that sub-step).
 
         q_start, q_target (B, 67); qd, kp, kd, h, lam (B, 66); m (B, 66, 66); m_bias (B, 66, 66) or None;
-        m_inv: (M + eps I)^-1 (B, 66, 66) from the priors, or None (factorised here).
+        m_inv: (M + eps I)^-1 (B, 66, 66) from the priors, or None (factorised here); qd_ref (B, 66): the
+        velocity the damping pulls toward (the laws read the velocity only in their damping term, -kd qd), or
+        None (toward zero, the authors').
         """
         err = state.difference(q_target, q_start)
         m_inv = law.inverse_inertia(m, m_bias, m_inv)  # M is fixed over the frame: invert it once
@@ -75,7 +77,7 @@ class SubstepIntegrator:
         for i in range(self.substeps):
             if moves and i > 0:
                 err = state.difference(q_target, q_s)
-            qdd = law.acceleration(err, qd, kp, kd, m, h, lam, m_bias, m_inv)
+            qdd = law.acceleration(err, qd if qd_ref is None else qd - qd_ref, kp, kd, m, h, lam, m_bias, m_inv)
             qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
             if moves and (end_pose or i < self.substeps - 1):
                 q_s = state.integrate(q_s, qd, h_step, self.quat_mode)

@@ -228,6 +228,7 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
         limit_train_batches=t.limit_train_batches, num_sanity_val_steps=0,
         limit_val_batches=1.0 if validate else 0,
         enable_model_summary=False, plugins=[_checkpoint_io()],
+        reload_dataloaders_every_n_epochs=1 if dm.draw_schedule == "per_epoch" else 0,
     )
     last = ckpt_dir / "last.ckpt"
     if last.exists() and not _usable(last, {}):  # a damaged resume point: train from the start instead

@@ -1,0 +1,203 @@
+"""Where does OSDCap's global root error come from? The root's error of the filtered state, the physics
+prediction and the observation, and the gain on the root position, on training and validation windows as
+a row trains (issue 28: OSDCap's GRP rises above the observation's as it trains, ``reports/learning_curve.md``).
+
+    python tools/root_diagnosis.py                                   # OSDCap, dataset=cmu, steps 0,25,50,100,200
+    python tools/root_diagnosis.py --steps 0,50 profile=smoke        # a quick look
+
+One training (the default profile's recipe, a constant learning rate after the warm-up, as
+``tools/learning_curve.py``); at each listed step the current weights are rolled over the first
+``--windows`` training windows as trained on (``train``: their first observation draw, ``dataset.seed``),
+the same windows under a fresh draw of the observation noise (``train, fresh draw``: ``dataset.seed`` + 1;
+what was learned about the motion and not about the noise it was shown) and the validation windows
+(``val``: ``dataset.evaluate_on=val``; never the test split), and per split it records, in mm over frames
+1..T-1:
+
+* ``grp_filtered`` / ``grp_predicted`` / ``grp_observed``: |root - root_gt| of q_{t|t}, q_{t|t-1} and the
+  observation (the loss's ``t_filtered`` and ``t_predicted`` are L1 sums of the first two);
+* the same split into the horizontal and the vertical part, and at the window's last frame (drift);
+* ``k_root``: the mean diagonal of the gain on the root position's x, y, z (1: the observation's root,
+  0: the prediction's);
+* ``innovation_root``: |observation - prediction| of the root position (what the gain weighs);
+* ``step_gt``: the ground truth root's step per frame, and ``velocity_carried``: the prediction's step
+  q_{t|t-1} - q_{t-1|t-1} regressed on it (1: the prediction moves with the true velocity, 0: it stands).
+
+Writes ``<out>.csv`` and ``<out>.md``; names the CPU. Every figure is from this run of this code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from lightning.pytorch.callbacks import Callback
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from learning_curve import ROWS, _cpu, epoch_windows  # noqa: E402
+
+
+def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
+    """Root-position figures (mm, means over windows and frames 1..T-1) of a rollout ``out`` (q, q_pred
+    (B, T, 67), k_diag (B, T, 67) or absent) against the ground truth ``q_gt`` (B, T, 67), beside the
+    observation ``obs`` (B, T, 67)."""
+    from osdbench.core import state
+
+    gt = state.root_position(q_gt)[:, 1:]
+    res = {}
+    for name, q in (("filtered", out["q"]), ("predicted", out.get("q_pred")), ("observed", obs)):
+        if q is None:
+            continue
+        d = (state.root_position(q)[:, 1:] - gt) * 1000
+        res[f"grp_{name}"] = float(d.norm(dim=-1).mean())
+        res[f"horizontal_{name}"] = float(d[..., :2].norm(dim=-1).mean())
+        res[f"vertical_{name}"] = float(d[..., 2].abs().mean())
+        res[f"end_{name}"] = float(d[:, -1].norm(dim=-1).mean())
+    if out.get("k_diag") is not None:
+        k = state.root_position(out["k_diag"])[:, 1:]
+        res.update({f"k_root_{ax}": float(k[..., i].mean()) for i, ax in enumerate("xyz")})
+    if out.get("q_pred") is not None:
+        innov = (state.root_position(obs) - state.root_position(out["q_pred"]))[:, 1:] * 1000
+        res["innovation_root"] = float(innov.norm(dim=-1).mean())
+        # how much of the true motion the prediction carries: its step q_{t|t-1} - q_{t-1|t-1} regressed on
+        # the ground truth's step (1: the true velocity, 0: the body stands still)
+        pred_step = state.root_position(out["q_pred"])[:, 1:] - state.root_position(out["q"])[:, :-1]
+        gt_step = gt - state.root_position(q_gt)[:, :-1]
+        res["step_gt"] = float(gt_step.norm(dim=-1).mean() * 1000)
+        res["velocity_carried"] = float((pred_step * gt_step).sum() / (gt_step * gt_step).sum())
+    return res
+
+
+def fusion_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, gains=(0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)) -> dict:
+    """GRP (mm, frames 1..T-1) of the best a loop could do with a perfect prediction of the root's motion: a
+    constant-gain fusion x_t = K obs_t + (1 - K)(x_{t-1} + true step), started, as the loop, from the
+    observation's first frame; per gain K of ``gains`` (K = 1: the observation; K = 0: dead reckoning with the
+    true velocity from the first observed position). ``obs``, ``q_gt`` (B, T, 67)."""
+    from osdbench.core import state
+
+    gt, z = state.root_position(q_gt).double(), state.root_position(obs).double()
+    res = {}
+    for k in gains:
+        x, errs = z[:, 0], []
+        for f in range(1, gt.shape[1]):
+            x = k * z[:, f] + (1 - k) * (x + gt[:, f] - gt[:, f - 1])
+            errs.append((x - gt[:, f]).norm(dim=-1))
+        res[f"K={k:g}"] = float(torch.stack(errs, 1).mean() * 1000)
+    res["K=1 (observation)"] = float((z - gt)[:, 1:].norm(dim=-1).mean() * 1000)
+    return res
+
+
+def first_draw(ds) -> dict:
+    """The tensors of a window dataset's windows of observation draw 0 (its clips as first drawn)."""
+    keep = torch.from_numpy(np.flatnonzero(ds.draws == 0))
+    return {k: v[keep] for k, v in ds.tensors.items()}
+
+
+def score(system, tens, n: int) -> dict:
+    was = system.training
+    system.eval()
+    subject = tens["bone_log_scale"][:n] if "bone_log_scale" in tens else None
+    valid = tens["valid"][:n] if "valid" in tens else None
+    with torch.no_grad():
+        out = system.rollout(tens["observation"][:n], valid, subject)
+    system.train(was)
+    return root_errors(out, tens["observation"][:n], tens["q"][:n])
+
+
+class RootProbe(Callback):
+    """Scores the module's system on the training and validation windows at each step of ``steps``."""
+
+    def __init__(self, steps, splits: dict, n: int):
+        self.steps, self.splits, self.n = steps, splits, n
+        self.records: list[dict] = []
+        self.t0 = time.perf_counter()
+
+    def record(self, system, step: int) -> None:
+        for split, tens in self.splits.items():
+            r = {"step": step, "split": split, "train_s": round(time.perf_counter() - self.t0, 1),
+                 **{k: round(v, 3) for k, v in score(system, tens, self.n).items()}}
+            self.records.append(r)
+            print(", ".join(f"{k} {v}" for k, v in r.items()), flush=True)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        step = int(trainer.global_step)
+        if step in self.steps and not any(r["step"] == step for r in self.records):
+            self.record(pl_module.system, step)
+        if step >= self.steps[-1]:
+            trainer.should_stop = True
+
+
+def main() -> int:
+    import lightning as L
+
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
+    from osdbench.plumbing.outputs import markdown_table
+    from osdbench.training.lightning_module import OSDModule
+    from osdbench.training.runner import train
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--row", default="OSDCap", choices=list(ROWS))
+    ap.add_argument("--steps", default="0,25,50,100,200")
+    ap.add_argument("--windows", type=int, default=64, help="windows of each split rolled (the first N)")
+    ap.add_argument("--runs-dir", default="runs")
+    ap.add_argument("--out", default="reports/root_diagnosis")
+    ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    steps = sorted({int(s) for s in a.steps.split(",")})
+    base = ["dataset=cmu", "dataset.evaluate_on=val", *ROWS[a.row], *a.overrides]
+    cfg0 = compose(base)
+    dm = MotionDataModule(cfg0)
+    dm.setup()
+    per_epoch = math.ceil(len(epoch_windows(dm)) / int(cfg0.trainer.batch_size))
+    epochs = max(1, math.ceil(steps[-1] / per_epoch))
+    cfg = compose([*base, f"trainer.max_epochs={epochs}", f"trainer.milestones=[{epochs + 1}]",
+                   f"name=root_diagnosis/{Path(a.out).name}/" + "".join(ch for ch in a.row if ch.isalnum())])
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    module = OSDModule(cfg)
+    fresh = MotionDataModule(compose([*base, f"dataset.seed={int(cfg0.dataset.seed) + 1}"]))
+    fresh.setup()
+    splits = {"train": first_draw(dm.train_set), "train, fresh draw": first_draw(fresh.train_set),
+              "val": dm.test_set.tensors}
+    probe = RootProbe(steps, splits, a.windows)
+    t0 = time.perf_counter()
+    if 0 in steps:
+        probe.record(module.system, 0)
+    out = Path(a.runs_dir) / cfg.name
+    out.mkdir(parents=True, exist_ok=True)
+    for f in (out / "checkpoints").glob("*.ckpt"):
+        f.unlink()
+    train(cfg, module, dm, out, progress=False, observers=[probe])
+    df = pd.DataFrame(probe.records)
+    dest = Path(a.out)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(dest.with_suffix(".csv"), index=False)
+    cmd = "python tools/root_diagnosis.py " + " ".join(sys.argv[1:])
+    cols = ["step", "split", *[c for c in df.columns if c.startswith(("grp_", "k_root", "innovation", "step_",
+                                                                      "velocity"))]]
+    lines = ["# Root diagnosis (measured)", "",
+             f"`{cmd}`: row {a.row}, one training, the first {a.windows} windows of each split; {_cpu()}, "
+             f"1 torch thread, {time.perf_counter() - t0:.0f} s. mm over frames 1..T-1; all columns in "
+             f"`{dest.with_suffix('.csv').name}`.", "", markdown_table(df[cols]), ""]
+    ceiling = pd.DataFrame([{"split": name, **{k: round(v, 1) for k, v in
+                                               fusion_ceiling(tens["observation"], tens["q"]).items()}}
+                            for name, tens in (("train (all windows)", dm.train_set.tensors),
+                                               ("val", dm.test_set.tensors))])
+    lines += ["## The ceiling: a perfect prediction of the root's motion", "",
+              "GRP (mm) of x_t = K obs_t + (1 - K)(x_{t-1} + the true root step), from the observation's first "
+              "frame, per constant gain K (`fusion_ceiling`): what fusing this observation with a prediction "
+              "that knows the true velocity can reach.", "", markdown_table(ceiling), ""]
+    dest.with_suffix(".md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    sys.exit(main())
