@@ -4,6 +4,8 @@ a row trains (issue 28: OSDCap's GRP rises above the observation's as it trains,
 
     python tools/root_diagnosis.py                                   # OSDCap, dataset=cmu, steps 0,25,50,100,200
     python tools/root_diagnosis.py --steps 0,50 profile=smoke        # a quick look
+    python tools/root_diagnosis.py --runs runs/physics-default/OSDCap/seed*   # trained runs, no training
+    python tools/root_diagnosis.py --ceiling-only dataset.window=100  # only the ceiling, for other windows
 
 One training (the default profile's recipe, a constant learning rate after the warm-up, as
 ``tools/learning_curve.py``); at each listed step the current weights are rolled over the first
@@ -20,7 +22,11 @@ what was learned about the motion and not about the noise it was shown) and the 
   0: the prediction's);
 * ``innovation_root``: |observation - prediction| of the root position (what the gain weighs);
 * ``step_gt``: the ground truth root's step per frame, and ``velocity_carried``: the prediction's step
-  q_{t|t-1} - q_{t-1|t-1} regressed on it (1: the prediction moves with the true velocity, 0: it stands).
+  q_{t|t-1} - q_{t-1|t-1} regressed on it (1: the prediction moves with the true velocity, 0: it stands);
+  ``joint_velocity_carried``: the same for the joint angles.
+
+``--runs RUN_DIR ...``: no training; the trained rows of those run folders (e.g. a sweep's seeds) scored the
+same way on the windows their own config selects.
 
 Writes ``<out>.csv`` and ``<out>.md``; names the CPU. Every figure is from this run of this code.
 """
@@ -70,6 +76,10 @@ def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
         gt_step = gt - state.root_position(q_gt)[:, :-1]
         res["step_gt"] = float(gt_step.norm(dim=-1).mean() * 1000)
         res["velocity_carried"] = float((pred_step * gt_step).sum() / (gt_step * gt_step).sum())
+        # the same for the joint angles: how much of the limbs' motion the prediction carries
+        ja = state.joint_angles
+        pj, gj = ja(out["q_pred"])[:, 1:] - ja(out["q"])[:, :-1], ja(q_gt)[:, 1:] - ja(q_gt)[:, :-1]
+        res["joint_velocity_carried"] = float((pj * gj).sum() / (gj * gj).sum())
     return res
 
 
@@ -90,6 +100,89 @@ def fusion_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, gains=(0.0, 0.01, 0.02
         res[f"K={k:g}"] = float(torch.stack(errs, 1).mean() * 1000)
     res["K=1 (observation)"] = float((z - gt)[:, 1:].norm(dim=-1).mean() * 1000)
     return res
+
+
+def write_ceiling(dm, dest: Path, cmd: str, lines: list[str]) -> None:
+    """Append the ceiling section (:func:`fusion_ceiling` on every training window and the validation windows
+    of ``dm``) to the report ``lines`` and write ``dest``.md (a title and ``cmd`` first when ``lines`` is empty)."""
+    from osdbench.plumbing.outputs import markdown_table
+
+    if not lines:
+        lines = ["# Root diagnosis: the ceiling (measured)", "", f"`{cmd}`; {_cpu()}.", ""]
+    ceiling = pd.DataFrame([{"split": name, "windows": len(ds), **{k: round(v, 1) for k, v in
+                            fusion_ceiling(ds.tensors["observation"], ds.tensors["q"]).items()}}
+                            for name, ds in (("train (all windows)", dm.train_set),
+                                             (str(dm.cfg.dataset.get("evaluate_on", "test")), dm.test_set))])
+    lines += ["## The ceiling: a perfect prediction of the root's motion", "",
+              "GRP (mm) of x_t = K obs_t + (1 - K)(x_{t-1} + the true root step), from the observation's first "
+              "frame, per constant gain K (`fusion_ceiling`): what fusing this observation with a prediction "
+              "that knows the true velocity can reach.", "", markdown_table(ceiling), ""]
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.with_suffix(".md").write_text("\n".join(lines))
+
+
+def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1) -> int:
+    """Score trained run folders (their own configs: data, split, row) on their evaluation windows and write
+    ``dest``.md / .csv: one line per run. ``draws`` > 1: also MPJPE / MPJPE-G / GRP under that many draws of the
+    evaluation clips' observation noise (``dataset.seed`` 0 .. draws-1; the weights are the runs' own), beside
+    the observation's, and a line per row (the runs' parent folder) over its seeds."""
+    from omegaconf import OmegaConf
+
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.outputs import markdown_table
+    from osdbench.training.evaluate import evaluate, summarize
+    from osdbench.training.runner import load_system, run_config
+
+    rows, observed, windows_of = [], {}, {}
+    for d in run_dirs:
+        cfg = run_config(d)
+        system = load_system(d)
+        key = (OmegaConf.to_yaml(cfg.dataset), OmegaConf.to_yaml(cfg.observation))
+        if key not in windows_of:
+            dm = MotionDataModule(cfg)
+            dm.setup()
+            windows_of[key] = dm.test_set
+        r = {"run": d, **{k: round(v, 3) for k, v in score(system, windows_of[key].tensors, n).items()}}
+        for k in range(draws if draws > 1 else 0):
+            c = OmegaConf.merge(cfg, {"dataset": {"seed": k}})
+            key = (OmegaConf.to_yaml(c.dataset), OmegaConf.to_yaml(c.observation))
+            if key not in observed:  # the windows of this draw, and the observation's own scores on them
+                dk = MotionDataModule(c)
+                dk.setup()
+                observed[key] = (dk.test_set, summarize(evaluate(_observation_system(), dk.test_set)[0]))
+            windows, o = observed[key]
+            m = summarize(evaluate(system, windows)[0])
+            for metric in ("mpjpe", "mpjpe_g", "grp"):
+                r.setdefault(f"{metric} ({draws} draws)", []).append(m[metric]["mean"])
+                r.setdefault(f"{metric} ratio ({draws} draws)", []).append(m[metric]["mean"] / o[metric]["mean"])
+        for key in [k for k in r if isinstance(r[k], list)]:
+            r[key] = round(float(np.mean(r[key])), 3)
+        rows.append(r)
+        print(rows[-1], flush=True)
+    df = pd.DataFrame(rows)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(dest.with_suffix(".csv"), index=False)
+    cols = ["run", *[c for c in df.columns if c.startswith(("grp_", "k_root_x", "velocity", "joint_velocity"))
+                     or "draws" in c]]
+    lines = ["# Root diagnosis of trained runs (measured)", "",
+             f"`{cmd}`; the first {n} evaluation windows (the draws' columns: all of them); {_cpu()}.", "",
+             markdown_table(df[cols]), ""]
+    if draws > 1:
+        df["row"] = [Path(d).parent.name for d in df["run"]]
+        g = df.groupby("row", sort=False)[[c for c in df.columns if "draws" in c]]
+        mean, std = g.mean(), g.std(ddof=0)
+        per_row = mean.round(3).astype(str) + " ± " + std.round(3).astype(str)
+        lines += ["## Per row: mean ± std over its seeds", "", markdown_table(per_row.reset_index()), ""]
+    dest.with_suffix(".md").write_text("\n".join(lines))
+    return 0
+
+
+def _observation_system():
+    """The observation as it is (the TRACE row: filter=none, dynamics=none)."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    return OSDSystem.from_config(compose(["filter=none", "dynamics=none"])).eval()
 
 
 def first_draw(ds) -> dict:
@@ -147,14 +240,29 @@ def main() -> int:
     ap.add_argument("--windows", type=int, default=64, help="windows of each split rolled (the first N)")
     ap.add_argument("--runs-dir", default="runs")
     ap.add_argument("--out", default="reports/root_diagnosis")
+    ap.add_argument("--runs", nargs="+", default=None, metavar="RUN_DIR",
+                    help="no training: score these trained runs (their own configs) instead")
+    ap.add_argument("--draws", type=int, default=1, help="with --runs: also score under this many draws of the "
+                    "evaluation clips' observation noise (dataset.seed 0 .. N-1)")
+    ap.add_argument("--ceiling-only", action="store_true", help="no training: only the ceiling section "
+                    "(fusion_ceiling) for the data the overrides select, e.g. dataset.window=100")
     ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")
     a = ap.parse_args()
     torch.set_num_threads(1)
+    if a.runs:
+        return score_runs(a.runs, a.windows, Path(a.out), "python tools/root_diagnosis.py " + " ".join(sys.argv[1:]),
+                          draws=a.draws)
     steps = sorted({int(s) for s in a.steps.split(",")})
-    base = ["dataset=cmu", "dataset.evaluate_on=val", *ROWS[a.row], *a.overrides]
+    # dataset=cmu's validation subjects unless the overrides pick a dataset (``--ceiling-only dataset=synthetic``:
+    # a property of the observation, no training, so its test split is as good as any)
+    data = [] if any(o.startswith("dataset=") for o in a.overrides) else ["dataset=cmu", "dataset.evaluate_on=val"]
+    base = [*data, *ROWS[a.row], *a.overrides]
     cfg0 = compose(base)
     dm = MotionDataModule(cfg0)
     dm.setup()
+    if a.ceiling_only:
+        write_ceiling(dm, Path(a.out), "python tools/root_diagnosis.py " + " ".join(sys.argv[1:]), [])
+        return 0
     per_epoch = math.ceil(len(epoch_windows(dm)) / int(cfg0.trainer.batch_size))
     epochs = max(1, math.ceil(steps[-1] / per_epoch))
     cfg = compose([*base, f"trainer.max_epochs={epochs}", f"trainer.milestones=[{epochs + 1}]",
@@ -185,15 +293,7 @@ def main() -> int:
              f"`{cmd}`: row {a.row}, one training, the first {a.windows} windows of each split; {_cpu()}, "
              f"1 torch thread, {time.perf_counter() - t0:.0f} s. mm over frames 1..T-1; all columns in "
              f"`{dest.with_suffix('.csv').name}`.", "", markdown_table(df[cols]), ""]
-    ceiling = pd.DataFrame([{"split": name, **{k: round(v, 1) for k, v in
-                                               fusion_ceiling(tens["observation"], tens["q"]).items()}}
-                            for name, tens in (("train (all windows)", dm.train_set.tensors),
-                                               ("val", dm.test_set.tensors))])
-    lines += ["## The ceiling: a perfect prediction of the root's motion", "",
-              "GRP (mm) of x_t = K obs_t + (1 - K)(x_{t-1} + the true root step), from the observation's first "
-              "frame, per constant gain K (`fusion_ceiling`): what fusing this observation with a prediction "
-              "that knows the true velocity can reach.", "", markdown_table(ceiling), ""]
-    dest.with_suffix(".md").write_text("\n".join(lines))
+    write_ceiling(dm, dest, cmd, lines)
     print("\n".join(lines))
     return 0
 

@@ -37,12 +37,11 @@ def stance_slip_velocity(feet_now: torch.Tensor, feet_next: torch.Tensor, rho: t
 
 
 class ContactModel(nn.Module):
-    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool,
-                 no_slip: bool = False):
+    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool):
         super().__init__()
         self.jacobian = jacobian
         #: the feet in contact do not slide: the root's horizontal velocity is corrected after each frame's
-        #: simulation (:func:`stance_slip_velocity`); False in the authors' loop (and in configs before it)
+        #: simulation (:func:`stance_slip_velocity`); False in the authors' loop
         self.no_slip = bool(no_slip)
         self.compensate_double_support = bool(compensate_double_support)
         self.grf_compensation = nn.Parameter(torch.tensor(float(grf_compensation)),

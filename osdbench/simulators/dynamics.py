@@ -70,7 +70,9 @@ class PDDynamics(nn.Module):
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
         self.gains = PDGains(**gains)
-        self.contacts = ContactModel(**contacts, compensate_double_support=self.law.compensates_double_support)
+        # (run configs written before ``no_slip`` existed lack it: they ran without it)
+        self.contacts = ContactModel(**{"no_slip": False, **contacts},
+                                     compensate_double_support=self.law.compensates_double_support)
         self.integrator = SubstepIntegrator(**integration)
         self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
 
