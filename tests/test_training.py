@@ -49,6 +49,20 @@ def test_rows_that_train_the_same_thing_share_the_weights(tmp_path, smoke_cache,
     assert len(calls) == 1  # table4 then reuses what table5 trained under the new version
 
 
+def test_eval_only_scores_the_trained_weights_or_refuses(tmp_path, smoke_cache, monkeypatch):
+    """``+eval_only=true`` on a row with trained parts: no weights yet -> one line naming the checkpoint and the
+    fix (it used to score the untrained loop silently); once trained, the trained weights' numbers, no training."""
+    from osdbench.training import runner
+
+    with pytest.raises(runner.CheckpointError, match=r"final\.ckpt: \+eval_only=true.*drop \+eval_only"):
+        runner.run(_cfg(tmp_path, smoke_cache, "+eval_only=true"), progress=False, print_table=False)
+    trained = runner.run(_cfg(tmp_path, smoke_cache), progress=False, print_table=False)
+    calls, real_train = [], runner.train
+    monkeypatch.setattr(runner, "train", lambda *a, **k: calls.append(1) or real_train(*a, **k))
+    again = runner.run(_cfg(tmp_path, smoke_cache, "+eval_only=true"), progress=False, print_table=False)
+    assert calls == [] and again["metrics"] == trained["metrics"]
+
+
 @pytest.mark.parametrize("damage", ["truncated", "bit_flip"])  # an empty file: tools/fault_matrix.py
 def test_a_damaged_checkpoint_is_retrained_never_reused(tmp_path, smoke_cache, monkeypatch, damage):
     """Run folders hold copies, not links, of the shared trained weights; a damaged shared checkpoint is

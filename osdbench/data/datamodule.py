@@ -76,7 +76,8 @@ class MotionDataModule(L.LightningDataModule):
         if self.train_set is None:
             raise ValueError(f"dataset {self.cfg.dataset.name!r} has no training split; train on another "
                              f"dataset and evaluate on this one with eval_dataset={self.cfg.dataset.name}, or "
-                             "evaluate a row without training with +eval_only=true")
+                             "evaluate with +eval_only=true a row that has nothing to train (filter=none "
+                             "dynamics=none) or whose weights are already trained")
         if self.draw_schedule == "per_epoch":
             epoch = int(self.trainer.current_epoch) if self.trainer is not None else 0
             return self._loader(Subset(self.train_set, draw_of_epoch(self.train_set.draws, epoch).tolist()), True)

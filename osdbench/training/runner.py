@@ -279,7 +279,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
     train_time = 0.0
     version = code_version()
     reused_from = None
-    if module.system.trainable and not bool(cfg.get("eval_only", False)):
+    if module.system.trainable:
         prev = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         same = prev.get("hash") == thash and prev.get("code_version") == version
         store = trained_store(cfg, thash)
@@ -295,6 +295,10 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
             module.load_state_dict(read_checkpoint(final))
             train_time = float(prev.get("train_time_s", 0.0))
             log.info("reusing trained weights %s", reused_from or final)
+        elif bool(cfg.get("eval_only", False)):
+            # (before: eval_only skipped the weights too and scored the untrained loop without a word)
+            raise CheckpointError(f"{final}: +eval_only=true, but row {cfg.name} has trained parts and no weights "
+                                  "trained for this config and code version; drop +eval_only to train it")
         else:
             if not same and (out / "checkpoints").exists():
                 for f in (out / "checkpoints").glob("*.ckpt"):
