@@ -154,6 +154,20 @@ def test_held_out_clips_override_the_subject_split_with_train_draws(one_clip_per
         cmu.cmu(compose(["dataset=cmu", "dataset.test_clips=[07_99]"]))
 
 
+def test_eval_draws_give_each_evaluation_clip_several_noise_draws(one_clip_per_subject):
+    seqs = cmu.cmu(compose(["dataset=cmu", "dataset.eval_draws=3"]))
+    test = [s for s in seqs if s.meta["split"] == "test"]
+    one = [s for s in cmu.cmu(compose(["dataset=cmu"])) if s.meta["split"] == "test"]
+    assert len(test) == 3 * len(one) and sorted({s.meta["draw"] for s in test}) == [0, 1, 2]
+    first = one[0].meta["name"]
+    a, b, c = (next(s for s in test if s.meta["name"] == n) for n in (first, f"{first}~1", f"{first}~2"))
+    assert np.array_equal(a.observation, one[0].observation)  # draw 0 is the one-draw observation
+    assert np.array_equal(a.q, b.q) and not np.allclose(a.observation, b.observation)
+    assert not np.allclose(b.observation, c.observation)
+    assert len([s for s in seqs if s.meta["split"] == "train"]) == len(
+        [s for s in cmu.cmu(compose(["dataset=cmu"])) if s.meta["split"] == "train"])
+
+
 def test_cmu_dataset_windows(tmp_path, one_clip_per_subject):
     from osdbench.data.datamodule import MotionDataModule
 

@@ -124,7 +124,7 @@ def write_ceiling(dm, dest: Path, cmd: str, lines: list[str]) -> None:
 def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1) -> int:
     """Score trained run folders (their own configs: data, split, row) on their evaluation windows and write
     ``dest``.md / .csv: one line per run. ``draws`` > 1: also MPJPE / MPJPE-G / GRP under that many draws of the
-    evaluation clips' observation noise (``dataset.seed`` 0 .. draws-1; the weights are the runs' own), beside
+    evaluation clips' observation noise (``dataset.eval_draws``; the weights are the runs' own), beside
     the observation's, and a line per row (the runs' parent folder) over its seeds."""
     from omegaconf import OmegaConf
 
@@ -143,20 +143,18 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
             dm.setup()
             windows_of[key] = dm.test_set
         r = {"run": d, **{k: round(v, 3) for k, v in score(system, windows_of[key].tensors, n).items()}}
-        for k in range(draws if draws > 1 else 0):
-            c = OmegaConf.merge(cfg, {"dataset": {"seed": k}})
+        if draws > 1:  # the same weights on `draws` draws of the evaluation clips' noise (dataset.eval_draws)
+            c = OmegaConf.merge(cfg, {"dataset": {"eval_draws": draws}})
             key = (OmegaConf.to_yaml(c.dataset), OmegaConf.to_yaml(c.observation))
-            if key not in observed:  # the windows of this draw, and the observation's own scores on them
+            if key not in observed:  # those windows, and the observation's own scores on them
                 dk = MotionDataModule(c)
                 dk.setup()
                 observed[key] = (dk.test_set, summarize(evaluate(_observation_system(), dk.test_set)[0]))
             windows, o = observed[key]
             m = summarize(evaluate(system, windows)[0])
             for metric in ("mpjpe", "mpjpe_g", "grp"):
-                r.setdefault(f"{metric} ({draws} draws)", []).append(m[metric]["mean"])
-                r.setdefault(f"{metric} ratio ({draws} draws)", []).append(m[metric]["mean"] / o[metric]["mean"])
-        for key in [k for k in r if isinstance(r[k], list)]:
-            r[key] = round(float(np.mean(r[key])), 3)
+                r[f"{metric} ({draws} draws)"] = round(m[metric]["mean"], 3)
+                r[f"{metric} ratio ({draws} draws)"] = round(m[metric]["mean"] / o[metric]["mean"], 3)
         rows.append(r)
         print(rows[-1], flush=True)
     df = pd.DataFrame(rows)
@@ -243,7 +241,7 @@ def main() -> int:
     ap.add_argument("--runs", nargs="+", default=None, metavar="RUN_DIR",
                     help="no training: score these trained runs (their own configs) instead")
     ap.add_argument("--draws", type=int, default=1, help="with --runs: also score under this many draws of the "
-                    "evaluation clips' observation noise (dataset.seed 0 .. N-1)")
+                    "evaluation clips' observation noise (dataset.eval_draws=N)")
     ap.add_argument("--ceiling-only", action="store_true", help="no training: only the ceiling section "
                     "(fusion_ceiling) for the data the overrides select, e.g. dataset.window=100")
     ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")

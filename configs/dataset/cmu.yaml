@@ -19,6 +19,8 @@ test_clips: null             # a list of clip names overrides the subject split:
 train_draws: 1               # independent observation draws per training clip (each its own sequence)
 draw_schedule: all           # all: every draw in each epoch | per_epoch: epoch e trains on draw e mod train_draws
                              # (a fresh noise realisation each epoch: nothing to memorise; reports/root_diagnosis.md)
+eval_draws: 1                # observation draws per evaluation clip: one draw of the 20 validation windows moves a
+                             # row's GRP ratio from 0.91 to 1.08 (docs/results.md); 5 for choosing on global error
 calibration_every: 1         # `osdbench data calibrate dataset=cmu` scores every k-th training clip, whole (1: all)
 # retargeting (`osdbench data retarget-cmu`): the IK and the exclusion rules of reports/cmu_retargeting.md
 ik_iters: 400

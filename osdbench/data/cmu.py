@@ -318,8 +318,9 @@ def cmu(cfg) -> list[Sequence]:
     """The shipped retargeted clips with a TRACE-like observation (seeded per clip), split by subject
     (``dataset.test_subjects`` / ``val_subjects``, the rest train; see :func:`_splits`).
     ``dataset.train_draws``: independent observation draws per training clip (each its own sequence,
-    ``<name>~<k>``, ``meta["draw"] = k``; evaluation clips get one; ``dataset.draw_schedule`` says whether an
-    epoch trains on all of them or on one: :class:`osdbench.data.datamodule.MotionDataModule`)."""
+    ``<name>~<k>``, ``meta["draw"] = k``; ``dataset.draw_schedule`` says whether an epoch trains on all of them or
+    on one: :class:`osdbench.data.datamodule.MotionDataModule`); ``dataset.eval_draws`` the same for the
+    evaluation clips (scores then average over the draws)."""
     from omegaconf import OmegaConf
 
     from . import observation as obs_model
@@ -332,6 +333,7 @@ def cmu(cfg) -> list[Sequence]:
     seqs = load_asset(path)
     splits = _splits(seqs, cfg.dataset)
     draws = int(cfg.dataset.train_draws)
+    eval_draws = int(cfg.dataset.get("eval_draws", 1))
     subject = obs_model.scored_skeleton(cfg) == "subject"
     rng = np.random.default_rng(int(cfg.dataset.seed))
     out = []
@@ -340,7 +342,7 @@ def cmu(cfg) -> list[Sequence]:
         if split is None:
             continue
         bones = bone_offsets(s.meta) if subject else None
-        for k in range(draws if split == "train" else 1):
+        for k in range(draws if split == "train" else eval_draws):
             gen = np.random.default_rng(first if k == 0 else [first, k])
             obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints, scored_bones=bones)
             seq = s if k == 0 else Sequence(s.q, s.keypoints, obs, s.contacts, s.fps, dict(s.meta))

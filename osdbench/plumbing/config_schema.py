@@ -64,6 +64,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.ik_feet.stance_speed", "number", "a number > 0 (m/s)", positive),
     Rule("dataset.train_draws", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.draw_schedule", "choice", "one of all, per_epoch", choices=("all", "per_epoch")),
+    Rule("dataset.eval_draws", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dynamics.control.damping", "choice", "one of absolute, relative", choices=("absolute", "relative")),
     Rule("dynamics.contacts.no_slip", "bool", "true or false"),
     Rule("dataset.calibration_every", "int", "an integer >= 1", lambda v: v >= 1),
