@@ -168,6 +168,31 @@ def test_eval_draws_give_each_evaluation_clip_several_noise_draws(one_clip_per_s
         [s for s in cmu.cmu(compose(["dataset=cmu"])) if s.meta["split"] == "train"])
 
 
+def test_each_subject_is_observed_at_its_own_size(monkeypatch, one_clip_per_subject):
+    """The cmu observation gets each clip's body size (``depth_scale_gain``: a small subject placed too far
+    away), the summed length of its fitted bones over the average proxy's, not the average body's 1.0."""
+    from osdbench.core.skeleton import Skeleton
+    from osdbench.data import observation as ob
+    from osdbench.data.schema import overall_bone_scale
+
+    seen, observe = {}, ob.observe
+
+    def recording(q, rng, fps, cfg, **kw):
+        seen[len(seen)] = (q, kw.get("bone_scale", 1.0))  # observe()'s default: the average body
+        return observe(q, rng, fps, cfg, **kw)
+
+    monkeypatch.setattr(ob, "observe", recording)
+    seqs = cmu.cmu(compose(["dataset=cmu"]))
+    assert len(seen) == len(seqs)
+    for s in seqs:
+        scale = next(b for q, b in seen.values() if q is s.q)
+        lengths = np.linalg.norm(Skeleton().offsets * np.exp(s.meta["bone_log_scale"])[:, None], axis=-1)
+        assert scale == pytest.approx(lengths.sum() / np.linalg.norm(Skeleton().offsets, axis=-1).sum())
+    scales = [b for _, b in seen.values()]
+    assert min(scales) < 0.95 and max(scales) > 1.04  # the subjects differ (CMU 1: 0.94, CMU 6: 1.06)
+    assert overall_bone_scale({"bone_scale": 0.9}) == pytest.approx(0.9)  # a uniform scale is itself
+
+
 def test_cmu_dataset_windows(tmp_path, one_clip_per_subject):
     from osdbench.data.datamodule import MotionDataModule
 
@@ -187,6 +212,20 @@ def test_dataset_cache_is_keyed_by_the_asset_content(monkeypatch):
     before = cache_path(cfg)
     monkeypatch.setattr(cmu.cmu, "source_digest", lambda: "another asset")
     assert cache_path(cfg) != before
+
+
+def test_dataset_cache_is_keyed_by_the_observation_rules(monkeypatch):
+    """A change to what the observation model draws (its RULES_VERSION) must not be served from the cache
+    built by the old rules (a cmu cache from before the scale ambiguity read every subject as average)."""
+    from osdbench.data import observation as ob
+    from osdbench.data.datasets import cache_path
+
+    for name in ("cmu", "synthetic"):
+        cfg = compose([f"dataset={name}"])
+        before = cache_path(cfg)
+        monkeypatch.setattr(ob, "RULES_VERSION", ob.RULES_VERSION + 1)
+        assert cache_path(cfg) != before
+        monkeypatch.undo()
 
 
 def test_a_per_epoch_draw_schedule_trains_each_epoch_on_a_fresh_observation_draw(tmp_path, one_clip_per_subject):

@@ -237,3 +237,31 @@ def test_randomising_a_key_the_observation_model_lacks_is_one_line():
     rnd["randomize"] = {**rnd["randomize"], "keys": ["jitter", "jiter"]}
     with pytest.raises(ValueError, match=r"observation.randomize.keys: 'jiter' not a numeric key"):
         ob.randomized(rnd, np.random.default_rng(0))
+
+
+def test_scale_ambiguity_moves_the_root_along_the_camera_ray_and_keeps_the_legs():
+    """depth_scale_gain with every random error off: a body of bone scale s is placed at d / s along its camera
+    rays (root - camera scaled by 1 / s, hand-worked), with the feet put against the ground first, so the joint
+    angles stay the truth's (the snaps see no error); after the first-frame alignment the root's path is the
+    truth's scaled by 1 / s."""
+    from osdbench.data import observation as ob
+    from osdbench.data.windows import align_first_frame
+
+    cfg = {**ob.SYSTEMATIC_DEFAULTS, **_observation_cfg("trace_like")}
+    for k in ("jitter", "root_jitter", "depth_drift", "lateral_drift", "pose_bias", "burst_rate", "float_height",
+              "root_rot_noise", "root_flip_rate", "definition_offset", "mean_pose_shrinkage", "motion_lag",
+              "depth_jitter", "depth_pose_error"):
+        cfg[k] = 0.0
+    assert cfg["depth_scale_gain"] == 1.0 and cfg["ground_snap"] > 0 and cfg["foot_snap"] > 0
+    q, *_ = generate_clip("walk", np.random.default_rng(0), 1.0, seconds=2.0)
+    s = 0.85
+    q_hat, cam = ob.observe(q, np.random.default_rng(3), 50.0, cfg, bone_scale=s)
+    c = np.asarray(cam["camera_position"])
+    root, root_hat = q[:, state.ROOT_POS], q_hat[:, state.ROOT_POS]
+    np.testing.assert_allclose(root_hat - c, (root - c) / s, atol=1e-9)
+    np.testing.assert_allclose(q_hat[:, state.JOINT_ANGLES], q[:, state.JOINT_ANGLES], atol=1e-9)
+    (aligned,) = align_first_frame(q_hat)
+    (truth,) = align_first_frame(q)
+    np.testing.assert_allclose(aligned[:, :2], truth[:, :2] / s, atol=1e-9)  # a small subject's steps look long
+    same, _ = ob.observe(q, np.random.default_rng(3), 50.0, cfg, bone_scale=1.0)
+    np.testing.assert_allclose(same, q, atol=1e-9)  # the average body: no scale error

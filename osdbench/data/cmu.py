@@ -40,7 +40,7 @@ from osdbench.plumbing.registry import DATASETS
 
 from .ik import keypoints_of
 from .mocap_files import read_amp, read_bvh
-from .schema import DataError, Sequence, bone_offsets
+from .schema import DataError, Sequence, bone_offsets, overall_bone_scale
 from .windows import interp_rows
 
 log = logging.getLogger("osdbench.data")
@@ -344,7 +344,8 @@ def cmu(cfg) -> list[Sequence]:
         bones = bone_offsets(s.meta) if subject else None
         for k in range(draws if split == "train" else eval_draws):
             gen = np.random.default_rng(first if k == 0 else [first, k])
-            obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints, scored_bones=bones)
+            obs, cam = obs_model.observe(s.q, gen, s.fps, ocfg, keypoints=s.keypoints, scored_bones=bones,
+                                         bone_scale=overall_bone_scale(s.meta))
             seq = s if k == 0 else Sequence(s.q, s.keypoints, obs, s.contacts, s.fps, dict(s.meta))
             seq.observation, seq.valid = obs, cam.pop("valid", None)
             seq.meta.update(cam, split=split, draw=k)

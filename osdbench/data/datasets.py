@@ -30,12 +30,14 @@ def config_hash(*nodes) -> str:
 
 
 def cache_path(cfg) -> Path:
-    """The cache of a built dataset: keyed by its config, the observation model, the scored skeleton and, for a
+    """The cache of a built dataset: keyed by its config, the observation model's parameters and rules
+    (``RULES_VERSION``), the scored skeleton and, for a
     dataset built from a shipped file (``builder.source_digest``), that file's content (a regenerated asset is
     rebuilt)."""
     digest = getattr(DATASETS.get(cfg.dataset.name), "source_digest", None)
     extra = [{"source": digest()}] if digest is not None else []
     extra.append({"scored_skeleton": obs_model.scored_skeleton(cfg)})
+    extra.append({"observation_rules": obs_model.RULES_VERSION})
     return Path(cfg.cache_dir) / f"{cfg.dataset.name}-{config_hash(cfg.dataset, cfg.observation, *extra)}.npz"
 
 

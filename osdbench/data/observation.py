@@ -13,7 +13,9 @@ systematic
 * ``motion_lag``: a causal first-order lag (time constant, s) on the joint angles: the damped motion of a
   temporal estimator;
 * ``depth_scale_gain``: the estimator assumes an average body, so a subject of bone scale s is placed at
-  distance d / s**gain along the camera ray (the monocular scale ambiguity);
+  distance d / s**gain along the camera ray (the monocular scale ambiguity; s is the subject's summed bone
+  length over the average's, :func:`osdbench.data.schema.overall_bone_scale`). It is applied last: the
+  estimator puts the feet against its own ground, and the whole scene then sits at the wrong depth;
 * ``occluded_limb_share``: the share of occlusion bursts that hit the limb on the side turned away from the
   camera (the rest hit a random chain);
 * ``ground_snap``: the estimator sees the feet against the ground: this fraction of the lowest foot point's
@@ -65,6 +67,10 @@ CHAINS = {
     "torso": ["spine", "thorax", "neck", "head"],
 }
 _JIDX = {n: i for i, n in enumerate(JOINT_NAMES)}
+#: the observation model's rules (not its parameters): part of a built dataset's cache key, raised whenever
+#: this module changes what a given config draws (2: the scale ambiguity after the feet are put on the ground,
+#: and read on every dataset)
+RULES_VERSION = 2
 #: keys of the observation config every version of the model needs (older configs lack the systematic ones)
 SYSTEMATIC_DEFAULTS = {"definition_offset": 0.0, "definition_seed": 0, "mean_pose_shrinkage": 0.0,
                        "motion_lag": 0.0, "depth_scale_gain": 0.0, "depth_jitter": 0.0,
@@ -255,6 +261,13 @@ def _occluded_chain(quat_xyzw: np.ndarray, root: np.ndarray, cam_pos: np.ndarray
     return f"{far}_{'leg' if rng.random() < 0.5 else 'arm'}"
 
 
+def scale_displacement(root: np.ndarray, cam_pos: np.ndarray, bone_scale: float, gain: float) -> np.ndarray:
+    """(T, 3) root displacement of the monocular scale ambiguity: a body of bone scale s at distance d from
+    the camera is placed at d / s**gain along the same ray (root (T, 3), cam_pos (3,)). After the paper's
+    first-frame alignment what stays is the motion scaled by s**-gain: a small subject's steps look long."""
+    return (root - cam_pos) * (float(bone_scale) ** (-float(gain)) - 1.0)
+
+
 def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints: np.ndarray | None = None,
             bone_scale: float = 1.0, scored_bones: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Apply the observation model to a ground-truth trajectory.
@@ -282,9 +295,8 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
     axis_h /= np.linalg.norm(axis_h)
     perp = np.array([-axis_h[1], axis_h[0], 0.0])
 
-    # root translation: the scale ambiguity (systematic), then depth drift along the optical axis, lateral
-    # drift, depth and root jitter (random)
-    pos = cam_pos + (pos - cam_pos) * float(bone_scale) ** (-cfg["depth_scale_gain"])
+    # root translation: depth drift along the optical axis, lateral drift, depth and root jitter (random); the
+    # scale ambiguity (systematic) comes last, after the feet are put against the ground (below)
     depth = cfg["depth_drift"] * smooth_noise(rng, (t,), cfg["depth_drift_timescale"] * fps)
     depth = depth + cfg["depth_jitter"] * rng.normal(size=t)
     lateral = cfg["lateral_drift"] * smooth_noise(rng, (t,), cfg["depth_drift_timescale"] * fps)
@@ -348,6 +360,10 @@ def observe(q: np.ndarray, rng: np.random.Generator, fps: float, cfg, keypoints:
         q_hat = plant_feet(q_hat, keypoints, cfg["foot_snap"], scored)
     floating = cfg["float_height"] * (1.0 + 0.5 * smooth_noise(rng, (t,), 2.0 * fps))
     q_hat[:, state.ROOT_HEIGHT] += np.abs(floating)
+    # the scale ambiguity: the estimator's whole scene (body and the ground its feet were put against) sits
+    # along the camera rays at d / s**gain, so the root moves by that and the legs keep their pose
+    q_hat[:, state.ROOT_POS] += scale_displacement(q[:, state.ROOT_POS], cam_pos, bone_scale,
+                                                   cfg["depth_scale_gain"])
     meta = {"camera_position": cam_pos.tolist(), "camera_axis": axis.tolist()}
     if cfg["dropout_rate"] > 0:
         valid = dropout_mask(rng, t, fps, cfg["dropout_rate"], cfg["dropout_burst"])

@@ -119,6 +119,16 @@ def bone_offsets(meta: dict) -> np.ndarray:
     return Skeleton().offsets * np.exp(bone_log_scale(meta))[:, None]
 
 
+def overall_bone_scale(meta: dict) -> float:
+    """The sequence's body size as one number: the summed length of its bones (:func:`bone_offsets`) over the
+    proxy's average bones' (1.0 for the average body, s for a uniform ``bone_scale`` s). The observation
+    model's ``depth_scale_gain`` reads it (a monocular estimator places a small body too far away)."""
+    from osdbench.core.skeleton import Skeleton
+
+    average = np.linalg.norm(Skeleton().offsets, axis=-1).sum()
+    return float(np.linalg.norm(bone_offsets(meta), axis=-1).sum() / average)
+
+
 # =========================================================================================
 # storage
 # =========================================================================================

@@ -113,9 +113,10 @@ def calibration_clips(cfg):
     clips = []
     if dcfg.name == "cmu":
         from osdbench.data.cmu import asset_path, load_asset, training_clips
+        from osdbench.data.schema import overall_bone_scale
 
         for s in training_clips(load_asset(asset_path()), dcfg)[::int(dcfg.calibration_every)]:
-            clips.append((s, 1.0, int(rng.integers(1 << 62))))  # the benchmark's cmu observation: no scale gain
+            clips.append((s, overall_bone_scale(s.meta), int(rng.integers(1 << 62))))
         return clips
     from osdbench.data.synthetic import GENERATION_FPS, generate_clip, subject_scales
 
