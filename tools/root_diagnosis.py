@@ -25,8 +25,13 @@ what was learned about the motion and not about the noise it was shown) and the 
   q_{t|t-1} - q_{t-1|t-1} regressed on it (1: the prediction moves with the true velocity, 0: it stands);
   ``joint_velocity_carried``: the same for the joint angles.
 
+* ``path_filtered`` / ``path_observed``: the horizontal root path from the window's first frame, regressed on
+  the ground truth's (1: the true path; a monocular estimator that places a subject of bone scale s at d / s
+  draws a path 1 / s long; below the observation's: the row's root undershoots the motion).
+
 ``--runs RUN_DIR ...``: no training; the trained rows of those run folders (e.g. a sweep's seeds) scored the
-same way on the windows their own config selects.
+same way on the windows their own config selects (``--by-subject``: also per CMU subject of those windows, from
+the shipped asset's manifest).
 
 Writes ``<out>.csv`` and ``<out>.md``; names the CPU. Every figure is from this run of this code.
 """
@@ -64,6 +69,10 @@ def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
         res[f"horizontal_{name}"] = float(d[..., :2].norm(dim=-1).mean())
         res[f"vertical_{name}"] = float(d[..., 2].abs().mean())
         res[f"end_{name}"] = float(d[:, -1].norm(dim=-1).mean())
+    path_gt = (state.root_position(q_gt)[:, 1:] - state.root_position(q_gt)[:, :1])[..., :2]
+    for name, q in (("filtered", out["q"]), ("observed", obs)):
+        path = (state.root_position(q)[:, 1:] - state.root_position(q)[:, :1])[..., :2]
+        res[f"path_{name}"] = float((path * path_gt).sum() / (path_gt * path_gt).sum())
     if out.get("k_diag") is not None:
         k = state.root_position(out["k_diag"])[:, 1:]
         res.update({f"k_root_{ax}": float(k[..., i].mean()) for i, ax in enumerate("xyz")})
@@ -121,7 +130,22 @@ def write_ceiling(dm, dest: Path, cmd: str, lines: list[str]) -> None:
     dest.with_suffix(".md").write_text("\n".join(lines))
 
 
-def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1) -> int:
+def subject_groups(ds) -> dict[str, np.ndarray]:
+    """Window indices of a cmu window dataset ``ds`` per CMU subject (its clips' ``subject`` in the shipped
+    asset), with each subject's bone scale in the key (``overall_bone_scale``, the mean over its clips)."""
+    from osdbench.data import cmu
+    from osdbench.data.schema import overall_bone_scale
+
+    meta = {s.meta["name"]: s.meta for s in cmu.load_asset(cmu.asset_path())}
+    clip = [str(n).split("@")[0].split("~")[0] for n in ds.names]
+    groups: dict[str, list[int]] = {}
+    for i, c in enumerate(clip):
+        groups.setdefault(str(meta[c]["subject"]), []).append(i)
+    scale = {u: np.mean([overall_bone_scale(meta[clip[i]]) for i in idx]) for u, idx in groups.items()}
+    return {f"{u} (s {scale[u]:.3f})": np.asarray(idx) for u, idx in sorted(groups.items(), key=lambda g: scale[g[0]])}
+
+
+def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1, by_subject: bool = False) -> int:
     """Score trained run folders (their own configs: data, split, row) on their evaluation windows and write
     ``dest``.md / .csv: one line per run. ``draws`` > 1: also MPJPE / MPJPE-G / GRP under that many draws of the
     evaluation clips' observation noise (``dataset.eval_draws``; the weights are the runs' own), beside
@@ -133,7 +157,7 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
     from osdbench.training.evaluate import evaluate, summarize
     from osdbench.training.runner import load_system, run_config
 
-    rows, observed, windows_of = [], {}, {}
+    rows, observed, windows_of, by_subject_rows = [], {}, {}, []
     for d in run_dirs:
         cfg = run_config(d)
         system = load_system(d)
@@ -143,6 +167,13 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
             dm.setup()
             windows_of[key] = dm.test_set
         r = {"run": d, **{k: round(v, 3) for k, v in score(system, windows_of[key].tensors, n).items()}}
+        if by_subject and cfg.dataset.name == "cmu":  # every window of each subject (not the first n)
+            for group, idx in subject_groups(windows_of[key]).items():
+                sub = {k: v[torch.from_numpy(idx)] for k, v in windows_of[key].tensors.items()}
+                g = score(system, sub, len(idx))
+                by_subject_rows.append({"run": d, "subject": group, "windows": len(idx),
+                                        **{k: round(g[k], 3) for k in ("grp_filtered", "grp_observed",
+                                                                       "path_filtered", "path_observed")}})
         if draws > 1:  # the same weights on `draws` draws of the evaluation clips' noise (dataset.eval_draws)
             c = OmegaConf.merge(cfg, {"dataset": {"eval_draws": draws}})
             key = (OmegaConf.to_yaml(c.dataset), OmegaConf.to_yaml(c.observation))
@@ -160,8 +191,8 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
     df = pd.DataFrame(rows)
     dest.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(dest.with_suffix(".csv"), index=False)
-    cols = ["run", *[c for c in df.columns if c.startswith(("grp_", "k_root_x", "velocity", "joint_velocity"))
-                     or "draws" in c]]
+    cols = ["run", *[c for c in df.columns if c.startswith(("grp_", "k_root_x", "velocity", "joint_velocity",
+                                                             "path_")) or "draws" in c]]
     lines = ["# Root diagnosis of trained runs (measured)", "",
              f"`{cmd}`; the first {n} evaluation windows (the draws' columns: all of them); {_cpu()}.", "",
              markdown_table(df[cols]), ""]
@@ -171,6 +202,15 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
         mean, std = g.mean(), g.std(ddof=0)
         per_row = mean.round(3).astype(str) + " ± " + std.round(3).astype(str)
         lines += ["## Per row: mean ± std over its seeds", "", markdown_table(per_row.reset_index()), ""]
+    if by_subject_rows:
+        sub = pd.DataFrame(by_subject_rows)
+        sub.to_csv(dest.with_name(dest.name + "_by_subject.csv"), index=False)
+        sub["row"] = [Path(d).parent.name for d in sub["run"]]
+        per = sub.groupby(["row", "subject"], sort=False)[["windows", "grp_filtered", "grp_observed",
+                                                          "path_filtered", "path_observed"]].mean()
+        per["grp ratio"] = per["grp_filtered"] / per["grp_observed"]
+        lines += ["## Per subject: mean over the runs of each row (every window of the subject; s: its bone scale)",
+                  "", markdown_table(per.round(3).reset_index()), ""]
     dest.with_suffix(".md").write_text("\n".join(lines))
     return 0
 
@@ -242,6 +282,7 @@ def main() -> int:
                     help="no training: score these trained runs (their own configs) instead")
     ap.add_argument("--draws", type=int, default=1, help="with --runs: also score under this many draws of the "
                     "evaluation clips' observation noise (dataset.eval_draws=N)")
+    ap.add_argument("--by-subject", action="store_true", help="with --runs on cmu runs: also per CMU subject")
     ap.add_argument("--ceiling-only", action="store_true", help="no training: only the ceiling section "
                     "(fusion_ceiling) for the data the overrides select, e.g. dataset.window=100")
     ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")
@@ -249,7 +290,7 @@ def main() -> int:
     torch.set_num_threads(1)
     if a.runs:
         return score_runs(a.runs, a.windows, Path(a.out), "python tools/root_diagnosis.py " + " ".join(sys.argv[1:]),
-                          draws=a.draws)
+                          draws=a.draws, by_subject=a.by_subject)
     steps = sorted({int(s) for s in a.steps.split(",")})
     # dataset=cmu's validation subjects unless the overrides pick a dataset (``--ceiling-only dataset=synthetic``:
     # a property of the observation, no training, so its test split is as good as any)
