@@ -31,7 +31,9 @@ what was learned about the motion and not about the noise it was shown) and the 
 
 ``--runs RUN_DIR ...``: no training; the trained rows of those run folders (e.g. a sweep's seeds) scored the
 same way on the windows their own config selects (``--by-subject``: also per CMU subject of those windows, from
-the shipped asset's manifest).
+the shipped asset's manifest; ``--identity-root-ch``: also with the root-position rows of the learned
+observation and adaptation matrices H and C put back to the identity, an intervention at evaluation: what of
+the root's behaviour those two matrices learned).
 
 Writes ``<out>.csv`` and ``<out>.md``; names the CPU. Every figure is from this run of this code.
 """
@@ -145,13 +147,30 @@ def subject_groups(ds) -> dict[str, np.ndarray]:
     return {f"{u} (s {scale[u]:.3f})": np.asarray(idx) for u, idx in sorted(groups.items(), key=lambda g: scale[g[0]])}
 
 
-def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1, by_subject: bool = False) -> int:
+def with_identity_root_ch(system):
+    """``system`` with the root-position rows (x, y, z) of its learned H and C set to the identity's (in place;
+    a row without them is returned as it is): the innovation C q_hat - H q_pred then compares the root positions
+    as they are, with no learned scale."""
+    from osdbench.core import state
+
+    if getattr(system, "C", None) is None:
+        return system
+    eye = torch.eye(state.Q_DIM)[state.ROOT_POS]
+    with torch.no_grad():
+        system.C[state.ROOT_POS] = eye
+        system.H[state.ROOT_POS] = eye
+    return system
+
+
+def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1, by_subject: bool = False,
+               identity_root_ch: bool = False) -> int:
     """Score trained run folders (their own configs: data, split, row) on their evaluation windows and write
     ``dest``.md / .csv: one line per run. ``draws`` > 1: also MPJPE / MPJPE-G / GRP under that many draws of the
     evaluation clips' observation noise (``dataset.eval_draws``; the weights are the runs' own), beside
     the observation's, and a line per row (the runs' parent folder) over its seeds."""
     from omegaconf import OmegaConf
 
+    from osdbench.core import state
     from osdbench.data.datamodule import MotionDataModule
     from osdbench.plumbing.outputs import markdown_table
     from osdbench.training.evaluate import evaluate, summarize
@@ -167,6 +186,11 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
             dm.setup()
             windows_of[key] = dm.test_set
         r = {"run": d, **{k: round(v, 3) for k, v in score(system, windows_of[key].tensors, n).items()}}
+        if identity_root_ch and getattr(system, "C", None) is not None:
+            c_over_h = (system.C.diagonal() / system.H.diagonal())[state.ROOT_POS]
+            r.update({f"C/H root {ax}": round(float(v), 4) for ax, v in zip("xyz", c_over_h)})
+            reset = score(with_identity_root_ch(load_system(d)), windows_of[key].tensors, n)
+            r.update({f"{k} (identity root H, C)": round(reset[k], 3) for k in ("grp_filtered", "path_filtered")})
         if by_subject and cfg.dataset.name == "cmu":  # every window of each subject (not the first n)
             for group, idx in subject_groups(windows_of[key]).items():
                 sub = {k: v[torch.from_numpy(idx)] for k, v in windows_of[key].tensors.items()}
@@ -192,7 +216,8 @@ def score_runs(run_dirs: list[str], n: int, dest: Path, cmd: str, draws: int = 1
     dest.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(dest.with_suffix(".csv"), index=False)
     cols = ["run", *[c for c in df.columns if c.startswith(("grp_", "k_root_x", "velocity", "joint_velocity",
-                                                             "path_")) or "draws" in c]]
+                                                             "path_", "C/H")) or "draws" in c
+                     or "identity" in c]]
     lines = ["# Root diagnosis of trained runs (measured)", "",
              f"`{cmd}`; the first {n} evaluation windows (the draws' columns: all of them); {_cpu()}.", "",
              markdown_table(df[cols]), ""]
@@ -283,6 +308,8 @@ def main() -> int:
     ap.add_argument("--draws", type=int, default=1, help="with --runs: also score under this many draws of the "
                     "evaluation clips' observation noise (dataset.eval_draws=N)")
     ap.add_argument("--by-subject", action="store_true", help="with --runs on cmu runs: also per CMU subject")
+    ap.add_argument("--identity-root-ch", action="store_true", help="with --runs: also score each run with the "
+                    "root-position rows of its learned H and C at the identity")
     ap.add_argument("--ceiling-only", action="store_true", help="no training: only the ceiling section "
                     "(fusion_ceiling) for the data the overrides select, e.g. dataset.window=100")
     ap.add_argument("overrides", nargs="*", help="config overrides (e.g. profile=smoke)")
@@ -290,7 +317,7 @@ def main() -> int:
     torch.set_num_threads(1)
     if a.runs:
         return score_runs(a.runs, a.windows, Path(a.out), "python tools/root_diagnosis.py " + " ".join(sys.argv[1:]),
-                          draws=a.draws, by_subject=a.by_subject)
+                          draws=a.draws, by_subject=a.by_subject, identity_root_ch=a.identity_root_ch)
     steps = sorted({int(s) for s in a.steps.split(",")})
     # dataset=cmu's validation subjects unless the overrides pick a dataset (``--ceiling-only dataset=synthetic``:
     # a property of the observation, no training, so its test split is as good as any)
