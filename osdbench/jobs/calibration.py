@@ -171,8 +171,10 @@ def fit_observation(cfg, trials: int, share: float, progress: bool = True):
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     # a new objective or calibration set is a new study (old trials were scored on something else)
+    from osdbench.data.observation import RULES_VERSION
+
     weights = hashlib.sha256(json.dumps([TARGETS, CALIBRATION_SET_VERSION, OmegaConf.to_container(
-        cfg.dataset, resolve=True), str(cfg.model.skeleton)], sort_keys=True).encode()).hexdigest()[:6]
+        cfg.dataset, resolve=True), str(cfg.model.skeleton), RULES_VERSION], sort_keys=True).encode()).hexdigest()[:6]
     study = optuna.create_study(study_name=f"observation-calibration-share{share:.3f}-{weights}", storage=_storage(cfg),
                                 direction="minimize", sampler=optuna.samplers.TPESampler(seed=0, multivariate=True),
                                 load_if_exists=True)
