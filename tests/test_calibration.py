@@ -289,3 +289,17 @@ def test_ground_snap_on_the_scored_bones():
     average = torch.from_numpy(Skeleton.scaled(1.0).offsets)
     low_avg = forward_kinematics(torch.from_numpy(q_hat), average).numpy()[:, FOOT, 2].min(-1)
     assert np.abs(low_avg - kp[:, FOOT, 2].min(-1)).mean() > 0.01
+
+
+def test_stage_two_overrides_reproduce_the_observation_config():
+    """The learned stage trains under the fitted observation through command-line overrides: they compose back
+    to the same config (``randomize: null`` included: written as 'None' it was refused and stage 2 never ran)."""
+    from omegaconf import OmegaConf
+
+    from osdbench.jobs.calibration import observation_overrides
+    from osdbench.plumbing.config import compose
+
+    base = OmegaConf.to_container(compose([]).observation, resolve=True)
+    changed = {**base, "jitter": 0.0123, "depth_drift": 0.0456}
+    got = OmegaConf.to_container(compose(observation_overrides(changed)).observation, resolve=True)
+    assert got == changed and got["randomize"] is None

@@ -189,6 +189,16 @@ def fit_observation(cfg, trials: int, share: float, progress: bool = True):
     return study, values(best.params), best.user_attrs["metrics"]
 
 
+def observation_overrides(observation: dict) -> list[str]:
+    """Command-line overrides that set an observation config's scalar values (its ranges and mappings stay the
+    YAML's): strings quoted, None as ``null`` (``randomize: null``)."""
+    def value(v):
+        return "null" if v is None else repr(v) if isinstance(v, str) else str(v)
+
+    return [f"observation.{k}={value(v)}" for k, v in observation.items()
+            if k != "name" and not isinstance(v, (list, dict))]
+
+
 def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progress: bool = True):
     """Stage 2: cKF 1/1 trained once per systematic share of :data:`LEARNED_GRID` (the first ``trials``
     points). Returns [(share, ratio, cKF MPJPE, TRACE MPJPE)] for every finished point."""
@@ -203,8 +213,7 @@ def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progr
 
     def config_for(share: float):
         obs = {**observation, **split_pose_error(total, share)}
-        obs_over = [f"observation.{k}={v!r}" if isinstance(v, str) else f"observation.{k}={v}"
-                    for k, v in obs.items() if k != "name" and not isinstance(v, (list, dict))]
+        obs_over = observation_overrides(obs)
         # scored on the validation split where the dataset has one (never its test split)
         split = ["dataset.evaluate_on=val"] if "evaluate_on" in cfg.dataset else []
         return compose(list(overrides) + row_overrides + obs_over + split + [
