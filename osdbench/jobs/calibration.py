@@ -242,9 +242,14 @@ def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progr
                                 direction="minimize", sampler=optuna.samplers.GridSampler({"share": grid}, seed=0),
                                 load_if_exists=True)
     done = {t.params["share"] for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE}
-    left = len([s for s in grid if s not in done])
+    left = [s for s in grid if s not in done]
+    # a point whose trial failed counts as drawn for the grid sampler, which would not draw it again: queue it
+    failed = {t.params.get("share") for t in study.trials if t.state == optuna.trial.TrialState.FAIL}
+    for share in left:
+        if share in failed:
+            study.enqueue_trial({"share": share})
     if left:
-        study.optimize(objective, n_trials=left)
+        study.optimize(objective, n_trials=len(left))
     rows = []
     for t in study.trials:
         if t.state == optuna.trial.TrialState.COMPLETE:
