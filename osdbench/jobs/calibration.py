@@ -63,7 +63,7 @@ CHOSEN = {
 }
 LEARNED_GRID = (0.0, 0.3, 0.55, 0.8)
 #: bump when calibration_clips changes what it generates or how it is scored
-CALIBRATION_SET_VERSION = 3
+CALIBRATION_SET_VERSION = 4  # 4: the cmu clips carry their subjects' bone scales
 #: the datasets a calibration set can be drawn from, and the words the report uses for it
 CALIBRATION_SETS = {"synthetic": "4 synthetic subjects x 6 families x 2 clips (separate seeds from the benchmark)",
                     "cmu": "every dataset.calibration_every-th clip of the CMU training subjects, whole "
