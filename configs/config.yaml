@@ -1,7 +1,7 @@
 # osdbench root config. Compose with `osdbench config <overrides>`; groups select components by name.
 defaults:
   - _self_
-  - dataset: synthetic
+  - dataset: cmu
   - filter: kalmannet
   - dynamics: pd_inertia_bias
   - model: osdnet

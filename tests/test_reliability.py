@@ -43,8 +43,9 @@ def test_every_problem_gets_its_own_line(capsys):
 def test_profiles_keep_a_real_datasets_splits():
     cfg = compose(["dataset=h36m", "profile=smoke"])
     assert list(cfg.dataset.test_subjects) == ["S9", "S11"]
-    assert list(compose(["profile=smoke"]).dataset.test_subjects) == [2]
-    assert list(compose([]).dataset.test_subjects) == [6, 7]
+    assert list(compose(["profile=smoke"]).dataset.test_subjects) == [2]  # the smoke profile's synthetic data
+    assert list(compose(["dataset=synthetic"]).dataset.test_subjects) == [6, 7]
+    assert list(compose([]).dataset.test_subjects) == ["7", "6", "94", "127"]  # the default: cmu's test subjects
 
 
 # ---- 1, 3, 9: outputs are never destroyed ------------------------------------------------------------------
@@ -73,8 +74,11 @@ def test_filesystem_faults_name_the_path_and_leave_nothing(tmp_path, code, messa
 def test_lesser_runs_write_suffixed_files():
     from osdbench.plumbing.outputs import csv_suffix
 
-    assert csv_suffix(compose(["profile=smoke"])) == "_smoke"
+    assert csv_suffix(compose(["profile=smoke"])) == "_smoke"  # its own dataset (synthetic) is not named
+    assert csv_suffix(compose(["profile=smoke", "dataset=cmu"])) == "_cmu_smoke"
     assert csv_suffix(compose([])) == ""
+    assert csv_suffix(compose(["dataset=synthetic"])) == "_synthetic"
+    assert csv_suffix(compose(["eval_dataset=synthetic"])) == "_eval-synthetic"
 
 
 # ---- 2: the online tracker survives bad frames -------------------------------------------------------------

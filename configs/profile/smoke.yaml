@@ -1,5 +1,8 @@
 # @package _global_
 # Tiny sizes for tests: a whole sweep in well under 3 minutes on CPU.
+defaults:
+  - override /dataset: synthetic   # the smoke profile's data (generated in code: small, no asset to read)
+
 profile_name: smoke
 dataset:
   n_subjects: 3               # synthetic only; a real dataset keeps its own subject splits

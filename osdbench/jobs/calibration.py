@@ -264,7 +264,7 @@ def _yaml_values(observation: dict) -> dict:
 
 
 def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int = 0, progress: bool = True) -> int:
-    """Run stage 1 (and stage 2 when ``learned_trials`` > 0); write reports/calibration.{md,yaml}
+    """Run stage 1 (and stage 2 when ``learned_trials`` > 0); write reports/calibration_<dataset>.{md,yaml}
     (``calibration_<dataset>.{md,yaml}`` for a dataset other than synthetic)."""
     import yaml
 
@@ -285,7 +285,7 @@ def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int 
     values = _yaml_values(observation)
     out = Path(cfg.reports_dir)
     out.mkdir(parents=True, exist_ok=True)
-    stem = "calibration" if cfg.dataset.name == "synthetic" else f"calibration_{cfg.dataset.name}"
+    stem = f"calibration_{cfg.dataset.name}"
     outputs.write_text(out / f"{stem}.yaml", yaml.safe_dump(values, sort_keys=False))
     lines = ["# Observation-model calibration", "",
              f"`osdbench data calibrate --trials {trials} --learned-trials {learned_trials}` "

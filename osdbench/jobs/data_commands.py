@@ -8,8 +8,8 @@
   contact-rule agreement) and a PNG of one window (GT vs observed keypoints, feet height, contacts).
 * ``calibrate``: fit the TRACE-like observation model to the paper's TRACE rows (Tables 1 and 5) and,
   with ``--learned-trials``, its systematic share to cKF 1/1 of Table 4 (:mod:`osdbench.jobs.calibration`);
-  writes ``reports/calibration.md`` and ``reports/calibration.yaml`` (paste its values into
-  ``configs/observation/trace_like.yaml`` to make them the defaults).
+  writes ``reports/calibration_<dataset>.md`` and ``reports/calibration_<dataset>.yaml`` (paste its values into
+  ``configs/observation/trace_like.yaml`` to make them the defaults; the shipped ones are dataset=cmu's).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ Spearman and Kendall rank agreement per metric across the rows of Tables 3-4; th
 a scatter plot of ours vs the paper's relative values. A row whose value on a metric is within
 2 sqrt(sd_i^2 + sd_j^2) (sd over seeds) of another row's of the same table is marked unresolved there.
 
-Writes ``reports/validity<suffix>.{csv,md,png}`` (suffix as the tables', e.g. ``_eval-cmu``).
+Writes ``reports/validity<suffix>.{csv,md,png}`` (suffix as the tables', e.g. ``_synthetic``).
 """
 
 from __future__ import annotations

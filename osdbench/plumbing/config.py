@@ -43,6 +43,20 @@ def root_section(key: str) -> DictConfig:
     return OmegaConf.load(config_dir() / "config.yaml")[key]
 
 
+def default_choice(group: str, profile: str = "default") -> str | None:
+    """The option a config group takes when no override names it: the profile's ``override /<group>`` when
+    ``configs/profile/<profile>.yaml`` has one (the smoke profile's dataset), else the root defaults list's."""
+    def chosen(path: Path, key: str) -> str | None:
+        if not path.is_file():
+            return None
+        for entry in OmegaConf.load(path).get("defaults", []) or []:
+            if not isinstance(entry, str) and key in entry:
+                return str(entry[key])
+        return None
+    return (chosen(config_dir() / "profile" / f"{profile}.yaml", f"override /{group}")
+            or chosen(config_dir() / "config.yaml", group))
+
+
 def group_options(group: str) -> list[str]:
     """Valid option names of a config group (the YAML files in ``configs/<group>/``)."""
     folder = config_dir() / group

@@ -12,6 +12,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+from .config import default_choice
+
 
 class OutputError(OSError):
     """A result file could not be written; the message names the path and the fix."""
@@ -94,13 +96,15 @@ def markdown_table(df) -> str:
     return "\n".join([head, *body])
 
 def csv_suffix(cfg) -> str:
-    """``reports/<ablation>.csv`` for the synthetic default profile; other datasets, profiles and evaluation
-    datasets get a suffix (``_fit3d``, ``_paper``, ``_eval-cmu``)."""
+    """``reports/<ablation>.csv`` for the default profile on its default dataset (``cmu``); other datasets,
+    profiles and evaluation datasets get a suffix (``_synthetic``, ``_paper``, ``_eval-cmu``). A profile's own
+    dataset is not named (the smoke profile's synthetic data: ``_smoke``)."""
+    profile = str(cfg.get("profile_name", "default"))
     parts = []
-    if str(cfg.dataset.name) != "synthetic":
+    if str(cfg.dataset.name) != default_choice("dataset", profile):
         parts.append(str(cfg.dataset.name))
-    if str(cfg.get("profile_name", "default")) != "default":
-        parts.append(str(cfg.profile_name))
+    if profile != "default":
+        parts.append(profile)
     if cfg.get("eval_dataset"):  # trained on cfg.dataset, tested on another: never the in-domain table
         parts.append(f"eval-{cfg.eval_dataset}")
     return "".join(f"_{p}" for p in parts)
