@@ -10,7 +10,7 @@ jitter: 0.00897                 # rad, per-joint white noise on joint angles
 root_jitter: 0.00127            # m, white noise on the root position
 depth_drift: 0.06817            # m, std of the slowly drifting error along the optical axis
 depth_drift_timescale: 1.5      # s
-lateral_drift: 0.04224            # m, std of the drift perpendicular to the optical axis
+lateral_drift: 0.04224          # m, std of the drift perpendicular to the optical axis
 pose_bias: 0.01246              # rad, slowly varying per-joint angle bias (the random part of the pose error)
 pose_bias_timescale: 2.0        # s
 burst_rate: 0.71103             # bursts (self-occlusion) per second
@@ -28,7 +28,7 @@ motion_lag: 0.03512             # s, causal first-order lag on the joint angles 
 depth_scale_gain: 1.0           # subject of bone scale s placed at distance d / s**gain (monocular scale ambiguity)
 depth_jitter: 0.00084           # m, white depth noise along the optical axis
 occluded_limb_share: 0.7        # share of occlusion bursts on the limb turned away from the camera
-ground_snap: 0.03237             # share of the lowest foot point's height error removed (feet near the ground)
+ground_snap: 0.03237            # share of the lowest foot point's height error removed (feet near the ground)
 ground_snap_timescale: 0.3      # s, smoothing of that correction
 depth_pose_error: 0.21157       # rad, slowly varying bone swing toward/away from the camera (keeps the 2D image)
 foot_snap: 0.68229              # share of each grounded foot's height error removed by its leg's angles

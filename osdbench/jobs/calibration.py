@@ -264,8 +264,7 @@ def _yaml_values(observation: dict) -> dict:
 
 
 def calibrate(cfg, overrides: list[str], trials: int = 300, learned_trials: int = 0, progress: bool = True) -> int:
-    """Run stage 1 (and stage 2 when ``learned_trials`` > 0); write reports/calibration_<dataset>.{md,yaml}
-    (``calibration_<dataset>.{md,yaml}`` for a dataset other than synthetic)."""
+    """Run stage 1 (and stage 2 when ``learned_trials`` > 0); write reports/calibration_<dataset>.{md,yaml}."""
     import yaml
 
     if cfg.dataset.name not in CALIBRATION_SETS:

@@ -8,6 +8,7 @@ choices; the CLI prints it and exits with status 2.
 
 from __future__ import annotations
 
+import functools
 import re
 from importlib import resources
 from pathlib import Path
@@ -43,6 +44,7 @@ def root_section(key: str) -> DictConfig:
     return OmegaConf.load(config_dir() / "config.yaml")[key]
 
 
+@functools.lru_cache(maxsize=None)
 def default_choice(group: str, profile: str = "default") -> str | None:
     """The option a config group takes when no override names it: the profile's ``override /<group>`` when
     ``configs/profile/<profile>.yaml`` has one (the smoke profile's dataset), else the root defaults list's."""
