@@ -172,3 +172,60 @@ def test_a_planted_foot_stays_put_in_the_prediction_with_no_slip(no_slip):
     moved = (after - before).mean(1).norm()
     assert (moved < 1e-4) if no_slip else (moved > 1e-2), float(moved)
     assert torch.equal(out[:, 2:], qd[:, 2:])  # only the root's horizontal velocity changes
+
+
+def _random_pose(seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    q = state.identity_q(1, dtype=torch.float64)
+    q[:, state.JOINT_ANGLES] = 0.4 * torch.randn(1, 60, generator=g, dtype=torch.float64)
+    quat = state.quat_normalize(torch.randn(1, 4, generator=g, dtype=torch.float64))
+    return state.with_root_quat(q, quat)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_com_jacobian_from_the_mass_matrix_is_the_centre_of_mass_derivative(seed):
+    """``jacobian: com``: J_com^T = M[:, :3] / m against central differences of Pinocchio's centre of mass
+    along each of our tangent directions (the root's linear velocity world-frame, its rotation vector
+    world-frame, the joint angles)."""
+    import numpy as np
+
+    from osdbench.simulators.character import Character
+    from osdbench.simulators.contacts import com_jacobian_transpose
+    from osdbench.simulators.rigid_body import PriorsPool, center_of_mass
+
+    char = Character(inertia="authors")
+    q = _random_pose(seed)
+    m, _ = PriorsPool(char, n_threads=1).mass_and_bias(q.numpy(), np.zeros((1, state.QD_DIM)))
+    jt = com_jacobian_transpose(torch.from_numpy(m))[0]  # (66, 3)
+    eps = 1e-6
+    for i in range(state.QD_DIM):
+        step = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
+        step[0, i] = eps
+        plus = center_of_mass(char, state.integrate(q, step, 1.0).numpy())
+        minus = center_of_mass(char, state.integrate(q, -step, 1.0).numpy())
+        np.testing.assert_allclose(jt[i].numpy(), (plus - minus)[0] / (2 * eps), atol=1e-6)
+    assert torch.allclose(jt[:3], torch.eye(3, dtype=torch.float64))
+
+
+def test_com_support_cancels_gravity_in_every_row_and_the_pelvis_support_does_not():
+    """The body's weight carried by the feet, at rest, no PD: through the centre of mass's Jacobian the
+    forward dynamics (M^-1 (lam - h)) gives zero acceleration in every row; pushed at the pelvis (``authors``)
+    the limbs accelerate about it (the diagnosis)."""
+    import numpy as np
+
+    from osdbench.simulators.character import Character
+    from osdbench.simulators.rigid_body import PriorsPool
+
+    char = Character(inertia="authors")
+    q = _random_pose(3)
+    m, h = (torch.from_numpy(x) for x in PriorsPool(char, n_threads=1).mass_and_bias(
+        q.numpy(), np.zeros((1, state.QD_DIM))))
+    weight = torch.tensor([[[0.0, 0.0, 9.81 * char.total_mass]] * 2], dtype=torch.float64) / 2  # (1, 2, 3)
+    zero_head = torch.zeros(1, 2, state.QD_DIM, 3, dtype=torch.float64)
+    qdd = {}
+    for jacobian in ("com", "authors"):
+        model = ContactModel(jacobian=jacobian, grf_compensation=0.0, compensate_double_support=False, no_slip=False)
+        lam = model.force(model.jacobians(char, q, zero_head, m), torch.ones(1, 2, dtype=torch.float64), weight)
+        qdd[jacobian] = torch.linalg.solve(m, (lam - h).unsqueeze(-1))[0, :, 0]
+    assert qdd["com"].abs().max() < 1e-8, qdd["com"].abs().max()
+    assert qdd["authors"][state.QD_JOINTS].abs().max() > 1.0  # pushed at the pelvis, the limbs fall about it

@@ -65,6 +65,11 @@ def _minv_without_root_joint_coupling(step):
 
 PRESCRIBED = ["dynamics.control.joint_control=prescribed", "dynamics.gains.kp_ceiling=[900,900,900]",
               "dynamics.gains.kd_ceiling=[60,60,60]"]
+#: the PD force M(q) a (every mode of the linearised loop at omega^2 = kp), the support at the centre of mass,
+#: the group clamps out of the way (they clamp M a entrywise, which breaks the decoupling)
+COMPUTED_TORQUE = ["dynamics.contacts.jacobian=com", "dynamics.control.joint_control=torque",
+                   "dynamics.control.torque_scaling=mass_matrix", "dynamics.control.force_clamp=[1e5,1e5,1e5]",
+                   "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
 #: untrained PD-only variants (``--variants``): (overrides, a patch of RigidBodyPriors.step or None), each
 #: removing one suspect; what changes MPJPE says what keeps the untrained loop from tracking
 VARIANTS = {
@@ -84,6 +89,11 @@ VARIANTS = {
     "Jacobian head from the rest pose (predicted)": (["dynamics.contacts.jacobian=predicted"], None),
     "sub-step error fixed": (["dynamics.integration.substep_error=fixed"], None),
     "prescribed law, kp 900, kd 60": (PRESCRIBED, None),
+    "support at the centre of mass (com)": (["dynamics.contacts.jacobian=com"], None),
+    "support at the centre of mass, kp x4, kd x2": (["dynamics.contacts.jacobian=com",
+                                                    "dynamics.gains.kp_ceiling=[100,48,6.4]",
+                                                    "dynamics.gains.kd_ceiling=[3,0.2,0.1]"], None),
+    "computed torque (M a), com, kp 900, kd 60": (COMPUTED_TORQUE, None),
 }
 
 
@@ -92,7 +102,8 @@ class Probe:
 
     def __init__(self, system):
         self.system = system
-        self.records: dict[str, list] = {"clamp": [], "lam": [], "err": [], "kp_ratio": [], "omega_h": [], "zeta": []}
+        self.records: dict[str, list] = {"clamp": [], "lam": [], "err": [], "kp_ratio": [], "omega_h": [], "zeta": [],
+                                         "modes": []}
         dyn = system.dynamics
         law, contacts, gains = dyn.law, dyn.contacts, dyn.gains
         clamp, force, gain_fwd, vel = law.clamp, contacts.force, gains.forward, dyn.velocity_update
@@ -135,6 +146,11 @@ class Probe:
                                                     float(((omega[:, s] * h) > 2).float().mean()))
                                                 for g, s in GROUPS.items()})
                 self.records["zeta"].append({g: float(zeta[:, s].median()) for g, s in GROUPS.items()})
+                # the coupled loop's modes: eigenvalues of (M^-1 + M^b) m_total diag(kp), as omega^2
+                eig = torch.linalg.eigvals(m_inv.detach().double() * (dyn.total_mass * kp.detach().double()
+                                                                      ).unsqueeze(-2)).real.clamp_min(0)
+                w = eig.sqrt()
+                self.records["modes"].append((float((w.amax(-1) * h).mean()), float(w.amin(-1).mean())))
             return vel(q_start, q_target, *a, **k)
 
         law.clamp, contacts.force, gains.forward, dyn.velocity_update = clamp_probe, force_probe, gains_probe, vel_probe
@@ -297,6 +313,9 @@ def diagnose(system, tens, n_windows: int) -> tuple[dict, dict]:
         summary.update({f"omega*h>2 %/{g}": 100 * float(np.mean([r[g][1] for r in probe.records["omega_h"]]))
                         for g in GROUPS})
         summary.update({f"damping ratio median/{g}": mean(probe.records["zeta"], g) for g in GROUPS})
+        modes = np.array(probe.records["modes"])
+        summary.update({"modal omega*h max": float(modes[:, 0].mean()),
+                        "modal omega min (rad/s)": float(modes[:, 1].mean())})
     return summary, curves
 
 
@@ -357,7 +376,8 @@ def main(argv=None) -> int:
         vdf.to_csv(out.parent / f"{out.name}_variants.csv", index=False)
         keep = ["variant", "mpjpe_mm", "mpjpe_mm@5", "mpjpe_mm@49", "root_rotation_err_rad@5", "height_err_mm@49",
                 "at_clamp_%/joints",
-                "pd_err/joints", "omega*h median/joints", "damping ratio median/joints"]
+                "pd_err/joints", "omega*h median/joints", "damping ratio median/joints", "modal omega*h max",
+                "modal omega min (rad/s)"]
         text += ("\n## Untrained PD-only, one suspect removed at a time\n\n"
                  + markdown_table(vdf[[k for k in keep if k in vdf.columns]]) + "\n")
     out.with_suffix(".md").write_text(text)

@@ -18,6 +18,16 @@ rows:
   - name: PD (Gaussian)
     overrides: [filter=gaussian, dynamics=pd_inertia_bias]
     paper: {n_params: 8.4e6, mpjpe: 77.7, mpjpe_g: 136.0, mpjpe_pa: 61.0, pck: 86.5, grp: 103.2, accel: 5.2}
+  - name: "PD (only), M-scaled PD + COM support (ours)"
+    overrides: [filter=none, dynamics=pd_inertia_bias,
+                dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
+                dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
+                "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
+  - name: "PD (Gaussian), M-scaled PD + COM support (ours)"
+    overrides: [filter=gaussian, dynamics=pd_inertia_bias,
+                dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
+                dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
+                "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
   - name: OSDCap (no bias)
     overrides: [filter=kalmannet, dynamics=pd]
     paper: {n_params: 6.6e6, mpjpe: 55.0, mpjpe_g: 111.9, mpjpe_pa: 40.0, pck: 95.7, grp: 94.9, accel: 9.5}

@@ -9,6 +9,10 @@
 # `relative damping`: the PD damps the velocity toward the target's own (-kd (qd - qd_target)) instead of toward
 # zero; `no slip`: the feet in contact do not slide (the root's horizontal velocity corrected after each frame);
 # `fresh draw per epoch`: each epoch trains on a new draw of the observation noise (reports/root_diagnosis.md).
+# `COM support`: the ground's support acts through the centre of mass's Jacobian instead of at the pelvis
+# (dynamics.contacts.jacobian=com). `M-scaled PD`: the PD force is M(q) a (joint_control=torque,
+# torque_scaling=mass_matrix), every mode of the loop at omega^2 = kp (kp 900, kd 60: critically damped at
+# 30 rad/s), the group clamps out of the way (they would clamp M a entrywise); reports/physics_diagnosis_cmu.md.
 name: physics
 title: "Physics that carries the motion (validation subjects, 5 observation draws)"
 metrics: [mpjpe, mpjpe_g, mpjpe_pa, pck, grp, accel, gd, skating]
@@ -35,6 +39,14 @@ rows:
   - name: "PD (only) | no slip"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=none, dynamics=pd_inertia_bias,
                 dynamics.contacts.no_slip=true]
+  - name: "PD (only) | COM support"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=none, dynamics=pd_inertia_bias,
+                dynamics.contacts.jacobian=com]
+  - name: "PD (only) | M-scaled PD, COM support"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=none, dynamics=pd_inertia_bias,
+                dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
+                dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
+                "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
   - name: "OSDCap"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_inertia_bias]
   - name: "OSDCap | relative damping"
@@ -52,4 +64,12 @@ rows:
   - name: "OSDCap | predicted Jacobians, prescribed joints"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_inertia_bias,
                 dynamics.contacts.jacobian=predicted, dynamics.control.joint_control=prescribed,
+                "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
+  - name: "OSDCap | COM support"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_inertia_bias,
+                dynamics.contacts.jacobian=com]
+  - name: "OSDCap | M-scaled PD, COM support"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_inertia_bias,
+                dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
+                dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
                 "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]

@@ -18,9 +18,11 @@ gains:                           # PD gains = ceiling * sigmoid(x / T), per grou
   temperature: 1.0
   learnable: true                # the ceilings are trained (authors)
 contacts:
-  jacobian: authors              # authors: root-translation rows the identity, the other 63 from OSDNet's head
-                                 # starting near zero | predicted: all 66 from the head starting at the rest
-                                 # pose's Jacobians (ours before issue 28) | pinocchio: exact, at the pose
+  jacobian: authors              # authors: root-translation rows the identity (the ground pushes the pelvis), the
+                                 # other 63 from OSDNet's head starting near zero | com: the centre of mass's
+                                 # Jacobian in place of that identity (the ground carries the body at its centre
+                                 # of mass: gravity cancels in every row) | predicted: all 66 from the head
+                                 # starting at the rest pose's Jacobians (ours before issue 28) | pinocchio: exact
   grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors' law only)
   no_slip: false                 # true: the feet in contact do not slide (the root's horizontal velocity corrected
                                  # after each frame's simulation; not in the authors' loop; reports/root_diagnosis.md)

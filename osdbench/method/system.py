@@ -348,7 +348,7 @@ class OSDSystem(nn.Module):
         m, h, _, m_inv = f.priors if f.priors is not None else dyn.priors.step(f.host)
         kp, kd = dyn.gains(net["raw_gains"])
         rho = torch.sigmoid(net["contact_logit"])
-        jac = dyn.contacts.jacobians(dyn.character, ls.q, net["jacobian"])
+        jac = dyn.contacts.jacobians(dyn.character, ls.q, net["jacobian"], m)
         lam = dyn.contacts.force(jac, rho, net["force"])
         qd_new, qdd, q_end = dyn.velocity_update(q_start, q_target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
                                                  end_pose=end_pose, m_inv=m_inv,

@@ -7,7 +7,12 @@ learnable double-support compensation (``grf_compensation``), which only the aut
 
 * ``authors`` -- the root-translation rows are the identity (a foot force pushes the root as a force) and
   the root-rotation and joint rows (63 of 66) come from OSDNet's head, starting near zero (the authors'
-  ``common/networks.py``): untrained, the ground supports the body without torques on it;
+  ``common/networks.py``): untrained, the ground supports the body at the root's origin (the pelvis);
+* ``com`` -- as ``authors``, but the fixed part is the centre of mass's Jacobian J_com^T = M[:, :3] / m
+  (the first three columns of M in our world-frame root coordinates are m J_com^T): untrained, the ground
+  supports the body at its centre of mass, which cancels gravity in every row (M^-1 M[:, :3] g = the root's
+  g) instead of in the root's translation only. Supported at the pelvis, gravity pulls every segment
+  around it, and at the untrained gains the torso falls over the pelvis (``reports/physics_diagnosis_cmu.md``);
 * ``predicted`` -- all 66 rows from the head, starting at the rest pose's exact Jacobians (ours before
   issue 28: untrained, the feet's forces also turn the root and the legs as at the rest pose);
 * ``pinocchio`` -- the exact foot-point Jacobians at the current pose.
@@ -52,13 +57,18 @@ class ContactModel(nn.Module):
         """The head's bias starts at the rest pose's Jacobians (``predicted``), else near zero."""
         return self.jacobian == "predicted"
 
-    def jacobians(self, character: Character, q: torch.Tensor, predicted: torch.Tensor) -> torch.Tensor:
+    def jacobians(self, character: Character, q: torch.Tensor, predicted: torch.Tensor,
+                  m: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 2, 66, 3) transposed linear foot Jacobians from the network's ``predicted`` (B, 2, 66, 3):
-        those with the root-translation rows set to the identity (``authors``), those as they are
+        those with the root-translation rows set to the identity (``authors``), those with the centre of
+        mass's Jacobian in place of that identity (``com``; needs M (B, 66, 66)), those as they are
         (``predicted``), or Pinocchio's at the middle point of each foot (``pinocchio``)."""
         if self.jacobian == "authors":
             eye = torch.eye(3, dtype=predicted.dtype, device=predicted.device)
             return torch.cat([eye.expand(*predicted.shape[:2], 3, 3), predicted[:, :, 3:]], 2)
+        if self.jacobian == "com":
+            return (com_jacobian_transpose(m).to(predicted).unsqueeze(1)
+                    + torch.nn.functional.pad(predicted[:, :, 3:], (0, 0, 3, 0)))
         if self.jacobian == "predicted":
             return predicted
         return foot_jacobians(character, q)
@@ -74,6 +84,13 @@ class ContactModel(nn.Module):
             both = (rho > 0.5).all(-1, keepdim=True).to(lam.dtype)
             lam = lam * (1.0 - both * rho.sum(-1, keepdim=True) * self.grf_compensation.to(lam.dtype))
         return lam
+
+
+def com_jacobian_transpose(m: torch.Tensor) -> torch.Tensor:
+    """J_com^T (B, 66, 3) of the centre of mass from the mass matrix M (B, 66, 66) in our coordinates (the
+    root's linear velocity world-frame): the linear momentum is M[:3] qd = m J_com qd, so J_com^T =
+    M[:, :3] / m with m = M[0, 0] the total mass; its root-translation block is the identity."""
+    return m[:, :, :3] / m[:, :1, :1]
 
 
 @torch.compiler.disable
