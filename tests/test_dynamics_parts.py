@@ -229,3 +229,20 @@ def test_com_support_cancels_gravity_in_every_row_and_the_pelvis_support_does_no
         qdd[jacobian] = torch.linalg.solve(m, (lam - h).unsqueeze(-1))[0, :, 0]
     assert qdd["com"].abs().max() < 1e-8, qdd["com"].abs().max()
     assert qdd["authors"][state.QD_JOINTS].abs().max() > 1.0  # pushed at the pelvis, the limbs fall about it
+
+
+def test_the_tables_mass_scaled_rows_are_the_named_dynamics_config():
+    """configs/dynamics/pd_mass_scaled.yaml and the physics / optimal_state rows that spell it out as overrides
+    of pd_inertia_bias build the same dynamics (one source of the values: a drift between them fails here)."""
+    from omegaconf import OmegaConf
+
+    from osdbench.plumbing.config import compose
+
+    named = OmegaConf.to_container(compose(["dynamics=pd_mass_scaled"]).dynamics)
+    rows = [r for table in ("physics", "optimal_state") for r in compose([f"ablation={table}"]).ablation.rows
+            if "M-scaled" in str(r.name)]
+    assert len(rows) == 6
+    for r in rows:
+        dyn = [o for o in r.overrides if str(o).startswith("dynamics")]
+        spelled = OmegaConf.to_container(compose(dyn).dynamics)
+        assert {**spelled, "name": named["name"]} == named, r.name

@@ -29,8 +29,15 @@ from lightning.pytorch.callbacks import Callback
 ROWS = {
     "PD (only)": ["filter=none", "dynamics=pd_inertia_bias"],
     "OSDCap": ["filter=kalmannet", "dynamics=pd_inertia_bias"],
+    # the PD force M(q) a and the ground's support at the centre of mass (reports/physics_diagnosis_cmu.md)
+    "PD (only) with M-scaled PD + COM support": ["filter=none", "dynamics=pd_mass_scaled"],
 }
 METRICS = ("mpjpe", "mpjpe_g", "grp", "pck", "gd", "skating")
+
+
+def _slug(row: str) -> str:
+    """A run-directory name for a row: letters, digits and underscores ("PD (only)" -> "PD_only")."""
+    return "_".join("".join(ch if ch.isalnum() else " " for ch in row).split())
 
 
 def _cpu() -> str:
@@ -101,7 +108,7 @@ def curve(row: str, steps: list[int], overrides: list[str], runs: Path) -> list[
     epochs = max(1, math.ceil(steps[-1] / per_epoch))
     cfg = compose(["dataset=cmu", "dataset.evaluate_on=val", *ROWS[row], *overrides,
                    f"trainer.max_epochs={epochs}", f"trainer.milestones=[{epochs + 1}]",
-                   f"name=learning_curve/{row.replace(' ', '_').replace('(', '').replace(')', '')}"])
+                   f"name=learning_curve/{_slug(row)}"])
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     module = OSDModule(cfg)
     ev = StepEvaluator(steps, dm.test_set, int(cfg.trainer.batch_size), int(cfg.eval_from_frame), row)

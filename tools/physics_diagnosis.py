@@ -65,11 +65,9 @@ def _minv_without_root_joint_coupling(step):
 
 PRESCRIBED = ["dynamics.control.joint_control=prescribed", "dynamics.gains.kp_ceiling=[900,900,900]",
               "dynamics.gains.kd_ceiling=[60,60,60]"]
-#: the PD force M(q) a (every mode of the linearised loop at omega^2 = kp), the support at the centre of mass,
-#: the group clamps out of the way (they clamp M a entrywise, which breaks the decoupling)
-COMPUTED_TORQUE = ["dynamics.contacts.jacobian=com", "dynamics.control.joint_control=torque",
-                   "dynamics.control.torque_scaling=mass_matrix", "dynamics.control.force_clamp=[1e5,1e5,1e5]",
-                   "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
+#: the PD force M(q) a (every mode of the linearised loop at omega^2 = kp) and the support at the centre of mass
+#: (configs/dynamics/pd_mass_scaled.yaml: overrides the row's dynamics=pd_inertia_bias)
+M_SCALED_PD = ["dynamics=pd_mass_scaled"]
 #: untrained PD-only variants (``--variants``): (overrides, a patch of RigidBodyPriors.step or None), each
 #: removing one suspect; what changes MPJPE says what keeps the untrained loop from tracking
 VARIANTS = {
@@ -93,8 +91,11 @@ VARIANTS = {
     "support at the centre of mass, kp x4, kd x2": (["dynamics.contacts.jacobian=com",
                                                     "dynamics.gains.kp_ceiling=[100,48,6.4]",
                                                     "dynamics.gains.kd_ceiling=[3,0.2,0.1]"], None),
-    "computed torque (M a), com, kp 900, kd 60": (COMPUTED_TORQUE, None),
+    "M-scaled PD (M a), com, kp 900, kd 60": (M_SCALED_PD, None),
 }
+#: variants also rolled with the ground truth as their observation (a clean target: does the loop follow it?)
+CLEAN_TARGET = ("as configured (authors' law)", "support at the centre of mass (com)",
+                "M-scaled PD (M a), com, kp 900, kd 60")
 
 
 class Probe:
@@ -374,11 +375,14 @@ def main(argv=None) -> int:
     if variant_rows:
         vdf = pd.DataFrame(variant_rows)
         vdf.to_csv(out.parent / f"{out.name}_variants.csv", index=False)
-        keep = ["variant", "mpjpe_mm", "mpjpe_mm@5", "mpjpe_mm@49", "root_rotation_err_rad@5", "height_err_mm@49",
-                "at_clamp_%/joints",
-                "pd_err/joints", "omega*h median/joints", "damping ratio median/joints", "modal omega*h max",
+        keep = ["variant", "mpjpe_mm", "mpjpe_mm@1", "mpjpe_mm@10", "mpjpe_mm@49", "root_rotation_err_rad@49",
+                "height_err_mm@49", "at_clamp_%/joints", "damping ratio median/joints", "modal omega*h max",
                 "modal omega min (rad/s)"]
         text += ("\n## Untrained PD-only, one suspect removed at a time\n\n"
+                 "`modal omega*h max` / `modal omega min`: the fastest and slowest modes of the linearised loop "
+                 "(eigenvalues of (M^-1 + M^b) m diag(kp), the authors' law only), omega times the sub-step h "
+                 "(explicit integration needs < 2) and in rad/s. `clean target`: the ground truth as the "
+                 "observation.\n\n"
                  + markdown_table(vdf[[k for k in keep if k in vdf.columns]]) + "\n")
     out.with_suffix(".md").write_text(text)
     print(f"wrote {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {out.parent / (out.name + '_root.png')}")
@@ -407,17 +411,21 @@ def _variants(tens, n_windows: int, data: list[str]) -> list[dict]:
     from osdbench.plumbing.config import compose
     from osdbench.simulators.priors import RigidBodyPriors
 
+    clean = {**tens, "observation": tens["q"].to(tens["observation"])}
+    runs = [(name, tens) for name in VARIANTS] + [(name, clean) for name in CLEAN_TARGET]
     rows, step = [], RigidBodyPriors.step
-    for name, (overrides, patch) in VARIANTS.items():
+    for name, data_tens in runs:
+        overrides, patch = VARIANTS[name]
         RigidBodyPriors.step = patch(step) if patch else step
         try:
             torch.manual_seed(0)
             system = OSDSystem.from_config(compose([*data, *ROWS["PD (only)"], *overrides])).eval()
-            summary, _ = diagnose(system, tens, n_windows)
+            summary, _ = diagnose(system, data_tens, n_windows)
         finally:
             RigidBodyPriors.step = step
-        rows.append({"variant": name, **summary})
-        print(f"variant {name}: MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
+        label = name if data_tens is tens else f"{name}, clean target"
+        rows.append({"variant": label, **summary})
+        print(f"variant {label}: MPJPE {summary['mpjpe_mm']:.1f} mm", flush=True)
     return rows
 
 

@@ -13,6 +13,7 @@
 # (dynamics.contacts.jacobian=com). `M-scaled PD`: the PD force is M(q) a (joint_control=torque,
 # torque_scaling=mass_matrix), every mode of the loop at omega^2 = kp (kp 900, kd 60: critically damped at
 # 30 rad/s), the group clamps out of the way (they would clamp M a entrywise); reports/physics_diagnosis_cmu.md.
+# The cKF rows: a constant gain, so what the physics' prediction is worth to the fusion (1/100 trusts it most).
 name: physics
 title: "Physics that carries the motion (validation subjects, 5 observation draws)"
 metrics: [mpjpe, mpjpe_g, mpjpe_pa, pck, grp, accel, gd, skating]
@@ -71,5 +72,21 @@ rows:
   - name: "OSDCap | M-scaled PD, COM support"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_inertia_bias,
                 dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
+                dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
+                "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
+  - name: "cKF 1/1"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=1,
+                dynamics=pd_inertia_bias]
+  - name: "cKF 1/100"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=0.01,
+                dynamics=pd_inertia_bias]
+  - name: "cKF 1/1 | M-scaled PD, COM support"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=1,
+                dynamics=pd_inertia_bias, dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
+                dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
+                "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]
+  - name: "cKF 1/100 | M-scaled PD, COM support"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=0.01,
+                dynamics=pd_inertia_bias, dynamics.contacts.jacobian=com, dynamics.control.joint_control=torque,
                 dynamics.control.torque_scaling=mass_matrix, "dynamics.control.force_clamp=[1e5,1e5,1e5]",
                 "dynamics.gains.kp_ceiling=[900,900,900]", "dynamics.gains.kd_ceiling=[60,60,60]"]

@@ -67,6 +67,8 @@ class ContactModel(nn.Module):
             eye = torch.eye(3, dtype=predicted.dtype, device=predicted.device)
             return torch.cat([eye.expand(*predicted.shape[:2], 3, 3), predicted[:, :, 3:]], 2)
         if self.jacobian == "com":
+            if m is None:
+                raise ValueError("dynamics.contacts.jacobian=com reads the mass matrix: pass m (B, 66, 66)")
             return (com_jacobian_transpose(m).to(predicted).unsqueeze(1)
                     + torch.nn.functional.pad(predicted[:, :, 3:], (0, 0, 3, 0)))
         if self.jacobian == "predicted":

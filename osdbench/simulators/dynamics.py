@@ -99,3 +99,5 @@ class PDDynamics(nn.Module):
 
 # ``pd_inertia_bias`` is ``pd`` with ``inertia_bias: true`` in its YAML (OSDNet then has the inertia-bias head)
 DYNAMICS.register("pd_inertia_bias")(PDDynamics)
+# ``pd_mass_scaled`` is ``pd_inertia_bias`` with the support at the centre of mass and the PD force M(q) a
+DYNAMICS.register("pd_mass_scaled")(PDDynamics)

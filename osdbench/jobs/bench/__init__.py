@@ -20,7 +20,8 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
 * ``priors_M_h/threads<n>``: M(q) and h(q, qd) from Pinocchio in our coordinates, per sample vs batch
   size (1, 8, 64, 256);
 * ``train_throughput/osdcap``: frames per second, forward + backward + optimizer step, batch 64
-  (``train_throughput_compiled`` with ``--compile``);
+  (``train_throughput_compiled`` with ``--compile``); ``train_throughput/osdcap_pd_mass_scaled`` the same with
+  ``dynamics=pd_mass_scaled`` (the support at the centre of mass, the PD force M(q) a);
 * ``eval_throughput/<filter>``: frames per second of the non-learned rows;
 * ``sweep_wall/ckf_ratios`` (``--sweep``): wall time of ``osdbench sweep ablation=ckf_ratios
   profile=default`` in a scratch directory;

@@ -23,34 +23,45 @@ def training_batch(module, b, window, device):
     return {k: v.to(device) for k, v in batch.items()}
 
 
+#: the loops whose training step is timed: row name -> dynamics (OSDCap's filter in each)
+TRAINING_LOOPS = {"osdcap": "pd_inertia_bias", "osdcap_pd_mass_scaled": "pd_mass_scaled"}
+
+
 def bench_training(rows, sizes, threads, repeats, warmup, window, limits, device, compiled=False):
+    for size in sizes:
+        for loop, dynamics in TRAINING_LOOPS.items():
+            _bench_training_loop(rows, size, loop, dynamics, threads, repeats, warmup, window, limits, device,
+                                 compiled)
+
+
+def _bench_training_loop(rows, size, loop, dynamics, threads, repeats, warmup, window, limits, device, compiled):
+    """One ``train_throughput/<loop>`` row: OSDCap with ``dynamics``, batch 64, one optimizer step timed."""
     from osdbench.training.lightning_module import OSDModule
 
-    for size in sizes:
-        t0 = time.perf_counter()
-        torch.manual_seed(0)
-        cfg = compose([f"profile={size}", "filter=kalmannet", "dynamics=pd_inertia_bias",
-                       f"compile={str(compiled).lower()}"])
-        module = OSDModule(cfg).to(device)
-        opt = torch.optim.Adamax(module.parameters(), lr=1e-4)
-        b = 64
-        batch = training_batch(module, b, window, device)
+    t0 = time.perf_counter()
+    torch.manual_seed(0)
+    cfg = compose([f"profile={size}", "filter=kalmannet", f"dynamics={dynamics}",
+                   f"compile={str(compiled).lower()}"])
+    module = OSDModule(cfg).to(device)
+    opt = torch.optim.Adamax(module.parameters(), lr=1e-4)
+    b = 64
+    batch = training_batch(module, b, window, device)
 
-        def step():
-            opt.zero_grad()
-            loss, _ = module._loss(batch)
-            loss.backward()
-            opt.step()
+    def step():
+        opt.zero_grad()
+        loss, _ = module._loss(batch)
+        loss.backward()
+        opt.step()
 
-        step()  # compiles (compile=true)
-        setup = time.perf_counter() - t0
-        med, p95 = median_time(step, repeats, warmup, device)
-        flops, wbytes = linear_flops_and_bytes(module.system, inference=False)  # training reads every weight
-        # forward + backward ~ 3x the forward FLOPs; weights read per frame at batch b: bytes / b (x 3 passes)
-        row = {"name": f"train_throughput{'_compiled' if compiled else ''}/osdcap", "size": size, "batch": b,
-               "torch_threads": threads, "unit": "frames/s", "median": b * window / med,
-               "p95": b * window / p95, "setup_s": setup, **limits.floor(3 * flops, 3 * wbytes / b)}
-        rows.append(with_floor_ratio(row, med / (b * window) * 1e6))
+    step()  # compiles (compile=true)
+    setup = time.perf_counter() - t0
+    med, p95 = median_time(step, repeats, warmup, device)
+    flops, wbytes = linear_flops_and_bytes(module.system, inference=False)  # training reads every weight
+    # forward + backward ~ 3x the forward FLOPs; weights read per frame at batch b: bytes / b (x 3 passes)
+    row = {"name": f"train_throughput{'_compiled' if compiled else ''}/{loop}", "size": size, "batch": b,
+           "torch_threads": threads, "unit": "frames/s", "median": b * window / med,
+           "p95": b * window / p95, "setup_s": setup, **limits.floor(3 * flops, 3 * wbytes / b)}
+    rows.append(with_floor_ratio(row, med / (b * window) * 1e6))
 
 
 def bench_eval(rows, threads, repeats, warmup, window, device):
