@@ -237,6 +237,25 @@ def test_overrides_that_change_nothing_keep_the_sweep_study():
     assert a == b != c
 
 
+def test_a_table_that_gained_or_changed_a_row_gets_a_new_study_and_an_unchanged_one_keeps_it():
+    """An Optuna grid cannot grow (resuming with a row added raised 'CategoricalDistribution does not support
+    dynamic value space'): the study's name holds the table's rows, their overrides and seeds."""
+    from omegaconf import OmegaConf
+
+    from osdbench.jobs.sweep import study_name
+
+    cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
+    ov = ["ablation=ckf_ratios", "profile=smoke"]
+    same = compose(["ablation=ckf_ratios", "profile=smoke"])
+    grown = compose(["ablation=ckf_ratios", "profile=smoke"])
+    OmegaConf.update(grown, "ablation.rows", [*grown.ablation.rows, {"name": "new", "overrides": ["filter=none"]}])
+    changed = compose(["ablation=ckf_ratios", "profile=smoke"])
+    changed.ablation.rows[1].overrides = ["filter=median", "dynamics=none"]
+    reseeded = compose(["ablation=ckf_ratios", "profile=smoke", "seeds=[0,1]"])
+    names = [study_name(c, ov) for c in (cfg, same, grown, changed, reseeded)]
+    assert names[0] == names[1] and len(set(names[1:])) == 4
+
+
 def test_tune_user_overrides_win_and_name_the_study():
     from osdbench.jobs.tune import study_identity
 

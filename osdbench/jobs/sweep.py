@@ -129,13 +129,19 @@ def _extra_overrides(overrides: list[str]) -> list[str]:
 
 
 def study_name(cfg, overrides: list[str]) -> str:
-    """``<ablation>-<dataset>-<profile>-<tag>``; the tag hashes the extra overrides and the code version
-    (:func:`osdbench.training.runner.code_version`): after a code change the same command starts a new study
-    instead of reporting trials that older code made."""
+    """``<ablation>-<dataset>-<profile>-<tag>``; the tag hashes the extra overrides, the code version
+    (:func:`osdbench.training.runner.code_version`) and the table's grid (each row's name, overrides and
+    seeds): after a code change the same command starts a new study instead of reporting trials that older
+    code made, and a table that gained or changed a row starts one too (an Optuna grid cannot grow; the rows
+    trained before are still reused from ``runs/trained``)."""
+    from omegaconf import OmegaConf
+
     from osdbench.training.runner import code_version
 
     extra = _extra_overrides(overrides)
-    tag = hashlib.sha256(json.dumps([extra, code_version()]).encode()).hexdigest()[:8]
+    rows = [[str(r.name), OmegaConf.to_container(r.get("overrides", [])), row_seeds(cfg, i)]
+            for i, r in enumerate(cfg.ablation.rows)]
+    tag = hashlib.sha256(json.dumps([extra, code_version(), rows]).encode()).hexdigest()[:8]
     return f"{cfg.ablation.name}-{cfg.dataset.name}-{cfg.get('profile_name', 'default')}-{tag}"
 
 
