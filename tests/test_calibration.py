@@ -164,6 +164,25 @@ def test_validity_relative_values_ranks_and_resolution(tmp_path):
     assert checks["Table 5: OSDCap lowers gd relative to TRACE"]
 
 
+def test_validity_leaves_out_our_rows_that_the_paper_does_not_report(tmp_path):
+    """A row of ours with no paper figure (NaN) is not compared, ranked or counted against the paper's rows'
+    resolution: with it, A would be 'unresolved' and the Spearman NaN."""
+    from osdbench.jobs import validity
+
+    nan = float("nan")
+    _table(tmp_path, "optimal_state", [("TRACE", {"mpjpe": (80.0, 0.0, 78.4)}),
+                                       ("A", {"mpjpe": (60.0, 0.5, 58.8)}),
+                                       ("ours only", {"mpjpe": (60.2, 0.5, nan)})])
+    _table(tmp_path, "ckf_ratios", [("TRACE", {"mpjpe": (80.0, 0.0, 78.4)}),
+                                    ("cKF_1/1", {"mpjpe": (64.0, 0.1, 59.9)})])
+    _table(tmp_path, "physics_metrics", [("TRACE", {"gd": (20.0, 0.0, 12.5)}),
+                                         ("OSDCap", {"gd": (10.0, 0.2, 8.2)})])
+    rel = validity.relative_table(tmp_path)
+    assert "ours only" not in set(rel.row)
+    assert not rel[rel.row == "A"].iloc[0].unresolved
+    assert np.isfinite(validity.rank_agreement(rel).set_index("metric").loc["mpjpe", "spearman"])
+
+
 def test_validity_names_the_missing_table(tmp_path):
     from osdbench.jobs import validity
 

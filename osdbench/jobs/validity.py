@@ -42,7 +42,7 @@ def unresolved(df: pd.DataFrame, m: str) -> pd.Series:
 
 
 def relative_table(reports: Path, suffix: str = "") -> pd.DataFrame:
-    """Long table: one line per (table, row, metric) of the rows other than TRACE."""
+    """Long table: one line per (table, row, metric) of the rows other than TRACE that the paper reports."""
     lines = []
     for stem, table in TABLES.items():
         path = reports / f"{stem}{suffix}.csv"
@@ -54,8 +54,11 @@ def relative_table(reports: Path, suffix: str = "") -> pd.DataFrame:
             raise ValueError(f"{path}: no row named {OBSERVATION!r} (the reference of the relative values)")
         ref = df[df["row"] == OBSERVATION].iloc[0]
         for m in _metrics(df):
-            flags = unresolved(df, m)
-            for i, r in df.iterrows():
+            # the rows the paper reports (our own rows, without a paper figure, are neither compared nor counted
+            # when telling the paper's rows apart)
+            paper_rows = df[(df["row"] == OBSERVATION) | np.isfinite(df[f"paper_{m}"])]
+            flags = unresolved(paper_rows, m)
+            for i, r in paper_rows.iterrows():
                 if r["row"] == OBSERVATION:
                     continue
                 ours, paper = r[f"{m}_mean"] / ref[f"{m}_mean"], r[f"paper_{m}"] / ref[f"paper_{m}"]
