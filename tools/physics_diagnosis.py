@@ -65,9 +65,6 @@ def _minv_without_root_joint_coupling(step):
 
 PRESCRIBED = ["dynamics.control.joint_control=prescribed", "dynamics.gains.kp_ceiling=[900,900,900]",
               "dynamics.gains.kd_ceiling=[60,60,60]"]
-#: the PD force M(q) a (every mode of the linearised loop at omega^2 = kp) and the support at the centre of mass
-#: (configs/dynamics/pd_mass_scaled.yaml: overrides the row's dynamics=pd_inertia_bias)
-M_SCALED_PD = ["dynamics=pd_mass_scaled"]
 #: untrained PD-only variants (``--variants``): (overrides, a patch of RigidBodyPriors.step or None), each
 #: removing one suspect; what changes MPJPE says what keeps the untrained loop from tracking
 VARIANTS = {
@@ -91,7 +88,8 @@ VARIANTS = {
     "support at the centre of mass, kp x4, kd x2": (["dynamics.contacts.jacobian=com",
                                                     "dynamics.gains.kp_ceiling=[100,48,6.4]",
                                                     "dynamics.gains.kd_ceiling=[3,0.2,0.1]"], None),
-    "M-scaled PD (M a), com, kp 900, kd 60": (M_SCALED_PD, None),
+    # the PD force M(q) a (every mode at omega^2 = kp) and the COM support: configs/dynamics/pd_mass_scaled.yaml
+    "M-scaled PD (M a), com, kp 900, kd 60": (["dynamics=pd_mass_scaled"], None),
 }
 #: variants also rolled with the ground truth as their observation (a clean target: does the loop follow it?)
 CLEAN_TARGET = ("as configured (authors' law)", "support at the centre of mass (com)",
