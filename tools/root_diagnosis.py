@@ -113,21 +113,49 @@ def fusion_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, gains=(0.0, 0.01, 0.02
     return res
 
 
+def offset_decomposition(obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
+    """How the observation's root error (B, T, 3 from ``obs``, ``q_gt`` (B, T, 67); frames 1..T-1, mm) splits
+    within a window: GRP as it is; ``offset only`` the error were it the window's constant mean offset alone;
+    ``without offset`` what is left with that offset removed; ``without offset + trend`` with a linear drift
+    over the window removed too; ``frame 0's error``: what a loop that starts at the observation's first frame
+    and then moves exactly with the truth keeps (the ceiling's K = 0)."""
+    from osdbench.core import state
+
+    e = (state.root_position(obs) - state.root_position(q_gt)).double()[:, 1:]  # (B, T-1, 3)
+    t = torch.arange(e.shape[1], dtype=e.dtype) - (e.shape[1] - 1) / 2
+    mean = e.mean(1, keepdim=True)
+    slope = (e * t[None, :, None]).sum(1, keepdim=True) / (t ** 2).sum()
+    first = (state.root_position(obs) - state.root_position(q_gt)).double()[:, :1]
+    mm = lambda x: float(x.norm(dim=-1).mean() * 1000)  # noqa: E731
+    return {"GRP": mm(e), "offset only": mm(mean.expand_as(e)), "without offset": mm(e - mean),
+            "without offset + trend": mm(e - mean - slope * t[None, :, None]), "frame 0's error": mm(first)}
+
+
 def write_ceiling(dm, dest: Path, cmd: str, lines: list[str]) -> None:
-    """Append the ceiling section (:func:`fusion_ceiling` on every training window and the validation windows
-    of ``dm``) to the report ``lines`` and write ``dest``.md (a title and ``cmd`` first when ``lines`` is empty)."""
+    """Append the ceiling section (:func:`fusion_ceiling` and :func:`offset_decomposition` on every training
+    window and the evaluation windows of ``dm``) to the report ``lines`` and write ``dest``.md (a title and
+    ``cmd`` first when ``lines`` is empty)."""
     from osdbench.plumbing.outputs import markdown_table
 
     if not lines:
         lines = ["# Root diagnosis: the ceiling (measured)", "", f"`{cmd}`; {_cpu()}.", ""]
-    ceiling = pd.DataFrame([{"split": name, "windows": len(ds), **{k: round(v, 1) for k, v in
-                            fusion_ceiling(ds.tensors["observation"], ds.tensors["q"]).items()}}
-                            for name, ds in (("train (all windows)", dm.train_set),
-                                             (str(dm.cfg.dataset.get("evaluate_on", "test")), dm.test_set))])
+    splits = (("train (all windows)", dm.train_set), (str(dm.cfg.dataset.get("evaluate_on", "test")), dm.test_set))
+
+    def per_split(figures) -> pd.DataFrame:  # one row per split of figures(observation, q_gt)
+        return pd.DataFrame([{"split": name, "windows": len(ds), **{k: round(v, 1) for k, v in
+                             figures(ds.tensors["observation"], ds.tensors["q"]).items()}} for name, ds in splits])
+    ceiling = per_split(fusion_ceiling)
     lines += ["## The ceiling: a perfect prediction of the root's motion", "",
               "GRP (mm) of x_t = K obs_t + (1 - K)(x_{t-1} + the true root step), from the observation's first "
               "frame, per constant gain K (`fusion_ceiling`): what fusing this observation with a prediction "
               "that knows the true velocity can reach.", "", markdown_table(ceiling), ""]
+    parts = per_split(offset_decomposition)
+    lines += ["## What the observation's global error is made of", "",
+              "The observation's root error (mm, frames 1..T-1) split within each window "
+              "(`offset_decomposition`): `offset only`, the window's constant mean offset; `without offset`, what "
+              "is left once it is removed; `without offset + trend`, a linear drift over the window removed too; "
+              "`frame 0's error`, what a loop started at the observation's first frame keeps even if it then "
+              "moves exactly with the truth.", "", markdown_table(parts), ""]
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.with_suffix(".md").write_text("\n".join(lines))
 

@@ -1,0 +1,159 @@
+"""What each learned part of a trained fusing row is worth: the row scored as trained and with one part
+switched off at evaluation (issue 28: why the loop that tracks on its own, ``dynamics=pd_mass_scaled``,
+makes OSDCap and cKF 1/1 worse than the authors' loop that does not).
+
+    python tools/learned_parts.py runs/physics-default/{cKF_1_1,OSDCap}/seed*          # any trained run folders
+    python tools/learned_parts.py --out reports/learned_parts_cmu runs/physics-default/*/seed*
+
+Each run is rolled over the windows its own config evaluates (``dataset.evaluate_on``, ``dataset.eval_draws``;
+the physics table's are the validation subjects, never the test split) and scored (MPJPE, GRP) six ways:
+
+* ``as trained``;
+* ``C, H = I``: the learned observation and adaptation matrices of the innovation C q_hat - H q_{t+1|t} put
+  back to the identity (what they learned of the observation's systematic error);
+* ``no Jacobian head``: the contact Jacobians' rows that OSDNet's head predicts (root rotation and joints,
+  ``dynamics.contacts.jacobian`` authors / com) set to zero, the fixed root-translation part kept: the feet's
+  forces then act on the root's translation only (``authors``) or through the centre of mass (``com``);
+* ``no inertia bias``: M^b = 0 in (M^-1 + M^b) (eq. 9);
+* ``no contact force``: lambda = 0 (eq. 8);
+* ``prediction held``: the simulated velocity set to zero, so q_{t+1|t} = q_{t|t} (the fusion then weighs the
+  observation against the last output, with the row's own gain): what the physics' prediction adds to it.
+
+It also records two sizes along the ``as trained`` rollout: ``‖Mᵇ M‖``, the inertia bias's change of the
+response to a generalized force, ||M^b M||_F / ||I||_F (0: none; under the authors' law M^b also multiplies the
+PD force, so this is how far it reshapes the PD's gains into a coupled matrix), and ``‖λ‖ joints``, the
+contact force's joint part (N m, or per unit mass under the authors' law, as the law applies it).
+
+An intervention at evaluation, not a retraining: it says what the trained row relies on. Writes ``<out>.csv``
+and ``<out>.md``; names the CPU. Every figure is from this run of this code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+METRICS = ("mpjpe", "grp")
+INTERVENTIONS = ("as trained", "C, H = I", "no Jacobian head", "no inertia bias", "no contact force",
+                 "prediction held")
+
+
+def _intervene(system, name: str, sizes: dict | None = None):
+    """Patch the loaded ``system`` (instance attributes shadowing its parts' methods) for intervention
+    ``name``; with ``sizes``, collect the inertia bias's and the contact force's sizes per step."""
+    dyn = system.dynamics
+    if name == "C, H = I":
+        if getattr(system, "C", None) is None:
+            return False
+        with torch.no_grad():
+            system.C.copy_(torch.eye(system.C.shape[0]))
+            system.H.copy_(torch.eye(system.H.shape[0]))
+        return True
+    if name == "no Jacobian head":
+        jacobians = dyn.contacts.jacobians
+
+        def without_head(character, q, predicted, m=None):
+            fixed = predicted.clone()
+            fixed[:, :, 3:] = 0.0  # rows 0..2 are replaced by the fixed part (authors / com) anyway
+            return jacobians(character, q, fixed, m)
+        dyn.contacts.jacobians = without_head
+        return dyn.contacts.jacobian in ("authors", "com")
+    update = dyn.velocity_update
+
+    def patched(q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt, **kw):
+        if sizes is not None:
+            if m_bias is not None:
+                mbm = torch.linalg.matrix_norm(m_bias.to(m) @ m) / m.shape[-1] ** 0.5
+                sizes.setdefault("‖Mᵇ M‖", []).append(float(mbm.mean()))
+            sizes.setdefault("‖λ‖ joints", []).append(float(lam[:, 6:].norm(dim=-1).mean()))
+        if name == "no inertia bias":
+            m_bias = None
+        if name == "no contact force":
+            lam = torch.zeros_like(lam)
+        qd_new, qdd, q_end = update(q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt, **kw)
+        if name == "prediction held":
+            qd_new = torch.zeros_like(qd_new)
+        return qd_new, qdd, q_end
+    dyn.velocity_update = patched
+    return name != "no inertia bias" or dyn.inertia_bias
+
+
+def score_run(run: Path) -> list[dict]:
+    """One run folder: a record per intervention (MPJPE, GRP means over its evaluation windows)."""
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.training.evaluate import evaluate
+    from osdbench.training.runner import load_system, run_config
+
+    dm = MotionDataModule(run_config(run))
+    dm.setup()
+    records = []
+    for name in INTERVENTIONS:
+        system = load_system(run)
+        if not system.filter.fuses:
+            raise SystemExit(f"{run}: filter={system.filter.name} does not fuse a prediction; this tool "
+                             "scores fusing rows (OSDCap, cKF)")
+        sizes = {} if name == "as trained" else None
+        if not _intervene(system, name, sizes):
+            continue  # the row has no such part
+        df, _ = evaluate(system, dm.test_set, metrics=METRICS)
+        rec = {"row": run.parent.name, "seed": run.name, "intervention": name,
+               **{m: float(df[m].mean()) for m in METRICS}}
+        for key, vals in (sizes or {}).items():
+            rec[key] = float(np.mean(vals))
+        records.append(rec)
+        print(f"{run}: {name:18s} " + " ".join(f"{m} {rec[m]:.1f}" for m in METRICS), flush=True)
+    return records
+
+
+def summarize(df: pd.DataFrame) -> pd.DataFrame:
+    """Per row and intervention: mean ± std over seeds of MPJPE and GRP, and MPJPE's change from as trained."""
+    base = df[df.intervention == "as trained"].set_index(["row", "seed"])["mpjpe"]
+    df = df.assign(delta=df.mpjpe - base.reindex(pd.MultiIndex.from_frame(df[["row", "seed"]])).to_numpy())
+    out = []
+    for (row, name), g in df.groupby(["row", "intervention"], sort=False):
+        fmt = lambda c: f"{g[c].mean():.1f} ± {g[c].std(ddof=0):.1f}"  # noqa: E731
+        rec = {"row": row, "intervention": name, "MPJPE": fmt("mpjpe"), "change": f"{g['delta'].mean():+.1f}",
+               "GRP": fmt("grp"), "seeds": len(g)}
+        for key in ("‖Mᵇ M‖", "‖λ‖ joints"):
+            if key in g and g[key].notna().any():
+                rec[key] = f"{g[key].mean():.3g}"
+        out.append(rec)
+    return pd.DataFrame(out).fillna("")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="trained run folders (runs/<table>-<profile>/<row>/seed<k>)")
+    ap.add_argument("--out", default="reports/learned_parts", help="writes <out>.csv and <out>.md")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    from osdbench.jobs.bench.timing import machine
+    from osdbench.plumbing.outputs import markdown_table
+    from osdbench.training.runner import code_version
+
+    t0 = time.time()
+    records = [r for run in a.runs for r in score_run(Path(run))]
+    df = pd.DataFrame(records)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out.with_suffix(".csv"), index=False)
+    command = " ".join(["python tools/learned_parts.py", *(argv if argv is not None else sys.argv[1:])])
+    cpu = machine("cpu")["cpu"]
+    text = (f"# What each learned part of a trained fusing row is worth (measured)\n\n`{command}` at code "
+            f"`{code_version()}`, {time.time() - t0:.0f} s, 1 torch thread ({cpu}). Each run scored on the windows "
+            "its own config evaluates, as trained and with one part switched off at evaluation "
+            "(`tools/learned_parts.py` says what each intervention does). MPJPE and GRP in mm, mean ± std over "
+            "seeds; `change`: MPJPE minus as trained.\n\n" + markdown_table(summarize(df)) + "\n")
+    out.with_suffix(".md").write_text(text)
+    print(f"wrote {out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
