@@ -24,8 +24,14 @@ response to a generalized force, ||M^b M||_F / ||I||_F (0: none; under the autho
 PD force, so this is how far it reshapes the PD's gains into a coupled matrix), and ``‖λ‖ joints``, the
 contact force's joint part (N m, or per unit mass under the authors' law, as the law applies it).
 
-An intervention at evaluation, not a retraining: it says what the trained row relies on. Writes ``<out>.csv``
-and ``<out>.md``; names the CPU. Every figure is from this run of this code.
+An intervention at evaluation, not a retraining: it says what the trained row relies on.
+
+``--initial LABEL=OVERRIDE,OVERRIDE ...``: also, for untrained rows of those configs, the norm of the training
+loss's gradient into each of OSDNet's heads at initialisation (the first ``--batches`` training batches of the
+row's own data, the same seed per row): where the first steps of training put their weight.
+
+Writes ``<out>.csv`` and ``<out>.md`` (and ``<out>_initial.csv``); names the CPU. Every figure is from this run
+of this code.
 """
 
 from __future__ import annotations
@@ -111,6 +117,37 @@ def score_run(run: Path) -> list[dict]:
     return records
 
 
+def initial_gradients(label: str, overrides: list[str], batches: int) -> dict:
+    """Gradient norms of the training loss into each OSDNet head (trunk, pd_head, inertia_head, contact_head,
+    force_head, jacobian_head) of an untrained row of ``overrides``, each the root of the summed squares over
+    its parameters, averaged over the first ``batches`` training batches (unshuffled, ``trainer.batch_size``)."""
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
+    from osdbench.training.lightning_module import OSDModule
+
+    cfg = compose(overrides)
+    dm = MotionDataModule(cfg)
+    dm.setup()
+    tens, size = dm.train_set.tensors, int(cfg.trainer.batch_size)
+    torch.manual_seed(int(cfg.seed))
+    module = OSDModule(cfg).train()
+    norms: dict[str, list[float]] = {}
+    for i in range(batches):
+        batch = {k: v[i * size:(i + 1) * size] for k, v in tens.items() if torch.is_tensor(v)}
+        module.zero_grad()
+        loss = module._loss(batch)
+        (loss[0] if isinstance(loss, tuple) else loss).backward()
+        per_head: dict[str, float] = {}
+        for name, p in module.system.net.named_parameters():
+            if p.grad is not None:
+                head = name.split(".")[0]
+                per_head[head] = per_head.get(head, 0.0) + float(p.grad.pow(2).sum())
+        for head, sq in per_head.items():
+            norms.setdefault(head, []).append(sq ** 0.5)
+    print(f"{label}: " + ", ".join(f"{h} {np.mean(v):.3g}" for h, v in norms.items()), flush=True)
+    return {"row": label, "batches": batches, **{h: float(np.mean(v)) for h, v in norms.items()}}
+
+
 def summarize(df: pd.DataFrame) -> pd.DataFrame:
     """Per row and intervention: mean ± std over seeds of MPJPE and GRP, and MPJPE's change from as trained."""
     base = df[df.intervention == "as trained"].set_index(["row", "seed"])["mpjpe"]
@@ -129,27 +166,41 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", help="trained run folders (runs/<table>-<profile>/<row>/seed<k>)")
+    ap.add_argument("runs", nargs="*", help="trained run folders (runs/<table>-<profile>/<row>/seed<k>)")
     ap.add_argument("--out", default="reports/learned_parts", help="writes <out>.csv and <out>.md")
+    ap.add_argument("--initial", nargs="*", default=[], metavar="LABEL=OVERRIDES",
+                    help="untrained rows (comma-separated overrides): the loss's gradient norm into each head")
+    ap.add_argument("--batches", type=int, default=4, help="training batches for --initial")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     from osdbench.jobs.bench.timing import machine
     from osdbench.plumbing.outputs import markdown_table
     from osdbench.training.runner import code_version
 
+    if not a.runs and not a.initial:
+        ap.error("name trained run folders, or untrained rows with --initial")
     t0 = time.time()
-    records = [r for run in a.runs for r in score_run(Path(run))]
-    df = pd.DataFrame(records)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out.with_suffix(".csv"), index=False)
+    sections = []
+    if a.runs:
+        df = pd.DataFrame([r for run in a.runs for r in score_run(Path(run))])
+        df.to_csv(out.with_suffix(".csv"), index=False)
+        sections.append("Each run scored on the windows its own config evaluates, as trained and with one part "
+                        "switched off at evaluation (`tools/learned_parts.py` says what each intervention does). "
+                        "MPJPE and GRP in mm, mean ± std over seeds; `change`: MPJPE minus as trained.\n\n"
+                        + markdown_table(summarize(df)) + "\n")
+    if a.initial:
+        grads = pd.DataFrame([initial_gradients(spec.split("=", 1)[0], spec.split("=", 1)[1].split(","), a.batches)
+                              for spec in a.initial])
+        grads.to_csv(out.parent / f"{out.name}_initial.csv", index=False)
+        sections.append("## At initialisation: where the loss's gradient goes\n\nThe norm of the training loss's "
+                        f"gradient into each of OSDNet's heads, untrained, mean over the first {a.batches} training "
+                        "batches of each row's data (`--initial`).\n\n" + markdown_table(grads.round(3)) + "\n")
     command = " ".join(["python tools/learned_parts.py", *(argv if argv is not None else sys.argv[1:])])
     cpu = machine("cpu")["cpu"]
-    text = (f"# What each learned part of a trained fusing row is worth (measured)\n\n`{command}` at code "
-            f"`{code_version()}`, {time.time() - t0:.0f} s, 1 torch thread ({cpu}). Each run scored on the windows "
-            "its own config evaluates, as trained and with one part switched off at evaluation "
-            "(`tools/learned_parts.py` says what each intervention does). MPJPE and GRP in mm, mean ± std over "
-            "seeds; `change`: MPJPE minus as trained.\n\n" + markdown_table(summarize(df)) + "\n")
+    text = (f"# What each learned part of a fusing row is worth (measured)\n\n`{command}` at code "
+            f"`{code_version()}`, {time.time() - t0:.0f} s, 1 torch thread ({cpu}).\n\n" + "\n".join(sections))
     out.with_suffix(".md").write_text(text)
     print(f"wrote {out.with_suffix('.md')}")
     return 0
