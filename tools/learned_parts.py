@@ -37,6 +37,7 @@ of this code.
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -197,9 +198,11 @@ def main(argv=None) -> int:
         sections.append("## At initialisation: where the loss's gradient goes\n\nThe norm of the training loss's "
                         f"gradient into each of OSDNet's heads, untrained, mean over the first {a.batches} training "
                         "batches of each row's data (`--initial`).\n\n" + markdown_table(grads.round(3)) + "\n")
-    command = " ".join(["python tools/learned_parts.py", *(argv if argv is not None else sys.argv[1:])])
+    command = shlex.join(["python", "tools/learned_parts.py", *(argv if argv is not None else sys.argv[1:])])
     cpu = machine("cpu")["cpu"]
-    text = (f"# What each learned part of a fusing row is worth (measured)\n\n`{command}` at code "
+    title = ("What each learned part of a fusing row is worth" if a.runs
+             else "Where training starts: the heads' gradients")
+    text = (f"# {title} (measured)\n\n`{command}` at code "
             f"`{code_version()}`, {time.time() - t0:.0f} s, 1 torch thread ({cpu}).\n\n" + "\n".join(sections))
     out.with_suffix(".md").write_text(text)
     print(f"wrote {out.with_suffix('.md')}")
