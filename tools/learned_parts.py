@@ -99,12 +99,13 @@ def score_run(run: Path) -> list[dict]:
 
     dm = MotionDataModule(run_config(run))
     dm.setup()
+    first = load_system(run)
+    if not first.filter.fuses:
+        raise SystemExit(f"{run}: filter={first.filter.name} does not fuse a prediction; this tool scores fusing "
+                         "rows (OSDCap, cKF)")
     records = []
-    for name in INTERVENTIONS:
-        system = load_system(run)
-        if not system.filter.fuses:
-            raise SystemExit(f"{run}: filter={system.filter.name} does not fuse a prediction; this tool "
-                             "scores fusing rows (OSDCap, cKF)")
+    for name in INTERVENTIONS:  # each intervention patches its own fresh copy of the trained system
+        system = first if name == INTERVENTIONS[0] else load_system(run)
         sizes = {} if name == "as trained" else None
         if not _intervene(system, name, sizes):
             continue  # the row has no such part
