@@ -17,12 +17,16 @@ the physics table's are the validation subjects, never the test split) and score
 * ``no inertia bias``: M^b = 0 in (M^-1 + M^b) (eq. 9);
 * ``no contact force``: lambda = 0 (eq. 8);
 * ``prediction held``: the simulated velocity set to zero, so q_{t+1|t} = q_{t|t} (the fusion then weighs the
-  observation against the last output, with the row's own gain): what the physics' prediction adds to it.
+  observation against the last output, with the row's own gain): what the physics' prediction adds to it;
+* ``gain held constant`` (learned gains only): K (67 x 67) replaced at every step by its mean over the ``as
+  trained`` rollout of the same windows: what the gain's dependence on the input adds to a constant gain.
 
 It also records two sizes along the ``as trained`` rollout: ``‖Mᵇ M‖``, the inertia bias's change of the
 response to a generalized force, ||M^b M||_F / ||I||_F (0: none; under the authors' law M^b also multiplies the
-PD force, so this is how far it reshapes the PD's gains into a coupled matrix), and ``‖λ‖ joints``, the
-contact force's joint part (N m, or per unit mass under the authors' law, as the law applies it).
+PD force, so this is how far it reshapes the PD's gains into a coupled matrix), ``‖λ‖ joints``, the
+contact force's joint part (N m, or per unit mass under the authors' law, as the law applies it), and, for a
+learned gain, ``K spread``: the std of each diagonal entry of K over the frames and windows, averaged over the 67
+entries (0: a constant gain), beside ``K diag``, the diagonal's mean.
 
 An intervention at evaluation, not a retraining: it says what the trained row relies on.
 
@@ -48,13 +52,41 @@ import torch
 
 METRICS = ("mpjpe", "grp")
 INTERVENTIONS = ("as trained", "C, H = I", "no Jacobian head", "no inertia bias", "no contact force",
-                 "prediction held")
+                 "prediction held", "gain held constant")
 
 
-def _intervene(system, name: str, sizes: dict | None = None):
+def _record_gain(system, gains: dict) -> None:
+    """Wrap a learned gain so that each step's K (B, 67, 67) is summed into ``gains`` (the mean a constant
+    gain is held at) and its diagonal kept (its spread over frames)."""
+    gain = system.filter.gain
+
+    def recorded(*args, **kw):
+        k, h = gain(*args, **kw)
+        gains["sum"] = gains.get("sum", 0.0) + k.detach().sum(0)
+        gains["n"] = gains.get("n", 0) + k.shape[0]
+        gains.setdefault("diag", []).append(torch.diagonal(k.detach(), dim1=-2, dim2=-1))
+        return k, h
+    system.filter.gain = recorded
+
+
+def _intervene(system, name: str, sizes: dict | None = None, gains: dict | None = None):
     """Patch the loaded ``system`` (instance attributes shadowing its parts' methods) for intervention
-    ``name``; with ``sizes``, collect the inertia bias's and the contact force's sizes per step."""
+    ``name``; with ``sizes``, collect the inertia bias's and the contact force's sizes per step; ``gains``: the
+    learned gain's record of the ``as trained`` pass (:func:`_record_gain`), read by ``gain held constant``."""
     dyn = system.dynamics
+    learned_gain = system.filter.name == "kalmannet"
+    if name == "as trained" and learned_gain and gains is not None:
+        _record_gain(system, gains)
+    if name == "gain held constant":
+        if not learned_gain or not gains:
+            return False
+        gain, mean = system.filter.gain, gains["sum"] / gains["n"]
+
+        def held(*args, **kw):
+            k, h = gain(*args, **kw)
+            return mean.to(k).expand_as(k), h
+        system.filter.gain = held
+        return True
     if name == "C, H = I":
         if getattr(system, "C", None) is None:
             return False
@@ -103,17 +135,20 @@ def score_run(run: Path) -> list[dict]:
     if not first.filter.fuses:
         raise SystemExit(f"{run}: filter={first.filter.name} does not fuse a prediction; this tool scores fusing "
                          "rows (OSDCap, cKF)")
-    records = []
+    records, gains = [], {}
     for name in INTERVENTIONS:  # each intervention patches its own fresh copy of the trained system
         system = first if name == INTERVENTIONS[0] else load_system(run)
         sizes = {} if name == "as trained" else None
-        if not _intervene(system, name, sizes):
+        if not _intervene(system, name, sizes, gains):
             continue  # the row has no such part
         df, _ = evaluate(system, dm.test_set, metrics=METRICS)
         rec = {"row": run.parent.name, "seed": run.name, "intervention": name,
                **{m: float(df[m].mean()) for m in METRICS}}
         for key, vals in (sizes or {}).items():
             rec[key] = float(np.mean(vals))
+        if name == "as trained" and gains:
+            diag = torch.cat(gains["diag"])  # (steps x windows, 67)
+            rec["K diag"], rec["K spread"] = float(diag.mean()), float(diag.std(0).mean())
         records.append(rec)
         print(f"{run}: {name:18s} " + " ".join(f"{m} {rec[m]:.1f}" for m in METRICS), flush=True)
     return records
@@ -159,7 +194,7 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
         fmt = lambda c: f"{g[c].mean():.1f} ± {g[c].std(ddof=0):.1f}"  # noqa: E731
         rec = {"row": row, "intervention": name, "MPJPE": fmt("mpjpe"), "change": f"{g['delta'].mean():+.1f}",
                "GRP": fmt("grp"), "seeds": len(g)}
-        for key in ("‖Mᵇ M‖", "‖λ‖ joints"):
+        for key in ("‖Mᵇ M‖", "‖λ‖ joints", "K diag", "K spread"):
             if key in g and g[key].notna().any():
                 rec[key] = f"{g[key].mean():.3g}"
         out.append(rec)
