@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from osdbench.core import state
-from osdbench.data.contacts import contact_labels
+from osdbench.data.contacts import contact_labels, foot_height_offset, ground_height
 from osdbench.data.schema import DataError, Sequence, load_sequences, save_sequences, validate_sequence
 from osdbench.data.synthetic import FAMILIES, generate_clip
 from osdbench.data.windows import make_windows, resample
@@ -111,6 +111,23 @@ def test_contact_rule_hand_cases():
     kp[:, 9, 2] = 0.0
     kp[:, 9, 1] = np.arange(8) * 0.019  # moves 1.9 cm per frame on the ground: still contact
     assert contact_labels(kp)[:, 1].tolist() == [1] * 8
+
+
+def test_foot_height_offset_ignores_a_few_frames_through_the_floor():
+    """A reference on the floor (feet at 0, in the air at 0.3 m for 40 frames) and an output 5 cm above it whose
+    feet sink 20 cm below the floor for 10 of 100 frames: the output sits 5 cm up, which the median rule says
+    exactly; the 5th percentile of the output's lowest foot reads the dip (-15 cm)."""
+    ref = np.ones((100, 26, 3))  # every keypoint high; the feet (FOOT_POINTS) set below
+    feet = [3, 4, 5, 8, 9, 10]
+    ref[:, feet, 2] = 0.0
+    ref[30:70, feet, 2] = 0.3
+    out = ref.copy()
+    out[..., 2] += 0.05
+    out[10:20, feet, 2] -= 0.2
+    assert foot_height_offset(out, ref) == pytest.approx(0.05)
+    assert ground_height(out) == pytest.approx(-0.15)
+    out[:, 4, 2] -= 0.01  # the lowest foot point is what counts: one point 1 cm lower moves it by 1 cm
+    assert foot_height_offset(out, ref) == pytest.approx(0.04)
 
 
 def test_resample_and_windows():

@@ -111,16 +111,17 @@ def test_refine_end_to_end_with_a_row_without_training(tmp_path):
     np.savez(tmp_path / "short.npz", q=noisy[:8])
     with pytest.raises(DataError, match="at least 10"):
         refine.refine(run, tmp_path / "short.npz", tmp_path / "o2", fps=50.0)
-    # --ground: `refined` puts the output's 5th-percentile lowest foot point at z = 0, `physics` leaves the
-    # heights alone; the two differ by exactly the reported shift
+    # --ground: `refined` puts the output's lowest foot point where the grounded input's is (the median over
+    # frames), `physics` leaves the heights alone; the two differ by exactly the reported shift
     lifted = noisy.copy()
     lifted[:, 2] += 0.3  # an input 30 cm up: the input grounding takes it down, the output follows
     np.savez(tmp_path / "up.npz", q=lifted)
     a = refine.refine(run, tmp_path / "up.npz", tmp_path / "a", fps=50.0, ground="refined")
     b = refine.refine(run, tmp_path / "up.npz", tmp_path / "b", fps=50.0, ground="physics")
-    ka, kb = np.load(a["npz"])["keypoints"], np.load(b["npz"])["keypoints"]
-    low = np.percentile(ka[:, [3, 4, 5, 8, 9, 10], 2].min(-1), 5)
-    assert abs(low) < 1e-9
+    za = np.load(a["npz"])
+    ka, kb = za["keypoints"], np.load(b["npz"])["keypoints"]
+    low = lambda k: k[:, [3, 4, 5, 8, 9, 10], 2].min(-1)  # noqa: E731 - the lowest foot point per frame
+    assert abs(np.median(low(ka) - low(za["input_keypoints"]))) < 1e-9
     assert np.allclose(ka[..., 2] - kb[..., 2], a["height_shift_m"]) and b["height_shift_m"] == 0.0
     with pytest.raises(ValueError, match="--ground"):
         refine.refine(run, tmp_path / "up.npz", tmp_path / "c", fps=50.0, ground="floor")

@@ -14,6 +14,15 @@ def ground_height(keypoints: np.ndarray) -> float:
     return float(np.percentile(np.asarray(keypoints)[:, FOOT_POINTS, 2].min(-1), 5))
 
 
+def foot_height_offset(keypoints: np.ndarray, reference: np.ndarray) -> float:
+    """How far the feet of ``keypoints`` (T, 26, 3) sit above those of ``reference`` (T, 26, 3): the median over
+    frames of the difference of the two lowest foot points. A few frames of ``keypoints`` with a foot through
+    the floor move it by nothing (the 5th percentile of :func:`ground_height` moves by their depth once they
+    are 5 % of the frames)."""
+    low = lambda k: np.asarray(k)[:, FOOT_POINTS, 2].min(-1)  # noqa: E731 - the lowest foot point per frame
+    return float(np.median(low(keypoints) - low(reference)))
+
+
 def contact_labels(keypoints: np.ndarray, max_height: float = 0.10, max_move: float = 0.02,
                    ground: float = 0.0) -> np.ndarray:
     """Contacts (T, 2) for keypoints (T, 26, 3) (metres, z up, ground at ``ground``).

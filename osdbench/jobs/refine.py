@@ -22,8 +22,9 @@ the BVH's offsets use them (``model.skeleton=subject``; a row trained before tha
 The sequence is resampled from ``--fps`` to the row's rate (joints before the IK, so a 50 Hz input is
 fitted at 25 Hz), placed on the ground (the 5th percentile of
 its lowest foot point, on its own skeleton, at z = 0) and aligned at frame 0 as the benchmark's recordings
-are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the floor
-by the same rule (their own lowest foot points); ``--ground physics`` keeps the loop's heights (the
+are; the outputs are shifted back horizontally and, with ``--ground refined`` (default), put on the input's
+floor (their lowest foot point where the input's is, the median over frames: ``foot_height_offset``);
+``--ground physics`` keeps the loop's heights (the
 ``observation`` saved beside them is the grounded input). Writes ``OUTPUT.npz`` (refined ``q`` (T, 67),
 ``keypoints`` (T, 26, 3), the ``observation`` it read and its ``input_keypoints`` (T, 26, 3), ``fps``,
 ``bone_offsets`` (26, 3) of the skeleton),
@@ -44,7 +45,7 @@ import torch
 
 from osdbench.plumbing import outputs
 from osdbench.core import state
-from osdbench.data.contacts import ground_height
+from osdbench.data.contacts import ground_height, foot_height_offset
 from osdbench.data.conventions import COCO17, H36M17, SMPL24, UP_TO_OURS, up_rotation
 from osdbench.data.schema import DataError
 from osdbench.core.metrics import FOOT_POINTS
@@ -469,9 +470,11 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     """Refine one sequence with ``model`` (``default``, another shipped model, a model folder or a run folder:
     :func:`load_row`); returns the written paths and a summary. See the module docstring.
 
-    ``ground``: ``refined`` (default) puts the refined motion on the floor by the same rule as the input
-    (:func:`ground_height` of the refined keypoints at z = 0: a row trained elsewhere may carry a constant
-    height offset, e.g. feet ~5 cm up on CMU clips); ``physics`` keeps the heights the loop produced.
+    ``ground``: ``refined`` (default) puts the refined motion on the input's floor: its lowest foot point
+    where the grounded input's is, the median over frames (:func:`osdbench.data.contacts.foot_height_offset`;
+    a row trained elsewhere may carry a constant height offset, e.g. feet ~5 cm up on CMU clips; the 5th
+    percentile of the refined feet, used before, moved by the depth of a few frames' dip through the floor:
+    15 cm on a CMU walk); ``physics`` keeps the heights the loop produced.
     ``units``: the input's length unit (m, cm, mm); ``fmt``: the input's layout (``FORMATS``; auto: by shape).
     ``fitted``: the input already brought to the row's rate (:func:`fit_input`), to refine one input with
     several rows without fitting it again."""
@@ -508,7 +511,7 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
         bones = system.fk.offsets_for(system.subject_bones(subject)).detach().double().numpy().reshape(-1, 26, 3)[0]
     # back to the input's horizontal placement; heights on the ground z = 0 (the physics' plane)
     back = np.r_[shift[:2], 0.0]
-    lift = np.r_[0.0, 0.0, -ground_height(kp_ref) if ground == "refined" else 0.0]
+    lift = np.r_[0.0, 0.0, -foot_height_offset(kp_ref, kp_obs) if ground == "refined" else 0.0]
     q_ref = q_ref.numpy().copy()
     q_ref[:, state.ROOT_POS] += back + lift
     obs[:, state.ROOT_POS] += back
