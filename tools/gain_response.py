@@ -1,0 +1,108 @@
+"""Does a fusing row's learned gain follow its input? The row rolled over held-out CMU clips through several
+observation models (as ``tools/shipped_model_eval.py`` writes and fits them), its Kalman gain's diagonal read
+at every frame.
+
+    python tools/gain_response.py [--model default|RUN_DIR ...] [--noise clean per_frame trace_like]
+                                  [--split val|test] [--out reports/gain_response]
+
+Per model and observation model: the input's and the output's MPJPE (root-relative keypoints, frames 1 ...
+T-1, frame-weighted), the mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
+``K spread``, the std over frames of each joint-angle entry, averaged (0: a constant gain). A gain that
+weighs its input by how good it is would be near 1 on clean input and lower on a noisy one.
+Writes ``<out>.csv`` and ``<out>.md``; names the CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from omegaconf import OmegaConf
+
+from shipped_model_eval import NOISE, test_clips, write_input  # noqa: E402 - tools/ is on the path
+
+
+def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
+    from osdbench.core import state
+    from osdbench.core.state import Plausibility
+    from osdbench.jobs.refine import fit_input, load_row
+    from osdbench.plumbing.config import root_section
+
+    plausibility = Plausibility.from_config(root_section("plausibility"))
+    clips, cfg = test_clips(None, split)
+    ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
+    systems = {m: load_row(m)[0] for m in models}
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for noise in noises:
+            acc = {m: [] for m in models}
+            for c, clip in enumerate(clips):
+                rng = np.random.default_rng([c, NOISE.index(noise)])  # the draws of shipped_model_eval
+                src = write_input(Path(tmp) / f"{c}.npz", clip, noise, rng, ocfg)
+                fitted = fit_input(src, clip.fps, clip.fps, plausibility)
+                subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
+                q = torch.from_numpy(fitted.q).float()[None]
+                q[..., state.ROOT_POS] -= q[:, :1, state.ROOT_POS].clone() * torch.tensor([1.0, 1.0, 0.0])
+                gt = clip.keypoints - clip.keypoints[:, :1]
+                for m, system in systems.items():
+                    with torch.inference_mode():
+                        res = system.rollout(q, None, subject)
+                        err = lambda qq: np.linalg.norm(  # noqa: E731 - per-frame root-relative keypoint error
+                            (lambda k: k - k[:, :1])(system.keypoints(qq, subject)[0].numpy()) - gt, axis=-1
+                        ).mean(-1)[1:] * 1000
+                    if res.get("k_diag") is None:
+                        raise SystemExit(f"{m}: its filter does not fuse; this tool reads a fusing row's gain")
+                    k = res["k_diag"][0, 1:]
+                    joints = k[:, state.JOINT_ANGLES]
+                    root = torch.cat([k[:, state.ROOT_POS], k[:, state.ROOT_QUAT_XYZ], k[:, state.ROOT_QUAT_W]], -1)
+                    acc[m].append((err(q), err(res["q"]), joints.mean(-1).numpy(), float(root.mean()),
+                                   float(joints.std(0).mean())))
+            for m, recs in acc.items():
+                w = np.array([len(r[0]) for r in recs], dtype=float)
+                out.append({"model": m, "noise": noise, "clips": len(recs),
+                            "input mpjpe": float(np.concatenate([r[0] for r in recs]).mean()),
+                            "output mpjpe": float(np.concatenate([r[1] for r in recs]).mean()),
+                            "K joints": float(np.concatenate([r[2] for r in recs]).mean()),
+                            "K root": float(np.average([r[3] for r in recs], weights=w)),
+                            "K spread": float(np.average([r[4] for r in recs], weights=w))})
+                print(out[-1], flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--model", nargs="+", default=["default"])
+    p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "trace_like"], choices=NOISE)
+    p.add_argument("--split", choices=("val", "test"), default="val")
+    p.add_argument("--out", default="reports/gain_response")
+    a = p.parse_args(argv)
+    from osdbench.jobs.bench.timing import machine
+    from osdbench.plumbing.outputs import markdown_table
+    from osdbench.training.runner import code_version
+
+    t0 = time.time()
+    df = pd.DataFrame(rows(a.model, a.noise, a.split))
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")
+    command = shlex.join(["python", "tools/gain_response.py", *(argv if argv is not None else sys.argv[1:])])
+    text = (f"# Does the learned gain follow its input? (measured)\n\n`{command}` at code `{code_version()}`, "
+            f"{time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' clips, each through "
+            "the observation models below (as `tools/shipped_model_eval.py` draws them), fitted by refine's IK and "
+            "rolled over whole; MPJPE root-relative, mm; K: the Kalman gain's diagonal, mean over frames (joint "
+            "angles, root), and its spread (std over frames per joint-angle entry, averaged).\n\n"
+            + markdown_table(df.round(3)) + "\n")
+    out.with_suffix(".md").write_text(text)
+    print(f"wrote {out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
