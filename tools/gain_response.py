@@ -57,12 +57,13 @@ def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
                         err = lambda qq: np.linalg.norm(  # noqa: E731 - per-frame root-relative keypoint error
                             (lambda k: k - k[:, :1])(system.keypoints(qq, subject)[0].numpy()) - gt, axis=-1
                         ).mean(-1)[1:] * 1000
+                        e_in, e_out = err(q), err(res["q"])
                     if res.get("k_diag") is None:
                         raise SystemExit(f"{m}: its filter does not fuse; this tool reads a fusing row's gain")
                     k = res["k_diag"][0, 1:]
                     joints = k[:, state.JOINT_ANGLES]
                     root = torch.cat([k[:, state.ROOT_POS], k[:, state.ROOT_QUAT_XYZ], k[:, state.ROOT_QUAT_W]], -1)
-                    acc[m].append((err(q), err(res["q"]), joints.mean(-1).numpy(), float(root.mean()),
+                    acc[m].append((e_in, e_out, joints.mean(-1).numpy(), float(root.mean()),
                                    float(joints.std(0).mean())))
             for m, recs in acc.items():
                 w = np.array([len(r[0]) for r in recs], dtype=float)
