@@ -6,7 +6,8 @@ at every frame.
                                   [--split val|test] [--out reports/gain_response]
 
 Per model and observation model: the input's and the output's MPJPE (root-relative keypoints, frames 1 ...
-T-1, frame-weighted), the mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
+T-1, frame-weighted; both on the row's own skeleton, so the input's differs a little from row to row), the
+mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
 ``K spread``, the std over frames of each joint-angle entry, averaged (0: a constant gain). A gain that
 weighs its input by how good it is would be near 1 on clean input and lower on a noisy one.
 Writes ``<out>.csv`` and ``<out>.md``; names the CPU.
@@ -97,7 +98,8 @@ def main(argv=None) -> int:
     text = (f"# Does the learned gain follow its input? (measured)\n\n`{command}` at code `{code_version()}`, "
             f"{time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' clips, each through "
             "the observation models below (as `tools/shipped_model_eval.py` draws them), fitted by refine's IK and "
-            "rolled over whole; MPJPE root-relative, mm; K: the Kalman gain's diagonal, mean over frames (joint "
+            "rolled over whole; MPJPE root-relative, mm, input and output both on the row's own skeleton; K: the "
+            "Kalman gain's diagonal, mean over frames (joint "
             "angles, root), and its spread (std over frames per joint-angle entry, averaged).\n\n"
             + markdown_table(df.round(3)) + "\n")
     out.with_suffix(".md").write_text(text)
