@@ -5,8 +5,9 @@ at every frame.
     python tools/gain_response.py [--model default|RUN_DIR ...] [--noise clean per_frame trace_like]
                                   [--split val|test] [--out reports/gain_response]
 
-Per model and observation model: the input's and the output's MPJPE (root-relative keypoints, frames 1 ...
-T-1, frame-weighted; both on the row's own skeleton, so the input's differs a little from row to row), the
+Per model and observation model: the input's and the output's MPJPE (the benchmark's, frames 1 ... T-1,
+frame-weighted, as ``shipped_model_eval`` scores; both on the row's own skeleton, so the input's differs a
+little from row to row), the
 mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
 ``K spread``, the std over frames of each joint-angle entry, averaged (0: a constant gain). A gain that
 weighs its input by how good it is would be near 1 on clean input and lower on a noisy one.
@@ -27,7 +28,8 @@ import pandas as pd
 import torch
 from omegaconf import OmegaConf
 
-from shipped_model_eval import NOISE, test_clips, write_input  # noqa: E402 - tools/ is on the path
+from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
+from shipped_model_eval import NOISE, test_clips, write_input  # noqa: E402
 
 
 def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
@@ -50,15 +52,12 @@ def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
                 fitted = fit_input(src, clip.fps, clip.fps, plausibility)
                 subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
                 q = torch.from_numpy(fitted.q).float()[None]
-                q[..., state.ROOT_POS] -= q[:, :1, state.ROOT_POS].clone() * torch.tensor([1.0, 1.0, 0.0])
-                gt = clip.keypoints - clip.keypoints[:, :1]
+                q[..., :2] -= q[:, :1, :2].clone()  # at the origin at frame 0, as refine starts the loop
                 for m, system in systems.items():
                     with torch.inference_mode():
                         res = system.rollout(q, None, subject)
-                        err = lambda qq: np.linalg.norm(  # noqa: E731 - per-frame root-relative keypoint error
-                            (lambda k: k - k[:, :1])(system.keypoints(qq, subject)[0].numpy()) - gt, axis=-1
-                        ).mean(-1)[1:] * 1000
-                        e_in, e_out = err(q), err(res["q"])
+                        kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, res["q"]))
+                    e_in, e_out = (score(k, clip.keypoints, clip.contacts)["mpjpe"] for k in (kp_in, kp_out))
                     if res.get("k_diag") is None:
                         raise SystemExit(f"{m}: its filter does not fuse; this tool reads a fusing row's gain")
                     k = res["k_diag"][0, 1:]
@@ -67,13 +66,11 @@ def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
                     acc[m].append((e_in, e_out, joints.mean(-1).numpy(), float(root.mean()),
                                    float(joints.std(0).mean())))
             for m, recs in acc.items():
-                w = np.array([len(r[0]) for r in recs], dtype=float)
-                out.append({"model": m, "noise": noise, "clips": len(recs),
-                            "input mpjpe": float(np.concatenate([r[0] for r in recs]).mean()),
-                            "output mpjpe": float(np.concatenate([r[1] for r in recs]).mean()),
-                            "K joints": float(np.concatenate([r[2] for r in recs]).mean()),
-                            "K root": float(np.average([r[3] for r in recs], weights=w)),
-                            "K spread": float(np.average([r[4] for r in recs], weights=w))})
+                w = np.array([len(r[2]) for r in recs], dtype=float)  # frames 1 ... T-1 of each clip
+                mean = lambda i: float(np.average([r[i] for r in recs], weights=w))  # noqa: E731
+                out.append({"model": m, "noise": noise, "clips": len(recs), "input mpjpe": mean(0),
+                            "output mpjpe": mean(1), "K joints": float(np.concatenate([r[2] for r in recs]).mean()),
+                            "K root": mean(3), "K spread": mean(4)})
                 print(out[-1], flush=True)
     return out
 
@@ -98,7 +95,7 @@ def main(argv=None) -> int:
     text = (f"# Does the learned gain follow its input? (measured)\n\n`{command}` at code `{code_version()}`, "
             f"{time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' clips, each through "
             "the observation models below (as `tools/shipped_model_eval.py` draws them), fitted by refine's IK and "
-            "rolled over whole; MPJPE root-relative, mm, input and output both on the row's own skeleton; K: the "
+            "rolled over whole; MPJPE (the benchmark's), mm, input and output both on the row's own skeleton; K: the "
             "Kalman gain's diagonal, mean over frames (joint "
             "angles, root), and its spread (std over frames per joint-angle entry, averaged).\n\n"
             + markdown_table(df.round(3)) + "\n")
