@@ -11,7 +11,8 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from osdbench.core import state
-from osdbench.method.loop_rules import AuthorsReset, LinearInnovation, OursReset, ProductInnovation
+from osdbench.method.loop_rules import (AuthorsReset, GeodesicInnovation, LinearInnovation, OursReset,
+                                       ProductInnovation)
 
 
 def _pose(pos=(0.0, 0.0, 0.9), yaw=0.0, angles=0.0, batch=1) -> torch.Tensor:
@@ -28,7 +29,10 @@ def _yaw(q: torch.Tensor) -> float:
     return Rotation.from_quat(state.root_quat(q)[0].numpy()).as_rotvec()[2]
 
 
-@pytest.mark.parametrize("form", [ProductInnovation(), LinearInnovation()], ids=lambda f: f.name)
+FORMS = [ProductInnovation(), LinearInnovation(), GeodesicInnovation()]
+
+
+@pytest.mark.parametrize("form", FORMS, ids=lambda f: f.name)
 def test_update_moves_positions_and_angles_k_of_the_way_toward_the_observation(form):
     q_pred, obs = _pose((0.0, 0.0, 0.9), angles=0.1), _pose((0.2, -0.1, 1.0), angles=0.3)
     k = 0.25 * torch.eye(state.Q_DIM, dtype=torch.float64)[None]
@@ -51,9 +55,30 @@ def test_product_update_turns_the_root_k_a_over_2_plus_k():
     assert math.isclose(_yaw(lin.update(q_pred, kmat, lin.innovation(obs, q_pred, None))), k * a, rel_tol=2e-3)
 
 
+def test_geodesic_update_turns_the_root_k_a_and_k_one_gives_the_observation():
+    """The geodesic form: a rotation error of angle a (any axis, not small) moves by exactly k a; K = I returns
+    the observation (its rotation, position and joints), which the product form does not (it turns a / 3)."""
+    a, k = 0.7, 0.5
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    q_pred = _pose(yaw=0.4, angles=0.1)
+    obs = _pose((0.3, -0.2, 1.0), angles=-0.2)
+    r_pred = Rotation.from_quat(state.root_quat(q_pred)[0].numpy())
+    r_obs = Rotation.from_rotvec(a * axis) * r_pred
+    obs = state.with_root_quat(obs, torch.tensor(r_obs.as_quat(), dtype=torch.float64)[None])
+    geo, eye = GeodesicInnovation(), torch.eye(state.Q_DIM, dtype=torch.float64)[None]
+    turned = geo.update(q_pred, k * eye, geo.innovation(obs, q_pred, None))
+    step = Rotation.from_quat(state.root_quat(turned)[0].numpy()) * r_pred.inv()
+    assert np.allclose(step.as_rotvec(), k * a * axis, atol=1e-9)  # scipy's rotation: exactly k a about the axis
+    back = geo.update(q_pred, eye, geo.innovation(obs, q_pred, None))
+    assert torch.allclose(back[:, :66], obs[:, :66]) and torch.allclose(state.root_quat(back), state.root_quat(obs))
+    prod = ProductInnovation()
+    assert not torch.allclose(state.root_quat(prod.update(q_pred, eye, prod.innovation(obs, q_pred, None))),
+                              state.root_quat(obs), atol=1e-2)
+
+
 def test_a_zero_gain_or_a_zero_innovation_changes_nothing():
     q_pred, obs = _pose(angles=0.1), _pose((0.3, 0.0, 1.0), yaw=0.4, angles=-0.2)
-    for form in (ProductInnovation(), LinearInnovation()):
+    for form in FORMS:
         zero_k = torch.zeros(1, state.Q_DIM, state.Q_DIM, dtype=torch.float64)
         assert torch.allclose(form.update(q_pred, zero_k, form.innovation(obs, q_pred, None)), q_pred)
         eye = torch.eye(state.Q_DIM, dtype=torch.float64)[None]

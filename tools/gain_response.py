@@ -32,7 +32,17 @@ from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
 from shipped_model_eval import NOISE, test_clips, write_input  # noqa: E402
 
 
-def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
+def _fix_gain(system, k: float) -> None:
+    """Replace the row's learned gain by K = k I (67 x 67) at every step; the physics and its GRU unchanged."""
+    gain = system.filter.gain
+
+    def fixed(*args, **kw):
+        kk, h = gain(*args, **kw)
+        return k * torch.eye(kk.shape[-1], dtype=kk.dtype).expand_as(kk), h
+    system.filter.gain = fixed
+
+
+def rows(models: list[str], noises: list[str], split: str, gains: list[str]) -> list[dict]:
     from osdbench.core import state
     from osdbench.core.state import Plausibility
     from osdbench.jobs.refine import fit_input, load_row
@@ -41,11 +51,17 @@ def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
     plausibility = Plausibility.from_config(root_section("plausibility"))
     clips, cfg = test_clips(None, split)
     ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
-    systems = {m: load_row(m)[0] for m in models}
+    systems = {}
+    for m in models:
+        for g in gains:
+            system = load_row(m)[0]
+            if g != "learned":
+                _fix_gain(system, float(g))
+            systems[m if g == "learned" else f"{m} K={float(g):g} I"] = system
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for noise in noises:
-            acc = {m: [] for m in models}
+            acc = {m: [] for m in systems}
             for c, clip in enumerate(clips):
                 rng = np.random.default_rng([c, NOISE.index(noise)])  # the draws of shipped_model_eval
                 src = write_input(Path(tmp) / f"{c}.npz", clip, noise, rng, ocfg)
@@ -80,6 +96,8 @@ def main(argv=None) -> int:
     p.add_argument("--model", nargs="+", default=["default"])
     p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "trace_like"], choices=NOISE)
     p.add_argument("--split", choices=("val", "test"), default="val")
+    p.add_argument("--gain", nargs="+", default=["learned"], metavar="learned|k",
+                   help="the row's learned gain, or K = k I in its place (the row's physics kept)")
     p.add_argument("--out", default="reports/gain_response")
     a = p.parse_args(argv)
     from osdbench.jobs.bench.timing import machine
@@ -87,7 +105,7 @@ def main(argv=None) -> int:
     from osdbench.training.runner import code_version
 
     t0 = time.time()
-    df = pd.DataFrame(rows(a.model, a.noise, a.split))
+    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.gain))
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")

@@ -404,6 +404,23 @@ def product_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
     new_quat = quat_normalize(quat + 0.5 * quat_mul(root_quat(delta), quat))
     return with_root_quat(q + delta, new_quat)
 
+def geodesic_difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
+    """Difference (..., 67) in the q layout with the root rotation as a rotation vector: positions and joint
+    angles subtract; the root-rotation x, y, z slots hold the world-frame rotation vector of
+    ``quat_to * quat_from^-1`` (:func:`difference`'s), the w slot 0. :func:`geodesic_update` inverts it."""
+    rotvec = quat_log(quat_normalize(quat_mul(root_quat(q_to), quat_conjugate(root_quat(q_from)))))
+    d = q_to - q_from
+    return with_root_quat(d, torch.cat([rotvec, torch.zeros_like(rotvec[..., :1])], -1))
+
+
+def geodesic_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) moved by ``delta`` (..., 67) in the layout of :func:`geodesic_difference`: positions and joint
+    angles add; the root rotation turns by ``exp(delta's x, y, z slots)`` (its w slot is not read). With
+    K = k I a rotation error of angle a moves by exactly k a, so K = I gives back the observation."""
+    turn = quat_exp(root_quat(delta)[..., :3])
+    return with_root_quat(q + delta, quat_normalize(quat_mul(turn, root_quat(q))))
+
+
 # =========================================================================================
 # Pinocchio boundary (numpy, float64). Pinocchio: q = [xyz, qx, qy, qz, qw, joints], v LOCAL.
 # =========================================================================================

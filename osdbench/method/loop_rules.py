@@ -1,6 +1,7 @@
 """The closed loop's variants, each a small object chosen at construction from ``configs/model/osdnet.yaml``:
 how a root-rotation failure of the observation is reset (``model.reset``) and how the innovation is formed
-and applied (``model.innovation``, paper eq. 3).
+and applied (``model.innovation``, paper eq. 3: the authors' quaternion product, the raw vector, or the
+rotation group's geodesic form).
 """
 
 from __future__ import annotations
@@ -81,4 +82,19 @@ class LinearInnovation:
         return state.normalize_root_quat(q_pred + matvec(k, innovation))
 
 
-INNOVATIONS = {"product": ProductInnovation, "linear": LinearInnovation}
+class GeodesicInnovation:
+    """``innovation: geodesic``: Delta = [Delta p, rotation vector of obs (x) (H q)^-1, 0, Delta theta], the
+    root rotation turned by exp((K Delta)_xyz) -- the Kalman update on the rotation group (``x [+] K (y [-] x)``):
+    K = k I moves every part, the root's rotation included, k of the way to the observation. The product form
+    moves the rotation k a / (2 + k) and adds K's w column (which meets the innovation's w, about 1) every frame."""
+
+    name = "geodesic"
+
+    def innovation(self, obs_c, hq, precomputed):
+        return state.geodesic_difference(obs_c, hq)  # (the gain input's product difference is not this one)
+
+    def update(self, q_pred, k, innovation):
+        return state.geodesic_update(q_pred, matvec(k, innovation))
+
+
+INNOVATIONS = {"product": ProductInnovation, "linear": LinearInnovation, "geodesic": GeodesicInnovation}

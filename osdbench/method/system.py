@@ -126,9 +126,10 @@ class OSDSystem(nn.Module):
         self.net = None
         if self.dynamics.simulates:
             self._build_body_model(model, state_dim)
-        if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test)
-            self.H = nn.Parameter(torch.eye(state.Q_DIM))
-            self.C = nn.Parameter(torch.eye(state.Q_DIM))
+        if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test; or held at I)
+            learn = bool(model.get("learn_observation_matrices", True))  # absent from runs trained before it
+            self.H = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
+            self.C = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
         # `compile=true`: the closed-loop step through torch.compile (Pinocchio runs inside it, as graph breaks)
         # (automatic dynamic shapes: a batch-size change recompiles once, then the batch dim is symbolic)
         self._compiled = bool(compile)

@@ -86,7 +86,7 @@ RULES: tuple[Rule, ...] = (
     Rule("filter.init_weight_std", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("model.state_input", "choice", "one of authors, compact", choices=("authors", "compact")),
     Rule("model.gain_input", "choice", "one of authors, compact", choices=("authors", "compact")),
-    Rule("model.innovation", "choice", "one of product, linear", choices=("product", "linear")),
+    Rule("model.innovation", "choice", "one of product, linear, geodesic", choices=("product", "linear", "geodesic")),
     Rule("model.skeleton", "choice", "one of subject, average", choices=("subject", "average")),
     Rule("model.reset.rule", "choice", "one of authors, ours", choices=("authors", "ours")),
     Rule("model.reset.threshold", "number", "a finite number > 0 (rad)", positive),
@@ -188,6 +188,7 @@ RULES: tuple[Rule, ...] = (
     Rule("model.complementary_learnable", "bool", "true or false"),
     Rule("model.feed_mass_matrix", "bool", "true or false"),
     Rule("model.learn_bone_lengths", "bool", "true or false"),
+    Rule("model.learn_observation_matrices", "bool", "true or false"),
     Rule("model.observation_noise", "number", "a finite number >= 0", lambda v: v >= 0),
     # training
     Rule("trainer.optimizer", "choice", "one of adamax, adam, adamw, sgd", choices=("adamax", "adam", "adamw", "sgd")),
