@@ -45,3 +45,16 @@ def test_both_forms_build_and_step(smoke_windows):
         with torch.no_grad():
             out = sysm.rollout(obs)
         assert out["q"].shape == obs.shape and torch.isfinite(out["q"]).all(), over
+
+
+def test_difference_sizes_are_log_magnitudes_without_w():
+    """log(|d| + 1e-3) of the 66 non-w values of each difference, hand-worked; a sign flip gives the same size."""
+    d = torch.zeros(1, state.Q_DIM)
+    d[0, 0], d[0, 10], d[0, state.ROOT_QUAT_W] = 0.1, -0.02, 1.0
+    sizes = features.difference_sizes(d, -2 * d)
+    assert sizes.shape == (1, features.SIZES)
+    assert torch.isclose(sizes[0, 0], torch.log(torch.tensor(0.101)))
+    assert torch.isclose(sizes[0, 10], torch.log(torch.tensor(0.021)))      # joint angle 4 (slot 10 of q, of qd too)
+    assert torch.isclose(sizes[0, 66 + 10], torch.log(torch.tensor(0.041)))
+    assert torch.isclose(sizes[0, 5], torch.log(torch.tensor(1e-3)))        # root quat z: 0; w (1.0) not read
+    assert torch.equal(features.difference_sizes(-d, d), features.difference_sizes(d, -d))

@@ -137,3 +137,21 @@ def test_a_missing_observation_gets_no_update():
     assert torch.allclose(out["q"][0], out["q_pred"][0])
     assert not torch.allclose(out["q"][1], out["q_pred"][1], atol=1e-4)
     assert torch.all(out["k_diag"][0] == 0) and torch.all(out["k_diag"][1] > 0)
+
+
+@pytest.mark.parametrize("learn", [True, False])
+def test_observation_matrices_train_or_stay_at_identity(learn):
+    """``model.learn_observation_matrices``: C and H of eq. 3 receive a gradient from a rollout's loss (the
+    authors'), or are held at I (no gradient, not trained)."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    cfg = compose(["profile=smoke", "filter=kalmannet", f"model.learn_observation_matrices={str(learn).lower()}"])
+    system = OSDSystem.from_config(cfg).train()
+    obs = _pose(batch=2).float()[:, None].repeat(1, 4, 1)
+    obs[:, 1:, state.JOINT_ANGLES] += 0.05 * torch.arange(1, 4, dtype=torch.float32)[None, :, None]
+    system.rollout(obs)["q"].square().sum().backward()
+    for m in (system.C, system.H):
+        assert m.requires_grad is learn
+        assert (m.grad is not None and bool(m.grad.abs().sum() > 0)) is learn
+        assert torch.equal(m.detach(), torch.eye(state.Q_DIM))

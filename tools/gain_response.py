@@ -3,7 +3,7 @@ observation models (as ``tools/shipped_model_eval.py`` writes and fits them), it
 at every frame.
 
     python tools/gain_response.py [--model default|RUN_DIR ...] [--noise clean per_frame trace_like]
-                                  [--split val|test] [--out reports/gain_response]
+                                  [--variant learned K=1,CH=I ...] [--split val|test] [--out reports/gain_response]
 
 Per model and observation model: the input's and the output's MPJPE (the benchmark's, frames 1 ... T-1,
 frame-weighted, as ``shipped_model_eval`` scores; both on the row's own skeleton, so the input's differs a
@@ -11,6 +11,8 @@ little from row to row), the
 mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
 ``K spread``, the std over frames of each joint-angle entry, averaged (0: a constant gain). A gain that
 weighs its input by how good it is would be near 1 on clean input and lower on a noisy one.
+``--variant``: the row patched (:func:`apply_variant`: K = k I, C = H = I, no low-pass, another update form) --
+what keeps the output from the input when the gain lets it all through.
 Writes ``<out>.csv`` and ``<out>.md``; names the CPU.
 """
 
@@ -42,7 +44,39 @@ def _fix_gain(system, k: float) -> None:
     system.filter.gain = fixed
 
 
-def rows(models: list[str], noises: list[str], split: str, gains: list[str]) -> list[dict]:
+def apply_variant(system, variant: str) -> None:
+    """Patch a loaded row by ``variant``, comma-separated parts (``learned``: as trained):
+
+    * ``K=k``: K = k I in the learned gain's place;
+    * ``CH=I``: the learned observation / adaptation matrices C, H of eq. 3 set to I;
+    * ``alpha=1``: no complementary low-pass on the observed joint angles;
+    * ``update=<form>``: the update in another innovation form (``osdbench.method.loop_rules.INNOVATIONS``).
+
+    ``K=1,CH=I,alpha=1,update=linear`` (or ``geodesic``) makes the output the input exactly; dropping one part at a
+    time says what each costs."""
+    from osdbench.method.loop_rules import INNOVATIONS
+
+    for part in filter(None, variant.split(",")):
+        key, _, value = part.partition("=")
+        if part == "learned":
+            continue
+        if key == "K":
+            _fix_gain(system, float(value))
+        elif part == "CH=I":
+            with torch.no_grad():
+                system.C.copy_(torch.eye(system.C.shape[0]))
+                system.H.copy_(torch.eye(system.H.shape[0]))
+        elif part == "alpha=1" and system.comp_alpha is not None:
+            with torch.no_grad():
+                system.comp_alpha.fill_(1.0)
+        elif key == "update" and value in INNOVATIONS:
+            system.innovation = INNOVATIONS[value]()
+        elif part != "alpha=1":
+            raise SystemExit(f"--variant {variant}: unknown part {part!r}; use learned, K=<k>, CH=I, alpha=1 or "
+                             f"update=<{'|'.join(INNOVATIONS)}>")
+
+
+def rows(models: list[str], noises: list[str], split: str, variants: list[str]) -> list[dict]:
     from osdbench.core import state
     from osdbench.core.state import Plausibility
     from osdbench.jobs.refine import fit_input, load_row
@@ -53,11 +87,10 @@ def rows(models: list[str], noises: list[str], split: str, gains: list[str]) -> 
     ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
     systems = {}
     for m in models:
-        for g in gains:
+        for v in variants:
             system = load_row(m)[0]
-            if g != "learned":
-                _fix_gain(system, float(g))
-            systems[m if g == "learned" else f"{m} K={float(g):g} I"] = system
+            apply_variant(system, v)
+            systems[m if v == "learned" else f"{m} {v}"] = system
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for noise in noises:
@@ -96,8 +129,8 @@ def main(argv=None) -> int:
     p.add_argument("--model", nargs="+", default=["default"])
     p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "trace_like"], choices=NOISE)
     p.add_argument("--split", choices=("val", "test"), default="val")
-    p.add_argument("--gain", nargs="+", default=["learned"], metavar="learned|k",
-                   help="the row's learned gain, or K = k I in its place (the row's physics kept)")
+    p.add_argument("--variant", nargs="+", default=["learned"],
+                   help="learned (as trained) or parts such as K=1,CH=I,alpha=1,update=geodesic (apply_variant)")
     p.add_argument("--out", default="reports/gain_response")
     a = p.parse_args(argv)
     from osdbench.jobs.bench.timing import machine
@@ -105,7 +138,7 @@ def main(argv=None) -> int:
     from osdbench.training.runner import code_version
 
     t0 = time.time()
-    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.gain))
+    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.variant))
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")

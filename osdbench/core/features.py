@@ -20,6 +20,10 @@ Two forms of each, a config value (``model.state_input``, ``model.gain_input``):
     state vector = [q_t | qd_t | observation - q_t (raw)]         (+ M(q_t) flattened, as above)
     gain input   = [q_t | qd_t | evolution | update | innovation | observation - q_t]   (current frame, raw)
 
+With ``model.gain_reads_sizes`` the gain input ends with the *sizes* of the two observation differences it reads,
+``log(|d| + 1e-3)`` per value (66 each, w dropped; :func:`difference_sizes`): a noise level is a second moment,
+which the differences' signed values reach only through the GRU's own nonlinearity.
+
 Shapes: B sequences; all functions pure.
 """
 
@@ -34,6 +38,8 @@ FORMS = ("authors", "compact")
 N_CONTACTS = 2
 #: length of the gain input's four difference features
 DIFFERENCES = 4 * state.Q_DIM
+#: length of the difference sizes (``model.gain_reads_sizes``) and their floor (m / rad)
+SIZES, SIZE_FLOOR = 2 * state.QD_DIM, 1e-3
 
 
 def state_vector_dim(form: str) -> int:
@@ -48,6 +54,13 @@ def gain_input_dim(form: str, state_dim: int) -> int:
     if form == "authors":  # (model.gain_input)
         return state_dim + DIFFERENCES
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
+
+
+def difference_sizes(obs_diff: torch.Tensor, innovation: torch.Tensor) -> torch.Tensor:
+    """(B, 132): ``log(|d| + SIZE_FLOOR)`` of the observation difference and the innovation (B, 67 each), their
+    quaternion w slot dropped (:func:`osdbench.core.state.without_w`)."""
+    d = torch.cat([state.without_w(obs_diff), state.without_w(innovation)], -1)
+    return torch.log(d.abs() + SIZE_FLOOR)
 
 
 def product_differences(*pairs: tuple[torch.Tensor, torch.Tensor]) -> list[torch.Tensor]:

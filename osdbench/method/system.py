@@ -107,7 +107,10 @@ class OSDSystem(nn.Module):
         state_dim = features.state_vector_dim(self.state_input)
         #: the GRU reads the mass matrix with the authors' gain input when the trunk does
         self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
-        feature_dim = features.gain_input_dim(self.gain_input, state_dim)
+        #: the gain also reads the sizes of its observation differences (features.difference_sizes)
+        self.gain_reads_sizes = bool(model.get("gain_reads_sizes", False))  # absent from runs trained before it
+        feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
+            features.SIZES if self.gain_reads_sizes else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
                     "embedding_dim": int(model["hidden"]), "gru_size": int(model["gru_size"]),
                     "reads_mass_matrix": self.gain_reads_mass}
@@ -337,6 +340,9 @@ class OSDSystem(nn.Module):
         """K (B, 67, 67) and the gain's recurrent state (eq. 5)."""
         gain_in = features.gain_input(self.gain_input, x, ls.q, qd, ls.q_prev, ls.q_prior, d.obs, d.innovation,
                                       ls.last_obs_diff, ls.last_innovation, d.evolution, d.update)
+        if self.gain_reads_sizes:  # of the differences the form reads: the last frame's (authors) or this one's
+            read = (ls.last_obs_diff, ls.last_innovation) if self.gain_input == "authors" else (d.obs, d.innovation)
+            gain_in = torch.cat([gain_in, features.difference_sizes(*read)], -1)
         return self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
                                 mass_matrix=f.priors[0] if self.gain_reads_mass else None)
 
