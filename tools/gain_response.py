@@ -76,6 +76,23 @@ def apply_variant(system, variant: str) -> None:
                              f"update=<{'|'.join(INNOVATIONS)}>")
 
 
+def observation_model(noise: str, ocfg: dict) -> tuple[str, dict]:
+    """``--noise`` entry -> (observation model, observation config). ``trace_like@x``: the TRACE-like model with
+    every randomised noise scale (``configs/observation/randomized.yaml``'s keys) times ``x`` -- one member of the
+    family the shipped model is trained on, at intensity x (its training range 0.1-2.5)."""
+    kind, _, intensity = noise.partition("@")
+    if kind not in NOISE or (intensity and kind != "trace_like"):
+        raise SystemExit(f"--noise {noise}: use one of {', '.join(NOISE)}, or trace_like@<intensity>")
+    if not intensity:
+        return kind, ocfg
+    from osdbench.plumbing.config import compose
+
+    keys = list(compose(["observation=randomized"]).observation.randomize["keys"])
+    x = float(intensity)
+    return kind, {**ocfg, "randomize": {"intensity": [x, x], "per_key": [1.0, 1.0], "definition_seed": False,
+                                        "keys": keys}}
+
+
 def rows(models: list[str], noises: list[str], split: str, variants: list[str]) -> list[dict]:
     from osdbench.core import state
     from osdbench.core.state import Plausibility
@@ -95,9 +112,10 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str]) 
     with tempfile.TemporaryDirectory() as tmp:
         for noise in noises:
             acc = {m: [] for m in systems}
+            kind, cfg_noise = observation_model(noise, ocfg)
             for c, clip in enumerate(clips):
-                rng = np.random.default_rng([c, NOISE.index(noise)])  # the draws of shipped_model_eval
-                src = write_input(Path(tmp) / f"{c}.npz", clip, noise, rng, ocfg)
+                rng = np.random.default_rng([c, NOISE.index(kind)])  # the draws of shipped_model_eval
+                src = write_input(Path(tmp) / f"{c}.npz", clip, kind, rng, cfg_noise)
                 fitted = fit_input(src, clip.fps, clip.fps, plausibility)
                 subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
                 q = torch.from_numpy(fitted.q).float()[None]
@@ -127,7 +145,8 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str]) 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", nargs="+", default=["default"])
-    p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "trace_like"], choices=NOISE)
+    p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "trace_like"],
+                   help=f"of {', '.join(NOISE)}, or trace_like@<intensity> (observation_model)")
     p.add_argument("--split", choices=("val", "test"), default="val")
     p.add_argument("--variant", nargs="+", default=["learned"],
                    help="learned (as trained) or parts such as K=1,CH=I,alpha=1,update=geodesic (apply_variant)")
