@@ -11,8 +11,9 @@ little from row to row), the
 mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
 ``K spread``, the std over frames of each joint-angle entry, averaged (0: a constant gain). A gain that
 weighs its input by how good it is would be near 1 on clean input and lower on a noisy one.
-``--variant``: the row patched (:func:`apply_variant`: K = k I, C = H = I, no low-pass, another update form) --
-what keeps the output from the input when the gain lets it all through.
+``--probe``: the leave-one-clip-out R^2 with which the gain's GRU state (and K's diagonal) predicts the input's
+error (:func:`probe`). ``--variant``: the row patched (:func:`apply_variant`: K = k I, C = H = I, no low-pass,
+another update form) -- what keeps the output from the input when the gain lets it all through.
 Writes ``<out>.csv`` and ``<out>.md``; names the CPU.
 """
 
@@ -93,7 +94,44 @@ def observation_model(noise: str, ocfg: dict) -> tuple[str, dict]:
                                         "keys": keys}}
 
 
-def rows(models: list[str], noises: list[str], split: str, variants: list[str]) -> list[dict]:
+def _record_state(system, store: list) -> None:
+    """Keep the gain GRU's state h (B, G) of every step in ``store`` (the probe's input)."""
+    gain = system.filter.gain
+
+    def recorded(*args, **kw):
+        k, h = gain(*args, **kw)
+        store.append(h.detach()[0].numpy().copy())
+        return k, h
+    system.filter.gain = recorded
+
+
+def ridge_r2(x: np.ndarray, y: np.ndarray, groups: np.ndarray, lam: float = 10.0) -> float:
+    """R^2 of a ridge regression of y (N,) on x (N, D), standardised on the training part, each group (a clip)
+    predicted by a fit on the others (leave one clip out): how much of y x makes known on a clip it never saw."""
+    pred = np.empty_like(y)
+    for g in np.unique(groups):
+        tr, te = groups != g, groups == g
+        mu, sd = x[tr].mean(0), x[tr].std(0) + 1e-8
+        a = np.c_[(x[tr] - mu) / sd, np.ones(tr.sum())]
+        w = np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ y[tr])
+        pred[te] = np.c_[(x[te] - mu) / sd, np.ones(te.sum())] @ w
+    return float(1 - ((y - pred) ** 2).sum() / ((y - y.mean()) ** 2).sum())
+
+
+def probe(records: list[tuple]) -> dict:
+    """records: (clip, input MPJPE, h (T-1, G), K diag mean over the joint angles (T-1,)) per clip and noise ->
+    the leave-one-clip-out R^2 of log input MPJPE (per frame, the clip's) from h and from K's diagonal."""
+    groups = np.concatenate([np.full(len(h), c) for c, _, h, _ in records])
+    y = np.concatenate([np.full(len(h), np.log(e)) for _, e, h, _ in records])
+    h = np.concatenate([h for *_, h, _ in records])
+    k = np.concatenate([k for *_, k in records])[:, None]
+    return {"R2 from GRU state": ridge_r2(h, y, groups), "R2 from K diag": ridge_r2(k, y, groups)}
+
+
+def rows(models: list[str], noises: list[str], split: str, variants: list[str], probed: list | None = None
+         ) -> list[dict]:
+    """The table's rows; with ``probed`` (a list), what each learned row's GRU state knows of the input's error
+    (:func:`probe`) is appended to it, one dict per model."""
     from osdbench.core import state
     from osdbench.core.state import Plausibility
     from osdbench.jobs.refine import fit_input, load_row
@@ -108,6 +146,10 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str]) 
             system = load_row(m)[0]
             apply_variant(system, v)
             systems[m if v == "learned" else f"{m} {v}"] = system
+    states = {m: [] for m in models if probed is not None}
+    for m in states:
+        _record_state(systems[m], states[m])
+    records = {m: [] for m in states}
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for noise in noises:
@@ -121,6 +163,8 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str]) 
                 q = torch.from_numpy(fitted.q).float()[None]
                 q[..., :2] -= q[:, :1, :2].clone()  # at the origin at frame 0, as refine starts the loop
                 for m, system in systems.items():
+                    if m in states:
+                        states[m].clear()
                     with torch.inference_mode():
                         res = system.rollout(q, None, subject)
                         kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, res["q"]))
@@ -132,6 +176,8 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str]) 
                     root = torch.cat([k[:, state.ROOT_POS], k[:, state.ROOT_QUAT_XYZ], k[:, state.ROOT_QUAT_W]], -1)
                     acc[m].append((e_in, e_out, joints.mean(-1).numpy(), float(root.mean()),
                                    float(joints.std(0).mean())))
+                    if m in states:
+                        records[m].append((c, e_in, np.stack(states[m]), joints.mean(-1).numpy()))
             for m, recs in acc.items():
                 w = np.array([len(r[2]) for r in recs], dtype=float)  # frames 1 ... T-1 of each clip
                 mean = lambda i: float(np.average([r[i] for r in recs], weights=w))  # noqa: E731
@@ -139,6 +185,8 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str]) 
                             "output mpjpe": mean(1), "K joints": float(np.concatenate([r[2] for r in recs]).mean()),
                             "K root": mean(3), "K spread": mean(4)})
                 print(out[-1], flush=True)
+    for m, recs in records.items():
+        probed.append({"model": m, "noises": " ".join(noises), **probe(recs)})
     return out
 
 
@@ -150,6 +198,8 @@ def main(argv=None) -> int:
     p.add_argument("--split", choices=("val", "test"), default="val")
     p.add_argument("--variant", nargs="+", default=["learned"],
                    help="learned (as trained) or parts such as K=1,CH=I,alpha=1,update=geodesic (apply_variant)")
+    p.add_argument("--probe", action="store_true",
+                   help="also: how well the gain's GRU state predicts the input's error on clips it never saw")
     p.add_argument("--out", default="reports/gain_response")
     a = p.parse_args(argv)
     from osdbench.jobs.bench.timing import machine
@@ -157,7 +207,8 @@ def main(argv=None) -> int:
     from osdbench.training.runner import code_version
 
     t0 = time.time()
-    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.variant))
+    probed = [] if a.probe else None
+    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.variant, probed))
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")
@@ -169,6 +220,12 @@ def main(argv=None) -> int:
             "Kalman gain's diagonal, mean over frames (joint "
             "angles, root), and its spread (std over frames per joint-angle entry, averaged).\n\n"
             + markdown_table(df.round(3)) + "\n")
+    if probed:
+        text += ("\n## What the gain's GRU state knows of the input's error\n\nLeave-one-clip-out R^2 of the log of "
+                 "each clip's input MPJPE (one value per frame, over every noise above) from a ridge regression on "
+                 "the GRU state h at that frame (standardised, lambda 10), and from K's joint-angle diagonal alone. "
+                 "R^2 near 1: the state knows how good the input is; a gain that does not follow it does not use it."
+                 "\n\n" + markdown_table(pd.DataFrame(probed).round(3)) + "\n")
     out.with_suffix(".md").write_text(text)
     print(f"wrote {out.with_suffix('.md')}")
     return 0
