@@ -45,13 +45,29 @@ def _fix_gain(system, k: float) -> None:
     system.filter.gain = fixed
 
 
+def _zero_w_column(system) -> None:
+    """K's column at the root quaternion's w slot set to 0: in the product form that column meets the
+    innovation's w (about 1), so it adds a learned vector to the state at every frame."""
+    from osdbench.core import state
+
+    gain = system.filter.gain
+
+    def zeroed(*args, **kw):
+        kk, h = gain(*args, **kw)
+        kk = kk.clone()
+        kk[..., state.ROOT_QUAT_W] = 0.0
+        return kk, h
+    system.filter.gain = zeroed
+
+
 def apply_variant(system, variant: str) -> None:
     """Patch a loaded row by ``variant``, comma-separated parts (``learned``: as trained):
 
     * ``K=k``: K = k I in the learned gain's place;
     * ``CH=I``: the learned observation / adaptation matrices C, H of eq. 3 set to I;
     * ``alpha=1``: no complementary low-pass on the observed joint angles;
-    * ``update=<form>``: the update in another innovation form (``osdbench.method.loop_rules.INNOVATIONS``).
+    * ``update=<form>``: the update in another innovation form (``osdbench.method.loop_rules.INNOVATIONS``);
+    * ``Kw=0``: the learned K's w column zeroed (:func:`_zero_w_column`).
 
     ``K=1,CH=I,alpha=1,update=linear`` (or ``geodesic``) makes the output the input exactly; dropping one part at a
     time says what each costs."""
@@ -61,7 +77,9 @@ def apply_variant(system, variant: str) -> None:
         key, _, value = part.partition("=")
         if part == "learned":
             continue
-        if key == "K":
+        if part == "Kw=0":
+            _zero_w_column(system)
+        elif key == "K":
             _fix_gain(system, float(value))
         elif part == "CH=I":
             with torch.no_grad():
@@ -73,7 +91,7 @@ def apply_variant(system, variant: str) -> None:
         elif key == "update" and value in INNOVATIONS:
             system.innovation = INNOVATIONS[value]()
         elif part != "alpha=1":
-            raise SystemExit(f"--variant {variant}: unknown part {part!r}; use learned, K=<k>, CH=I, alpha=1 or "
+            raise SystemExit(f"--variant {variant}: unknown part {part!r}; use learned, K=<k>, Kw=0, CH=I, alpha=1 or "
                              f"update=<{'|'.join(INNOVATIONS)}>")
 
 
