@@ -35,29 +35,24 @@ from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
 from shipped_model_eval import NOISE, test_clips, write_input  # noqa: E402
 
 
-def _fix_gain(system, k: float) -> None:
-    """Replace the row's learned gain by K = k I (67 x 67) at every step; the physics and its GRU unchanged."""
+def _wrap_gain(system, after) -> None:
+    """Route every step's learned gain through ``after(K (B, 67, 67), h (B, G)) -> (K, h)``; the physics, the GRU
+    and its inputs unchanged."""
     gain = system.filter.gain
 
-    def fixed(*args, **kw):
-        kk, h = gain(*args, **kw)
-        return k * torch.eye(kk.shape[-1], dtype=kk.dtype).expand_as(kk), h
-    system.filter.gain = fixed
+    def wrapped(*args, **kw):
+        return after(*gain(*args, **kw))
+    system.filter.gain = wrapped
 
 
-def _zero_w_column(system) -> None:
+def _zero_w_column(k: torch.Tensor) -> torch.Tensor:
     """K's column at the root quaternion's w slot set to 0: in the product form that column meets the
     innovation's w (about 1), so it adds a learned vector to the state at every frame."""
     from osdbench.core import state
 
-    gain = system.filter.gain
-
-    def zeroed(*args, **kw):
-        kk, h = gain(*args, **kw)
-        kk = kk.clone()
-        kk[..., state.ROOT_QUAT_W] = 0.0
-        return kk, h
-    system.filter.gain = zeroed
+    k = k.clone()
+    k[..., state.ROOT_QUAT_W] = 0.0
+    return k
 
 
 def apply_variant(system, variant: str) -> None:
@@ -78,19 +73,20 @@ def apply_variant(system, variant: str) -> None:
         if part == "learned":
             continue
         if part == "Kw=0":
-            _zero_w_column(system)
+            _wrap_gain(system, lambda k, h: (_zero_w_column(k), h))
         elif key == "K":
-            _fix_gain(system, float(value))
+            _wrap_gain(system, lambda k, h, c=float(value): (c * torch.eye(k.shape[-1], dtype=k.dtype).expand_as(k), h))
         elif part == "CH=I":
             with torch.no_grad():
                 system.C.copy_(torch.eye(system.C.shape[0]))
                 system.H.copy_(torch.eye(system.H.shape[0]))
-        elif part == "alpha=1" and system.comp_alpha is not None:
-            with torch.no_grad():
-                system.comp_alpha.fill_(1.0)
+        elif part == "alpha=1":
+            if system.comp_alpha is not None:  # (a row without the low-pass has nothing to set)
+                with torch.no_grad():
+                    system.comp_alpha.fill_(1.0)
         elif key == "update" and value in INNOVATIONS:
             system.innovation = INNOVATIONS[value]()
-        elif part != "alpha=1":
+        else:
             raise SystemExit(f"--variant {variant}: unknown part {part!r}; use learned, K=<k>, Kw=0, CH=I, alpha=1 or "
                              f"update=<{'|'.join(INNOVATIONS)}>")
 
@@ -114,13 +110,10 @@ def observation_model(noise: str, ocfg: dict) -> tuple[str, dict]:
 
 def _record_state(system, store: list) -> None:
     """Keep the gain GRU's state h (B, G) of every step in ``store`` (the probe's input)."""
-    gain = system.filter.gain
-
-    def recorded(*args, **kw):
-        k, h = gain(*args, **kw)
+    def keep(k, h):
         store.append(h.detach()[0].numpy().copy())
         return k, h
-    system.filter.gain = recorded
+    _wrap_gain(system, keep)
 
 
 def ridge_r2(x: np.ndarray, y: np.ndarray, groups: np.ndarray, lam: float = 10.0) -> float:

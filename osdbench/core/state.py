@@ -358,14 +358,19 @@ def integrate(q: torch.Tensor, qd: torch.Tensor, dt: float, quat_mode: str = "ex
 _DIFFERENCE_INDEX = torch.tensor([0, 1, 2, 67, 68, 69, *range(6, 66)])
 
 
+def root_rotation_vector(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
+    """(..., 3) world-frame rotation vector of ``quat_to * quat_from^-1`` (the product with the conjugate,
+    normalised, which divides out |quat_from|^2 as the inverse would)."""
+    return quat_log(quat_normalize(quat_mul(root_quat(q_to), quat_conjugate(root_quat(q_from)))))
+
+
 def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     """Tangent difference (..., 66) such that ``integrate(q_from, difference(q_to, q_from), 1) == q_to``.
 
     The root rotation part is the world-frame rotation vector of ``quat_to * quat_from^-1`` (appendix E);
     the product with the conjugate is normalised, which divides out |quat_from|^2 as the inverse would.
     """
-    dquat = quat_mul(root_quat(q_to), quat_conjugate(root_quat(q_from)))
-    rotvec = quat_log(quat_normalize(dquat))
+    rotvec = root_rotation_vector(q_to, q_from)
     linear = torch.broadcast_to(q_to - q_from, (*rotvec.shape[:-1], Q_DIM))
     return torch.cat([linear, rotvec], -1).index_select(-1, constant_like(_DIFFERENCE_INDEX, rotvec))
 
@@ -404,13 +409,13 @@ def product_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
     new_quat = quat_normalize(quat + 0.5 * quat_mul(root_quat(delta), quat))
     return with_root_quat(q + delta, new_quat)
 
+
 def geodesic_difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     """Difference (..., 67) in the q layout with the root rotation as a rotation vector: positions and joint
     angles subtract; the root-rotation x, y, z slots hold the world-frame rotation vector of
-    ``quat_to * quat_from^-1`` (:func:`difference`'s), the w slot 0. :func:`geodesic_update` inverts it."""
-    rotvec = quat_log(quat_normalize(quat_mul(root_quat(q_to), quat_conjugate(root_quat(q_from)))))
-    d = q_to - q_from
-    return with_root_quat(d, torch.cat([rotvec, torch.zeros_like(rotvec[..., :1])], -1))
+    ``quat_to * quat_from^-1`` (:func:`root_rotation_vector`), the w slot 0. :func:`geodesic_update` inverts it."""
+    rotvec = root_rotation_vector(q_to, q_from)
+    return with_root_quat(q_to - q_from, torch.cat([rotvec, torch.zeros_like(rotvec[..., :1])], -1))
 
 
 def geodesic_update(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
