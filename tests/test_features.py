@@ -58,3 +58,11 @@ def test_difference_sizes_are_log_magnitudes_without_w():
     assert torch.isclose(sizes[0, 66 + 10], torch.log(torch.tensor(0.041)))
     assert torch.isclose(sizes[0, 5], torch.log(torch.tensor(1e-3)))        # root quat z: 0; w (1.0) not read
     assert torch.equal(features.difference_sizes(-d, d), features.difference_sizes(d, -d))
+
+
+def test_gap_length_is_log_one_plus_the_frames_without_an_observation():
+    """Hand-worked: 0 frames -> 0, e - 1 frames -> 1; monotone in n."""
+    n = torch.tensor([[0.0], [float(torch.e) - 1.0], [7.0]])
+    g = features.gap_length(n)
+    assert g.shape == (3, features.GAP)
+    assert torch.allclose(g[:, 0], torch.tensor([0.0, 1.0, float(torch.log(torch.tensor(8.0)))]))

@@ -10,7 +10,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from osdbench.core import state
+from osdbench.core import features, state
 from osdbench.method.loop_rules import (AuthorsReset, GeodesicInnovation, LinearInnovation, OursReset,
                                        ProductInnovation)
 
@@ -155,3 +155,29 @@ def test_observation_matrices_train_or_stay_at_identity(learn):
         assert m.requires_grad is learn
         assert (m.grad is not None and bool(m.grad.abs().sum() > 0)) is learn
         assert torch.equal(m.detach(), torch.eye(state.Q_DIM))
+
+
+def test_the_gain_reads_how_long_the_loop_has_gone_without_an_observation():
+    """``model.gain_reads_gap``: the loop counts the frames it has predicted since its last observation (valid
+    1, 0, 0, 1 -> 0, 1, 2, 0) and the gain reads log(1 + n): the same frame's gain differs after a gap of two
+    frames from its value after none; without the option the gain input has no such column."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    torch.manual_seed(0)
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "model.gain_reads_gap=true"])).eval()
+    plain = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet"]))
+    assert system.filter.input[0].in_features == plain.filter.input[0].in_features + features.GAP
+    obs = _pose(batch=1).float()
+    seen = []
+    with torch.no_grad():
+        ls = system.init_loop(obs)
+        for valid in (0.0, 0.0, 1.0):
+            ls, _ = system.step(ls, obs, torch.tensor([valid]))
+            seen.append(float(ls.unobserved))
+        assert seen == [1.0, 2.0, 0.0]
+        after_gap = system.init_loop(obs)
+        after_gap.unobserved = torch.tensor([[2.0]])
+        k_gap = system.step(after_gap, obs)[1]["k_diag"]
+        k_none = system.step(system.init_loop(obs), obs)[1]["k_diag"]
+    assert not torch.allclose(k_gap, k_none)

@@ -113,6 +113,54 @@ def fusion_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, gains=(0.0, 0.01, 0.02
     return res
 
 
+def odometry_steps(obs: torch.Tensor, contacts: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
+    """The root steps (B, T-1, 3) of a body that moves by its observed legs: the observation's own root step
+    minus the contact-weighted step of its feet (the stance foot held still in the world; of a foot's points, the
+    one that moved least, the pivot a foot rolls over), so a drift of the observed root, which carries the feet
+    with it, cancels; in flight (no foot down) the observation's step. (The pivot is picked in the world frame:
+    right while the drift moves less in a frame than the foot's other points do.)
+    ``obs`` (B, T, 67) on the sequences' bones ``subject`` (B, 26) (None: the average proxy), ``contacts``
+    (B, T, 2) in [0, 1] (left foot first, as ``CONTACT_KEYPOINTS``): the weight of frame t-1 and t both."""
+    from osdbench.core import state
+    from osdbench.core.skeleton import CONTACT_KEYPOINTS
+    from osdbench.simulators.kinematics import ForwardKinematics
+
+    points = [k for foot in CONTACT_KEYPOINTS for k in foot]
+    fk = ForwardKinematics(learn_bone_lengths=False)
+    with torch.no_grad():
+        feet = fk(obs.double(), tuple(points), subject=subject).reshape(*obs.shape[:2], 2, -1, 3)
+    point_step = feet[:, 1:] - feet[:, :-1]                           # (B, T-1, 2, 3 points, 3)
+    pivot = point_step.norm(dim=-1).argmin(-1)[..., None, None].expand(*point_step.shape[:3], 1, 3)
+    foot_step = point_step.gather(3, pivot).squeeze(3)                # (B, T-1, 2, 3): the foot's pivot point
+    w = (contacts[:, 1:] * contacts[:, :-1]).double().clamp(0.0, 1.0)  # (B, T-1, 2) down at both frames
+    stance = (w[..., None] * foot_step).sum(2) / w.sum(2, keepdim=True).clamp_min(1e-6)
+    down = w.amax(2, keepdim=True)
+    root = state.root_position(obs).double()
+    return (root[:, 1:] - root[:, :-1]) - down * stance
+
+
+def odometry_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, contacts: torch.Tensor, subject: torch.Tensor | None,
+                     gains=(0.0, 0.05, 0.1, 0.2, 0.5), legs: torch.Tensor | None = None) -> dict:
+    """GRP (mm, frames 1..T-1) of x_t = K obs_t + (1 - K)(x_{t-1} + the odometry step of :func:`odometry_steps`),
+    from the observation's first frame, per constant gain K: what a loop whose prediction moves the root by the
+    observed legs, with the ground truth's contacts, could reach (the ceiling's true step replaced by the legs').
+    ``legs`` (B, T, 67): the states whose legs give the steps (default ``obs``; ``q_gt``: the odometry's own error
+    on top of the first frame's)."""
+    from osdbench.core import state
+
+    gt, z = state.root_position(q_gt).double(), state.root_position(obs).double()
+    step = odometry_steps(obs if legs is None else legs, contacts, subject)
+    res = {}
+    for k in gains:
+        x, errs = z[:, 0], []
+        for f in range(1, gt.shape[1]):
+            x = k * z[:, f] + (1 - k) * (x + step[:, f - 1])
+            errs.append((x - gt[:, f]).norm(dim=-1))
+        res[f"K={k:g}"] = float(torch.stack(errs, 1).mean() * 1000)
+    res["K=1 (observation)"] = float((z - gt)[:, 1:].norm(dim=-1).mean() * 1000)
+    return res
+
+
 def offset_decomposition(obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
     """How the observation's root error (B, T, 3 from ``obs``, ``q_gt`` (B, T, 67); frames 1..T-1, mm) splits
     within a window: GRP as it is; ``offset only`` the error were it the window's constant mean offset alone;
@@ -149,6 +197,19 @@ def write_ceiling(dm, dest: Path, cmd: str, lines: list[str]) -> None:
               "GRP (mm) of x_t = K obs_t + (1 - K)(x_{t-1} + the true root step), from the observation's first "
               "frame, per constant gain K (`fusion_ceiling`): what fusing this observation with a prediction "
               "that knows the true velocity can reach.", "", markdown_table(ceiling), ""]
+    odometry = pd.DataFrame([{"split": name, "windows": len(ds), "legs": legs, **{k: round(v, 1) for k, v in
+                              odometry_ceiling(ds.tensors["observation"], ds.tensors["q"], ds.tensors["contacts"],
+                                               ds.tensors.get("bone_log_scale"),
+                                               legs=ds.tensors["q"] if legs == "ground truth" else None).items()}}
+                             for name, ds in splits for legs in ("observation", "ground truth")])
+    lines += ["## A root moved by the observed legs", "",
+              "GRP (mm) of x_t = K obs_t + (1 - K)(x_{t-1} + the odometry step), from the observation's first frame "
+              "(`odometry_ceiling`): the stance foot, by the ground truth's contacts, held still in the world, so "
+              "the root moves by the observation's legs and a drift of its root cancels -- what planting the feet "
+              "(`dynamics.contacts.no_slip`) could give a loop that otherwise followed this observation. `legs: ground "
+              "truth`: the steps from the true legs instead (the first frame's error and the odometry's own: the "
+              "pivot is a point, not the sole, and the contact labels).", "",
+              markdown_table(odometry), ""]
     parts = per_split(offset_decomposition)
     lines += ["## What the observation's global error is made of", "",
               "The observation's root error (mm, frames 1..T-1) split within each window "

@@ -21,6 +21,8 @@ gain_input: authors           # authors: the gain network reads [state vector, (
                               # evolution, update] | compact: [q, qd, evolution, update, innovation, obs. diff]
 gain_reads_sizes: false       # true: the gain input also holds log |d| of its two observation differences (a noise
                               # level is a size; osdbench/core/features.py)
+gain_reads_gap: false         # true: the gain input also holds log(1 + n), n the frames predicted since the last
+                              # observation (a Kalman gain grows over a gap: the covariance does)
 innovation: product           # product: the authors' quaternion-product innovation and update (K = I turns the root
                               # 1/3 of the way) | linear: raw 67-vector | geodesic: rotation vector, K = I gives the obs.
 learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: held at I (a learned C undoes the training

@@ -22,7 +22,9 @@ Two forms of each, a config value (``model.state_input``, ``model.gain_input``):
 
 With ``model.gain_reads_sizes`` the gain input ends with the *sizes* of the two observation differences it reads,
 ``log(|d| + 1e-3)`` per value (66 each, w dropped; :func:`difference_sizes`): a noise level is a second moment,
-which the differences' signed values reach only through the GRU's own nonlinearity.
+which the differences' signed values reach only through the GRU's own nonlinearity. With ``model.gain_reads_gap``
+it ends with ``log(1 + n)``, n the frames the loop has predicted since its last observation (:func:`gap_length`):
+a classical Kalman filter's covariance grows over predict-only steps, so its gain after a gap is larger.
 
 Shapes: B sequences; all functions pure.
 """
@@ -40,6 +42,8 @@ N_CONTACTS = 2
 DIFFERENCES = 4 * state.Q_DIM
 #: length of the difference sizes (``model.gain_reads_sizes``) and their floor (m / rad)
 SIZES, SIZE_FLOOR = 2 * state.QD_DIM, 1e-3
+#: length of the gap length (``model.gain_reads_gap``)
+GAP = 1
 
 
 def state_vector_dim(form: str) -> int:
@@ -54,6 +58,11 @@ def gain_input_dim(form: str, state_dim: int) -> int:
     if form == "authors":  # (model.gain_input)
         return state_dim + DIFFERENCES
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
+
+
+def gap_length(unobserved: torch.Tensor) -> torch.Tensor:
+    """(B, 1) frames since the loop's last observation (0: the last frame was observed) -> (B, 1) ``log(1 + n)``."""
+    return torch.log1p(unobserved)
 
 
 def difference_sizes(obs_diff: torch.Tensor, innovation: torch.Tensor) -> torch.Tensor:

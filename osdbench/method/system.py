@@ -63,6 +63,7 @@ class LoopState:
     last_obs_diff: torch.Tensor | None = None    # observation - q of the last step (B, 67) (authors' gain input)
     last_innovation: torch.Tensor | None = None  # innovation of the last step (B, 67)
     subject: torch.Tensor | None = None          # the sequences' bone log scales (B, 26); None = average bones
+    unobserved: torch.Tensor | None = None       # (B, 1) frames predicted since the last observation (0: t observed)
 
 
 @dataclass
@@ -109,8 +110,10 @@ class OSDSystem(nn.Module):
         self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
         #: the gain also reads the sizes of its observation differences (features.difference_sizes)
         self.gain_reads_sizes = bool(model.get("gain_reads_sizes", False))  # absent from runs trained before it
+        #: the gain also reads how many frames the loop has predicted since its last observation
+        self.gain_reads_gap = bool(model.get("gain_reads_gap", False))  # absent from runs trained before it
         feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
-            features.SIZES if self.gain_reads_sizes else 0)
+            features.SIZES if self.gain_reads_sizes else 0) + (features.GAP if self.gain_reads_gap else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
                     "embedding_dim": int(model["hidden"]), "gru_size": int(model["gru_size"]),
                     "reads_mass_matrix": self.gain_reads_mass}
@@ -219,7 +222,7 @@ class OSDSystem(nn.Module):
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
         return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0, subject), gs, t0, q0.clone(),
                          contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
-                         last_innovation=zeros.clone(), subject=subject)
+                         last_innovation=zeros.clone(), subject=subject, unobserved=q0.new_zeros(q0.shape[0], 1))
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -343,6 +346,8 @@ class OSDSystem(nn.Module):
         if self.gain_reads_sizes:  # of the differences the form reads: the last frame's (authors) or this one's
             read = (ls.last_obs_diff, ls.last_innovation) if self.gain_input == "authors" else (d.obs, d.innovation)
             gain_in = torch.cat([gain_in, features.difference_sizes(*read)], -1)
+        if self.gain_reads_gap:
+            gain_in = torch.cat([gain_in, features.gap_length(ls.unobserved)], -1)
         return self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
                                 mass_matrix=f.priors[0] if self.gain_reads_mass else None)
 
@@ -375,9 +380,10 @@ class OSDSystem(nn.Module):
 
     @staticmethod
     def _next_state(ls, f: Frame, q_next, qd_new, obs_lp, rho, gain_state, obs_diff, innovation) -> LoopState:
+        unobserved = torch.where(f.observed, 0.0, ls.unobserved + 1.0)
         return LoopState(q=q_next, qd=qd_new, q_prev=ls.q, q_prior=f.q_pred, feet=f.feet, gain_state=gain_state,
                          t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innovation,
-                         subject=ls.subject)
+                         subject=ls.subject, unobserved=unobserved)
 
     @staticmethod
     def _outputs(f: Frame, q_next, qdd, net, k_diag) -> dict:

@@ -1,0 +1,67 @@
+"""The diagnosis tools' own arithmetic (tools/root_diagnosis.py's leg odometry, tools/dropout_gaps.py's gap
+ages), against hand-built cases: their figures back claims in docs/results.md."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from osdbench.core import state
+from osdbench.simulators.kinematics import ForwardKinematics
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from dropout_gaps import by_age, observation_age  # noqa: E402
+from root_diagnosis import odometry_steps  # noqa: E402
+
+LEFT_HEEL = 3  # CONTACT_KEYPOINTS[0][0]: a point of the left foot
+
+
+def _walk_over_the_left_foot(t: int = 12) -> torch.Tensor:
+    """(1, T, 67): the legs and the root's yaw move, and the root moves so that the left foot's point 3 stays
+    where it is in the world (the foot planted, the body travelling over it)."""
+    q = state.identity_q(1, t, dtype=torch.float64)
+    phase = torch.arange(t, dtype=torch.float64)[:, None]
+    q[0, :, state.JOINT_ANGLES] = 0.25 * torch.sin(0.3 * phase + torch.arange(60, dtype=torch.float64)[None] / 7)
+    yaw = 0.05 * phase[:, 0]
+    quat = torch.stack([torch.zeros(t), torch.zeros(t), torch.sin(yaw / 2), torch.cos(yaw / 2)], -1).double()
+    q = state.with_root_quat(q, quat[None])
+    foot_rel = ForwardKinematics(learn_bone_lengths=False)(q, (LEFT_HEEL,))[:, :, 0]  # root at the origin
+    q[..., state.ROOT_POS] = foot_rel[:, :1] - foot_rel + torch.tensor([0.0, 0.0, 0.9], dtype=torch.float64)
+    return q
+
+
+def test_odometry_moves_the_root_by_the_planted_foot_and_cancels_a_drift_of_the_observed_root():
+    truth = _walk_over_the_left_foot()
+    t = truth.shape[1]
+    drift = torch.zeros_like(truth)
+    drift[..., 0] = 0.003 * torch.arange(t, dtype=torch.float64)  # the observed root drifts 3 mm a frame, feet too
+    observed = truth + drift
+    left_down = torch.tensor([1.0, 0.0]).expand(1, t, 2)
+    steps = odometry_steps(observed, left_down, None)
+    true_steps = state.root_position(truth)[:, 1:] - state.root_position(truth)[:, :-1]
+    assert true_steps.norm(dim=-1).min() > 5e-3  # the body does travel
+    assert torch.allclose(steps, true_steps, atol=1e-9)
+    # the wrong foot down: the root follows neither the truth nor the observation
+    right_down = torch.tensor([0.0, 1.0]).expand(1, t, 2)
+    assert not torch.allclose(odometry_steps(observed, right_down, None), true_steps, atol=1e-3)
+    # in flight the observation's own step, drift included
+    flight = odometry_steps(observed, torch.zeros(1, t, 2), None)
+    assert torch.allclose(flight, state.root_position(observed)[:, 1:] - state.root_position(observed)[:, :-1])
+
+
+def test_observation_age_counts_the_frames_since_the_last_observation():
+    valid = np.array([[1, 0, 0, 1, 0], [1, 1, 0, 0, 0]])
+    assert observation_age(valid).tolist() == [[0, 1, 2, 0, 1], [0, 0, 1, 2, 3]]
+
+
+def test_by_age_pools_frames_at_and_above_the_last_age_and_skips_frame_zero():
+    err = np.array([[100.0, 1.0, 2.0, 3.0, 4.0]])
+    held = np.array([[100.0, 10.0, 20.0, 30.0, 40.0]])
+    age = np.array([[0, 0, 1, 2, 3]])
+    row = by_age(err, held, age, max_age=2)
+    assert row["MPJPE"] == 2.5 and row["held"] == 25.0   # frame 0 scores nothing
+    assert row["age 0"] == 1.0 and row["age 1"] == 2.0 and row["age 2+"] == 3.5 and row["held 2+"] == 35.0
+    assert row["frames 2+"] == 2

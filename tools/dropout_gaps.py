@@ -1,0 +1,112 @@
+"""Where a row loses frames with observations missing: MPJPE by frames since the last observation.
+
+``python tools/dropout_gaps.py 'runs/dropout-default/OSDCap_50/seed*' ... --out reports/dropout_gaps`` rolls each trained run over its own
+evaluation windows (its config's data, split and ``observation.dropout_rate``) and splits the benchmark's
+MPJPE (root-aligned, frames 1..T-1) by the age of the frame's observation: 0 where the frame is observed, n
+where the last observation is n frames old (the gap's n-th missing frame; ``--max-age`` and above pooled),
+beside the held observation's at the same frames (what the TRACE (held) row outputs there). A row that
+carries a gap by its prediction loses less than the held observation as the age grows; one that falls apart
+loses more; one that rejoins the observation slowly after a gap loses at age 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from learning_curve import _cpu  # noqa: E402
+
+
+def observation_age(valid: np.ndarray) -> np.ndarray:
+    """(B, T) 1 = observed -> (B, T) frames since the last observation (0 where observed; frame 0 is observed)."""
+    age = np.zeros(valid.shape, dtype=np.int64)
+    for t in range(1, valid.shape[1]):
+        age[:, t] = np.where(valid[:, t] > 0.5, 0, age[:, t - 1] + 1)
+    return age
+
+
+def per_frame_mpjpe(system, tens: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(row's, held observation's) root-aligned MPJPE per frame (B, T) in mm, on the windows ``tens``."""
+    from osdbench.core.metrics import joint_errors
+
+    subject = tens.get("bone_log_scale")
+    system.eval()
+    with torch.no_grad():
+        out = system.rollout(tens["observation"], tens.get("valid"), subject)
+        pred = out["keypoints"].float() if "keypoints" in out else system.keypoints(out["q"].float(), subject)
+        held = system.keypoints(tens["observation"].float(), subject)
+    mm = lambda p: (joint_errors(p, tens["keypoints"]).mean(-1) * 1000).numpy()  # noqa: E731
+    return mm(pred), mm(held)
+
+
+def by_age(err: np.ndarray, held: np.ndarray, age: np.ndarray, max_age: int) -> dict:
+    """Mean of the row's and the held observation's per-frame errors over frames 1..T-1 at each age."""
+    err, held, age = err[:, 1:], held[:, 1:], np.minimum(age[:, 1:], max_age)
+    row = {"MPJPE": float(err.mean()), "held": float(held.mean())}
+    for a in range(max_age + 1):
+        m = age == a
+        label = f"{a}+" if a == max_age else str(a)
+        row[f"age {label}"] = float(err[m].mean()) if m.any() else float("nan")
+        row[f"held {label}"] = float(held[m].mean()) if m.any() else float("nan")
+        row[f"frames {label}"] = int(m.sum())
+    return row
+
+
+def main() -> int:
+    from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.outputs import markdown_table
+    from osdbench.training.runner import load_system, run_config
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; a quoted glob ('.../seed*') is expanded")
+    ap.add_argument("--max-age", type=int, default=8)
+    ap.add_argument("--out", default="reports/dropout_gaps")
+    a = ap.parse_args()
+    torch.set_num_threads(2)
+    rows = []
+    for d in [m for r in a.runs for m in (sorted(glob.glob(r)) if any(ch in r for ch in "*?[") else [r])]:
+        cfg = run_config(d)
+        dm = MotionDataModule(cfg)
+        dm.setup()
+        tens = dm.test_set.tensors
+        valid = tens["valid"].numpy() if "valid" in tens else np.ones(tens["observation"].shape[:2])
+        err, held = per_frame_mpjpe(load_system(d), tens)
+        rows.append({"run": d, "dropout": float(cfg.observation.dropout_rate),
+                     **by_age(err, held, observation_age(valid), a.max_age)})
+        print({k: round(v, 1) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
+    df = pd.DataFrame(rows)
+    dest = Path(a.out)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    df.round(2).to_csv(dest.with_suffix(".csv"), index=False)
+    df["row"] = [Path(d).parent.name for d in df["run"]]  # a sweep's row folder; its seeds averaged
+    numeric = [c for c in df.columns if c not in ("run", "row")]
+    per_row = df.groupby("row", sort=False)[numeric].mean()
+    per_row["seeds"] = df.groupby("row", sort=False).size()
+    show = pd.DataFrame({"row": per_row.index, "seeds": per_row["seeds"].to_numpy(),
+                         "missing": [f"{100 * r:.0f} %" for r in per_row["dropout"]],
+                         "MPJPE": per_row["MPJPE"].round(1).to_numpy(), "held": per_row["held"].round(1).to_numpy()})
+    for c in [c for c in df.columns if c.startswith("age ")]:
+        label = c[4:]
+        show[f"{label}: row / held"] = ["–" if np.isnan(r[c]) else f"{r[c]:.1f} / {r['held ' + label]:.1f}"
+                                        for _, r in per_row.iterrows()]
+    frames = per_row.loc[per_row["dropout"].idxmax(), [c for c in df.columns if c.startswith("frames ")]].astype(int)
+    cmd = "python tools/dropout_gaps.py " + " ".join(sys.argv[1:])
+    lines = ["# MPJPE by frames since the last observation (measured)", "",
+             f"`{cmd}`; {_cpu()}. mm, root-aligned, frames 1..T-1 of each run's evaluation windows, the mean over "
+             "each row's seeds (per run: the .csv); age 0: an observed frame, n: the n-th frame of a gap; `held`: "
+             "the held observation at the same frames (the TRACE (held) row there).", "",
+             markdown_table(show), "",
+             f"Frames per age ({per_row['dropout'].idxmax()}): " + ", ".join(f"{k[7:]}: {v}" for k, v in frames.items()) + ".", ""]
+    dest.with_suffix(".md").write_text("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
