@@ -1,7 +1,7 @@
 """Where a row loses frames with observations missing: MPJPE by frames since the last observation.
 
-``python tools/dropout_gaps.py 'runs/dropout-default/OSDCap_50/seed*' ... --out reports/dropout_gaps`` rolls each trained run over its own
-evaluation windows (its config's data, split and ``observation.dropout_rate``) and splits the benchmark's
+``python tools/dropout_gaps.py 'runs/dropout-default/OSDCap_50/seed*' ... --out reports/dropout_gaps`` rolls
+each trained run over its own evaluation windows (its config's data, split and ``observation.dropout_rate``) and splits the benchmark's
 MPJPE (root-aligned, frames 1..T-1) by the age of the frame's observation: 0 where the frame is observed, n
 where the last observation is n frames old (the gap's n-th missing frame; ``--max-age`` and above pooled),
 beside the held observation's at the same frames (what the TRACE (held) row outputs there). A row that
@@ -103,7 +103,8 @@ def main() -> int:
              "each row's seeds (per run: the .csv); age 0: an observed frame, n: the n-th frame of a gap; `held`: "
              "the held observation at the same frames (the TRACE (held) row there).", "",
              markdown_table(show), "",
-             f"Frames per age ({per_row['dropout'].idxmax()}): " + ", ".join(f"{k[7:]}: {v}" for k, v in frames.items()) + ".", ""]
+             f"Frames per age ({per_row['dropout'].idxmax()}): "
+             + ", ".join(f"{k[7:]}: {v}" for k, v in frames.items()) + ".", ""]
     dest.with_suffix(".md").write_text("\n".join(lines))
     return 0
 
