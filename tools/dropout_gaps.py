@@ -1,12 +1,12 @@
 """Where a row loses frames with observations missing: MPJPE by frames since the last observation.
 
 ``python tools/dropout_gaps.py 'runs/dropout-default/OSDCap_50/seed*' ... --out reports/dropout_gaps`` rolls
-each trained run over its own evaluation windows (its config's data, split and ``observation.dropout_rate``) and splits the benchmark's
-MPJPE (root-aligned, frames 1..T-1) by the age of the frame's observation: 0 where the frame is observed, n
-where the last observation is n frames old (the gap's n-th missing frame; ``--max-age`` and above pooled),
-beside the held observation's at the same frames (what the TRACE (held) row outputs there). A row that
-carries a gap by its prediction loses less than the held observation as the age grows; one that falls apart
-loses more; one that rejoins the observation slowly after a gap loses at age 0.
+each trained run over its own evaluation windows (its config's data, split and ``observation.dropout_rate``)
+and splits the benchmark's MPJPE (root-aligned, frames 1..T-1) by the age of the frame's observation: 0 where
+the frame is observed, n where the last observation is n frames old (the gap's n-th missing frame;
+``--max-age`` and above pooled), beside the held observation's at the same frames (what the TRACE (held) row
+outputs there). A row that carries a gap by its prediction loses less than the held observation as the age
+grows; one that falls apart loses more; one that rejoins the observation slowly after a gap loses at age 0.
 """
 
 from __future__ import annotations
