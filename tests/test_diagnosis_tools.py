@@ -65,3 +65,10 @@ def test_by_age_pools_frames_at_and_above_the_last_age_and_skips_frame_zero():
     assert row["MPJPE"] == 2.5 and row["held"] == 25.0   # frame 0 scores nothing
     assert row["age 0"] == 1.0 and row["age 1"] == 2.0 and row["age 2+"] == 3.5 and row["held 2+"] == 35.0
     assert row["frames 2+"] == 2
+
+
+def test_frames_since_gap_counts_the_observed_frames_after_a_gap_only():
+    from dropout_gaps import frames_since_gap
+
+    valid = np.array([[1, 1, 0, 0, 1, 1, 1, 0, 1]])
+    assert frames_since_gap(valid).tolist() == [[0, 0, 0, 0, 1, 2, 3, 0, 1]]

@@ -46,6 +46,29 @@ def per_frame_mpjpe(system, tens: dict) -> tuple[np.ndarray, np.ndarray]:
     return mm(pred), mm(held)
 
 
+def frames_since_gap(valid: np.ndarray) -> np.ndarray:
+    """(B, T) 1 = observed -> (B, T): at an observed frame that follows a gap, its count since the gap ended (1:
+    the first observed frame after it); 0 at missing frames and at observed frames no gap has preceded."""
+    since = np.zeros(valid.shape, dtype=np.int64)
+    for t in range(1, valid.shape[1]):
+        observed, was_missing = valid[:, t] > 0.5, valid[:, t - 1] <= 0.5
+        counting = np.where(since[:, t - 1] > 0, since[:, t - 1] + 1, 0)
+        since[:, t] = np.where(observed, np.where(was_missing, 1, counting), 0)
+    return since
+
+
+def by_recovery(err: np.ndarray, held: np.ndarray, since: np.ndarray, max_since: int) -> dict:
+    """Mean of the row's and the held observation's per-frame errors over the observed frames k = 1 ..
+    ``max_since`` after a gap (frames 1..T-1): how fast the row rejoins the observation."""
+    err, held, since = err[:, 1:], held[:, 1:], since[:, 1:]
+    row = {}
+    for k in range(1, max_since + 1):
+        m = since == k
+        row[f"after {k}"] = float(err[m].mean()) if m.any() else float("nan")
+        row[f"held after {k}"] = float(held[m].mean()) if m.any() else float("nan")
+    return row
+
+
 def by_age(err: np.ndarray, held: np.ndarray, age: np.ndarray, max_age: int) -> dict:
     """Mean of the row's and the held observation's per-frame errors over frames 1..T-1 at each age."""
     err, held, age = err[:, 1:], held[:, 1:], np.minimum(age[:, 1:], max_age)
@@ -60,6 +83,8 @@ def by_age(err: np.ndarray, held: np.ndarray, age: np.ndarray, max_age: int) -> 
 
 
 def main() -> int:
+    from omegaconf import OmegaConf
+
     from osdbench.data.datamodule import MotionDataModule
     from osdbench.plumbing.outputs import markdown_table
     from osdbench.training.runner import load_system, run_config
@@ -67,19 +92,27 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; a quoted glob ('.../seed*') is expanded")
     ap.add_argument("--max-age", type=int, default=8)
+    ap.add_argument("--max-since", type=int, default=6, help="observed frames after a gap shown")
+    ap.add_argument("--data", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="overrides of the runs' observation or dataset for the evaluation only (e.g. "
+                    "observation.dropout_rate=0.5: a row trained without gaps, scored with them)")
     ap.add_argument("--out", default="reports/dropout_gaps")
     a = ap.parse_args()
     torch.set_num_threads(2)
     rows = []
     for d in [m for r in a.runs for m in (sorted(glob.glob(r)) if any(ch in r for ch in "*?[") else [r])]:
         cfg = run_config(d)
+        if a.data:
+            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(a.data))
         dm = MotionDataModule(cfg)
         dm.setup()
         tens = dm.test_set.tensors
         valid = tens["valid"].numpy() if "valid" in tens else np.ones(tens["observation"].shape[:2])
         err, held = per_frame_mpjpe(load_system(d), tens)
         rows.append({"run": d, "dropout": float(cfg.observation.dropout_rate),
-                     **by_age(err, held, observation_age(valid), a.max_age)})
+                     "trained at": float(run_config(d).observation.dropout_rate),
+                     **by_age(err, held, observation_age(valid), a.max_age),
+                     **by_recovery(err, held, frames_since_gap(valid), a.max_since)})
         print({k: round(v, 1) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
     df = pd.DataFrame(rows)
     dest = Path(a.out)
@@ -91,11 +124,15 @@ def main() -> int:
     per_row["seeds"] = df.groupby("row", sort=False).size()
     show = pd.DataFrame({"row": per_row.index, "seeds": per_row["seeds"].to_numpy(),
                          "missing": [f"{100 * r:.0f} %" for r in per_row["dropout"]],
+                         "trained at": [f"{100 * r:.0f} %" for r in per_row["trained at"]],
                          "MPJPE": per_row["MPJPE"].round(1).to_numpy(), "held": per_row["held"].round(1).to_numpy()})
     for c in [c for c in df.columns if c.startswith("age ")]:
         label = c[4:]
         show[f"{label}: row / held"] = ["–" if np.isnan(r[c]) else f"{r[c]:.1f} / {r['held ' + label]:.1f}"
                                         for _, r in per_row.iterrows()]
+    after = pd.DataFrame({"row": per_row.index})
+    for c in [c for c in df.columns if c.startswith("after ")]:
+        after[c[6:]] = ["–" if np.isnan(r[c]) else f"{r[c]:.1f} / {r['held ' + c]:.1f}" for _, r in per_row.iterrows()]
     frames = per_row.loc[per_row["dropout"].idxmax(), [c for c in df.columns if c.startswith("frames ")]].astype(int)
     cmd = "python tools/dropout_gaps.py " + " ".join(sys.argv[1:])
     lines = ["# MPJPE by frames since the last observation (measured)", "",
@@ -104,7 +141,10 @@ def main() -> int:
              "the held observation at the same frames (the TRACE (held) row there).", "",
              markdown_table(show), "",
              f"Frames per age ({per_row['dropout'].idxmax()}): "
-             + ", ".join(f"{k[7:]}: {v}" for k, v in frames.items()) + ".", ""]
+             + ", ".join(f"{k[7:]}: {v}" for k, v in frames.items()) + ".", "",
+             "## Rejoining the observation: the observed frames after a gap", "",
+             "Row / held MPJPE at the k-th observed frame after a gap (k = 1: the first).", "",
+             markdown_table(after), ""]
     dest.with_suffix(".md").write_text("\n".join(lines))
     return 0
 
