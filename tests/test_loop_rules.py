@@ -181,3 +181,30 @@ def test_the_gain_reads_how_long_the_loop_has_gone_without_an_observation():
         k_gap = system.step(after_gap, obs)[1]["k_diag"]
         k_none = system.step(system.init_loop(obs), obs)[1]["k_diag"]
     assert not torch.allclose(k_gap, k_none)
+
+
+@pytest.mark.parametrize("rule", ["continue", "restart"])
+def test_after_a_gap_the_loop_restarts_from_the_observation_or_goes_on(rule):
+    """``model.after_gap``: a sequence observed again after a missing frame starts again from that observation,
+    exactly as a new sequence would (its classical-KF gain schedule from its first step too), with ``restart``;
+    with ``continue`` it goes on from its prediction. A sequence that missed nothing goes on under both."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    cfg = compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1", f"model.after_gap={rule}"])
+    system = OSDSystem.from_config(cfg).eval()
+    obs = _pose(batch=2).float()
+    moved = obs.clone()
+    moved[:, state.ROOT_POS] += torch.tensor([0.3, -0.2, 0.05])
+    moved[:, state.JOINT_ANGLES] += 0.2
+    with torch.no_grad():
+        ls = system.init_loop(obs)
+        ls, _ = system.step(ls, obs, torch.tensor([1.0, 1.0]))
+        ls, _ = system.step(ls, obs, torch.tensor([0.0, 1.0]))         # sequence 0 misses a frame
+        _, out = system.step(ls, moved, torch.tensor([1.0, 1.0]))      # and is observed again
+        _, fresh = system.step(system.init_loop(moved), moved, torch.tensor([1.0, 1.0]))
+    restarted = torch.allclose(out["q"][0], fresh["q"][0], atol=1e-6) and torch.equal(out["k_diag"][0],
+                                                                                     fresh["k_diag"][0])
+    assert restarted is (rule == "restart")
+    assert not torch.allclose(out["q"][1], fresh["q"][1], atol=1e-4)
+    assert not torch.equal(out["k_diag"][1], fresh["k_diag"][1])   # its schedule is at its third step

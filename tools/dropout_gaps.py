@@ -86,6 +86,7 @@ def main() -> int:
     from omegaconf import OmegaConf
 
     from osdbench.data.datamodule import MotionDataModule
+    from osdbench.method.loop_rules import AFTER_GAP_RULES
     from osdbench.plumbing.outputs import markdown_table
     from osdbench.training.runner import load_system, run_config
 
@@ -93,6 +94,8 @@ def main() -> int:
     ap.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; a quoted glob ('.../seed*') is expanded")
     ap.add_argument("--max-age", type=int, default=8)
     ap.add_argument("--max-since", type=int, default=6, help="observed frames after a gap shown")
+    ap.add_argument("--after-gap", default=None, choices=("continue", "restart"),
+                    help="score with this model.after_gap rule in place of the run's (its weights as trained)")
     ap.add_argument("--data", nargs="*", default=[], metavar="KEY=VALUE",
                     help="overrides of the runs' observation or dataset for the evaluation only (e.g. "
                     "observation.dropout_rate=0.5: a row trained without gaps, scored with them)")
@@ -108,9 +111,13 @@ def main() -> int:
         dm.setup()
         tens = dm.test_set.tensors
         valid = tens["valid"].numpy() if "valid" in tens else np.ones(tens["observation"].shape[:2])
-        err, held = per_frame_mpjpe(load_system(d), tens)
+        system = load_system(d)
+        if a.after_gap:
+            system.after_gap = AFTER_GAP_RULES[a.after_gap]()
+        err, held = per_frame_mpjpe(system, tens)
         rows.append({"run": d, "dropout": float(cfg.observation.dropout_rate),
                      "trained at": float(run_config(d).observation.dropout_rate),
+                     "gap rule": system.after_gap.name,
                      **by_age(err, held, observation_age(valid), a.max_age),
                      **by_recovery(err, held, frames_since_gap(valid), a.max_since)})
         print({k: round(v, 1) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
@@ -119,12 +126,13 @@ def main() -> int:
     dest.parent.mkdir(parents=True, exist_ok=True)
     df.round(2).to_csv(dest.with_suffix(".csv"), index=False)
     df["row"] = [Path(d).parent.name for d in df["run"]]  # a sweep's row folder; its seeds averaged
-    numeric = [c for c in df.columns if c not in ("run", "row")]
+    numeric = [c for c in df.columns if c not in ("run", "row", "gap rule")]
     per_row = df.groupby("row", sort=False)[numeric].mean()
     per_row["seeds"] = df.groupby("row", sort=False).size()
     show = pd.DataFrame({"row": per_row.index, "seeds": per_row["seeds"].to_numpy(),
                          "missing": [f"{100 * r:.0f} %" for r in per_row["dropout"]],
                          "trained at": [f"{100 * r:.0f} %" for r in per_row["trained at"]],
+                         "after a gap": df.groupby("row", sort=False)["gap rule"].first().to_numpy(),
                          "MPJPE": per_row["MPJPE"].round(1).to_numpy(), "held": per_row["held"].round(1).to_numpy()})
     for c in [c for c in df.columns if c.startswith("age ")]:
         label = c[4:]

@@ -27,6 +27,8 @@ innovation: product           # product: the authors' quaternion-product innovat
                               # 1/3 of the way) | linear: raw 67-vector | geodesic: rotation vector, K = I gives the obs.
 learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: held at I (a learned C undoes the training
                               # estimator's systematic error, in inputs that may not have it)
+after_gap: continue           # observations back after missing frames: continue from the state predicted through the
+                              # gap | restart: the loop starts again from the observation (as at a sequence's start)
 reset:                        # root-rotation failures of the observation
   rule: authors               # authors: |yaw of the root innovation vs q_t| > threshold -> the observation's
                               # rotation and joints replaced by the prediction, qd zeroed | ours: rotation angle

@@ -93,9 +93,9 @@ class ClassicalKF(Filter):
         self.register_buffer("eye", torch.eye(state.Q_DIM, dtype=torch.float64), persistent=False)
 
     def gain(self, features, embedding, s, t, mass_matrix=None):
-        """K (B, 67, 67) = k_t I for loop step t (int or 0-dim tensor; fusing observation t+1)."""
+        """K (B, 67, 67) = k_t I for loop step t (int, or a (B,) tensor: each sequence's; fusing observation t+1)."""
         t = torch.as_tensor(t, device=self.schedule.device).clamp(max=self.schedule.shape[0] - 1)
-        k = (self.schedule[t] * self.eye).to(features.dtype)
+        k = (self.schedule[t].reshape(-1, 1, 1) * self.eye).to(features.dtype)
         return k.expand(features.shape[0], -1, -1), s
 
 

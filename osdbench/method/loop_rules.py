@@ -1,7 +1,8 @@
 """The closed loop's variants, each a small object chosen at construction from ``configs/model/osdnet.yaml``:
-how a root-rotation failure of the observation is reset (``model.reset``) and how the innovation is formed
+how a root-rotation failure of the observation is reset (``model.reset``), how the innovation is formed
 and applied (``model.innovation``, paper eq. 3: the authors' quaternion product, the raw vector, or the
-rotation group's geodesic form).
+rotation group's geodesic form), and what the loop does when observations return after a gap
+(``model.after_gap``).
 """
 
 from __future__ import annotations
@@ -98,3 +99,31 @@ class GeodesicInnovation:
 
 
 INNOVATIONS = {"product": ProductInnovation, "linear": LinearInnovation, "geodesic": GeodesicInnovation}
+
+
+class ContinueAfterGap:
+    """``after_gap: continue``: when an observation arrives after missing frames the loop goes on from the state
+    it predicted through the gap (the authors' loop has no gaps)."""
+
+    name = "continue"
+
+    def __call__(self, ls, obs, valid, start):
+        return ls
+
+
+class RestartAfterGap:
+    """``after_gap: restart``: where an observation arrives after one or more missing frames, the loop starts
+    again from it as from a sequence's first frame (``start(obs)``: the observation at rest, the gain's state,
+    step count and low-pass as new); elsewhere it goes on. A state predicted through a gap is worth less than
+    the observation: a Kalman filter's covariance grows over predict-only steps, its gain towards I."""
+
+    name = "restart"
+
+    def __call__(self, ls, obs, valid, start):
+        """ls: the loop state before frame t+1, obs (B, 67) its (pre-filtered) observation, valid (B,) 1 where
+        it exists; start: obs -> the loop state a sequence starting at obs begins with."""
+        back = (valid > 0.5)[:, None] & (ls.unobserved > 0)  # (B, 1): observed again after a gap
+        return ls.where(back, start(obs))
+
+
+AFTER_GAP_RULES = {"continue": ContinueAfterGap, "restart": RestartAfterGap}

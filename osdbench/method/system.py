@@ -21,7 +21,7 @@ two network-input forms of ``osdbench/core/features.py``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import torch
@@ -33,7 +33,7 @@ import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import features, state
 from osdbench.core.skeleton import CONTACT_KEYPOINTS
-from osdbench.method.loop_rules import INNOVATIONS, RESET_RULES
+from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
 from osdbench.simulators.contacts import foot_jacobians, stance_slip_velocity
@@ -57,13 +57,24 @@ class LoopState:
     q_prior: torch.Tensor    # q_{t|t-1}
     feet: torch.Tensor       # foot points of q_{t|t} (B, 6, 3)
     gain_state: Any = None
-    t: torch.Tensor | int = 0  # loop step, a 0-dim long tensor (a tensor so torch.compile does not specialise on it)
+    t: torch.Tensor | int = 0  # loop step of each sequence, a (B,) long tensor (a tensor so torch.compile does not
+                               # specialise on it; per sequence: ``model.after_gap: restart`` restarts some)
     obs_lp: torch.Tensor | None = None  # the complementary low-passed observation of frame t (B, 67)
     contacts: torch.Tensor | None = None         # contact probabilities of the last step (B, 2)
     last_obs_diff: torch.Tensor | None = None    # observation - q of the last step (B, 67) (authors' gain input)
     last_innovation: torch.Tensor | None = None  # innovation of the last step (B, 67)
     subject: torch.Tensor | None = None          # the sequences' bone log scales (B, 26); None = average bones
     unobserved: torch.Tensor | None = None       # (B, 1) frames predicted since the last observation (0: t observed)
+
+    def where(self, mask: torch.Tensor, other: LoopState) -> LoopState:
+        """This state with ``other``'s (the same batch) in the sequences where ``mask`` (B, 1) is true; the
+        sequences' bones are kept."""
+        def pick(a, b):
+            if a is None or not torch.is_tensor(a):
+                return a
+            return torch.where(mask.reshape(-1, *([1] * (a.dim() - 1))), b, a)
+        return LoopState(**{f.name: getattr(self, f.name) if f.name == "subject" else
+                            pick(getattr(self, f.name), getattr(other, f.name)) for f in fields(self)})
 
 
 @dataclass
@@ -105,6 +116,7 @@ class OSDSystem(nn.Module):
         self.gain_input = model["gain_input"]
         self.innovation = INNOVATIONS[model["innovation"]]()
         self.reset_rule = RESET_RULES[model["reset"]["rule"]](model["reset"]["threshold"])
+        self.after_gap = AFTER_GAP_RULES[model.get("after_gap", "continue")]()  # absent from runs trained before it
         state_dim = features.state_vector_dim(self.state_input)
         #: the GRU reads the mass matrix with the authors' gain input when the trunk does
         self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
@@ -217,7 +229,7 @@ class OSDSystem(nn.Module):
         q0 = state.normalize_root_quat(obs0)
         qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
-        t0 = torch.zeros((), dtype=torch.long, device=q0.device)
+        t0 = torch.zeros(q0.shape[0], dtype=torch.long, device=q0.device)
         zeros = q0.new_zeros(q0.shape[0], state.Q_DIM)
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
         return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0, subject), gs, t0, q0.clone(),
@@ -238,6 +250,7 @@ class OSDSystem(nn.Module):
             return new, {"q": new.q}
         if valid_next is None:
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
+        ls = self.after_gap(ls, obs_next, valid_next, lambda obs: self.init_loop(obs, ls.subject))
         if self.compiled and not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
             symmetric_fold.refresh(self)
         # (Pinocchio stays inside the compiled function, as graph breaks: passing its outputs in as graph
