@@ -123,6 +123,8 @@ class RestartAfterGap:
         """ls: the loop state before frame t+1, obs (B, 67) its (pre-filtered) observation, valid (B,) 1 where
         it exists; start: obs -> the loop state a sequence starting at obs begins with."""
         back = (valid > 0.5)[:, None] & (ls.unobserved > 0)  # (B, 1): observed again after a gap
+        if not bool(back.any()):  # (outside the compiled step: the loop syncs with the host every frame anyway)
+            return ls
         return ls.where(back, start(obs))
 
 
