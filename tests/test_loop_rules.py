@@ -11,8 +11,8 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from osdbench.core import features, state
-from osdbench.method.loop_rules import (AuthorsReset, GeodesicInnovation, LinearInnovation, OursReset,
-                                       ProductInnovation)
+from osdbench.method.loop_rules import (AuthorsReset, ContinueAfterGap, GeodesicInnovation, LinearInnovation,
+                                       OursReset, ProductInnovation)
 
 
 def _pose(pos=(0.0, 0.0, 0.9), yaw=0.0, angles=0.0, batch=1) -> torch.Tensor:
@@ -208,3 +208,30 @@ def test_after_a_gap_the_loop_restarts_from_the_observation_or_goes_on(rule):
     assert restarted is (rule == "restart")
     assert not torch.allclose(out["q"][1], fresh["q"][1], atol=1e-4)
     assert not torch.equal(out["k_diag"][1], fresh["k_diag"][1])   # its schedule is at its third step
+
+
+def test_online_tracking_with_restarts_after_gaps_equals_the_offline_rollout(smoke_windows):
+    """``model.after_gap=restart`` frame by frame: missing frames (NaN) given to ``OnlineTracker`` give the
+    same poses as the offline rollout of the held observation with its validity mask."""
+    from osdbench.data.schema import held_source
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
+    from osdbench.plumbing.config import compose
+
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_mass_scaled",
+                                            "model.after_gap=restart"])).eval()
+    frames = smoke_windows[0, :20].clone()
+    valid = torch.ones(20)
+    valid[[5, 6, 12]] = 0.0
+    given = frames.clone()
+    given[valid == 0] = float("nan")
+    tracker = OnlineTracker(system)
+    online = torch.stack([tracker.step(f) for f in given])
+    with torch.no_grad():
+        offline = system.rollout(frames[held_source(valid.numpy())][None], valid[None])["q"][0]
+    assert torch.allclose(online, offline, atol=1e-5)
+    # and the restart happened: the loop that goes on gives other poses after the first gap
+    system.after_gap = ContinueAfterGap()
+    with torch.no_grad():
+        going_on = system.rollout(frames[held_source(valid.numpy())][None], valid[None])["q"][0]
+    assert torch.allclose(going_on[:7], offline[:7]) and not torch.allclose(going_on[7:], offline[7:], atol=1e-4)

@@ -12,7 +12,9 @@ from osdbench.jobs.bench.timing import median_time, linear_flops_and_bytes, with
 from osdbench.jobs.bench.online import bench_system, rest_observation
 
 
-def training_batch(module, b, window, device):
+def training_batch(module, b, window, device, missing: float = 0.0):
+    """A synthetic training batch of ``b`` windows; ``missing`` > 0: that share of frames unobserved, in the
+    data's bursts (``valid``; the observation held there)."""
     g = torch.Generator().manual_seed(0)
     q = torch.zeros(b, window, 67)
     q[..., 66] = 1.0
@@ -20,32 +22,46 @@ def training_batch(module, b, window, device):
     q[..., 6:66] = 0.1 * torch.randn(b, window, 60, generator=g)
     batch = {"q": q, "observation": q + 0.01 * torch.randn(q.shape, generator=g),
              "keypoints": module.system.fk(q).detach(), "contacts": torch.ones(b, window, 2)}
+    if missing > 0:
+        import numpy as np
+
+        from osdbench.data.observation import dropout_mask
+        from osdbench.data.schema import held_source
+
+        rng = np.random.default_rng(0)
+        masks = [dropout_mask(rng, window, 25.0, missing, 5) for _ in range(b)]
+        batch["valid"] = torch.tensor(np.stack(masks), dtype=torch.float32)
+        batch["observation"] = torch.stack([o[held_source(m)] for o, m in zip(batch["observation"], masks)])
     return {k: v.to(device) for k, v in batch.items()}
 
 
-#: the loops whose training step is timed: row name -> dynamics (OSDCap's filter in each)
-TRAINING_LOOPS = {"osdcap": "pd_inertia_bias", "osdcap_pd_mass_scaled": "pd_mass_scaled"}
+#: the loops whose training step is timed: row name -> (OSDCap's overrides, share of frames missing)
+TRAINING_LOOPS = {"osdcap": (["dynamics=pd_inertia_bias"], 0.0),
+                  "osdcap_pd_mass_scaled": (["dynamics=pd_mass_scaled"], 0.0),
+                  "osdcap_pd_mass_scaled_restart_50pct_missing": (
+                      ["dynamics=pd_mass_scaled", "model.after_gap=restart"], 0.5)}
 
 
 def bench_training(rows, sizes, threads, repeats, warmup, window, limits, device, compiled=False):
     for size in sizes:
-        for loop, dynamics in TRAINING_LOOPS.items():
-            _bench_training_loop(rows, size, loop, dynamics, threads, repeats, warmup, window, limits, device,
-                                 compiled)
+        for loop, (overrides, missing) in TRAINING_LOOPS.items():
+            _bench_training_loop(rows, size, loop, overrides, missing, threads, repeats, warmup, window, limits,
+                                 device, compiled)
 
 
-def _bench_training_loop(rows, size, loop, dynamics, threads, repeats, warmup, window, limits, device, compiled):
-    """One ``train_throughput/<loop>`` row: OSDCap with ``dynamics``, batch 64, one optimizer step timed."""
+def _bench_training_loop(rows, size, loop, overrides, missing, threads, repeats, warmup, window, limits, device,
+                         compiled):
+    """One ``train_throughput/<loop>`` row: OSDCap with ``overrides``, batch 64, one optimizer step timed, on
+    a batch with ``missing`` of its frames unobserved."""
     from osdbench.training.lightning_module import OSDModule
 
     t0 = time.perf_counter()
     torch.manual_seed(0)
-    cfg = compose([f"profile={size}", "filter=kalmannet", f"dynamics={dynamics}",
-                   f"compile={str(compiled).lower()}"])
+    cfg = compose([f"profile={size}", "filter=kalmannet", *overrides, f"compile={str(compiled).lower()}"])
     module = OSDModule(cfg).to(device)
     opt = torch.optim.Adamax(module.parameters(), lr=1e-4)
     b = 64
-    batch = training_batch(module, b, window, device)
+    batch = training_batch(module, b, window, device, missing)
 
     def step():
         opt.zero_grad()
