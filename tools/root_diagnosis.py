@@ -94,6 +94,21 @@ def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
     return res
 
 
+def constant_gain_grp(z: torch.Tensor, gt: torch.Tensor, step: torch.Tensor, gains) -> dict:
+    """GRP (mm, frames 1..T-1) of x_t = K z_t + (1 - K)(x_{t-1} + step_t) from x_0 = z_0, per constant gain K of
+    ``gains``, and of the observed roots z (B, T, 3) themselves (K = 1); gt (B, T, 3) the true roots, step
+    (B, T-1, 3) the prediction's root steps."""
+    res = {}
+    for k in gains:
+        x, errs = z[:, 0], []
+        for f in range(1, gt.shape[1]):
+            x = k * z[:, f] + (1 - k) * (x + step[:, f - 1])
+            errs.append((x - gt[:, f]).norm(dim=-1))
+        res[f"K={k:g}"] = float(torch.stack(errs, 1).mean() * 1000)
+    res["K=1 (observation)"] = float((z - gt)[:, 1:].norm(dim=-1).mean() * 1000)
+    return res
+
+
 def fusion_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, gains=(0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)) -> dict:
     """GRP (mm, frames 1..T-1) of the best a loop could do with a perfect prediction of the root's motion: a
     constant-gain fusion x_t = K obs_t + (1 - K)(x_{t-1} + true step), started, as the loop, from the
@@ -101,16 +116,8 @@ def fusion_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, gains=(0.0, 0.01, 0.02
     true velocity from the first observed position). ``obs``, ``q_gt`` (B, T, 67)."""
     from osdbench.core import state
 
-    gt, z = state.root_position(q_gt).double(), state.root_position(obs).double()
-    res = {}
-    for k in gains:
-        x, errs = z[:, 0], []
-        for f in range(1, gt.shape[1]):
-            x = k * z[:, f] + (1 - k) * (x + gt[:, f] - gt[:, f - 1])
-            errs.append((x - gt[:, f]).norm(dim=-1))
-        res[f"K={k:g}"] = float(torch.stack(errs, 1).mean() * 1000)
-    res["K=1 (observation)"] = float((z - gt)[:, 1:].norm(dim=-1).mean() * 1000)
-    return res
+    gt = state.root_position(q_gt).double()
+    return constant_gain_grp(state.root_position(obs).double(), gt, gt[:, 1:] - gt[:, :-1], gains)
 
 
 def odometry_steps(obs: torch.Tensor, contacts: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
@@ -148,17 +155,8 @@ def odometry_ceiling(obs: torch.Tensor, q_gt: torch.Tensor, contacts: torch.Tens
     on top of the first frame's)."""
     from osdbench.core import state
 
-    gt, z = state.root_position(q_gt).double(), state.root_position(obs).double()
     step = odometry_steps(obs if legs is None else legs, contacts, subject)
-    res = {}
-    for k in gains:
-        x, errs = z[:, 0], []
-        for f in range(1, gt.shape[1]):
-            x = k * z[:, f] + (1 - k) * (x + step[:, f - 1])
-            errs.append((x - gt[:, f]).norm(dim=-1))
-        res[f"K={k:g}"] = float(torch.stack(errs, 1).mean() * 1000)
-    res["K=1 (observation)"] = float((z - gt)[:, 1:].norm(dim=-1).mean() * 1000)
-    return res
+    return constant_gain_grp(state.root_position(obs).double(), state.root_position(q_gt).double(), step, gains)
 
 
 def offset_decomposition(obs: torch.Tensor, q_gt: torch.Tensor) -> dict:

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import torch
 
+from osdbench.data.observation import dropout_mask
+from osdbench.data.schema import held_source
 from osdbench.plumbing.config import compose
 
 from osdbench.jobs.bench.timing import median_time, linear_flops_and_bytes, with_floor_ratio
@@ -23,11 +26,6 @@ def training_batch(module, b, window, device, missing: float = 0.0):
     batch = {"q": q, "observation": q + 0.01 * torch.randn(q.shape, generator=g),
              "keypoints": module.system.fk(q).detach(), "contacts": torch.ones(b, window, 2)}
     if missing > 0:
-        import numpy as np
-
-        from osdbench.data.observation import dropout_mask
-        from osdbench.data.schema import held_source
-
         rng = np.random.default_rng(0)
         masks = [dropout_mask(rng, window, 25.0, missing, 5) for _ in range(b)]
         batch["valid"] = torch.tensor(np.stack(masks), dtype=torch.float32)
