@@ -22,6 +22,10 @@ loss:
   authors_scale: 1.6
   tracking_t_term: state # rows without a Kalman filter (PD only): state: L_t is the L1 of the whole state q, as the
                          # authors' PD-only branch | root: the root translation only (ours before; CHANGELOG.md)
+  sequence_weight: none  # form=authors. none: every sequence as the authors weigh it | observation: each sequence's loss over the
+                         # loss its own observation scores (mean-1 weights: near-clean input weighs as much as noisy)
+  sequence_weight_floor: 0.05  # sequence_weight=observation: an observation error below this share of the batch's
+                               # mean counts as that share (no infinite weight on a perfect input)
   quamo_weights: [0.1, 1.0, 0.1, 1.0]  # form=quamo: translation, pose, their second differences (QuaMo's)
   w_p_filtered: 0.5     # omega1
   w_q_filtered: 0.1     # omega2

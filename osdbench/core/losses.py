@@ -45,31 +45,67 @@ def _root_relative(p):
     return (p - p[..., :1, :])[..., 1:, :]
 
 
+def _sequence_sums(x: torch.Tensor) -> torch.Tensor:
+    """(B, ...) -> (B,): the sum over everything but the batch."""
+    return x.flatten(1).sum(1)
+
+
+def observation_sequence_weights(batch: dict, fk, w) -> torch.Tensor:
+    """(B,) weights, mean 1 over the batch, each inversely proportional to the loss the sequence's own
+    observation scores (``trainer.loss.sequence_weight: observation``): the objective becomes each sequence's
+    loss relative to its input's, so a nearly clean sequence weighs as much as a noisy one and a gain that
+    only suits noisy input costs as much as it gains there. The observation's loss is the filtered terms'
+    (keypoints and root translation, ``authors_weights`` 1-2) with the observation in place of the output;
+    below ``sequence_weight_floor`` times the batch's mean it counts as that floor. No gradient."""
+    obs, q_gt = batch["observation"][:, 1:], batch["q"][:, 1:]
+    lw = [float(x) for x in w.authors_weights]
+    with torch.no_grad():
+        p_obs = _root_relative(fk(batch["observation"]))[:, 1:]
+        p_gt = _root_relative(batch["keypoints"])[:, 1:]
+        err = (lw[0] * _sequence_sums((p_obs - p_gt).abs())
+               + lw[1] * _sequence_sums((obs[..., state.ROOT_POS] - q_gt[..., state.ROOT_POS]).abs()))
+        err = err.clamp_min(float(w.sequence_weight_floor) * err.mean())
+        inv = 1.0 / err
+        return inv / inv.mean()
+
+
 def authors_loss(out: dict, batch: dict, fk, w, epoch: int, warmup_epochs: int):
-    """The authors' objective (module docstring); (total, per-term dict of unweighted values)."""
+    """The authors' objective (module docstring); (total, per-term dict of unweighted values). With
+    ``trainer.loss.sequence_weight: observation`` each sequence's terms are weighted by
+    :func:`observation_sequence_weights` in the total (the reported terms stay unweighted)."""
     q_gt, p_gt = batch["q"][:, 1:], batch["keypoints"]
     b = q_gt.shape[0]
     p_f = _root_relative(fk(out["q"]))
     p_gt_ra = _root_relative(p_gt)
-    l1 = lambda x, y: (x - y).abs().sum() / b  # noqa: E731 - the authors' nn.L1Loss(reduction="sum") / batch
+    seq_w = (observation_sequence_weights(batch, fk, w) if str(w.get("sequence_weight", "none")) == "observation"
+             else None)
+    weighted = {}
+
+    def l1(name, x, y=None):  # the authors' nn.L1Loss(reduction="sum") / batch (x: |difference| if y is None)
+        diff = (x - y).abs() if y is not None else x
+        weighted[name] = None if seq_w is None else (seq_w * _sequence_sums(diff)).mean()
+        return diff.sum() / b
+
     fused = out.get("k_diag") is not None
     t_part = state.ROOT_POS if fused or w["tracking_t_term"] == "root" else slice(None)
     terms = {
-        "p_filtered": l1(p_f[:, 1:], p_gt_ra[:, 1:]),
-        "t_filtered": l1(out["q"][:, 1:, t_part], q_gt[..., t_part]),
-        "contact": F.binary_cross_entropy_with_logits(out["contact_logit"][:, 1:], batch["contacts"][:, 1:],
-                                                      reduction="sum") / b,
-        "velocity": l1((p_f[:, 1:] - p_f[:, :-1]).abs().sum(-1), (p_gt_ra[:, 1:] - p_gt_ra[:, :-1]).abs().sum(-1)),
+        "p_filtered": l1("p_filtered", p_f[:, 1:], p_gt_ra[:, 1:]),
+        "t_filtered": l1("t_filtered", out["q"][:, 1:, t_part], q_gt[..., t_part]),
+        "contact": l1("contact", F.binary_cross_entropy_with_logits(
+            out["contact_logit"][:, 1:], batch["contacts"][:, 1:], reduction="none")),
+        "velocity": l1("velocity", (p_f[:, 1:] - p_f[:, :-1]).abs().sum(-1),
+                       (p_gt_ra[:, 1:] - p_gt_ra[:, :-1]).abs().sum(-1)),
     }
     lw = [float(x) for x in w.authors_weights]
     weights = {"p_filtered": lw[0], "t_filtered": lw[1], "contact": lw[4],
                "velocity": lw[5] if (not fused or epoch > warmup_epochs) else 0.0}
     if fused:
         p_p = _root_relative(fk(out["q_pred"]))
-        terms["p_predicted"] = l1(p_p[:, 1:], p_gt_ra[:, 1:])
-        terms["t_predicted"] = l1(out["q_pred"][:, 1:, state.ROOT_POS], q_gt[..., state.ROOT_POS])
+        terms["p_predicted"] = l1("p_predicted", p_p[:, 1:], p_gt_ra[:, 1:])
+        terms["t_predicted"] = l1("t_predicted", out["q_pred"][:, 1:, state.ROOT_POS], q_gt[..., state.ROOT_POS])
         weights.update(p_predicted=lw[2], t_predicted=lw[3])
-    total = float(w.authors_scale) * sum(weights[k] * v for k, v in terms.items())
+    value = terms if seq_w is None else weighted
+    total = float(w.authors_scale) * sum(weights[k] * value[k] for k in terms)
     return total, terms
 
 

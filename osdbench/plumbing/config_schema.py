@@ -104,6 +104,8 @@ RULES: tuple[Rule, ...] = (
          lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0)),
     Rule("trainer.loss.acc_per_frame", "bool", "true or false"),
     Rule("trainer.loss.tracking_t_term", "choice", "one of root, state", choices=("root", "state")),
+    Rule("trainer.loss.sequence_weight", "choice", "one of none, observation", choices=("none", "observation")),
+    Rule("trainer.loss.sequence_weight_floor", "number", "a number in (0, 1]", lambda v: 0 < v <= 1),
     Rule("trainer.max_epochs", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("trainer.batch_size", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("trainer.lr", "number", "a finite number > 0", positive),
