@@ -148,6 +148,14 @@ def test_loss_terms_vanish_for_perfect_prediction(form):
     assert terms["contact"] < 1e-6
 
 
+def _standing(b: int, t: int) -> torch.Tensor:
+    """(b, t, 67) the rest pose, root 0.9 m up, identity rotation."""
+    q = torch.zeros(b, t, 67)
+    q[..., 66] = 1.0
+    q[..., 2] = 0.9
+    return q
+
+
 def test_authors_loss_hand_case():
     """One frame off by 1 cm in root x for one sample of two: L_t = 0.01 / B, L_p = 0 (root-relative)."""
     from osdbench.core.losses import authors_loss
@@ -155,9 +163,7 @@ def test_authors_loss_hand_case():
 
     cfg = compose(["profile=smoke"])
     fk = ForwardKinematics()
-    q = torch.zeros(2, 4, 67)
-    q[..., 66] = 1.0
-    q[..., 2] = 0.9
+    q = _standing(2, 4)
     off = q.clone()
     off[0, 2, 0] += 0.01
     batch = {"q": q, "keypoints": fk(q), "contacts": torch.zeros(2, 4, 2)}
@@ -178,6 +184,35 @@ def test_authors_loss_hand_case():
     out["k_diag"] = torch.ones(2, 4, 67)  # a fusing row keeps the root term whatever the option says
     fused_terms = authors_loss(out, batch, fk, w, epoch=0, warmup_epochs=1)[1]
     assert fused_terms["t_filtered"].item() == pytest.approx(0.01 / 2)
+
+
+def test_sequence_weights_make_each_sequence_count_relative_to_its_observation():
+    """Two sequences whose observations are 1 and 2 cm off in root x on one frame (keypoints exact
+    root-relative): their observation losses are 5 x 0.01 and 5 x 0.02, so the weights are 4/3 and 2/3; a
+    perfect observation counts as the floor's share of the batch mean; the total is the weighted sum."""
+    from osdbench.core.losses import authors_loss, observation_sequence_weights
+    from osdbench.simulators.kinematics import ForwardKinematics
+
+    loss_cfg = OmegaConf.merge(compose(["profile=smoke"]).trainer.loss, {"sequence_weight": "observation"})
+    fk = ForwardKinematics()
+    q = _standing(2, 4)
+    obs = q.clone()
+    obs[0, 2, 0] += 0.01
+    obs[1, 3, 0] += 0.02
+    batch = {"q": q, "keypoints": fk(q), "contacts": torch.zeros(2, 4, 2), "observation": obs}
+    weights = observation_sequence_weights(batch, fk, loss_cfg)
+    assert weights.tolist() == pytest.approx([4 / 3, 2 / 3], rel=1e-5)
+    # the output is the observation: each sequence's weighted translation loss is the same
+    out = {"q": obs, "q_pred": q, "contact_logit": torch.full((2, 4, 2), -30.0), "k_diag": torch.ones(2, 4, 67)}
+    total, terms = authors_loss(out, batch, fk, loss_cfg, epoch=0, warmup_epochs=1)
+    assert terms["t_filtered"].item() == pytest.approx(0.03 / 2)  # reported unweighted
+    expect = 1.6 * (5 * (4 / 3 * 0.01 + 2 / 3 * 0.02) / 2 + 0.5 * terms["contact"].item())
+    assert total.item() == pytest.approx(expect, rel=1e-4)
+    batch["observation"] = q.clone()  # a perfect observation beside a noisy one: the floor, not infinity
+    batch["observation"][1, 3, 0] += 0.02
+    floor = float(loss_cfg.sequence_weight_floor)
+    inv = torch.tensor([1 / (floor * 0.05), 1 / 0.1])
+    assert observation_sequence_weights(batch, fk, loss_cfg).tolist() == pytest.approx((inv / inv.mean()).tolist())
 
 
 def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):
