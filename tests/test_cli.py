@@ -70,11 +70,12 @@ def test_bench_quick_writes_a_well_formed_csv(tmp_path):
     assert 1 in set(df["torch_threads"])  # the one-core latency rows
     net = df[df["name"].str.startswith(("online_latency", "train_throughput"))]
     assert (net["floor_us"] > 0).all() and (net["ratio"] > 0).all() and (net["peak_gflops"] > 0).all()
-    # a baseline CSV -> bench.md with both side by side
+    # a baseline CSV -> bench.md with both side by side (one part redone, the other rows kept from the first run)
     base = df.copy()
     base["median"] = base["median"] * 2
     base.to_csv(tmp_path / "old.csv", index=False)
-    assert main(["bench", "--quick", "--output", str(out), "--baseline", str(tmp_path / "old.csv")]) == 0
+    assert main(["bench", "--quick", "--parts", "priors", "--output", str(out),
+                 "--baseline", str(tmp_path / "old.csv")]) == 0
     md = (tmp_path / "bench.md").read_text()
     assert "## Against" in md and "speedup" in md
 

@@ -72,3 +72,29 @@ def test_the_completeness_check_can_fail(monkeypatch):
 def test_keys_the_schema_used_to_let_through(override, key):
     with pytest.raises(ConfigError, match=rf"config key '{key}'"):
         compose(override.split())
+
+
+def test_a_kept_composition_is_a_fresh_copy_and_follows_edits_and_the_environment(tmp_path, monkeypatch):
+    """compose keeps each composition for the process: a caller's change to its copy never reaches the next
+    caller, and an edited YAML file or a changed ``OSDBENCH_*`` variable composes again."""
+    import os
+    import re
+    import shutil
+
+    from osdbench.plumbing import config
+
+    folder = tmp_path / "configs"
+    shutil.copytree(config.config_dir(), folder)
+    monkeypatch.setattr(config, "config_dir", lambda: folder)
+    first = compose(["profile=smoke"])
+    lr = float(first.trainer.lr)
+    first.trainer.lr = 123.0
+    assert float(compose(["profile=smoke"]).trainer.lr) == lr
+    assert float(compose([]).trainer.lr) == lr  # kept, before the edit
+    trainer = folder / "trainer" / "default.yaml"
+    trainer.write_text(re.sub(r"(?m)^lr: .*$", "lr: 0.25", trainer.read_text(), count=1))
+    stat = trainer.stat()
+    os.utime(trainer, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # a later edit on a coarse clock
+    assert float(compose([]).trainer.lr) == 0.25
+    monkeypatch.setenv("OSDBENCH_CACHE", str(tmp_path / "elsewhere"))
+    assert compose([]).cache_dir == str(tmp_path / "elsewhere")

@@ -8,7 +8,9 @@ choices; the CLI prints it and exits with status 2.
 
 from __future__ import annotations
 
+import copy
 import functools
+import os
 import re
 from importlib import resources
 from pathlib import Path
@@ -79,14 +81,37 @@ def _check_group_overrides(overrides: list[str]) -> None:
 
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
-    """Compose the root config with Hydra overrides (``group=option``, ``a.b=value``, ``+new=1``)."""
+    """Compose the root config with Hydra overrides (``group=option``, ``a.b=value``, ``+new=1``).
+
+    Each composition is kept for the process (a fresh copy is returned every time): Hydra takes ~0.3 s a
+    compose and sweeps, tools and tests compose the same lines many times. The key holds the config files'
+    modification times and the ``OSDBENCH_*`` environment the YAML reads, so an edit or a changed variable
+    composes again."""
+    overrides = list(overrides or [])
+    _check_group_overrides(overrides)
+    return copy.deepcopy(_compose_kept(tuple(overrides), config_name, _configs_stamp()))
+
+
+def _configs_stamp() -> tuple:
+    """What a composition depends on besides its arguments: the config folder, its files' modification times,
+    and the environment variables the YAML interpolates (``oc.env:OSDBENCH_*``)."""
+    folder = config_dir()
+    files = tuple((str(p), p.stat().st_mtime_ns) for p in sorted(folder.rglob("*.yaml")))
+    env = tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith("OSDBENCH_")))
+    return str(folder), files, env
+
+
+@functools.lru_cache(maxsize=256)
+def _compose_kept(overrides: tuple[str, ...], config_name: str, _stamp: tuple) -> DictConfig:
+    return _compose(list(overrides), config_name)
+
+
+def _compose(overrides: list[str], config_name: str) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
 
-    overrides = list(overrides or [])
-    _check_group_overrides(overrides)
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
