@@ -119,6 +119,15 @@ def with_root_position(q: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
     return torch.where(constant_like(_ROOT_POSITION_MASK, q), source, q)
 
 
+_ROOT_HEIGHT_ONE_HOT = torch.zeros(Q_DIM)
+_ROOT_HEIGHT_ONE_HOT[ROOT_HEIGHT] = 1.0
+
+
+def shift_root_height(q: torch.Tensor, dz: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with its root's z moved by ``dz`` (...) (the body raised for dz > 0)."""
+    return q + dz.unsqueeze(-1) * constant_like(_ROOT_HEIGHT_ONE_HOT, q)
+
+
 _JOINT_ANGLE_MASK = torch.zeros(Q_DIM, dtype=torch.bool)
 _JOINT_ANGLE_MASK[JOINT_ANGLES] = True
 

@@ -36,7 +36,7 @@ from osdbench.core.skeleton import CONTACT_KEYPOINTS
 from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
-from osdbench.simulators.contacts import foot_jacobians, stance_slip_velocity
+from osdbench.simulators.contacts import foot_jacobians, stance_height, stance_slip_velocity
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.speed import symmetric_fold
 
@@ -276,7 +276,8 @@ class OSDSystem(nn.Module):
         k, gain_state = self._gain(ls, x, qd, d, net, f)                       # eq. 5
         gate = valid[:, None].to(k)  # a missing observation: no update, K (valid x) = (valid K) x
         innovation = self.innovation.innovation(obs_c, hq, d.innovation if self.gain_input == "authors" else None)
-        q_filt = self.innovation.update(f.q_pred, k, innovation * gate)       # eq. 3
+        q_filt = self._stand_on_ground(self.innovation.update(f.q_pred, k, innovation * gate),  # eq. 3
+                                       net, ls.subject)
         qd_new, qdd, _, rho = self._simulate(ls, f, net, q_start=f.q_pred, q_target=q_filt, qd=qd, end_pose=False,
                                              q_target_prev=ls.q)
         qd_new = self._plant_feet(q_filt, qd_new, rho, ls.subject)
@@ -297,7 +298,7 @@ class OSDSystem(nn.Module):
         rule = self.dynamics.integrator.error_rule
         qd_new, qdd, q_end, rho = self._simulate(ls, f, net, q_start=rule.tracking_start(q, f.q_pred),
                                                  q_target=obs_lp, qd=qd, end_pose=True, q_target_prev=ls.obs_lp)
-        q_next = rule.tracking_output(q_end, f.q_pred)
+        q_next = self._stand_on_ground(rule.tracking_output(q_end, f.q_pred), net, ls.subject)
         qd_new = self._plant_feet(q_next, qd_new, rho, ls.subject)
         new = self._next_state(ls, f, q_next, qd_new, obs_lp, rho, None, ls.last_obs_diff, ls.last_innovation)
         return new, self._outputs(f, q_next, qdd, net, None)
@@ -379,6 +380,15 @@ class OSDSystem(nn.Module):
                                                  end_pose=end_pose, m_inv=m_inv,
                                                  qd_ref=dyn.damping_reference(q_target, q_target_prev, self.dt))
         return qd_new, qdd, q_end, rho
+
+    def _stand_on_ground(self, q: torch.Tensor, net: dict, subject) -> torch.Tensor:
+        """With ``dynamics.contacts.ground``: the frame's estimate q (B, 67) with its root height moved so the feet
+        the contact head puts on the ground stand on z = 0 (:func:`stance_height`): the contact as a constraint
+        on the state, applied before the simulation takes it as its target."""
+        if not self.dynamics.contacts.ground:
+            return q
+        rho = torch.sigmoid(net["contact_logit"])
+        return state.shift_root_height(q, -stance_height(self._feet(q, subject), rho))
 
     def _plant_feet(self, q: torch.Tensor, qd: torch.Tensor, rho: torch.Tensor, subject) -> torch.Tensor:
         """With ``dynamics.contacts.no_slip``: the velocity qd (B, 66) the next prediction integrates from q

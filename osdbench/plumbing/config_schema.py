@@ -67,6 +67,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.eval_draws", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dynamics.control.damping", "choice", "one of absolute, relative", choices=("absolute", "relative")),
     Rule("dynamics.contacts.no_slip", "bool", "true or false"),
+    Rule("dynamics.contacts.ground", "bool", "true or false"),
     Rule("dataset.calibration_every", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
     Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),

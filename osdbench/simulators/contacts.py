@@ -41,10 +41,25 @@ def stance_slip_velocity(feet_now: torch.Tensor, feet_next: torch.Tensor, rho: t
     return torch.cat([slip[:, :2], torch.zeros_like(slip[:, 2:])], -1)
 
 
+def stance_height(feet: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
+    """The height (B,) at which the body stands on its feet in contact: each foot's lowest point (``feet``
+    (B, 2, k, 3) or (B, 2k, 3), left foot first, as ``CONTACT_KEYPOINTS``), averaged over the feet weighted by
+    their contact probabilities ``rho`` (B, 2), times the largest of them (no foot down: 0; the weighting of
+    :func:`stance_slip_velocity`). > 0: the feet in contact float; lowering the root by it stands them on z = 0."""
+    b = feet.shape[0]
+    lowest = feet.reshape(b, 2, -1, 3)[..., 2].amin(-1)  # (B, 2) per foot
+    w = rho.clamp(0.0, 1.0)
+    return (w * lowest).sum(1) / w.sum(1).clamp_min(1e-6) * w.amax(1)
+
+
 class ContactModel(nn.Module):
-    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool):
+    def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool,
+                 ground: bool = False):
         super().__init__()
         self.jacobian = jacobian
+        #: the feet in contact stand on the ground: each frame's estimate has its root height moved so they are
+        #: on z = 0 (:func:`stance_height`), the contact as a constraint on the state; False in the authors' loop
+        self.ground = bool(ground)
         #: the feet in contact do not slide: the root's horizontal velocity is corrected after each frame's
         #: simulation (:func:`stance_slip_velocity`); False in the authors' loop
         self.no_slip = bool(no_slip)

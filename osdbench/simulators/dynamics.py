@@ -70,8 +70,8 @@ class PDDynamics(nn.Module):
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
         self.gains = PDGains(**gains)
-        # (run configs written before ``no_slip`` existed lack it: they ran without it)
-        self.contacts = ContactModel(**{"no_slip": False, **contacts},
+        # (run configs written before ``no_slip`` or ``ground`` existed lack them: they ran without them)
+        self.contacts = ContactModel(**{"no_slip": False, "ground": False, **contacts},
                                      compensate_double_support=self.law.compensates_double_support)
         self.integrator = SubstepIntegrator(**integration)
         self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
