@@ -66,3 +66,22 @@ def test_gap_length_is_log_one_plus_the_frames_without_an_observation():
     g = features.gap_length(n)
     assert g.shape == (3, features.GAP)
     assert torch.allclose(g[:, 0], torch.tensor([0.0, 1.0, float(torch.log(torch.tensor(8.0)))]))
+
+
+def test_feet_features_in_the_root_frame_do_not_move_with_the_body():
+    """The same stance 3 m further along x and 2 m along y: in the root frame the heads read the same values
+    (positions relative to the root horizontally, heights and velocities as they are); in the world frame the
+    positions move by the offset."""
+    from osdbench.core.features import feet_features
+
+    g = torch.Generator().manual_seed(0)
+    feet, prev = torch.rand(2, 6, 3, generator=g), torch.rand(2, 6, 3, generator=g)
+    root = torch.rand(2, 3, generator=g)
+    shift = torch.tensor([3.0, 2.0, 0.0])
+    here = feet_features(feet, prev, root, 0.04, "root")
+    there = feet_features(feet + shift, prev + shift, root + shift, 0.04, "root")
+    assert torch.allclose(here, there, atol=1e-6)
+    heights = here.view(2, 6, 6)[..., 2]
+    assert torch.equal(heights, feet[..., 2])  # heights above the ground, not above the root
+    world = feet_features(feet + shift, prev + shift, root + shift, 0.04, "world").view(2, 6, 6)
+    assert torch.allclose(world[..., :3], feet + shift) and torch.allclose(world[..., 3:], (feet - prev) / 0.04)

@@ -23,6 +23,9 @@ gain_reads_sizes: false       # true: the gain input also holds log |d| of its t
                               # level is a size; osdbench/core/features.py)
 gain_reads_gap: false         # true: the gain input also holds log(1 + n), n the frames predicted since the last
                               # observation (a Kalman gain grows over a gap: the covariance does)
+feet_frame: world             # what the contact and force heads read of the 6 foot points: world positions (ours so
+                              # far) | root: horizontal positions relative to the root's, heights kept (a contact looks
+                              # the same anywhere in the room); their velocities either way
 innovation: product           # product: the authors' quaternion-product innovation and update (K = I turns the root
                               # 1/3 of the way) | linear: raw 67-vector | geodesic: rotation vector, K = I gives the obs.
 learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: held at I (a learned C undoes the training

@@ -32,6 +32,7 @@ Shapes: B sequences; all functions pure.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 
 from osdbench.core import state
 from osdbench.core.skeleton import N_KEYPOINTS
@@ -58,6 +59,21 @@ def gain_input_dim(form: str, state_dim: int) -> int:
     if form == "authors":  # (model.gain_input)
         return state_dim + DIFFERENCES
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
+
+
+FEET_FRAMES = ("world", "root")
+
+
+def feet_features(feet: torch.Tensor, feet_prev: torch.Tensor, root: torch.Tensor, dt: float,
+                  frame: str = "world") -> torch.Tensor:
+    """What the contact and force heads read of the feet (``model.feet_frame``): the 6 foot points (B, 6, 3)
+    and their velocity from the last frame's ``feet_prev`` -> (B, 36). ``world``: the positions as they are
+    (ours so far); ``root``: their horizontal position relative to the root's (``root`` (B, 3); heights stay
+    above the ground), so a contact looks the same wherever in the room it happens."""
+    velocity = (feet - feet_prev) / dt
+    if frame == "root":
+        feet = feet - F.pad(root[:, None, :2], (0, 1))
+    return torch.cat([feet, velocity], -1).flatten(1)
 
 
 def gap_length(unobserved: torch.Tensor) -> torch.Tensor:

@@ -195,6 +195,7 @@ RULES: tuple[Rule, ...] = (
     Rule("model.learn_observation_matrices", "bool", "true or false"),
     Rule("model.gain_reads_sizes", "bool", "true or false"),
     Rule("model.gain_reads_gap", "bool", "true or false"),
+    Rule("model.feet_frame", "choice", "one of world, root", choices=("world", "root")),
     Rule("model.observation_noise", "number", "a finite number >= 0", lambda v: v >= 0),
     # training
     Rule("trainer.optimizer", "choice", "one of adamax, adam, adamw, sgd", choices=("adamax", "adam", "adamw", "sgd")),
