@@ -1,5 +1,6 @@
 """The diagnosis tools' own arithmetic (tools/root_diagnosis.py's leg odometry, tools/dropout_gaps.py's gap
-ages), against hand-built cases: their figures back claims in docs/results.md."""
+ages, tools/contact_diagnosis.py's contact scores), against hand-built cases: their figures back claims in
+docs/results.md."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from osdbench.core import state
 from osdbench.simulators.kinematics import ForwardKinematics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+from contact_diagnosis import contact_scores, stance_scores  # noqa: E402
 from dropout_gaps import by_age, observation_age  # noqa: E402
 from root_diagnosis import odometry_steps  # noqa: E402
 
@@ -72,3 +74,28 @@ def test_frames_since_gap_counts_the_observed_frames_after_a_gap_only():
 
     valid = np.array([[1, 1, 0, 0, 1, 1, 1, 0, 1]])
     assert frames_since_gap(valid).tolist() == [[0, 0, 0, 0, 1, 2, 3, 0, 1]]
+
+
+def test_contact_scores_tell_an_informed_head_from_a_blind_one():
+    """Ground truth down on 6 of 10 foot-frames. A head that ranks every contact above every swing: AUC 1; the
+    same probabilities reversed: AUC 0; one constant probability: AUC 0.5 (no information). With rho > 0.5 on
+    4 of the 6 contacts and on 1 swing: recall 4/6, precision 4/5."""
+    contact = np.array([1, 1, 1, 1, 1, 1, 0, 0, 0, 0], dtype=float)
+    rho = np.array([0.9, 0.8, 0.7, 0.6, 0.45, 0.44, 0.55, 0.3, 0.2, 0.1])
+    s = contact_scores(rho, contact)
+    assert s["contact rate"] == 0.6 and abs(s["recall"] - 4 / 6) < 1e-12 and abs(s["precision"] - 0.8) < 1e-12
+    assert abs(s["AUC"] - 22 / 24) < 1e-12  # one swing (0.55) above two contacts (0.45, 0.44): 2 of 24 pairs lost
+    assert contact_scores(np.array([0.9] * 6 + [0.1] * 4), contact)["AUC"] == 1.0
+    assert contact_scores(np.array([0.1] * 6 + [0.9] * 4), contact)["AUC"] == 0.0
+    assert contact_scores(np.full(10, 0.48), contact)["AUC"] == 0.5
+
+
+def test_stance_scores_measure_the_feet_against_the_truth_where_it_is_down():
+    """Two contact foot-frames, the output's feet 20 and 10 mm above the truth's (mean of the points) with the
+    lowest point at 5 and 0 mm; the head calls only the second down; a swing frame 300 mm up is left out."""
+    h = {"contact": np.array([1.0, 1.0, 0.0]), "rho": np.array([0.2, 0.9, 0.9]),
+         "mean": np.array([0.030, 0.015, 0.4]), "mean_gt": np.array([0.010, 0.005, 0.1]),
+         "lowest": np.array([0.005, 0.0, 0.3]), "lowest_gt": np.array([0.0, -0.002, 0.05])}
+    s = stance_scores(h)
+    assert abs(s["float"] - 15.0) < 1e-9 and abs(s["float, head down"] - 10.0) < 1e-9
+    assert abs(s["lowest, head down"]) < 1e-9 and abs(s["truth's lowest"] + 1.0) < 1e-9
