@@ -85,3 +85,15 @@ def test_feet_features_in_the_root_frame_do_not_move_with_the_body():
     assert torch.equal(heights, feet[..., 2])  # heights above the ground, not above the root
     world = feet_features(feet + shift, prev + shift, root + shift, 0.04, "world").view(2, 6, 6)
     assert torch.allclose(world[..., :3], feet + shift) and torch.allclose(world[..., 3:], (feet - prev) / 0.04)
+
+
+def test_feet_features_in_a_unit_read_heights_and_steps_in_that_unit():
+    """``model.feet_unit`` 0.02 m: a foot point 4 cm up reads 2, a 1 cm step between frames reads 0.5."""
+    from osdbench.core.features import feet_features
+
+    feet = torch.zeros(1, 6, 3, dtype=torch.float64)
+    feet[0, 0] = torch.tensor([0.10, 0.0, 0.04])
+    prev = feet.clone()
+    prev[0, 0, 0] -= 0.01
+    out = feet_features(feet, prev, torch.zeros(1, 3, dtype=torch.float64), 0.04, "world", 0.02).view(6, 6)
+    assert torch.allclose(out[0], torch.tensor([5.0, 0.0, 2.0, 0.5, 0.0, 0.0], dtype=torch.float64))

@@ -26,6 +26,9 @@ gain_reads_gap: false         # true: the gain input also holds log(1 + n), n th
 feet_frame: world             # what the contact and force heads read of the 6 foot points: world positions (ours so
                               # far) | root: horizontal positions relative to the root's, heights kept (a contact looks
                               # the same anywhere in the room); their velocities either way
+feet_unit: null               # null: those positions in m, velocities in m/s (ours so far) | a length (m): positions
+                              # and per-frame displacements in units of it (0.02: a foot 4 cm up reads 2; a head
+                              # moved ~lr a step cannot turn hundredths into a contact decision in a CPU budget)
 innovation: product           # product: the authors' quaternion-product innovation and update (K = I turns the root
                               # 1/3 of the way) | linear: raw 67-vector | geodesic: rotation vector, K = I gives the obs.
 learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: held at I (a learned C undoes the training

@@ -65,15 +65,19 @@ FEET_FRAMES = ("world", "root")
 
 
 def feet_features(feet: torch.Tensor, feet_prev: torch.Tensor, root: torch.Tensor, dt: float,
-                  frame: str = "world") -> torch.Tensor:
-    """What the contact and force heads read of the feet (``model.feet_frame``): the 6 foot points (B, 6, 3)
-    and their velocity from the last frame's ``feet_prev`` -> (B, 36). ``world``: the positions as they are
-    (ours so far); ``root``: their horizontal position relative to the root's (``root`` (B, 3); heights stay
-    above the ground), so a contact looks the same wherever in the room it happens."""
-    velocity = (feet - feet_prev) / dt
+                  frame: str = "world", unit: float | None = None) -> torch.Tensor:
+    """What the contact and force heads read of the feet (``model.feet_frame``, ``model.feet_unit``): the 6
+    foot points (B, 6, 3) and their motion from the last frame's ``feet_prev`` -> (B, 36). ``world``: the
+    positions as they are (ours so far); ``root``: their horizontal position relative to the root's (``root``
+    (B, 3); heights stay above the ground), so a contact looks the same wherever in the room it happens.
+    ``unit`` None: positions in m and velocities in m/s (ours so far); a length u (m): positions and the
+    per-frame displacements both in units of u, so that a foot a few u off the ground reads as a few, not as
+    hundredths (a head the optimizer moves by ~lr a step can then turn a height into a contact decision)."""
     if frame == "root":
-        feet = feet - F.pad(root[:, None, :2], (0, 1))
-    return torch.cat([feet, velocity], -1).flatten(1)
+        feet, feet_prev = (p - F.pad(root[:, None, :2], (0, 1)) for p in (feet, feet_prev))
+    if unit is None:
+        return torch.cat([feet, (feet - feet_prev) / dt], -1).flatten(1)
+    return torch.cat([feet, feet - feet_prev], -1).flatten(1) / unit
 
 
 def gap_length(unobserved: torch.Tensor) -> torch.Tensor:

@@ -126,6 +126,8 @@ class OSDSystem(nn.Module):
         self.gain_reads_gap = bool(model.get("gain_reads_gap", False))  # absent from runs trained before it
         #: where the contact and force heads see the feet from (features.feet_features)
         self.feet_frame = str(model.get("feet_frame", "world"))  # absent from runs trained before it
+        unit = model.get("feet_unit")  # absent from runs trained before it: None, m and m/s
+        self.feet_unit = None if unit is None else float(unit)
         feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
             features.SIZES if self.gain_reads_sizes else 0) + (features.GAP if self.gain_reads_gap else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
@@ -317,7 +319,8 @@ class OSDSystem(nn.Module):
         priors = dyn.priors.step(host) if authors_state or self.net.feed_mass_matrix else None
         keypoints = self.fk(ls.q, subject=ls.subject) if authors_state else None
         feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(ls.q, ls.subject)
-        feet_features = features.feet_features(feet, ls.feet, state.root_position(ls.q), self.dt, self.feet_frame)
+        feet_features = features.feet_features(feet, ls.feet, state.root_position(ls.q), self.dt, self.feet_frame,
+                                               self.feet_unit)
         return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features)
 
     def _mass_input(self, f: Frame) -> torch.Tensor | None:

@@ -196,6 +196,8 @@ RULES: tuple[Rule, ...] = (
     Rule("model.gain_reads_sizes", "bool", "true or false"),
     Rule("model.gain_reads_gap", "bool", "true or false"),
     Rule("model.feet_frame", "choice", "one of world, root", choices=("world", "root")),
+    Rule("model.feet_unit", "value", "null or a length > 0 (m)",
+         lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0)),
     Rule("model.observation_noise", "number", "a finite number >= 0", lambda v: v >= 0),
     # training
     Rule("trainer.optimizer", "choice", "one of adamax, adam, adamw, sgd", choices=("adamax", "adam", "adamw", "sgd")),
