@@ -178,7 +178,7 @@ def test_stance_height_hand_cases():
     """Left foot's points at heights 3, 5, 4 cm and the right's at 8, 9, 10: left foot down (rho 1, 0) -> 3 cm;
     both down -> the mean of their lowest points, 5.5 cm; the left half down -> half its height (the largest
     probability scales it, as the slip); no foot down -> 0."""
-    from osdbench.simulators.contacts import stance_height
+    from osdbench.simulators.contacts import lowest_foot_height, stance_height
 
     feet = torch.zeros(1, 2, 3, 3)
     feet[0, 0, :, 2] = torch.tensor([0.03, 0.05, 0.04])
@@ -186,14 +186,17 @@ def test_stance_height_hand_cases():
     cases = {(1.0, 0.0): 0.03, (1.0, 1.0): 0.055, (0.5, 0.0): 0.015, (0.0, 0.0): 0.0}
     for rho, height in cases.items():
         assert stance_height(feet.flatten(1, 2), torch.tensor([rho])).item() == pytest.approx(height, abs=1e-7), rho
+    assert lowest_foot_height(feet).item() == pytest.approx(0.03)  # whatever the head says
+    feet[0, 1, 2, 2] = -0.01  # a right foot point through the floor is the lowest
+    assert lowest_foot_height(feet.flatten(1, 2)).item() == pytest.approx(-0.01)
 
 
-@pytest.mark.parametrize("ground", [False, True])
+@pytest.mark.parametrize("ground", ["none", "contacts", "lowest_foot"])
 def test_the_feet_in_contact_stand_on_the_ground_with_ground(ground):
-    """Through the system: a body 7 cm above standing height and leaning on its left leg (left hip bent), the
-    contact head saying the left foot is down. With ``ground`` the estimate's root is lowered until the left
-    foot's lowest point is on z = 0 (the right, in the air, stays above it) and nothing but the root's z moves;
-    without, the estimate is untouched."""
+    """Through the system: a body 7 cm above standing height with its right leg swung up, the contact head
+    saying the left foot is down (``lowest_foot``: saying neither is, which it ignores). With ``contacts`` or
+    ``lowest_foot`` the estimate's root is lowered until the left foot's lowest point is on z = 0 (the right, in
+    the air, stays above it) and nothing but the root's z moves; with ``none`` the estimate is untouched."""
     from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_NAMES
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
@@ -204,12 +207,14 @@ def test_the_feet_in_contact_stand_on_the_ground_with_ground(ground):
     q[:, hip : hip + 3] = torch.tensor([0.6, 0.6, 0.0])  # the right leg swung up
     feet = system.fk(q)[:, [i for foot in CONTACT_KEYPOINTS for i in foot], 2]
     q = state.shift_root_height(q, 0.07 - feet[:, :3].amin(1))  # the left foot's lowest point 7 cm up
-    out = system._stand_on_ground(q, {"contact_logit": torch.tensor([[30.0, -30.0]])}, None)
+    logits = torch.tensor([[-30.0, -30.0]] if ground == "lowest_foot" else [[30.0, -30.0]])
+    out = system._stand_on_ground(q, {"contact_logit": logits}, None)
     lowest = system.fk(out)[:, list(CONTACT_KEYPOINTS[0]), 2].amin()
-    assert lowest.item() == pytest.approx(0.0 if ground else 0.07, abs=1e-6)
-    assert system.fk(out)[:, list(CONTACT_KEYPOINTS[1]), 2].amin() > (1e-3 if ground else 0.07)
+    grounded = ground != "none"
+    assert lowest.item() == pytest.approx(0.0 if grounded else 0.07, abs=1e-6)
+    assert system.fk(out)[:, list(CONTACT_KEYPOINTS[1]), 2].amin() > (1e-3 if grounded else 0.07)
     moved = (out - q).abs()
-    assert moved[:, state.ROOT_HEIGHT].item() == pytest.approx(0.07 if ground else 0.0, abs=1e-6)
+    assert moved[:, state.ROOT_HEIGHT].item() == pytest.approx(0.07 if grounded else 0.0, abs=1e-6)
     assert moved.sum().item() == pytest.approx(moved[:, state.ROOT_HEIGHT].item(), abs=1e-9)
 
 

@@ -26,9 +26,9 @@ contacts:
   grf_compensation: 0.15         # learnable double-support share removed from the ground force (authors' law only)
   no_slip: false                 # true: the feet in contact do not slide (the root's horizontal velocity corrected
                                  # after each frame's simulation; not in the authors' loop; reports/root_diagnosis.md)
-  ground: false                  # true: the feet in contact stand on the ground (each frame's estimate has its root
-                                 # height moved so their lowest points are on z = 0, weighted by the contact head's
-                                 # probabilities; not in the authors' loop; docs/decisions.md)
+  ground: none                   # each frame's estimate stood on the ground by its root height (not in the authors'
+                                 # loop; docs/decisions.md): none | contacts: the feet the contact head puts down
+                                 # on z = 0, weighted by its probabilities | lowest_foot: the lowest foot point on z = 0
 integration:
   substeps: 2                    # the authors' two half-steps (dt/2)
   substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed

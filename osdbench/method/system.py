@@ -36,7 +36,7 @@ from osdbench.core.skeleton import CONTACT_KEYPOINTS
 from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
-from osdbench.simulators.contacts import foot_jacobians, stance_height, stance_slip_velocity
+from osdbench.simulators.contacts import foot_jacobians, lowest_foot_height, stance_height, stance_slip_velocity
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.speed import symmetric_fold
 
@@ -388,12 +388,16 @@ class OSDSystem(nn.Module):
 
     def _stand_on_ground(self, q: torch.Tensor, net: dict, subject) -> torch.Tensor:
         """With ``dynamics.contacts.ground``: the frame's estimate q (B, 67) with its root height moved so the feet
-        the contact head puts on the ground stand on z = 0 (:func:`stance_height`): the contact as a constraint
-        on the state, applied before the simulation takes it as its target."""
-        if not self.dynamics.contacts.ground:
+        the contact head puts down (``contacts``, :func:`stance_height`) or the lowest foot (``lowest_foot``,
+        :func:`lowest_foot_height`) stand on z = 0: the contact as a constraint on the state, applied before the
+        simulation takes it as its target."""
+        rule = self.dynamics.contacts.ground
+        if rule == "none":
             return q
-        rho = torch.sigmoid(net["contact_logit"])
-        return state.shift_root_height(q, -stance_height(self._feet(q, subject), rho))
+        feet = self._feet(q, subject)
+        height = (lowest_foot_height(feet) if rule == "lowest_foot"
+                  else stance_height(feet, torch.sigmoid(net["contact_logit"])))
+        return state.shift_root_height(q, -height)
 
     def _plant_feet(self, q: torch.Tensor, qd: torch.Tensor, rho: torch.Tensor, subject) -> torch.Tensor:
         """With ``dynamics.contacts.no_slip``: the velocity qd (B, 66) the next prediction integrates from q

@@ -52,14 +52,25 @@ def stance_height(feet: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
     return (w * lowest).sum(1) / w.sum(1).clamp_min(1e-6) * w.amax(1)
 
 
+def lowest_foot_height(feet: torch.Tensor) -> torch.Tensor:
+    """The height (B,) of the body's lowest foot point (``feet`` (B, 6, 3) or (B, 2, 3, 3)): at least one foot is
+    taken to be down in every frame, whatever the contact head says (a run or a jump's flight is pulled down)."""
+    return feet.reshape(feet.shape[0], -1, 3)[..., 2].amin(-1)
+
+
+GROUND_RULES = ("none", "contacts", "lowest_foot")
+
+
 class ContactModel(nn.Module):
     def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool,
-                 ground: bool = False):
+                 ground: str | bool = "none"):
         super().__init__()
         self.jacobian = jacobian
-        #: the feet in contact stand on the ground: each frame's estimate has its root height moved so they are
-        #: on z = 0 (:func:`stance_height`), the contact as a constraint on the state; False in the authors' loop
-        self.ground = bool(ground)
+        #: how each frame's estimate is stood on the ground (its root height moved): ``none`` (the authors'
+        #: loop), ``contacts`` (the feet the contact head puts down on z = 0, :func:`stance_height`) or
+        #: ``lowest_foot`` (the body's lowest foot point on z = 0, :func:`lowest_foot_height`); the booleans
+        #: of runs written before the choice existed read as none / contacts
+        self.ground = {False: "none", True: "contacts"}.get(ground, ground) if isinstance(ground, bool) else str(ground)
         #: the feet in contact do not slide: the root's horizontal velocity is corrected after each frame's
         #: simulation (:func:`stance_slip_velocity`); False in the authors' loop
         self.no_slip = bool(no_slip)

@@ -71,7 +71,7 @@ class PDDynamics(nn.Module):
                                   mass_regularization=priors["mass_regularization"])
         self.gains = PDGains(**gains)
         # (run configs written before ``no_slip`` or ``ground`` existed lack them: they ran without them)
-        self.contacts = ContactModel(**{"no_slip": False, "ground": False, **contacts},
+        self.contacts = ContactModel(**{"no_slip": False, "ground": "none", **contacts},
                                      compensate_double_support=self.law.compensates_double_support)
         self.integrator = SubstepIntegrator(**integration)
         self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
