@@ -63,14 +63,13 @@ GROUND_RULES = ("none", "contacts", "lowest_foot")
 
 class ContactModel(nn.Module):
     def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool,
-                 ground: str | bool = "none"):
+                 ground: str = "none"):
         super().__init__()
         self.jacobian = jacobian
         #: how each frame's estimate is stood on the ground (its root height moved): ``none`` (the authors'
         #: loop), ``contacts`` (the feet the contact head puts down on z = 0, :func:`stance_height`) or
-        #: ``lowest_foot`` (the body's lowest foot point on z = 0, :func:`lowest_foot_height`); the booleans
-        #: of runs written before the choice existed read as none / contacts
-        self.ground = {False: "none", True: "contacts"}.get(ground, ground) if isinstance(ground, bool) else str(ground)
+        #: ``lowest_foot`` (the body's lowest foot point on z = 0, :func:`lowest_foot_height`)
+        self.ground = str(ground)
         #: the feet in contact do not slide: the root's horizontal velocity is corrected after each frame's
         #: simulation (:func:`stance_slip_velocity`); False in the authors' loop
         self.no_slip = bool(no_slip)
