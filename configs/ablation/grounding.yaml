@@ -1,0 +1,17 @@
+# Beyond the paper: standing each frame's estimate on the ground (issue 28, `dynamics.contacts.ground`; not in the
+# authors' loop). `contacts`: the root height moved so the feet the contact head puts down stand on z = 0 (weighted
+# by its probabilities); `lowest_foot`: the body's lowest foot point on z = 0 in every frame, whatever the head
+# says. Chosen on the validation subjects (docs/results.md; reports/contact_diagnosis.md: after the default
+# profile's 80 steps the contact head barely tells a contact from a swing), measured here on the test subjects.
+name: grounding
+title: "Standing the estimate on the ground (dynamics.contacts.ground)"
+metrics: [mpjpe, mpjpe_g, grp, gp, gd, skating, foot_float]
+rows:
+  - name: TRACE
+    overrides: [filter=none, dynamics=none]
+  - name: OSDCap
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias]
+  - name: "OSDCap | the contact head's feet on the ground"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, dynamics.contacts.ground=contacts]
+  - name: "OSDCap | the lowest foot on the ground"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, dynamics.contacts.ground=lowest_foot]
