@@ -98,4 +98,5 @@ def test_stance_scores_measure_the_feet_against_the_truth_where_it_is_down():
          "lowest": np.array([0.005, 0.0, 0.3]), "lowest_gt": np.array([0.0, -0.002, 0.05])}
     s = stance_scores(h)
     assert abs(s["float"] - 15.0) < 1e-9 and abs(s["float, head down"] - 10.0) < 1e-9
-    assert abs(s["lowest, head down"]) < 1e-9 and abs(s["truth's lowest"] + 1.0) < 1e-9
+    assert abs(s["lowest"] - 2.5) < 1e-9 and abs(s["lowest, head down"]) < 1e-9
+    assert abs(s["truth's lowest"] + 1.0) < 1e-9

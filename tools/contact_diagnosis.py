@@ -8,10 +8,10 @@ head's probabilities rho (B, T, 2) with the ground truth's contacts, frames 1..T
 * ``rho in / out``: the head's mean probability on the ground truth's contact and non-contact foot-frames, and
   ``AUC`` (the probability that a contact frame gets a higher rho than a non-contact one; 0.5: no information);
 * ``recall`` / ``precision`` of ``rho > 0.5`` against the ground truth's contacts;
-* ``float``: the output's foot points over the ground truth's (the mean of a foot's 3 points, mm; the
-  benchmark's ``foot_float`` averages the same points over the same frames), on all contact foot-frames and on
-  those the head calls down; ``lowest``: the height of the lowest of the foot's 3 points there (0 when it stands
-  on the ground), beside the ground truth's.
+* ``float``: the output's foot points over the ground truth's (the mean of a foot's 3 points, mm), pooled over
+  all contact foot-frames and over those the head calls down (the benchmark's ``foot_float`` averages each
+  window first, so the two differ by a few mm); ``lowest``: the height of the lowest of the foot's 3 points
+  on those frames and where the head calls it down (0 when it stands on the ground), beside the ground truth's.
 
 The contact probability weights the contact forces (paper eq. 8) and, with ``dynamics.contacts.ground``, the
 height the feet are stood at; a head that cannot tell a contact from a swing gives both the same everywhere.
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import shlex
 import sys
 from pathlib import Path
 
@@ -68,7 +69,8 @@ def stance_scores(h: dict) -> dict:
     down, said = h["contact"] > 0.5, h["rho"] > 0.5
     mm = lambda x, m: float(1000 * x[m].mean()) if m.any() else float("nan")  # noqa: E731
     return {"float": mm(h["mean"] - h["mean_gt"], down), "float, head down": mm(h["mean"] - h["mean_gt"], down & said),
-            "lowest, head down": mm(h["lowest"], down & said), "truth's lowest": mm(h["lowest_gt"], down)}
+            "lowest": mm(h["lowest"], down), "lowest, head down": mm(h["lowest"], down & said),
+            "truth's lowest": mm(h["lowest_gt"], down)}
 
 
 def main() -> int:
@@ -99,14 +101,17 @@ def main() -> int:
     show = per_row.reset_index()
     for c in ("contact rate", "rho in", "rho out", "AUC", "recall", "precision"):
         show[c] = show[c].round(3)
-    for c in ("float", "float, head down", "lowest, head down", "truth's lowest"):
+    for c in ("float", "float, head down", "lowest", "lowest, head down", "truth's lowest"):
         show[c] = show[c].round(1)
-    cmd = "python tools/contact_diagnosis.py " + " ".join(sys.argv[1:])
+    cmd = "python tools/contact_diagnosis.py " + shlex.join(sys.argv[1:])
     lines = ["# Does the contact head know when a foot is down? (measured)", "",
              f"`{cmd}`; {_cpu()}. Each run over its own evaluation windows, frames 1..T-1, per foot-frame; the mean "
              "over each row's seeds (per run: the .csv). rho: the contact head's probability; `float`: the output's "
-             "foot points over the ground truth's on its contact frames (mm, the mean of a foot's 3 points); "
-             "`lowest`: the height of the foot's lowest point where the head says it is down (mm).", "",
+             "foot points over the ground truth's on its contact frames (mm, the mean of a foot's 3 points, pooled "
+             "over foot-frames: the benchmark's `foot_float` averages each window first); "
+             "`lowest`: the height of the foot's lowest point on those frames, and where the head says it is down "
+             "(mm).",
+             "",
              markdown_table(show), ""]
     dest.with_suffix(".md").write_text("\n".join(lines))
     return 0
