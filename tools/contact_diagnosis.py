@@ -85,9 +85,13 @@ def main() -> int:
     torch.set_num_threads(2)
     rows = []
     for d in [m for r in a.runs for m in (sorted(glob.glob(r)) if any(ch in r for ch in "*?[") else [r])]:
+        system = load_system(d)
+        if not system.dynamics.simulates:
+            print(f"{d}: no contact head (a row without dynamics), skipped", file=sys.stderr)
+            continue
         dm = MotionDataModule(run_config(d))
         dm.setup()
-        h = foot_heights(load_system(d), dm.test_set.tensors)
+        h = foot_heights(system, dm.test_set.tensors)
         rows.append({"run": d, **contact_scores(h["rho"], h["contact"]), **stance_scores(h)})
         print({k: round(v, 3) if isinstance(v, float) else v for k, v in rows[-1].items()}, flush=True)
     df = pd.DataFrame(rows)

@@ -37,7 +37,9 @@ def training_batch(module, b, window, device, missing: float = 0.0):
 TRAINING_LOOPS = {"osdcap": (["dynamics=pd_inertia_bias"], 0.0),
                   "osdcap_pd_mass_scaled": (["dynamics=pd_mass_scaled"], 0.0),
                   "osdcap_pd_mass_scaled_restart_50pct_missing": (
-                      ["dynamics=pd_mass_scaled", "model.after_gap=restart"], 0.5)}
+                      ["dynamics=pd_mass_scaled", "model.after_gap=restart"], 0.5),
+                  "osdcap_lowest_foot_on_the_ground": (
+                      ["dynamics=pd_inertia_bias", "dynamics.contacts.ground=lowest_foot"], 0.0)}
 
 
 def bench_training(rows, sizes, threads, repeats, warmup, window, limits, device, compiled=False):
