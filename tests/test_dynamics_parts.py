@@ -20,7 +20,8 @@ def _jacobian() -> torch.Tensor:
 
 
 def test_contact_force_is_the_probability_weighted_sum_of_the_foot_forces():
-    model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=False, no_slip=False)
+    model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=False, no_slip=False,
+                         ground="none")
     force = torch.tensor([[[1.0, 2.0, 10.0], [0.0, -1.0, 20.0]]], dtype=torch.float64)
     rho = torch.tensor([[0.5, 0.25]], dtype=torch.float64)
     lam = model.force(_jacobian(), rho, force)
@@ -30,7 +31,8 @@ def test_contact_force_is_the_probability_weighted_sum_of_the_foot_forces():
 
 
 def test_double_support_removes_c_times_the_summed_probabilities():
-    model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=True, no_slip=False)
+    model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=True, no_slip=False,
+                         ground="none")
     force = torch.tensor([[[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]]], dtype=torch.float64)
     both = torch.tensor([[0.8, 0.9]], dtype=torch.float64)   # both feet down: scaled by 1 - 0.15 (0.8 + 0.9)
     one = torch.tensor([[0.8, 0.3]], dtype=torch.float64)    # one foot: no compensation
@@ -42,7 +44,8 @@ def test_double_support_removes_c_times_the_summed_probabilities():
 def test_authors_jacobian_pushes_the_root_with_the_foot_force_and_keeps_the_other_rows():
     """``jacobian: authors``: the root-translation rows are the identity whatever the head predicts there;
     the root-rotation and joint rows are the head's."""
-    model = ContactModel(jacobian="authors", grf_compensation=0.15, compensate_double_support=False, no_slip=False)
+    model = ContactModel(jacobian="authors", grf_compensation=0.15, compensate_double_support=False, no_slip=False,
+                         ground="none")
     predicted = torch.randn(1, 2, state.QD_DIM, 3, dtype=torch.float64)
     jac = model.jacobians(None, None, predicted)
     assert torch.equal(jac[0, :, :3], torch.eye(3, dtype=torch.float64).expand(2, 3, 3))
@@ -268,7 +271,8 @@ def test_com_support_cancels_gravity_in_every_row_and_the_pelvis_support_does_no
     zero_head = torch.zeros(1, 2, state.QD_DIM, 3, dtype=torch.float64)
     qdd = {}
     for jacobian in ("com", "authors"):
-        model = ContactModel(jacobian=jacobian, grf_compensation=0.0, compensate_double_support=False, no_slip=False)
+        model = ContactModel(jacobian=jacobian, grf_compensation=0.0, compensate_double_support=False, no_slip=False,
+                         ground="none")
         lam = model.force(model.jacobians(char, q, zero_head, m), torch.ones(1, 2, dtype=torch.float64), weight)
         qdd[jacobian] = torch.linalg.solve(m, (lam - h).unsqueeze(-1))[0, :, 0]
     assert qdd["com"].abs().max() < 1e-8, qdd["com"].abs().max()

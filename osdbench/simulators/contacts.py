@@ -63,7 +63,7 @@ GROUND_RULES = ("none", "contacts", "lowest_foot")
 
 class ContactModel(nn.Module):
     def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool,
-                 ground: str = "none"):
+                 ground: str):
         super().__init__()
         self.jacobian = jacobian
         #: how each frame's estimate is stood on the ground (its root height moved): ``none`` (the authors'
