@@ -20,7 +20,6 @@ height the feet are stood at; a head that cannot tell a contact from a swing giv
 from __future__ import annotations
 
 import argparse
-import glob
 import shlex
 import sys
 from pathlib import Path
@@ -32,6 +31,7 @@ from scipy.stats import mannwhitneyu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from learning_curve import _cpu  # noqa: E402
+from run_args import add_runs_argument, run_dirs  # noqa: E402
 
 
 def contact_scores(rho: np.ndarray, contacts: np.ndarray) -> dict:
@@ -79,12 +79,12 @@ def main() -> int:
     from osdbench.training.runner import load_system, run_config
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; a quoted glob ('.../seed*') is expanded")
+    add_runs_argument(ap)
     ap.add_argument("--out", default="reports/contact_diagnosis")
     a = ap.parse_args()
     torch.set_num_threads(2)
     rows = []
-    for d in [m for r in a.runs for m in (sorted(glob.glob(r)) if any(ch in r for ch in "*?[") else [r])]:
+    for d in run_dirs(a.runs):
         system = load_system(d)
         if not system.dynamics.simulates:
             print(f"{d}: no contact head (a row without dynamics), skipped", file=sys.stderr)

@@ -12,7 +12,6 @@ grows; one that falls apart loses more; one that rejoins the observation slowly 
 from __future__ import annotations
 
 import argparse
-import glob
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from learning_curve import _cpu  # noqa: E402
+from run_args import add_runs_argument, run_dirs  # noqa: E402
 
 
 def observation_age(valid: np.ndarray) -> np.ndarray:
@@ -91,7 +91,7 @@ def main() -> int:
     from osdbench.training.runner import load_system, run_config
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; a quoted glob ('.../seed*') is expanded")
+    add_runs_argument(ap)
     ap.add_argument("--max-age", type=int, default=8)
     ap.add_argument("--max-since", type=int, default=6, help="observed frames after a gap shown")
     ap.add_argument("--after-gap", default=None, choices=("continue", "restart"),
@@ -103,7 +103,7 @@ def main() -> int:
     a = ap.parse_args()
     torch.set_num_threads(2)
     rows = []
-    for d in [m for r in a.runs for m in (sorted(glob.glob(r)) if any(ch in r for ch in "*?[") else [r])]:
+    for d in run_dirs(a.runs):
         cfg = run_config(d)
         if a.data:
             cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(a.data))
