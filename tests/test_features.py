@@ -78,12 +78,12 @@ def test_feet_features_in_the_root_frame_do_not_move_with_the_body():
     feet, prev = (torch.rand(2, 6, 3, generator=g, dtype=torch.float64) for _ in range(2))
     root = torch.rand(2, 3, generator=g, dtype=torch.float64)
     shift = torch.tensor([3.0, 2.0, 0.0], dtype=torch.float64)
-    here = feet_features(feet, prev, root, 0.04, "root")
-    there = feet_features(feet + shift, prev + shift, root + shift, 0.04, "root")
+    here = feet_features(feet, prev, root, 0.04, "root", None)
+    there = feet_features(feet + shift, prev + shift, root + shift, 0.04, "root", None)
     assert torch.allclose(here, there, atol=1e-9)
     heights = here.view(2, 6, 6)[..., 2]
     assert torch.equal(heights, feet[..., 2])  # heights above the ground, not above the root
-    world = feet_features(feet + shift, prev + shift, root + shift, 0.04, "world").view(2, 6, 6)
+    world = feet_features(feet + shift, prev + shift, root + shift, 0.04, "world", None).view(2, 6, 6)
     assert torch.allclose(world[..., :3], feet + shift) and torch.allclose(world[..., 3:], (feet - prev) / 0.04)
 
 

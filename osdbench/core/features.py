@@ -61,11 +61,8 @@ def gain_input_dim(form: str, state_dim: int) -> int:
     return state.Q_DIM + state.QD_DIM + DIFFERENCES
 
 
-FEET_FRAMES = ("world", "root")
-
-
-def feet_features(feet: torch.Tensor, feet_prev: torch.Tensor, root: torch.Tensor, dt: float,
-                  frame: str = "world", unit: float | None = None) -> torch.Tensor:
+def feet_features(feet: torch.Tensor, feet_prev: torch.Tensor, root: torch.Tensor, dt: float, frame: str,
+                  unit: float | None) -> torch.Tensor:
     """What the contact and force heads read of the feet (``model.feet_frame``, ``model.feet_unit``): the 6
     foot points (B, 6, 3) and their motion from the last frame's ``feet_prev`` -> (B, 36). ``world``: the
     positions as they are (ours so far); ``root``: their horizontal position relative to the root's (``root``

@@ -58,9 +58,6 @@ def lowest_foot_height(feet: torch.Tensor) -> torch.Tensor:
     return feet.reshape(feet.shape[0], -1, 3)[..., 2].amin(-1)
 
 
-GROUND_RULES = ("none", "contacts", "lowest_foot")
-
-
 class ContactModel(nn.Module):
     def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool,
                  ground: str):
