@@ -221,6 +221,50 @@ def test_the_feet_in_contact_stand_on_the_ground_with_ground(ground):
     assert moved.sum().item() == pytest.approx(moved[:, state.ROOT_HEIGHT].item(), abs=1e-9)
 
 
+def test_the_paper_contact_rule_as_a_logit_hand_cases():
+    """The rule (0.10 m, 0.02 m a frame; softness 0.01, 0.005) on each foot's ``foot`` keypoint: 2 cm up and still
+    -> the soft minimum of margins 8 and 4 (3.98: down); 20 cm up -> about -10; 2 cm up but moving 5 cm -> about
+    -6; the other points of the foot do not count."""
+    import math
+
+    from osdbench.core.metrics import FOOT_POINTS
+    from osdbench.core.skeleton import FOOT_KEYPOINTS
+    from osdbench.simulators.contacts import rule_contact_logit
+
+    rule = (0.10, 0.02, 0.01, 0.005)
+    feet = torch.zeros(3, 6, 3, dtype=torch.float64)
+    left, right = (FOOT_POINTS.index(k) for k in FOOT_KEYPOINTS)
+    feet[:, left, 2] = torch.tensor([0.02, 0.20, 0.02], dtype=torch.float64)
+    feet[:, right, 2] = 0.02
+    prev = feet.clone()
+    prev[2, left, 0] -= 0.05  # the third case's left foot moved 5 cm
+    others = [i for i in range(6) if i not in (left, right)]
+    feet[:, others, 2] = 0.5  # the heel and toe points far up: ignored
+    logit = rule_contact_logit(feet, prev, rule)
+    assert logit[0, 0].item() == pytest.approx(-math.log(math.exp(-8) + math.exp(-4)), rel=1e-9)
+    assert logit[1, 0].item() == pytest.approx(-10.0, abs=0.01) and logit[2, 0].item() == pytest.approx(-6.0, abs=0.02)
+    assert torch.allclose(logit[:, 1], logit[0, 0].expand(3))  # the right foot: 2 cm up and still, each case
+
+
+@pytest.mark.parametrize("prior", ["none", "paper_rule"])
+def test_the_contact_prior_adds_the_rule_to_the_heads_logit(prior):
+    """Through the system: with ``paper_rule`` the step's contact logit is the head's plus the rule's on the loop's
+    feet now and a frame before; with ``none`` the head's alone."""
+    from types import SimpleNamespace
+
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.simulators.contacts import rule_contact_logit
+
+    system = OSDSystem.from_config(compose([f"model.contact_prior={prior}"]))
+    g = torch.Generator().manual_seed(0)
+    feet, before = 0.1 * torch.rand(1, 6, 3, generator=g), 0.1 * torch.rand(1, 6, 3, generator=g)
+    head = torch.tensor([[0.3, -0.2]])
+    out = system._with_contact_prior({"contact_logit": head}, SimpleNamespace(feet=before), SimpleNamespace(feet=feet))
+    expect = head + (rule_contact_logit(feet, before, (0.10, 0.02, 0.01, 0.005)) if prior == "paper_rule" else 0.0)
+    assert torch.allclose(out["contact_logit"], expect)
+
+
 def _random_pose(seed: int) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     q = state.identity_q(1, dtype=torch.float64)

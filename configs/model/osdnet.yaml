@@ -29,6 +29,11 @@ feet_frame: world             # what the contact and force heads read of the 6 f
 feet_unit: null               # null: those positions in m, velocities in m/s (ours so far) | a length (m): positions
                               # and per-frame displacements in units of it (0.02: a foot 4 cm up reads 2; a head
                               # moved ~lr a step cannot turn hundredths into a contact decision in a CPU budget)
+contact_prior: none           # none: the contact probabilities are the head's alone | paper_rule: the head's logit
+                              # plus the paper's contact rule (appendix D) on the loop's own feet, informed from
+                              # step 0 (after 80 steps the head alone is at chance: reports/contact_diagnosis.md)
+contact_prior_rule: [0.10, 0.02, 0.01, 0.005]  # paper_rule: the foot keypoint within 0.10 m of the ground and moved
+                              # < 0.02 m a frame (the labels' rule), each margin over its softness (m, m / frame)
 innovation: product           # product: the authors' quaternion-product innovation and update (K = I turns the root
                               # 1/3 of the way) | linear: raw 67-vector | geodesic: rotation vector, K = I gives the obs.
 learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: held at I (a learned C undoes the training

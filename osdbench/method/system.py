@@ -36,7 +36,8 @@ from osdbench.core.skeleton import CONTACT_KEYPOINTS
 from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
-from osdbench.simulators.contacts import foot_jacobians, lowest_foot_height, stance_height, stance_slip_velocity
+from osdbench.simulators.contacts import (foot_jacobians, lowest_foot_height, rule_contact_logit, stance_height,
+                                         stance_slip_velocity)
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.speed import symmetric_fold
 
@@ -128,6 +129,9 @@ class OSDSystem(nn.Module):
         self.feet_frame = str(model.get("feet_frame", "world"))  # absent from runs trained before it
         unit = model.get("feet_unit")  # absent from runs trained before it: None, m and m/s
         self.feet_unit = None if unit is None else float(unit)
+        #: the contact logit's prior: none (the head alone) or the paper's rule on the loop's feet
+        self.contact_prior = str(model.get("contact_prior", "none"))  # absent from runs trained before it
+        self.contact_prior_rule = model.get("contact_prior_rule")  # read with paper_rule only
         feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
             features.SIZES if self.gain_reads_sizes else 0) + (features.GAP if self.gain_reads_gap else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
@@ -276,7 +280,7 @@ class OSDSystem(nn.Module):
         obs_c = self._conditioned(obs_lp)                                      # C q_hat (+ training noise)
         d = self._differences(ls, obs_c, hq, f.obs)
         x = self._state_vector(ls, qd, f, obs_c, d.raw_obs)
-        net = self.net(x, f.feet_features, self._mass_input(f))
+        net = self._with_contact_prior(self.net(x, f.feet_features, self._mass_input(f)), ls, f)
         k, gain_state = self._gain(ls, x, qd, d, net, f)                       # eq. 5
         gate = valid[:, None].to(k)  # a missing observation: no update, K (valid x) = (valid K) x
         innovation = self.innovation.innovation(obs_c, hq, d.innovation if self.gain_input == "authors" else None)
@@ -297,7 +301,7 @@ class OSDSystem(nn.Module):
             obs = f.obs
         obs_lp = self._low_pass(ls.obs_lp, obs)
         x = self._state_vector(ls, qd, f, obs_lp, None)
-        net = self.net(x, f.feet_features, self._mass_input(f))
+        net = self._with_contact_prior(self.net(x, f.feet_features, self._mass_input(f)), ls, f)
         # the PD tracks the (low-passed) observation (the sub-step rule picks the start pose and the output)
         rule = self.dynamics.integrator.error_rule
         qd_new, qdd, q_end, rho = self._simulate(ls, f, net, q_start=rule.tracking_start(q, f.q_pred),
@@ -322,6 +326,15 @@ class OSDSystem(nn.Module):
         feet_features = features.feet_features(feet, ls.feet, state.root_position(ls.q), self.dt, self.feet_frame,
                                                self.feet_unit)
         return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features)
+
+    def _with_contact_prior(self, net: dict, ls: LoopState, f: Frame) -> dict:
+        """With ``model.contact_prior: paper_rule``: the contact head's logit (B, 2) plus the paper's contact rule
+        on the loop's own feet (:func:`rule_contact_logit`), so the contacts are informed from the first step
+        and the head learns what the rule misses."""
+        if self.contact_prior == "none":
+            return net
+        prior = rule_contact_logit(f.feet, ls.feet, self.contact_prior_rule)
+        return {**net, "contact_logit": net["contact_logit"] + prior.to(net["contact_logit"])}
 
     def _mass_input(self, f: Frame) -> torch.Tensor | None:
         return f.priors[0] if self.net.feed_mass_matrix else None

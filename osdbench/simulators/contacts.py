@@ -24,8 +24,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from osdbench.core.metrics import FOOT_POINTS
+from osdbench.core.skeleton import FOOT_KEYPOINTS
+
 from .character import Character
 from .rigid_body import contact_jacobians
+
+#: rows of the 6 foot points (``FOOT_POINTS``) that are each foot's ``foot`` keypoint, the rule's point
+_FOOT_KEYPOINT_ROWS = [FOOT_POINTS.index(k) for k in FOOT_KEYPOINTS]
 
 
 def stance_slip_velocity(feet_now: torch.Tensor, feet_next: torch.Tensor, rho: torch.Tensor, dt: float
@@ -56,6 +62,19 @@ def lowest_foot_height(feet: torch.Tensor) -> torch.Tensor:
     """The height (B,) of the body's lowest foot point (``feet`` (B, 6, 3) or (B, 2, 3, 3)): at least one foot is
     taken to be down in every frame, whatever the contact head says (a run or a jump's flight is pulled down)."""
     return feet.reshape(feet.shape[0], -1, 3)[..., 2].amin(-1)
+
+
+def rule_contact_logit(feet: torch.Tensor, feet_prev: torch.Tensor, rule) -> torch.Tensor:
+    """The paper's contact rule (appendix D, the labels' rule: a foot is down when its ``foot`` keypoint is within
+    ``max_height`` of the ground and moved less than ``max_move`` since the last frame) as a logit (B, 2), left
+    foot first: the soft minimum of the two margins, each over its softness, so that it is positive where both
+    hold. ``feet``, ``feet_prev``: the 6 foot points (B, 6, 3) now and a frame before; ``rule``: (max_height,
+    max_move, height_softness, move_softness), m and m per frame (``model.contact_prior_rule``)."""
+    max_height, max_move, height_soft, move_soft = (float(x) for x in rule)
+    now, before = feet[:, _FOOT_KEYPOINT_ROWS], feet_prev[:, _FOOT_KEYPOINT_ROWS]  # (B, 2, 3)
+    height_margin = (max_height - now[..., 2]) / height_soft
+    move_margin = (max_move - (now - before).norm(dim=-1)) / move_soft
+    return -torch.logaddexp(-height_margin, -move_margin)
 
 
 class ContactModel(nn.Module):
