@@ -77,34 +77,31 @@ def authors_loss(out: dict, batch: dict, fk, w, epoch: int, warmup_epochs: int):
     b = q_gt.shape[0]
     p_f = _root_relative(fk(out["q"]))
     p_gt_ra = _root_relative(p_gt)
-    seq_w = (observation_sequence_weights(batch, fk, w) if str(w.get("sequence_weight", "none")) == "observation"
-             else None)
-    weighted = {}
-
-    def l1(name, x, y=None):  # the authors' nn.L1Loss(reduction="sum") / batch (x: |difference| if y is None)
-        diff = (x - y).abs() if y is not None else x
-        weighted[name] = None if seq_w is None else (seq_w * _sequence_sums(diff)).mean()
-        return diff.sum() / b
-
     fused = out.get("k_diag") is not None
     t_part = state.ROOT_POS if fused or w["tracking_t_term"] == "root" else slice(None)
-    terms = {
-        "p_filtered": l1("p_filtered", p_f[:, 1:], p_gt_ra[:, 1:]),
-        "t_filtered": l1("t_filtered", out["q"][:, 1:, t_part], q_gt[..., t_part]),
-        "contact": l1("contact", F.binary_cross_entropy_with_logits(
-            out["contact_logit"][:, 1:], batch["contacts"][:, 1:], reduction="none")),
-        "velocity": l1("velocity", (p_f[:, 1:] - p_f[:, :-1]).abs().sum(-1),
-                       (p_gt_ra[:, 1:] - p_gt_ra[:, :-1]).abs().sum(-1)),
+    # |differences| whose sums over everything / batch are the authors' nn.L1Loss(reduction="sum") / batch
+    diffs = {
+        "p_filtered": (p_f[:, 1:] - p_gt_ra[:, 1:]).abs(),
+        "t_filtered": (out["q"][:, 1:, t_part] - q_gt[..., t_part]).abs(),
+        "contact": F.binary_cross_entropy_with_logits(out["contact_logit"][:, 1:], batch["contacts"][:, 1:],
+                                                      reduction="none"),
+        "velocity": ((p_f[:, 1:] - p_f[:, :-1]).abs().sum(-1)
+                     - (p_gt_ra[:, 1:] - p_gt_ra[:, :-1]).abs().sum(-1)).abs(),
     }
     lw = [float(x) for x in w.authors_weights]
     weights = {"p_filtered": lw[0], "t_filtered": lw[1], "contact": lw[4],
                "velocity": lw[5] if (not fused or epoch > warmup_epochs) else 0.0}
     if fused:
         p_p = _root_relative(fk(out["q_pred"]))
-        terms["p_predicted"] = l1("p_predicted", p_p[:, 1:], p_gt_ra[:, 1:])
-        terms["t_predicted"] = l1("t_predicted", out["q_pred"][:, 1:, state.ROOT_POS], q_gt[..., state.ROOT_POS])
+        diffs["p_predicted"] = (p_p[:, 1:] - p_gt_ra[:, 1:]).abs()
+        diffs["t_predicted"] = (out["q_pred"][:, 1:, state.ROOT_POS] - q_gt[..., state.ROOT_POS]).abs()
         weights.update(p_predicted=lw[2], t_predicted=lw[3])
-    value = terms if seq_w is None else weighted
+    terms = {k: d.sum() / b for k, d in diffs.items()}
+    if str(w.get("sequence_weight", "none")) == "observation":
+        seq_w = observation_sequence_weights(batch, fk, w)
+        value = {k: (seq_w * _sequence_sums(d)).mean() for k, d in diffs.items()}
+    else:
+        value = terms
     total = float(w.authors_scale) * sum(weights[k] * value[k] for k in terms)
     return total, terms
 

@@ -42,9 +42,15 @@ def stance_slip_velocity(feet_now: torch.Tensor, feet_next: torch.Tensor, rho: t
     the largest of them (no foot down: no slip). Subtracting it from the root's linear velocity plants them."""
     b = feet_now.shape[0]
     v = ((feet_next - feet_now) / dt).reshape(b, 2, -1, 3).mean(2)  # (B, 2, 3) per foot
-    w = rho.clamp(0.0, 1.0)
-    slip = (w.unsqueeze(-1) * v).sum(1) / w.sum(1, keepdim=True).clamp_min(1e-6) * w.amax(1, keepdim=True)
+    slip = _stance_weighted(v, rho)
     return torch.cat([slip[:, :2], torch.zeros_like(slip[:, 2:])], -1)
+
+
+def _stance_weighted(per_foot: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
+    """(B, 2, ...) values per foot -> (B, ...): their mean over the feet weighted by the contact probabilities
+    ``rho`` (B, 2), times the largest of them (no foot down: 0)."""
+    w = rho.clamp(0.0, 1.0).reshape(*rho.shape, *([1] * (per_foot.dim() - 2)))
+    return (w * per_foot).sum(1) / w.sum(1).clamp_min(1e-6) * w.amax(1)
 
 
 def stance_height(feet: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
@@ -52,10 +58,7 @@ def stance_height(feet: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
     (B, 2, k, 3) or (B, 2k, 3), left foot first, as ``CONTACT_KEYPOINTS``), averaged over the feet weighted by
     their contact probabilities ``rho`` (B, 2), times the largest of them (no foot down: 0; the weighting of
     :func:`stance_slip_velocity`). > 0: the feet in contact float; lowering the root by it stands them on z = 0."""
-    b = feet.shape[0]
-    lowest = feet.reshape(b, 2, -1, 3)[..., 2].amin(-1)  # (B, 2) per foot
-    w = rho.clamp(0.0, 1.0)
-    return (w * lowest).sum(1) / w.sum(1).clamp_min(1e-6) * w.amax(1)
+    return _stance_weighted(feet.reshape(feet.shape[0], 2, -1, 3)[..., 2].amin(-1), rho)  # each foot's lowest
 
 
 def lowest_foot_height(feet: torch.Tensor) -> torch.Tensor:
