@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from osdbench.core import state
-from osdbench.simulators.contacts import ContactModel
+from osdbench.simulators.contacts import ContactModel, foot_weights
 from osdbench.simulators.integration import SubstepIntegrator
 
 
@@ -21,7 +21,7 @@ def _jacobian() -> torch.Tensor:
 
 def test_contact_force_is_the_probability_weighted_sum_of_the_foot_forces():
     model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=False, no_slip=False,
-                         ground="none")
+                         ground="none", ground_point="lowest", support="authors", support_floor=0.1)
     force = torch.tensor([[[1.0, 2.0, 10.0], [0.0, -1.0, 20.0]]], dtype=torch.float64)
     rho = torch.tensor([[0.5, 0.25]], dtype=torch.float64)
     lam = model.force(_jacobian(), rho, force)
@@ -32,7 +32,7 @@ def test_contact_force_is_the_probability_weighted_sum_of_the_foot_forces():
 
 def test_double_support_removes_c_times_the_summed_probabilities():
     model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=True, no_slip=False,
-                         ground="none")
+                         ground="none", ground_point="lowest", support="authors", support_floor=0.1)
     force = torch.tensor([[[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]]], dtype=torch.float64)
     both = torch.tensor([[0.8, 0.9]], dtype=torch.float64)   # both feet down: scaled by 1 - 0.15 (0.8 + 0.9)
     one = torch.tensor([[0.8, 0.3]], dtype=torch.float64)    # one foot: no compensation
@@ -41,11 +41,44 @@ def test_double_support_removes_c_times_the_summed_probabilities():
     assert torch.isclose(model.force(_jacobian(), one, force)[0, 2], torch.tensor(11.0, dtype=torch.float64))
 
 
+@pytest.mark.parametrize(("rho", "shared"), [
+    ([0.4, 0.0], [1.0, 0.0]),     # one foot down: it carries the whole load
+    ([0.3, 0.3], [0.5, 0.5]),     # both: shared by their probabilities
+    ([0.9, 0.3], [0.75, 0.25]),
+    ([0.02, 0.03], [0.2, 0.3]),   # neither (sum 0.05 below the floor 0.1): the load fades with the sum
+])
+def test_shared_support_weights_are_the_probabilities_over_their_sum_floored(rho, shared):
+    r = torch.tensor([rho], dtype=torch.float64)
+    assert torch.allclose(foot_weights(r, "shared", 0.1), torch.tensor([shared], dtype=torch.float64))
+    assert torch.equal(foot_weights(r, "authors", 0.1), r)
+
+
+def test_shared_support_carries_the_body_weight_whichever_foot_is_down_and_the_authors_form_does_not():
+    """Both feet's forces at the head's start (m g each, ``OSDNet``): the vertical ground force over m g is
+    rho_l + rho_r in the authors' form (0.45 with one foot told down at 0.4), 1 with ``shared``."""
+    force = torch.tensor([[[0.0, 0.0, 9.81 * 70.0]] * 2], dtype=torch.float64)
+    rho = torch.tensor([[0.4, 0.05]], dtype=torch.float64)
+    lift = {}
+    for support in ("authors", "shared"):
+        model = ContactModel(jacobian="predicted", grf_compensation=0.15, compensate_double_support=False,
+                             no_slip=False, ground="none", ground_point="lowest", support=support,
+                             support_floor=0.1)
+        lift[support] = float(model.force(_jacobian(), rho, force)[0, 2] / (9.81 * 70.0))
+    assert lift["authors"] == pytest.approx(0.45)
+    assert lift["shared"] == pytest.approx(1.0)
+
+
+def test_an_unknown_support_rule_is_refused_with_the_valid_ones():
+    with pytest.raises(ValueError, match="authors, shared"):
+        ContactModel(jacobian="authors", grf_compensation=0.15, compensate_double_support=False, no_slip=False,
+                     ground="none", ground_point="lowest", support="normalised", support_floor=0.1)
+
+
 def test_authors_jacobian_pushes_the_root_with_the_foot_force_and_keeps_the_other_rows():
     """``jacobian: authors``: the root-translation rows are the identity whatever the head predicts there;
     the root-rotation and joint rows are the head's."""
     model = ContactModel(jacobian="authors", grf_compensation=0.15, compensate_double_support=False, no_slip=False,
-                         ground="none")
+                         ground="none", ground_point="lowest", support="authors", support_floor=0.1)
     predicted = torch.randn(1, 2, state.QD_DIM, 3, dtype=torch.float64)
     jac = model.jacobians(None, None, predicted)
     assert torch.equal(jac[0, :, :3], torch.eye(3, dtype=torch.float64).expand(2, 3, 3))
@@ -188,10 +221,17 @@ def test_stance_height_hand_cases():
     feet[0, 1, :, 2] = torch.tensor([0.08, 0.09, 0.10])
     cases = {(1.0, 0.0): 0.03, (1.0, 1.0): 0.055, (0.5, 0.0): 0.015, (0.0, 0.0): 0.0}
     for rho, height in cases.items():
-        assert stance_height(feet.flatten(1, 2), torch.tensor([rho])).item() == pytest.approx(height, abs=1e-7), rho
-    assert lowest_foot_height(feet).item() == pytest.approx(0.03)  # whatever the head says
+        assert stance_height(feet.flatten(1, 2), torch.tensor([rho]), "lowest").item() == pytest.approx(height,
+                                                                                                      abs=1e-7), rho
+    assert lowest_foot_height(feet, "lowest").item() == pytest.approx(0.03)  # whatever the head says
+    # each foot's mean point instead (left 4 cm, right 9): the left down -> 4 cm, both -> 6.5; the lower foot 4 cm
+    assert stance_height(feet, torch.tensor([(1.0, 0.0)]), "mean").item() == pytest.approx(0.04, abs=1e-7)
+    assert stance_height(feet, torch.tensor([(1.0, 1.0)]), "mean").item() == pytest.approx(0.065, abs=1e-7)
+    assert lowest_foot_height(feet, "mean").item() == pytest.approx(0.04, abs=1e-7)
     feet[0, 1, 2, 2] = -0.01  # a right foot point through the floor is the lowest
-    assert lowest_foot_height(feet.flatten(1, 2)).item() == pytest.approx(-0.01)
+    assert lowest_foot_height(feet.flatten(1, 2), "lowest").item() == pytest.approx(-0.01)
+    # ... but by their means (left 4 cm, right (8 + 9 - 1) / 3 = 5.33 cm) the left foot is still the lower
+    assert lowest_foot_height(feet.flatten(1, 2), "mean").item() == pytest.approx(0.04, abs=1e-7)
 
 
 @pytest.mark.parametrize("ground", ["none", "contacts", "lowest_foot"])
@@ -219,6 +259,28 @@ def test_the_feet_in_contact_stand_on_the_ground_with_ground(ground):
     moved = (out - q).abs()
     assert moved[:, state.ROOT_HEIGHT].item() == pytest.approx(0.07 if grounded else 0.0, abs=1e-6)
     assert moved.sum().item() == pytest.approx(moved[:, state.ROOT_HEIGHT].item(), abs=1e-9)
+
+
+@pytest.mark.parametrize("ground", ["contacts", "lowest_foot"])
+def test_ground_point_mean_stands_the_mean_of_the_foots_points_on_the_ground(ground):
+    """Through the system, ``dynamics.contacts.ground_point=mean``: the left foot (down; the right leg swung up)
+    ends with the mean of its three points' heights on z = 0, its lowest point below it."""
+    from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_NAMES
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.ground={ground}",
+                                            "dynamics.contacts.ground_point=mean"]))
+    q = state.identity_q(1)
+    hip = state.JOINT_ANGLES.start + 3 * JOINT_NAMES.index("r_hip")
+    ankle = state.JOINT_ANGLES.start + 3 * JOINT_NAMES.index("l_ankle")
+    q[:, hip : hip + 3] = torch.tensor([0.6, 0.6, 0.0])  # the right leg swung up
+    q[:, ankle : ankle + 3] = torch.tensor([0.0, 0.3, 0.0])  # the left foot pitched: its points at different heights
+    q = state.shift_root_height(q, torch.tensor([0.05]))
+    out = system._stand_on_ground(q, {"contact_logit": torch.tensor([[30.0, -30.0]])}, None)
+    left = system.fk(out)[0, list(CONTACT_KEYPOINTS[0]), 2]
+    assert left.mean().item() == pytest.approx(0.0, abs=1e-6)
+    assert left.amin().item() < -1e-3
 
 
 def test_the_paper_contact_rule_as_a_logit_hand_cases():
@@ -263,6 +325,35 @@ def test_the_contact_prior_adds_the_rule_to_the_heads_logit(prior):
     out = system._with_contact_prior({"contact_logit": head}, SimpleNamespace(feet=before), SimpleNamespace(feet=feet))
     expect = head + (rule_contact_logit(feet, before, (0.10, 0.02, 0.01, 0.005)) if prior == "paper_rule" else 0.0)
     assert torch.allclose(out["contact_logit"], expect)
+
+
+@pytest.mark.parametrize("feet", ["loop", "observation"])
+def test_the_contact_prior_reads_the_observations_feet_or_the_loops(feet):
+    """A body standing still with its feet 2 cm up, observed so, while the loop's estimate floats 30 cm above it:
+    the rule on the observation's feet says down (margins 8 and 4: logit ~ +4), on the loop's feet up (~ -22),
+    whatever the untrained head adds."""
+    import dataclasses
+
+    from osdbench.core.metrics import FOOT_POINTS
+    from osdbench.core.skeleton import FOOT_KEYPOINTS
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    system = OSDSystem.from_config(compose(["model.contact_prior=paper_rule", f"model.contact_prior_feet={feet}"]))
+    system.eval()
+    rows = [FOOT_POINTS.index(k) for k in FOOT_KEYPOINTS]
+    q = state.identity_q(1, dtype=torch.float32)
+    q = state.shift_root_height(q, 0.02 - system._feet(q, None)[0, rows, 2].max())  # the higher foot keypoint at 2 cm
+    ls = system.init_loop(q)
+    floating = dataclasses.replace(ls, q=state.shift_root_height(ls.q, torch.tensor([0.3])),
+                                   feet=ls.feet + torch.tensor([0.0, 0.0, 0.3]))
+    with torch.no_grad():
+        _, out = system.step(floating, q)
+    logit = out["contact_logit"][0]
+    if feet == "observation":
+        assert (logit > 2.0).all(), logit
+    else:
+        assert (logit < -15.0).all(), logit
 
 
 def _random_pose(seed: int) -> torch.Tensor:
@@ -316,7 +407,7 @@ def test_com_support_cancels_gravity_in_every_row_and_the_pelvis_support_does_no
     qdd = {}
     for jacobian in ("com", "authors"):
         model = ContactModel(jacobian=jacobian, grf_compensation=0.0, compensate_double_support=False, no_slip=False,
-                         ground="none")
+                         ground="none", ground_point="lowest", support="authors", support_floor=0.1)
         lam = model.force(model.jacobians(char, q, zero_head, m), torch.ones(1, 2, dtype=torch.float64), weight)
         qdd[jacobian] = torch.linalg.solve(m, (lam - h).unsqueeze(-1))[0, :, 0]
     assert qdd["com"].abs().max() < 1e-8, qdd["com"].abs().max()

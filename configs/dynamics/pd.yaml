@@ -29,6 +29,13 @@ contacts:
   ground: none                   # each frame's estimate stood on the ground by its root height (not in the authors'
                                  # loop; docs/decisions.md): none | contacts: the feet the contact head puts down
                                  # on z = 0, weighted by its probabilities | lowest_foot: the lowest foot point on z = 0
+  ground_point: lowest           # the height of a foot those rules put on z = 0: lowest: its lowest contact point |
+                                 # mean: the mean of its three (ankle, foot, toe), the sole's middle
+  support: authors               # how the contact probabilities weight the foot forces (eq. 8): authors: rho_c f_c
+                                 # (the head starts at m g per foot: the body is held only while rho_l + rho_r = 1)
+                                 # | shared: rho_c / max(rho_l + rho_r, support_floor) f_c, the load shared by the
+                                 # feet and whole while any is down (not in the authors' loop; docs/decisions.md)
+  support_floor: 0.1             # shared only: below this summed probability the load fades with it
 integration:
   substeps: 2                    # the authors' two half-steps (dt/2)
   substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed

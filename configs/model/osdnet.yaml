@@ -34,6 +34,8 @@ contact_prior: none           # none: the contact probabilities are the head's a
                               # step 0 (after 80 steps the head alone is at chance: reports/contact_diagnosis.md)
 contact_prior_rule: [0.10, 0.02, 0.01, 0.005]  # paper_rule: the foot keypoint within 0.10 m of the ground and moved
                               # < 0.02 m a frame (the labels' rule), each margin over its softness (m, m / frame)
+contact_prior_feet: loop      # paper_rule: whose feet the rule reads: loop (the loop's own, q_t) | observation (the
+                              # newest observation's: a loop whose estimate floats cannot talk itself out of contact)
 innovation: product           # product: the authors' quaternion-product innovation and update (K = I turns the root
                               # 1/3 of the way) | linear: raw 67-vector | geodesic: rotation vector, K = I gives the obs.
 learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: held at I (a learned C undoes the training

@@ -66,6 +66,8 @@ class LoopState:
     last_innovation: torch.Tensor | None = None  # innovation of the last step (B, 67)
     subject: torch.Tensor | None = None          # the sequences' bone log scales (B, 26); None = average bones
     unobserved: torch.Tensor | None = None       # (B, 1) frames predicted since the last observation (0: t observed)
+    obs_feet: torch.Tensor | None = None         # foot points of the last observation (B, 6, 3), read by the contact
+                                                 # prior on the observation (``model.contact_prior_feet``)
 
     def where(self, mask: torch.Tensor, other: LoopState) -> LoopState:
         """This state with ``other``'s (the same batch) in the sequences where ``mask`` (B, 1) is true; the
@@ -90,6 +92,8 @@ class Frame:
     keypoints: torch.Tensor | None  # (B, 26, 3) keypoints of q_t (the authors' state vector)
     feet: torch.Tensor            # (B, 6, 3) foot points of q_t
     feet_features: torch.Tensor   # (B, 36) their positions and velocities
+    obs_feet: torch.Tensor | None = None  # (B, 6, 3) foot points of the observation of frame t+1, when the contact
+                                          # prior reads the observation's feet
 
 
 @dataclass
@@ -132,6 +136,8 @@ class OSDSystem(nn.Module):
         #: the contact logit's prior: none (the head alone) or the paper's rule on the loop's feet
         self.contact_prior = str(model.get("contact_prior", "none"))  # absent from runs trained before it
         self.contact_prior_rule = model.get("contact_prior_rule")  # read with paper_rule only
+        #: whose feet the rule reads: the loop's own at q_t (``loop``) or the newest observation's (``observation``)
+        self.contact_prior_feet = str(model.get("contact_prior_feet", "loop"))  # absent from runs trained before it
         feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
             features.SIZES if self.gain_reads_sizes else 0) + (features.GAP if self.gain_reads_gap else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
@@ -240,9 +246,11 @@ class OSDSystem(nn.Module):
         t0 = torch.zeros(q0.shape[0], dtype=torch.long, device=q0.device)
         zeros = q0.new_zeros(q0.shape[0], state.Q_DIM)
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
-        return LoopState(q0, qd0, q0.clone(), q0.clone(), self._feet(q0, subject), gs, t0, q0.clone(),
+        feet0 = self._feet(q0, subject)
+        return LoopState(q0, qd0, q0.clone(), q0.clone(), feet0, gs, t0, q0.clone(),
                          contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
-                         last_innovation=zeros.clone(), subject=subject, unobserved=q0.new_zeros(q0.shape[0], 1))
+                         last_innovation=zeros.clone(), subject=subject, unobserved=q0.new_zeros(q0.shape[0], 1),
+                         obs_feet=feet0.clone() if self._prior_reads_observation else None)
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -325,15 +333,22 @@ class OSDSystem(nn.Module):
         feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(ls.q, ls.subject)
         feet_features = features.feet_features(feet, ls.feet, state.root_position(ls.q), self.dt, self.feet_frame,
                                                self.feet_unit)
-        return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features)
+        obs_feet = self._feet(obs, ls.subject) if self._prior_reads_observation else None
+        return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features, obs_feet)
+
+    @property
+    def _prior_reads_observation(self) -> bool:
+        return self.contact_prior != "none" and self.contact_prior_feet == "observation"
 
     def _with_contact_prior(self, net: dict, ls: LoopState, f: Frame) -> dict:
         """With ``model.contact_prior: paper_rule``: the contact head's logit (B, 2) plus the paper's contact rule
-        on the loop's own feet (:func:`rule_contact_logit`), so the contacts are informed from the first step
-        and the head learns what the rule misses."""
+        (:func:`rule_contact_logit`) on the loop's own feet (``model.contact_prior_feet: loop``, q_t against
+        q_{t-1}) or the observation's (``observation``, frame t+1 against the last observation), so the contacts
+        are informed from the first step and the head learns what the rule misses."""
         if self.contact_prior == "none":
             return net
-        prior = rule_contact_logit(f.feet, ls.feet, self.contact_prior_rule)
+        feet, before = (f.obs_feet, ls.obs_feet) if self._prior_reads_observation else (f.feet, ls.feet)
+        prior = rule_contact_logit(feet, before, self.contact_prior_rule)
         return {**net, "contact_logit": net["contact_logit"] + prior.to(net["contact_logit"])}
 
     def _mass_input(self, f: Frame) -> torch.Tensor | None:
@@ -408,8 +423,9 @@ class OSDSystem(nn.Module):
         if rule == "none":
             return q
         feet = self._feet(q, subject)
-        height = (lowest_foot_height(feet) if rule == "lowest_foot"
-                  else stance_height(feet, torch.sigmoid(net["contact_logit"])))
+        point = self.dynamics.contacts.ground_point
+        height = (lowest_foot_height(feet, point) if rule == "lowest_foot"
+                  else stance_height(feet, torch.sigmoid(net["contact_logit"]), point))
         return state.shift_root_height(q, -height)
 
     def _plant_feet(self, q: torch.Tensor, qd: torch.Tensor, rho: torch.Tensor, subject) -> torch.Tensor:
@@ -428,7 +444,8 @@ class OSDSystem(nn.Module):
         unobserved = torch.where(f.observed, 0.0, ls.unobserved + 1.0)
         return LoopState(q=q_next, qd=qd_new, q_prev=ls.q, q_prior=f.q_pred, feet=f.feet, gain_state=gain_state,
                          t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innovation,
-                         subject=ls.subject, unobserved=unobserved)
+                         subject=ls.subject, unobserved=unobserved,
+                         obs_feet=f.obs_feet if f.obs_feet is not None else ls.obs_feet)
 
     @staticmethod
     def _outputs(f: Frame, q_next, qdd, net, k_diag) -> dict:

@@ -53,18 +53,31 @@ def _stance_weighted(per_foot: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
     return (w * per_foot).sum(1) / w.sum(1).clamp_min(1e-6) * w.amax(1)
 
 
-def stance_height(feet: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
-    """The height (B,) at which the body stands on its feet in contact: each foot's lowest point (``feet``
-    (B, 2, k, 3) or (B, 2k, 3), left foot first, as ``CONTACT_KEYPOINTS``), averaged over the feet weighted by
-    their contact probabilities ``rho`` (B, 2), times the largest of them (no foot down: 0; the weighting of
-    :func:`stance_slip_velocity`). > 0: the feet in contact float; lowering the root by it stands them on z = 0."""
-    return _stance_weighted(feet.reshape(feet.shape[0], 2, -1, 3)[..., 2].amin(-1), rho)  # each foot's lowest
+def foot_heights(feet: torch.Tensor, point: str) -> torch.Tensor:
+    """Each foot's height (B, 2) from its contact points ``feet`` (B, 2, k, 3) or (B, 2k, 3), left foot first, as
+    ``CONTACT_KEYPOINTS``: its lowest point's (``point: lowest``) or the mean of its points' (``mean``: the
+    sole's middle; a foot tilted against the truth's floats its other points when its lowest is on the floor)."""
+    z = feet.reshape(feet.shape[0], 2, -1, 3)[..., 2]
+    if point == "lowest":
+        return z.amin(-1)
+    if point == "mean":
+        return z.mean(-1)
+    raise ValueError(f"dynamics.contacts.ground_point={point!r}: valid: lowest, mean")
 
 
-def lowest_foot_height(feet: torch.Tensor) -> torch.Tensor:
-    """The height (B,) of the body's lowest foot point (``feet`` (B, 6, 3) or (B, 2, 3, 3)): at least one foot is
-    taken to be down in every frame, whatever the contact head says (a run or a jump's flight is pulled down)."""
-    return feet.reshape(feet.shape[0], -1, 3)[..., 2].amin(-1)
+def stance_height(feet: torch.Tensor, rho: torch.Tensor, point: str) -> torch.Tensor:
+    """The height (B,) at which the body stands on its feet in contact: each foot's height (:func:`foot_heights`
+    of ``feet`` (B, 2, k, 3) or (B, 2k, 3)), averaged over the feet weighted by their contact probabilities
+    ``rho`` (B, 2), times the largest of them (no foot down: 0; the weighting of :func:`stance_slip_velocity`).
+    > 0: the feet in contact float; lowering the root by it stands them on z = 0."""
+    return _stance_weighted(foot_heights(feet, point), rho)
+
+
+def lowest_foot_height(feet: torch.Tensor, point: str) -> torch.Tensor:
+    """The height (B,) of the lower foot (:func:`foot_heights` of ``feet`` (B, 6, 3) or (B, 2, 3, 3)); with
+    ``point: lowest`` the body's lowest foot point: at least one foot is taken to be down in every frame,
+    whatever the contact head says (a run or a jump's flight is pulled down)."""
+    return foot_heights(feet, point).amin(-1)
 
 
 def rule_contact_logit(feet: torch.Tensor, feet_prev: torch.Tensor, rule) -> torch.Tensor:
@@ -82,13 +95,22 @@ def rule_contact_logit(feet: torch.Tensor, feet_prev: torch.Tensor, rule) -> tor
 
 class ContactModel(nn.Module):
     def __init__(self, jacobian: str, grf_compensation: float, compensate_double_support: bool, no_slip: bool,
-                 ground: str):
+                 ground: str, ground_point: str, support: str, support_floor: float):
         super().__init__()
         self.jacobian = jacobian
+        if support not in ("authors", "shared"):
+            raise ValueError(f"dynamics.contacts.support={support!r}: valid: authors, shared")
+        #: how the contact probabilities weight the foot forces (:func:`foot_weights`): ``authors`` (rho_c f_c)
+        #: or ``shared`` (the feet share the load by their probabilities, whole while any foot is down)
+        self.support = str(support)
+        self.support_floor = float(support_floor)
         #: how each frame's estimate is stood on the ground (its root height moved): ``none`` (the authors'
         #: loop), ``contacts`` (the feet the contact head puts down on z = 0, :func:`stance_height`) or
         #: ``lowest_foot`` (the body's lowest foot point on z = 0, :func:`lowest_foot_height`)
         self.ground = str(ground)
+        #: which height of a foot those rules put on z = 0 (:func:`foot_heights`): its lowest point or the mean of
+        #: its contact points
+        self.ground_point = str(ground_point)
         #: the feet in contact do not slide: the root's horizontal velocity is corrected after each frame's
         #: simulation (:func:`stance_slip_velocity`); False in the authors' loop
         self.no_slip = bool(no_slip)
@@ -125,11 +147,26 @@ class ContactModel(nn.Module):
         when both feet are down (rho > 0.5)."""
         # sum over feet c and axes k of J[b, c, d, k] rho[b, c] f[b, c, k] (a broadcast product: at batch 1 fewer
         # dispatched ops than einsum's permute / reshape / bmm)
-        lam = (jac * (rho.unsqueeze(-1) * force).unsqueeze(-2)).sum((1, 3))
+        weights = foot_weights(rho, self.support, self.support_floor)
+        lam = (jac * (weights.unsqueeze(-1) * force).unsqueeze(-2)).sum((1, 3))
         if self.compensate_double_support:
             both = (rho > 0.5).all(-1, keepdim=True).to(lam.dtype)
             lam = lam * (1.0 - both * rho.sum(-1, keepdim=True) * self.grf_compensation.to(lam.dtype))
         return lam
+
+
+def foot_weights(rho: torch.Tensor, support: str, floor: float) -> torch.Tensor:
+    """The weights (B, 2) of the two feet's forces in eq. 8 from their contact probabilities rho (B, 2).
+
+    ``authors``: rho itself. The force head starts at m g per foot, so the ground holds the body up only while
+    rho_l + rho_r = 1 -- as an untrained head's 0.5 + 0.5; a head that tells contacts apart (one foot down,
+    rho 0.4) carries less than the body's weight and the body falls every frame.
+    ``shared``: rho_c / max(rho_l + rho_r, floor): the feet share the load by their probabilities and carry it
+    whole while they sum to at least ``floor``; below it (neither foot down) the load fades to 0 with the sum.
+    """
+    if support == "authors":
+        return rho
+    return rho / rho.sum(-1, keepdim=True).clamp_min(floor)
 
 
 def com_jacobian_transpose(m: torch.Tensor) -> torch.Tensor:

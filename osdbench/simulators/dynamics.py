@@ -70,8 +70,10 @@ class PDDynamics(nn.Module):
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
         self.gains = PDGains(**gains)
-        # (run configs written before ``no_slip`` or ``ground`` existed lack them: they ran without them)
-        self.contacts = ContactModel(**{"no_slip": False, "ground": "none", **contacts},
+        # (run configs written before ``no_slip``, ``ground``, ``ground_point`` or ``support`` existed lack them:
+        # they ran without)
+        self.contacts = ContactModel(**{"no_slip": False, "ground": "none", "ground_point": "lowest",
+                                        "support": "authors", "support_floor": 0.1, **contacts},
                                      compensate_double_support=self.law.compensates_double_support)
         self.integrator = SubstepIntegrator(**integration)
         self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
