@@ -39,7 +39,11 @@ TRAINING_LOOPS = {"osdcap": (["dynamics=pd_inertia_bias"], 0.0),
                   "osdcap_pd_mass_scaled_restart_50pct_missing": (
                       ["dynamics=pd_mass_scaled", "model.after_gap=restart"], 0.5),
                   "osdcap_lowest_foot_on_the_ground": (
-                      ["dynamics=pd_inertia_bias", "dynamics.contacts.ground=lowest_foot"], 0.0)}
+                      ["dynamics=pd_inertia_bias", "dynamics.contacts.ground=lowest_foot"], 0.0),
+                  "osdcap_contacts_from_the_observation": (
+                      ["dynamics=pd_inertia_bias", "model.contact_prior=paper_rule",
+                       "model.contact_prior_feet=observation", "dynamics.contacts.support=shared",
+                       "dynamics.contacts.ground=contacts"], 0.0)}
 
 
 def bench_training(rows, sizes, threads, repeats, warmup, window, limits, device, compiled=False):
