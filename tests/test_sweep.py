@@ -144,3 +144,17 @@ def test_rows_can_carry_their_own_seeds():
     assert len(g) == n_rows + 4 * 2 and all_seeds(cfg) == [0, 1, 2]
     assert [s for r, s in g if r == 0] == [0, 1, 2] and [s for r, s in g if r == 2] == [0]
     assert len(grid(compose(["ablation=parity", "seeds=[5]"]))) == len(g)  # own seeds stay; the rest take 5
+
+
+def test_a_table_swept_on_another_dataset_keeps_its_own_runs():
+    """The default dataset's rows under ``<table>-default/``, another dataset's under ``<table>-default-<dataset>/``
+    (a synthetic sweep of a table once replaced the real-motion sweep's checkpoints); the row and seed as given."""
+    from osdbench.plumbing.config import compose
+    from osdbench.jobs.sweep import row_config
+
+    on_default = row_config(compose(["ablation=grounding"]), ["ablation=grounding"], 1, 2)
+    on_synthetic = row_config(compose(["ablation=grounding", "dataset=synthetic"]),
+                              ["ablation=grounding", "dataset=synthetic"], 1, 2)
+    assert on_default.name == "grounding-default/OSDCap" and on_default.dataset.name == "cmu"
+    assert on_synthetic.name == "grounding-default-synthetic/OSDCap" and on_synthetic.dataset.name == "synthetic"
+    assert on_default.seed == on_synthetic.seed == 2

@@ -229,6 +229,7 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
 
     from osdbench.core import state
     from osdbench.data.datamodule import MotionDataModule
+    from osdbench.jobs.sweep import run_group
     from osdbench.training.evaluate import evaluate
     from osdbench.training.lightning_module import OSDModule
     from osdbench.training.runner import run_dir
@@ -236,7 +237,7 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
     rcfg = compose([f"profile={cfg.get('profile_name', 'default')}", "filter=kalmannet",
                     "dynamics=pd_inertia_bias", f"dataset={cfg.dataset.name}", f"runs_dir={cfg.runs_dir}",
                     f"cache_dir={cfg.cache_dir}",
-                    f"name={cfg.ablation.name}-{cfg.get('profile_name', 'default')}/OSDCap"])
+                    f"name={run_group(cfg)}/OSDCap"])
     ckpt = run_dir(rcfg) / "checkpoints" / "final.ckpt"
     if not ckpt.exists():
         log.info("no trained OSDCap run at %s: skipping trajectory plots", ckpt)

@@ -185,9 +185,21 @@ def ensure_grid(study, cfg) -> int:
     return n
 
 
+def run_group(cfg) -> str:
+    """The folder under ``runs_dir`` that holds a table's rows: ``<ablation>-<profile>``, and ``-<dataset>`` when
+    the table is swept on a dataset other than the profile's default, so that a table swept on two datasets
+    keeps two sets of runs (before: the second sweep's runs replaced the first's checkpoints and metrics)."""
+    from osdbench.plumbing.config import default_choice
+
+    profile = str(cfg.get("profile_name", "default"))
+    dataset = str(cfg.dataset.name)
+    tag = "" if dataset == default_choice("dataset", profile) else f"-{dataset}"
+    return f"{cfg.ablation.name}-{profile}{tag}"
+
+
 def row_config(cfg, overrides: list[str], row: int, seed: int):
     r = cfg.ablation.rows[row]
-    name = f"{cfg.ablation.name}-{cfg.get('profile_name', 'default')}/{slug(r.name)}"
+    name = f"{run_group(cfg)}/{slug(r.name)}"
     base = [o for o in overrides if not o.startswith(("n_workers=", "storage=", "launcher=", "launcher."))]
     return compose(base + list(r.overrides) + [f"seed={seed}", f"name={name}"])
 
