@@ -17,7 +17,7 @@ import pandas as pd
 
 from osdbench.plumbing.config import compose, group_options
 from osdbench.plumbing import outputs
-from osdbench.plumbing.outputs import csv_suffix
+from osdbench.plumbing.outputs import csv_suffix, run_group
 from osdbench.core.metrics import HIGHER_IS_BETTER
 
 SIGNED = {"foot_float"}  # metrics whose best value is the one nearest 0
@@ -229,7 +229,6 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
 
     from osdbench.core import state
     from osdbench.data.datamodule import MotionDataModule
-    from osdbench.jobs.sweep import run_group
     from osdbench.training.evaluate import evaluate
     from osdbench.training.lightning_module import OSDModule
     from osdbench.training.runner import run_dir

@@ -33,6 +33,7 @@ from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from osdbench.plumbing.config import compose
+from osdbench.plumbing.outputs import run_group
 
 log = logging.getLogger("osdbench.jobs.sweep")
 HEARTBEAT_S = 2
@@ -183,18 +184,6 @@ def ensure_grid(study, cfg) -> int:
             study.enqueue_trial({"row": row, "seed": seed}, skip_if_exists=False)
             n += 1
     return n
-
-
-def run_group(cfg) -> str:
-    """The folder under ``runs_dir`` that holds a table's rows: ``<ablation>-<profile>``, and ``-<dataset>`` when
-    the table is swept on a dataset other than the profile's default, so that a table swept on two datasets
-    keeps two sets of runs (before: the second sweep's runs replaced the first's checkpoints and metrics)."""
-    from osdbench.plumbing.config import default_choice
-
-    profile = str(cfg.get("profile_name", "default"))
-    dataset = str(cfg.dataset.name)
-    tag = "" if dataset == default_choice("dataset", profile) else f"-{dataset}"
-    return f"{cfg.ablation.name}-{profile}{tag}"
 
 
 def row_config(cfg, overrides: list[str], row: int, seed: int):

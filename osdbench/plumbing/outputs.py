@@ -108,3 +108,13 @@ def csv_suffix(cfg) -> str:
     if cfg.get("eval_dataset"):  # trained on cfg.dataset, tested on another: never the in-domain table
         parts.append(f"eval-{cfg.eval_dataset}")
     return "".join(f"_{p}" for p in parts)
+
+
+def run_group(cfg) -> str:
+    """The folder under ``runs_dir`` that holds a table's rows: ``<ablation>-<profile>``, and ``-<dataset>`` when
+    the table is swept on a dataset other than the profile's default, so that a table swept on two datasets
+    keeps two sets of runs (before: the second sweep's runs replaced the first's checkpoints and metrics)."""
+    profile = str(cfg.get("profile_name", "default"))
+    dataset = str(cfg.dataset.name)
+    tag = "" if dataset == default_choice("dataset", profile) else f"-{dataset}"
+    return f"{cfg.ablation.name}-{profile}{tag}"
