@@ -1,0 +1,27 @@
+# Beyond the paper: OSDCap trained inside the default profile's CPU budget (80 optimizer steps, ~70x fewer
+# frame-steps than the authors' schedule; issues 23 and 28). Two training settings, each chosen on the validation
+# subjects (docs/results.md, "OSDCap inside the CPU budget"), measured here on the test subjects:
+# `lr 1e-3`: twice the authors' learning rate (trainer.lr; 2e-3 diverged on validation), so the 80 steps go
+# further; `fresh draw per epoch`: each epoch trains on a new draw of the observation noise
+# (dataset.train_draws=4, dataset.draw_schedule=per_epoch: the same windows and steps, reports/root_diagnosis.md);
+# `mean point on the ground`: the lowest foot's mean point on z = 0 (the grounding table's row that meets the
+# foot-height bar). The authors' settings stay the default of every other table.
+name: cpu_budget
+title: "OSDCap inside the CPU budget (learning rate, a fresh observation draw per epoch)"
+metrics: [mpjpe, mpjpe_g, grp, pck, accel, gd, skating, foot_float]
+rows:
+  - name: TRACE
+    overrides: [filter=none, dynamics=none]
+  - name: OSDCap
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias]
+  - name: "OSDCap | lr 1e-3"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.lr=1.0e-3]
+  - name: "OSDCap | fresh draw per epoch"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, dataset.train_draws=4, dataset.draw_schedule=per_epoch]
+  - name: "OSDCap | lr 1e-3, fresh draw per epoch"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.lr=1.0e-3, dataset.train_draws=4,
+                dataset.draw_schedule=per_epoch]
+  - name: "OSDCap | lr 1e-3, fresh draw per epoch, mean point on the ground"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.lr=1.0e-3, dataset.train_draws=4,
+                dataset.draw_schedule=per_epoch, dynamics.contacts.ground=lowest_foot,
+                dynamics.contacts.ground_point=mean]
