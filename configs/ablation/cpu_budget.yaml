@@ -5,7 +5,9 @@
 # further; `fresh draw per epoch`: each epoch trains on a new draw of the observation noise
 # (dataset.train_draws=4, dataset.draw_schedule=per_epoch: the same windows and steps, reports/root_diagnosis.md);
 # `mean point on the ground`: the lowest foot's mean point on z = 0 (the grounding table's row that meets the
-# foot-height bar). The authors' settings stay the default of every other table.
+# foot-height bar). `4 x the steps`: 320 optimizer steps (16 epochs, lr x 0.1 after 12) instead of the profile's 80,
+# the length at which the validation learning curve of the two settings reaches 0.72 x the observation's MPJPE
+# (docs/results.md). The authors' settings stay the default of every other table.
 name: cpu_budget
 title: "OSDCap inside the CPU budget (learning rate, a fresh observation draw per epoch)"
 metrics: [mpjpe, mpjpe_g, grp, pck, accel, gd, skating, foot_float]
@@ -25,3 +27,8 @@ rows:
     overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.lr=1.0e-3, dataset.train_draws=4,
                 dataset.draw_schedule=per_epoch, dynamics.contacts.ground=lowest_foot,
                 dynamics.contacts.ground_point=mean]
+  - name: "OSDCap | 4 x the steps"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.max_epochs=16, "trainer.milestones=[12]"]
+  - name: "OSDCap | lr 1e-3, fresh draw per epoch, 4 x the steps"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.lr=1.0e-3, dataset.train_draws=4,
+                dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]"]
