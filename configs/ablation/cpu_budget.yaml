@@ -7,9 +7,11 @@
 # `mean point on the ground`: the lowest foot's mean point on z = 0 (the grounding table's row that meets the
 # foot-height bar). `4 x the steps`: 320 optimizer steps (16 epochs, lr x 0.1 after 12) instead of the profile's 80,
 # the length at which the validation learning curve of the two settings reaches 0.72 x the observation's MPJPE
-# (docs/results.md). The authors' settings stay the default of every other table.
+# (docs/results.md). `PD (only), M-scaled`: the PD-only loop that tracks on its own (dynamics=pd_mass_scaled, not the
+# authors' law) with the two settings at 4 x the steps (its validation curve: 0.88 x the observation's MPJPE at 320).
+# The authors' settings stay the default of every other table.
 name: cpu_budget
-title: "OSDCap inside the CPU budget (learning rate, a fresh observation draw per epoch)"
+title: "Inside the CPU budget: the learning rate, a fresh observation draw per epoch, 4 x the steps"
 metrics: [mpjpe, mpjpe_g, grp, pck, accel, gd, skating, foot_float]
 rows:
   - name: TRACE
@@ -31,4 +33,7 @@ rows:
     overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.max_epochs=16, "trainer.milestones=[12]"]
   - name: "OSDCap | lr 1e-3, fresh draw per epoch, 4 x the steps"
     overrides: [filter=kalmannet, dynamics=pd_inertia_bias, trainer.lr=1.0e-3, dataset.train_draws=4,
+                dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]"]
+  - name: "PD (only), M-scaled | lr 1e-3, fresh draw per epoch, 4 x the steps"
+    overrides: [filter=none, dynamics=pd_mass_scaled, trainer.lr=1.0e-3, dataset.train_draws=4,
                 dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]"]
