@@ -9,7 +9,8 @@
 # the length at which the validation learning curve of the two settings reaches 0.72 x the observation's MPJPE
 # (docs/results.md). `PD (only), M-scaled`: the PD-only loop that tracks on its own (dynamics=pd_mass_scaled, not the
 # authors' law) with the two settings at 4 x the steps (its validation curve: 0.88 x the observation's MPJPE at 320).
-# The authors' settings stay the default of every other table.
+# `PD (Gaussian), M-scaled`: the same, tracking the Gaussian-smoothed observation (not chosen apart: the settings of
+# the PD-only row). The authors' settings stay the default of every other table.
 name: cpu_budget
 title: "Inside the CPU budget: the learning rate, a fresh observation draw per epoch, 4 x the steps"
 metrics: [mpjpe, mpjpe_g, grp, pck, accel, gd, skating, foot_float]
@@ -36,4 +37,7 @@ rows:
                 dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]"]
   - name: "PD (only), M-scaled | lr 1e-3, fresh draw per epoch, 4 x the steps"
     overrides: [filter=none, dynamics=pd_mass_scaled, trainer.lr=1.0e-3, dataset.train_draws=4,
+                dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]"]
+  - name: "PD (Gaussian), M-scaled | lr 1e-3, fresh draw per epoch, 4 x the steps"
+    overrides: [filter=gaussian, dynamics=pd_mass_scaled, trainer.lr=1.0e-3, dataset.train_draws=4,
                 dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]"]
