@@ -1,5 +1,6 @@
 """The loop's variants against hand-worked cases: the Kalman update in both innovation forms, the two reset
-rules, and a missing observation (no update: the filtered state is the prediction)."""
+rules, a missing observation (no update: the filtered state is the prediction), and the state the loop starts
+from."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from osdbench.core import features, state
 from osdbench.method.loop_rules import (AuthorsReset, ContinueAfterGap, GeodesicInnovation, LinearInnovation,
-                                       OursReset, ProductInnovation)
+                                       LoopStart, OursReset, ProductInnovation)
 
 
 def _pose(pos=(0.0, 0.0, 0.9), yaw=0.0, angles=0.0, batch=1) -> torch.Tensor:
@@ -235,3 +236,81 @@ def test_online_tracking_with_restarts_after_gaps_equals_the_offline_rollout(smo
     with torch.no_grad():
         going_on = system.rollout(frames[held_source(valid.numpy())][None], valid[None])["q"][0]
     assert torch.allclose(going_on[:7], offline[:7]) and not torch.allclose(going_on[7:], offline[7:], atol=1e-4)
+
+
+def test_the_loop_starts_at_the_observation_at_rest_by_default():
+    """``initial_state: observation``, ``initial_velocity: zero`` (ours): q_0 is the first observation with its
+    quaternion normalised, qd_0 = 0, whatever the second observation is."""
+    start = LoopStart("observation", "zero", dt=0.04)
+    obs0 = _pose(pos=(0.3, -0.2, 0.9), yaw=0.4, angles=0.1)
+    obs0[:, state.ROOT_QUAT_XYZ] *= 2.0  # not unit: the start normalises it
+    q0 = start.pose(obs0)
+    assert torch.allclose(state.root_quat(q0).norm(dim=-1), torch.ones(1, dtype=torch.float64))
+    assert torch.equal(q0[:, state.ROOT_POS], obs0[:, state.ROOT_POS])
+    assert torch.equal(start.velocity(q0, obs0, _pose(pos=(1.0, 0.0, 0.9))), torch.zeros(1, state.QD_DIM,
+                                                                                         dtype=torch.float64))
+    assert not start.needs_second_frame and not list(start.parameters())
+
+
+def test_the_observed_start_velocity_carries_the_first_observation_to_the_second_in_one_frame():
+    """``initial_velocity: observed``: hand-worked: a root moved 5 cm along x and turned 0.1 rad about z, a
+    joint angle up 0.02 rad, in dt = 0.04 s -> 1.25 m/s, 2.5 rad/s about z, 0.5 rad/s; integrating it over dt
+    gives the second observation back; without a second observation it is at rest."""
+    dt = 0.04
+    start = LoopStart("observation", "observed", dt=dt)
+    obs0, obs1 = _pose(yaw=0.3), _pose(pos=(0.05, 0.0, 0.9), yaw=0.4)
+    obs1[:, 10] += 0.02
+    qd0 = start.velocity(start.pose(obs0), obs0, obs1)
+    expected = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
+    expected[0, 0], expected[0, 5], expected[0, 10] = 1.25, 2.5, 0.5
+    assert torch.allclose(qd0, expected, atol=1e-9)
+    assert torch.allclose(state.integrate(obs0, qd0, dt), obs1, atol=1e-9)
+    assert torch.equal(start.velocity(obs0, obs0, None), torch.zeros_like(qd0))
+    assert start.needs_second_frame
+
+
+def test_the_learned_start_is_the_authors_maps_and_trains():
+    """``learned`` (the authors'): q_0 = normalise(W (obs_0 + [b, 0])) and qd_0 = A e + c with e the authors'
+    pose error of obs_1 against obs_0; set by hand (W = 2 I on the root's x, b = 0.1 on y, A = 3 I, c = 1) the
+    start follows the formula, and a loss on it reaches all four parameters."""
+    start = LoopStart("learned", "learned", dt=0.04)
+    with torch.no_grad():
+        start.state_map.copy_(torch.eye(state.Q_DIM))
+        start.state_map[0, 0] = 2.0
+        start.offset.copy_(torch.tensor([0.0, 0.1, 0.0]))
+        start.velocity_map.copy_(3.0 * torch.eye(state.QD_DIM))
+        start.velocity_bias.fill_(1.0)
+    obs0, obs1 = _pose(pos=(0.2, 0.3, 0.9)).float(), _pose(pos=(0.25, 0.3, 0.9), yaw=0.1).float()
+    q0 = start.pose(obs0)
+    assert torch.allclose(q0[0, state.ROOT_POS], torch.tensor([0.4, 0.4, 0.9]))
+    assert torch.allclose(q0[:, 3:], obs0[:, 3:])
+    qd0 = start.velocity(q0, obs0, obs1)
+    assert torch.allclose(qd0, 3.0 * state.product_error(obs1, obs0) + 1.0)
+    lin, yaw = qd0.detach()[0, 0].item(), qd0.detach()[0, 5].item()  # hand-worked: 3 * 5 cm + 1, 3 sin(0.05) + 1
+    assert abs(lin - (3 * 0.05 + 1)) < 1e-6 and abs(yaw - (3 * math.sin(0.05) + 1)) < 1e-6
+    (q0.sum() + qd0.sum()).backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in start.parameters())
+
+
+@pytest.mark.parametrize("overrides", [["model.initial_velocity=observed"],
+                                       ["model.initial_state=learned", "model.initial_velocity=learned"]],
+                         ids=["observed", "learned"])
+def test_online_tracking_with_a_starting_velocity_equals_the_offline_rollout(smoke_windows, overrides):
+    """A start that reads the second observation: the tracker sets the velocity when frame 1 arrives, so its
+    poses equal the offline rollout's; and the start changes them (not the default's poses)."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.method.tracker import OnlineTracker
+    from osdbench.plumbing.config import compose
+
+    torch.manual_seed(0)
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                                            *overrides])).eval()
+    frames = smoke_windows[0, :12].clone()
+    tracker = OnlineTracker(system)
+    online = torch.stack([tracker.step(f) for f in frames])
+    with torch.no_grad():
+        offline = system.rollout(frames[None])["q"][0]
+        system.start = LoopStart("observation", "zero", system.dt)
+        at_rest = system.rollout(frames[None])["q"][0]
+    assert torch.allclose(online, offline, atol=1e-5)
+    assert not torch.allclose(offline[2:], at_rest[2:], atol=1e-4)

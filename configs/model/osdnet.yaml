@@ -42,6 +42,11 @@ learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: hel
                               # estimator's systematic error, in inputs that may not have it)
 after_gap: continue           # observations back after missing frames: continue from the state predicted through the
                               # gap | restart: the loop starts again from the observation (as at a sequence's start)
+initial_state: observation    # observation: the loop starts at the first observation (ours) | learned: at
+                              # normalise(W (obs_0 + [b, 0])), W (67 x 67) from I and the root offset b trained
+                              # (the authors' main.py; osdbench/method/loop_rules.py, LoopStart)
+initial_velocity: zero        # zero: at rest (ours) | observed: (obs_1 - obs_0) / dt on the state's tangent |
+                              # learned: A (authors' pose error of obs_1 vs obs_0) + c, A and c trained (authors)
 reset:                        # root-rotation failures of the observation
   rule: authors               # authors: |yaw of the root innovation vs q_t| > threshold -> the observation's
                               # rotation and joints replaced by the prediction, qd zeroed | ours: rotation angle

@@ -1,13 +1,15 @@
 """The closed loop's variants, each a small object chosen at construction from ``configs/model/osdnet.yaml``:
 how a root-rotation failure of the observation is reset (``model.reset``), how the innovation is formed
 and applied (``model.innovation``, paper eq. 3: the authors' quaternion product, the raw vector, or the
-rotation group's geodesic form), and what the loop does when observations return after a gap
-(``model.after_gap``).
+rotation group's geodesic form), what the loop does when observations return after a gap
+(``model.after_gap``), and the state it starts from (``model.initial_state``, ``model.initial_velocity``).
 """
 
 from __future__ import annotations
 
 import torch
+from torch import nn
+from torch.nn import functional as F
 
 from osdbench.core import state
 from osdbench.simulators.force_laws import matvec
@@ -129,3 +131,55 @@ class RestartAfterGap:
 
 
 AFTER_GAP_RULES = {"continue": ContinueAfterGap, "restart": RestartAfterGap}
+
+
+class LoopStart(nn.Module):
+    """The state a sequence's loop starts from, from its first (pre-filtered) observations.
+
+    ``initial_state``: ``observation`` (ours): q_0 = the first observation, its quaternion normalised |
+    ``learned`` (the authors' ``main.py``): q_0 = normalise(W (q_hat_0 + [b, 0])), W (67, 67) starting at the
+    identity, b (3) a learned root-position offset, both trained and fixed at test.
+    ``initial_velocity``: ``zero`` (ours): at rest | ``observed``: the velocity that carries the first
+    observation to the second in one frame, ``difference(q_hat_1, q_hat_0) / dt`` (``state.integrate`` inverts
+    it) | ``learned`` (the authors'): A e + c, e the authors' pose error of q_hat_1 against q_hat_0
+    (``state.product_error``), A (66, 66) and c (66) trained. Without a second observation (a one-frame
+    sequence, a restart after a gap) e = 0: ``observed`` starts at rest, ``learned`` at c.
+    The learned parameters start where the authors' ``common/networks.py`` starts them (W: the identity plus
+    1e-6 noise, b and c: 1e-2 noise, A: dt times unit noise), drawn from torch's global generator.
+    """
+
+    def __init__(self, initial_state: str, initial_velocity: str, dt: float):
+        super().__init__()
+        self.initial_state, self.initial_velocity, self.dt = initial_state, initial_velocity, float(dt)
+        if initial_state == "learned":
+            self.offset = nn.Parameter(1e-2 * torch.randn(3))
+            self.state_map = nn.Parameter(torch.eye(state.Q_DIM) + 1e-6 * torch.randn(state.Q_DIM))
+        if initial_velocity == "learned":
+            self.velocity_map = nn.Parameter(self.dt * torch.randn(state.QD_DIM, state.QD_DIM))
+            self.velocity_bias = nn.Parameter(1e-2 * torch.randn(state.QD_DIM))
+
+    @property
+    def needs_second_frame(self) -> bool:
+        """True when the starting velocity reads the second observation."""
+        return self.initial_velocity != "zero"
+
+    def pose(self, obs0: torch.Tensor) -> torch.Tensor:
+        """q_0 (B, 67) from the first observation (B, 67)."""
+        if self.initial_state == "observation":
+            return state.normalize_root_quat(obs0)
+        shifted = obs0 + F.pad(self.offset.to(obs0), (0, state.Q_DIM - 3))
+        return state.normalize_root_quat(F.linear(shifted, self.state_map.to(obs0)))
+
+    def velocity(self, q0: torch.Tensor, obs0: torch.Tensor, obs1: torch.Tensor | None) -> torch.Tensor:
+        """qd_0 (B, 66) of a loop starting at q0 (B, 67) from observations obs0 and obs1 (B, 67; None: none)."""
+        zero = q0.new_zeros(*q0.shape[:-1], state.QD_DIM)
+        if self.initial_velocity == "zero":
+            return zero
+        if self.initial_velocity == "observed":
+            return zero if obs1 is None else state.difference(obs1, obs0) / self.dt
+        error = zero if obs1 is None else state.product_error(obs1, obs0)
+        return F.linear(error, self.velocity_map.to(q0), self.velocity_bias.to(q0))
+
+
+INITIAL_STATES = ("observation", "learned")
+INITIAL_VELOCITIES = ("zero", "observed", "learned")

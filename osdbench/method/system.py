@@ -33,7 +33,7 @@ import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import features, state
 from osdbench.core.skeleton import CONTACT_KEYPOINTS
-from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES
+from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
 from osdbench.simulators.contacts import (foot_jacobians, lowest_foot_height, rule_contact_logit, stance_height,
@@ -162,6 +162,10 @@ class OSDSystem(nn.Module):
             learn = bool(model.get("learn_observation_matrices", True))  # absent from runs trained before it
             self.H = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
             self.C = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
+        #: the state a sequence starts from (absent from runs trained before it: the first observation at rest;
+        #: built last, so its learned parameters' draws leave the other layers' initialisation as it was)
+        self.start = LoopStart(model.get("initial_state", "observation"), model.get("initial_velocity", "zero"),
+                               self.dt)
         # `compile=true`: the closed-loop step through torch.compile (Pinocchio runs inside it, as graph breaks)
         # (automatic dynamic shapes: a batch-size change recompiles once, then the batch dim is symbolic)
         self._compiled = bool(compile)
@@ -232,16 +236,18 @@ class OSDSystem(nn.Module):
     def _feet(self, q: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
         return self.fk(q, FOOT_POINTS, subject=subject)
 
-    def init_loop(self, obs0: torch.Tensor, subject: torch.Tensor | None = None) -> LoopState:
-        """Start from the (pre-filtered) first observation (B, 67) at rest; ``subject`` (B, 26): the
-        sequences' bone log scales (used with ``model.skeleton=subject``)."""
+    def init_loop(self, obs0: torch.Tensor, subject: torch.Tensor | None = None,
+                  obs1: torch.Tensor | None = None) -> LoopState:
+        """Start from the (pre-filtered) first observation (B, 67) (and the second, obs1 (B, 67), which
+        ``model.initial_velocity`` may read; None: none), as ``model.initial_state`` says (``LoopStart``);
+        ``subject`` (B, 26): the sequences' bone log scales (used with ``model.skeleton=subject``)."""
         subject = self.subject_bones(subject)
         if subject is not None:
             subject = subject.to(obs0)
         if self.dynamics.drives_loop:  # the controller's own state (dynamics=quamo)
             return self.dynamics.start(obs0, self._root_relative_keypoints(obs0, subject))
-        q0 = state.normalize_root_quat(obs0)
-        qd0 = torch.zeros(*q0.shape[:-1], state.QD_DIM, dtype=q0.dtype, device=q0.device)
+        q0 = self.start.pose(obs0)
+        qd0 = self.start.velocity(q0, obs0, obs1)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
         t0 = torch.zeros(q0.shape[0], dtype=torch.long, device=q0.device)
         zeros = q0.new_zeros(q0.shape[0], state.Q_DIM)
@@ -500,7 +506,7 @@ class OSDSystem(nn.Module):
         if valid is None:
             valid = torch.ones(obs.shape[:2], dtype=obs.dtype, device=obs.device)
         valid = valid.to(obs)
-        ls = self.init_loop(obs[:, 0], subject)
+        ls = self.init_loop(obs[:, 0], subject, obs[:, 1] if obs.shape[1] > 1 else None)
         q0 = ls.q[:, None]
         outs = []
         for t in range(obs.shape[1] - 1):

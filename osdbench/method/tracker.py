@@ -3,6 +3,8 @@ calls (the same step as training and evaluation, so online results equal the off
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 
 from osdbench.core import state
@@ -59,6 +61,7 @@ class OnlineTracker:
         log scales are ``subject`` (26,) or (B, 26) (None = the average proxy)."""
         self.subject = None if subject is None else torch.as_tensor(subject, dtype=self._dtype).reshape(-1, 26)
         self.ls = None
+        self._y0: torch.Tensor | None = None  # the first (filtered) observation: a starting velocity may read it
         self._obs_state = None
         self._t = -1
         self._held: torch.Tensor | None = None
@@ -109,8 +112,11 @@ class OnlineTracker:
         elif self.ls is None:
             subject = None if self.subject is None else self.subject.expand(y.shape[0], -1)
             self.ls = sysm.init_loop(y, subject)
+            self._y0 = y
             pose = self.ls.q
         else:
+            if self._t == 1 and sysm.start.needs_second_frame:  # the starting velocity reads frame 1 (as rollout)
+                self.ls = replace(self.ls, qd=sysm.start.velocity(self.ls.q, self._y0, y))
             self.ls, out = sysm.step(self.ls, y, ok.to(y))
             pose = out["q"]
         pose = pose[0] if single else pose
