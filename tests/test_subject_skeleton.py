@@ -120,3 +120,66 @@ def test_the_loop_state_carries_the_subjects_feet(smoke_windows):
     for b in range(2):
         ref = keypoints_of(start[b:b + 1].numpy(), subject[b].numpy())[0, list(FOOT_POINTS)]
         np.testing.assert_allclose(ls.feet[b].numpy(), ref, atol=1e-6)  # float32 bone buffers
+
+
+def test_a_bodys_size_is_its_summed_bone_length_over_the_averages():
+    """``bone_length_shares``: every bone scaled by 1.07 gives 1.07; the left shank doubled adds its own share
+    (its length over the summed average length, by hand from the skeleton's offsets); the metadata's
+    ``overall_bone_scale`` is the same number."""
+    from osdbench.core.skeleton import bone_length_shares
+    from osdbench.data.schema import overall_bone_scale
+
+    shares = bone_length_shares()
+    assert abs(float((shares * 1.07).sum()) - 1.07) < 1e-12
+    lengths = np.linalg.norm(Skeleton().offsets, axis=-1)
+    log_scale = np.zeros(26)
+    log_scale[ANKLE] = np.log(2.0)
+    by_hand = (lengths.sum() + lengths[ANKLE]) / lengths.sum()
+    assert abs(float((shares * np.exp(log_scale)).sum()) - by_hand) < 1e-12
+    assert abs(overall_bone_scale({"bone_log_scale": log_scale}) - by_hand) < 1e-12
+    assert abs(overall_bone_scale({"bone_scale": 0.9}) - 0.9) < 1e-12
+
+
+def test_root_scale_undoes_the_observation_models_scale_ambiguity(rng):
+    """``model.root_scale: subject``: a root path drawn through the observation model's scale ambiguity
+    (``scale_displacement``, gain 1, a camera 4 m away) for a subject of size 1.1, then aligned at its first frame
+    as the recordings are (x, y to the origin), comes back to the true path in x and y; the height is left as
+    given, and without the subject's bones (or with ``none``) nothing changes."""
+    from osdbench.core import state
+    from osdbench.data.observation import scale_displacement
+
+    t = 30
+    root = np.cumsum(rng.normal(0, 0.03, (t, 3)), 0) + np.array([0.0, 0.0, 0.9])
+    root[:, :2] -= root[0, :2]  # the truth starts at the origin
+    seen = root + scale_displacement(root, np.array([4.0, -1.0, 1.2]), bone_scale=1.1, gain=1.0)
+    seen[:, :2] -= seen[0, :2]  # the alignment at the recording's first frame
+    obs = torch.from_numpy(np.repeat(random_q(rng, 1), t, 0))[None].clone()  # (1, T, 67)
+    obs[0, :, state.ROOT_POS] = torch.from_numpy(seen)
+    subject = torch.full((1, 26), np.log(1.1), dtype=torch.float64)
+    system = _system("model.root_scale=subject")
+    sized = system.sized_observation(obs, subject)
+    np.testing.assert_allclose(sized[0, :, :2].numpy(), root[:, :2], atol=1e-6)
+    assert not np.allclose(obs[0, :, :2].numpy(), root[:, :2], atol=1e-3)  # it was off before
+    torch.testing.assert_close(sized[..., 2:], obs[..., 2:])
+    assert system.sized_observation(obs, None) is obs
+    assert _system().sized_observation(obs, subject) is obs
+    torch.testing.assert_close(system.sized_observation(obs[:, 5], subject), sized[:, 5])  # one frame (B, 67)
+
+
+def test_the_sized_loop_online_equals_offline(smoke_windows):
+    """``model.root_scale: subject`` frame by frame in the tracker gives the offline rollout's poses, which differ
+    from the unscaled loop's."""
+    from osdbench.method.tracker import OnlineTracker
+
+    system = _system("filter=kalmannet", "dynamics=pd_inertia_bias", "model.root_scale=subject")
+    obs = smoke_windows[:2, :8]
+    subject = torch.full((2, 26), 0.1)
+    with torch.inference_mode():
+        own = system.rollout(obs, subject=subject)["q"]
+        system.root_scale = "none"
+        plain = system.rollout(obs, subject=subject)["q"]
+        system.root_scale = "subject"
+    assert not torch.allclose(plain[..., :2], own[..., :2], atol=1e-4)
+    tracker = OnlineTracker(system, subject=subject)
+    online = torch.stack([tracker.step(obs[:, t]) for t in range(obs.shape[1])], 1)
+    torch.testing.assert_close(online, own)

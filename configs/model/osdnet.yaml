@@ -42,6 +42,11 @@ learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: hel
                               # estimator's systematic error, in inputs that may not have it)
 after_gap: continue           # observations back after missing frames: continue from the state predicted through the
                               # gap | restart: the loop starts again from the observation (as at a sequence's start)
+root_scale: none              # none: the observation's root as given (authors) | subject: its horizontal path times
+                              # s ** root_scale_power, s the subject's body size from its bones (a monocular estimator
+                              # that assumes an average body draws a subject of size s a path 1 / s long; ours, it
+                              # reads the subject's true size: docs/decisions.md)
+root_scale_power: 1.0         # root_scale: subject: 1 is the pinhole camera's relation
 initial_state: observation    # observation: the loop starts at the first observation (ours) | learned: at
                               # normalise(W (obs_0 + [b, 0])), W (67 x 67) from I and the root offset b trained
                               # (the authors' main.py; osdbench/method/loop_rules.py, LoopStart)

@@ -119,6 +119,16 @@ def with_root_position(q: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
     return torch.where(constant_like(_ROOT_POSITION_MASK, q), source, q)
 
 
+_ROOT_HORIZONTAL_ONE_HOT = torch.zeros(Q_DIM)
+_ROOT_HORIZONTAL_ONE_HOT[ROOT_POS.start:ROOT_HEIGHT] = 1.0
+
+
+def scale_root_horizontal(q: torch.Tensor, factor: torch.Tensor) -> torch.Tensor:
+    """q (..., 67) with its root's horizontal position (x, y) multiplied by ``factor`` (..., broadcast against
+    q's leading dims) about the origin; its height and everything else unchanged."""
+    return q + (factor.unsqueeze(-1) - 1.0) * q * constant_like(_ROOT_HORIZONTAL_ONE_HOT, q)
+
+
 _ROOT_HEIGHT_ONE_HOT = torch.zeros(Q_DIM)
 _ROOT_HEIGHT_ONE_HOT[ROOT_HEIGHT] = 1.0
 

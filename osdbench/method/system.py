@@ -32,7 +32,7 @@ from torch.nn import functional as F
 import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import features, state
-from osdbench.core.skeleton import CONTACT_KEYPOINTS
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, bone_length_shares
 from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
@@ -162,6 +162,10 @@ class OSDSystem(nn.Module):
             learn = bool(model.get("learn_observation_matrices", True))  # absent from runs trained before it
             self.H = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
             self.C = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
+        #: the estimator's root path rescaled by the subject's size (absent from runs trained before it: none)
+        self.root_scale = str(model.get("root_scale", "none"))
+        self.root_scale_power = float(model.get("root_scale_power", 1.0))
+        self.register_buffer("_bone_shares", torch.from_numpy(bone_length_shares()).float(), persistent=False)
         #: the state a sequence starts from (absent from runs trained before it: the first observation at rest;
         #: built last, so its learned parameters' draws leave the other layers' initialisation as it was)
         self.start = LoopStart(model.get("initial_state", "observation"), model.get("initial_velocity", "zero"),
@@ -227,6 +231,19 @@ class OSDSystem(nn.Module):
         """What the loop's forward kinematics use of the sequences' bone log scales ``subject`` (B, 26):
         them with ``model.skeleton=subject``, None (the average proxy) with ``average`` or when not given."""
         return subject if self.skeleton == "subject" else None
+
+    def sized_observation(self, obs: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
+        """The observation (B, T, 67) or (B, 67) as the loop reads it: with ``model.root_scale: subject`` its root's
+        horizontal path multiplied by s ** ``root_scale_power``, s the body size of the sequences' bone log scales
+        ``subject`` (B, 26) (``bone_length_shares``), about the origin (the recording's first frame, where the
+        alignment puts the estimate on the truth): a monocular estimator that assumes an average body places a
+        subject of size s at 1 / s of its distance, so its path is 1 / s long (docs/decisions.md). Not the
+        authors': their loop has one learned skeleton, not the subject's size. ``none`` (the default), or no
+        ``subject``: as given."""
+        if self.root_scale == "none" or subject is None:
+            return obs
+        size = (self._bone_shares.to(obs) * subject.to(obs).exp()).sum(-1) ** self.root_scale_power  # (B,)
+        return state.scale_root_horizontal(obs, size.reshape(-1, *([1] * (obs.dim() - 2))))
 
     def keypoints(self, q: torch.Tensor, subject: torch.Tensor | None = None) -> torch.Tensor:
         """Keypoints (B, ..., 26, 3) of states q (B, ..., 67) on the sequences' skeletons ``subject`` (B, 26)
@@ -469,7 +486,7 @@ class OSDSystem(nn.Module):
         state) for t = 0 .. T-1 of obs (B, T, 67). ``truncated``: the state is cut from the graph before every
         step, so a loss on frame t backpropagates through that step only (QuaMo's warm-up epochs)."""
         if not preprocessed:
-            obs = self.filter.preprocess(obs)
+            obs = self.filter.preprocess(self.sized_observation(obs, subject))
         s = self.init_loop(obs[:, 0], subject)
         yield 0, s
         for t in range(1, obs.shape[1]):
@@ -492,7 +509,7 @@ class OSDSystem(nn.Module):
         (B, T, 2), k_diag; a controller that owns its loop, keypoints (B, T, 26, 3). Missing frames hold the
         last observed value in ``obs`` (the data schema's rule), which is what the rows without fusion output
         or track there. ``on_frame``: called after each step of the loop (a progress bar's ``update``)."""
-        obs = self.filter.preprocess(obs)
+        obs = self.filter.preprocess(self.sized_observation(obs, subject))
         if self.dynamics.drives_loop:  # its poses, and their keypoints from the rotations
             states = []
             for _, s in self.frames(obs, subject, preprocessed=True):

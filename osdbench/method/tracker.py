@@ -101,6 +101,8 @@ class OnlineTracker:
         obs, ok, single = self._checked(observation)
         self.valid = ok
         sysm, filt = self.system, self.system.filter
+        subject = None if self.subject is None else self.subject.expand(obs.shape[0], -1)
+        obs = sysm.sized_observation(obs, subject)
         self._t += 1
         if self._t == 0:
             self._obs_state = filt.init_observation_state(obs)
@@ -110,7 +112,6 @@ class OnlineTracker:
         if not sysm.has_loop:
             pose = y
         elif self.ls is None:
-            subject = None if self.subject is None else self.subject.expand(y.shape[0], -1)
             self.ls = sysm.init_loop(y, subject)
             self._y0 = y
             pose = self.ls.q

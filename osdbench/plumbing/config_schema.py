@@ -95,6 +95,8 @@ RULES: tuple[Rule, ...] = (
     Rule("model.skeleton", "choice", "one of subject, average", choices=("subject", "average")),
     Rule("model.reset.rule", "choice", "one of authors, ours", choices=("authors", "ours")),
     Rule("model.after_gap", "choice", "one of continue, restart", choices=("continue", "restart")),
+    Rule("model.root_scale", "choice", "one of none, subject", choices=("none", "subject")),
+    Rule("model.root_scale_power", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("model.initial_state", "choice", "one of observation, learned", choices=("observation", "learned")),
     Rule("model.initial_velocity", "choice", "one of zero, observed, learned", choices=("zero", "observed", "learned")),
     Rule("model.reset.threshold", "number", "a finite number > 0 (rad)", positive),
