@@ -16,7 +16,8 @@ what was learned about the motion and not about the noise it was shown) and the 
 1..T-1:
 
 * ``grp_filtered`` / ``grp_predicted`` / ``grp_observed``: |root - root_gt| of q_{t|t}, q_{t|t-1} and the
-  observation (the loss's ``t_filtered`` and ``t_predicted`` are L1 sums of the first two);
+  observation as the row reads it (with ``model.root_scale: subject``, its path rescaled by the subject's size)
+  (the loss's ``t_filtered`` and ``t_predicted`` are L1 sums of the first two);
 * the same split into the horizontal and the vertical part, and at the window's last frame (drift);
 * ``k_root``: the mean diagonal of the gain on the root position's x, y, z (1: the observation's root,
   0: the prediction's);
@@ -348,8 +349,9 @@ def score(system, tens, n: int) -> dict:
     valid = tens["valid"][:n] if "valid" in tens else None
     with torch.no_grad():
         out = system.rollout(tens["observation"][:n], valid, subject)
+        read = system.sized_observation(tens["observation"][:n], subject)  # what the row reads (model.root_scale)
     system.train(was)
-    return root_errors(out, tens["observation"][:n], tens["q"][:n])
+    return root_errors(out, read, tens["q"][:n])
 
 
 class RootProbe(Callback):
