@@ -219,7 +219,6 @@ del _n
 def bone_length_shares() -> np.ndarray:
     """(26,) each keypoint's bone length over the average body's summed bone length: a body of per-bone log scales
     l (26,) has the size ``sum(shares * exp(l))`` (1 for the average body, s for every bone scaled by s), the
-    number ``osdbench.data.schema.overall_bone_scale`` gives (to rounding) and the observation model's scale
-    ambiguity reads."""
+    number ``osdbench.data.schema.overall_bone_scale`` gives and the observation model's scale ambiguity reads."""
     lengths = np.linalg.norm(Skeleton().offsets, axis=-1)
     return lengths / lengths.sum()

@@ -123,12 +123,9 @@ def overall_bone_scale(meta: dict) -> float:
     """The sequence's body size as one number: the summed length of its bones (:func:`bone_offsets`) over the
     proxy's average bones' (1.0 for the average body, s for a uniform ``bone_scale`` s). The observation
     model's ``depth_scale_gain`` reads it (a monocular estimator places a small body too far away)."""
-    from osdbench.core.skeleton import Skeleton
+    from osdbench.core.skeleton import bone_length_shares
 
-    # (this summation order, not ``core.skeleton.bone_length_shares``'s equal number: the cached observations and
-    # the committed tables were drawn with it, to the last bit)
-    average = np.linalg.norm(Skeleton().offsets, axis=-1).sum()
-    return float(np.linalg.norm(bone_offsets(meta), axis=-1).sum() / average)
+    return float((bone_length_shares() * np.exp(bone_log_scale(meta))).sum())
 
 
 # =========================================================================================
