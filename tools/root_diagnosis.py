@@ -24,7 +24,8 @@ what was learned about the motion and not about the noise it was shown) and the 
 * ``innovation_root``: |observation - prediction| of the root position (what the gain weighs);
 * ``step_gt``: the ground truth root's step per frame, and ``velocity_carried``: the prediction's step
   q_{t|t-1} - q_{t-1|t-1} regressed on it (1: the prediction moves with the true velocity, 0: it stands);
-  ``joint_velocity_carried``: the same for the joint angles.
+  ``velocity_carried_first_10`` / ``velocity_carried_from_20``: the same over the window's first 10 steps and from
+  step 20 on (a start from rest, or a shortfall that stays); ``joint_velocity_carried``: the same for the joint angles.
 
 * ``path_filtered`` / ``path_observed``: the horizontal root path from the window's first frame, regressed on
   the ground truth's (1: the true path; a monocular estimator that places a subject of bone scale s at d / s
@@ -88,6 +89,10 @@ def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
         gt_step = gt - state.root_position(q_gt)[:, :-1]
         res["step_gt"] = float(gt_step.norm(dim=-1).mean() * 1000)
         res["velocity_carried"] = float((pred_step * gt_step).sum() / (gt_step * gt_step).sum())
+        # over the window's first 10 steps and from step 20 on: a start-up from rest, or a steady shortfall
+        for part, sl in (("velocity_carried_first_10", slice(0, 10)), ("velocity_carried_from_20", slice(19, None))):
+            p, g = pred_step[:, sl], gt_step[:, sl]
+            res[part] = float((p * g).sum() / (g * g).sum()) if g.shape[1] else float("nan")
         # the same for the joint angles: how much of the limbs' motion the prediction carries
         ja = state.joint_angles
         pj, gj = ja(out["q_pred"])[:, 1:] - ja(out["q"])[:, :-1], ja(q_gt)[:, 1:] - ja(q_gt)[:, :-1]
