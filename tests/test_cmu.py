@@ -261,3 +261,20 @@ def test_a_per_epoch_draw_schedule_trains_each_epoch_on_a_fresh_observation_draw
     assert {clip(i) for i in draws[0]} == {clip(i) for i in draws[1]}
     _, seen_all = fit("all")
     assert all(seen_all[e] == draws[0] | draws[1] for e in range(3))
+
+
+def test_data_show_lists_the_validation_subjects_between_train_and_test(one_clip_per_subject, tmp_path,
+                                                                      monkeypatch, capsys):
+    """``osdbench data show dataset=cmu``: a column per split, the validation one holding exactly the
+    configured validation subjects (whose clips a test-split build leaves out)."""
+    from osdbench.jobs.data_commands import show
+
+    monkeypatch.chdir(tmp_path)  # its plot goes to reports/ under the working directory
+    cfg = compose(["dataset=cmu", "profile=smoke", f"cache_dir={tmp_path}"])
+    assert show(cfg) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split() == ["split", "train", "val", "test"]
+    subjects = next(line for line in lines if line.startswith("subjects"))
+    val = sorted(str(u) for u in cfg.dataset.val_subjects)
+    test = sorted(str(u) for u in cfg.dataset.test_subjects)
+    assert " ".join(val) in subjects and " ".join(test) in subjects

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 from osdbench.plumbing.config import compose
 from osdbench.data.contacts import contact_labels
@@ -109,10 +110,14 @@ def show(cfg) -> int:
     import pandas as pd
 
     seqs = load_dataset(cfg)
+    parts = [("train", seqs, "train"), ("test", seqs, "test")]
+    if OmegaConf.select(cfg, "dataset.val_subjects") and str(cfg.dataset.get("evaluate_on", "test")) == "test":
+        # the validation subjects are left out of a test-split build: their clips come from the validation build
+        parts.insert(1, ("val", load_dataset(OmegaConf.merge(cfg, {"dataset": {"evaluate_on": "val"}})), "test"))
     rows = []
-    for part in ("train", "test"):
+    for part, source, which in parts:
         try:
-            ss = split(seqs, part)
+            ss = split(source, which)
         except ValueError:
             continue
         c = summary_counts(ss)
