@@ -6,7 +6,9 @@
 # (the observation draws the ambiguity from the same s); on real data only as good as the subject's measured size.
 # `TRACE | known size` is that correction alone (no loop); each loop row beside it says what the loop adds.
 # The authors' loop has one learned skeleton and cannot do this (docs/decisions.md). `the two settings`: lr 1e-3
-# and a fresh observation draw per epoch (reports/cpu_budget.md), the same 80 steps.
+# and a fresh observation draw per epoch (reports/cpu_budget.md), the same 80 steps. The last row adds what each
+# other bar of issue 23 took (reports/cpu_budget.md): 4 x the steps (320) and the lowest foot's mean point on the
+# ground (reports/grounding.md): every one of those settings named, none the default.
 name: known_size
 title: "The scale ambiguity: the observation's root path rescaled by the subject's known size"
 metrics: [mpjpe, mpjpe_g, grp, pck, accel, gd, skating]
@@ -33,3 +35,7 @@ rows:
   - name: "OSDCap | known size, the two settings"
     overrides: [filter=kalmannet, dynamics=pd_inertia_bias, model.root_scale=subject, trainer.lr=1.0e-3,
                 dataset.train_draws=4, dataset.draw_schedule=per_epoch]
+  - name: "OSDCap | known size, the two settings, 4 x the steps, the foot's mean point on the ground"
+    overrides: [filter=kalmannet, dynamics=pd_inertia_bias, model.root_scale=subject, trainer.lr=1.0e-3,
+                dataset.train_draws=4, dataset.draw_schedule=per_epoch, trainer.max_epochs=16, "trainer.milestones=[12]",
+                dynamics.contacts.ground=lowest_foot, dynamics.contacts.ground_point=mean]
