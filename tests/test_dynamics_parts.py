@@ -429,3 +429,38 @@ def test_the_tables_mass_scaled_rows_are_the_named_dynamics_config():
         dyn = [o for o in r.overrides if str(o).startswith("dynamics")]
         spelled = OmegaConf.to_container(compose(dyn).dynamics)
         assert {**spelled, "name": named["name"]} == named, r.name
+
+
+@pytest.mark.parametrize("damping", ["absolute", "relative", "relative_root"])
+def test_the_fusing_loops_prediction_carries_a_over_1_plus_a_of_a_constant_velocity_or_all_of_it(damping):
+    """The fusing step's velocity comes from the PD pulling the prediction toward the filtered state (the
+    authors' structure). Hand-worked steady state of x_p = x_f + u dt, x_f' = x_p + K (y' - x_p),
+    u' = u + dt (kp (x_f' - x_p) - kd (u - ref)) on a target y moving at V: with absolute damping (ref = 0)
+    the prediction's velocity settles at u / V = a / (1 + a), a = kp dt / kd (here 1/6), whatever K; with
+    relative damping (ref the filtered state's velocity) at u = V; ``relative_root`` is relative on the root
+    and absolute on the joints."""
+    dyn = components.dynamics("pd", "dynamics.control.joint_control=prescribed", f"dynamics.control.damping={damping}",
+                              "dynamics.integration.substeps=1", "dynamics.integration.substep_error=fixed")
+    dt, speed, k = 0.1, 1.0, 0.6
+    x_f = state.identity_q(1, dtype=torch.float64)
+    u = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
+    kp, kd = torch.full_like(u, 4.0), torch.full_like(u, 2.0)
+    m = torch.eye(state.QD_DIM, dtype=torch.float64)[None]
+    zero = torch.zeros_like(u)
+    rest = state.identity_q(1, dtype=torch.float64)
+    for t in range(1, 400):  # the root moves along x and every joint angle turns, both at V
+        travelled = speed * dt * t
+        y = state.compose_q(torch.tensor([[travelled, 0.0, 0.0]], dtype=torch.float64), state.root_quat(rest),
+                            torch.full_like(state.joint_angles(rest), travelled))
+        x_p = dyn.integrator.predict(x_f, u, dt)
+        x_new = state.integrate(x_p, k * state.difference(y, x_p), 1.0, "exp")
+        u, _, _ = dyn.velocity_update(x_p, x_new, u, kp, kd, m, zero, zero, None, dt,
+                                      qd_ref=dyn.damping_reference(x_new, x_f, dt))
+        x_f = x_new
+    a = 4.0 * dt / 2.0
+    expected_root = a / (1 + a) if damping == "absolute" else 1.0
+    expected_joints = 1.0 if damping == "relative" else a / (1 + a)
+    root = u[:, state.QD_ROOT_LIN][:, 0] / speed
+    assert torch.allclose(root, torch.full_like(root, expected_root), atol=1e-6), root
+    carried = u[:, state.QD_JOINTS] / speed
+    assert torch.allclose(carried, torch.full_like(carried, expected_joints), atol=1e-6), carried[0, 0]

@@ -9,7 +9,10 @@ control:                         # the force law (osdbench/simulators/force_laws
   torque_scaling: mass_matrix    # joint_control=torque only: mass_matrix | total_mass
   force_clamp: [1500.0, 500.0, 100.0]   # per group: root translation / rotation / joints (authors)
   damping: absolute              # absolute: -kd qd (authors: a body moving at v trails its target by kd v / kp) |
-                                 # relative: -kd (qd - the target's velocity) (reports/root_diagnosis.md)
+                                 # relative: -kd (qd - the target's velocity) (reports/root_diagnosis.md) |
+                                 # relative_root: relative on the root's six coordinates, absolute on the joints
+                                 # (a fusing row's prediction carries a / (1 + a) of a constant velocity with
+                                 # absolute, a = kp dt / kd, all of it with relative: reports/velocity_carry.md)
 gains:                           # PD gains = ceiling * sigmoid(x / T), per group translation / rotation / joints
   # The authors' code initialises [25, 12, 1.6] / [1.5, 0.1, 0.05] (the paper's text says kp [30, 14, 1.9]).
   # With control.joint_control=prescribed the gains are accelerations per unit error: use [900]*3 / [60]*3.

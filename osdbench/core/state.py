@@ -152,6 +152,11 @@ def normalize_root_quat(q: torch.Tensor) -> torch.Tensor:
     return with_root_quat(q, quat_normalize(root_quat(q)))
 
 
+def with_root_velocity_only(qd: torch.Tensor) -> torch.Tensor:
+    """(..., 66) -> the same tangent vector with its 60 joint entries zeroed (the root's six kept)."""
+    return torch.cat([qd[..., QD_ROOT], torch.zeros_like(qd[..., QD_JOINTS])], -1)
+
+
 def compose_qd(lin: torch.Tensor, ang: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
     """(..., 3), (..., 3), (..., 60) -> (..., 66)."""
     return torch.cat([lin, ang, joints], dim=-1)

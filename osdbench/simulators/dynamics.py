@@ -64,8 +64,9 @@ class PDDynamics(nn.Module):
         self.character = Character(inertia=character_inertia)
         self.total_mass = self.character.total_mass
         control = dict(control)
-        #: what the PD's damping pulls the velocity toward: ``absolute`` (zero, the authors' -kd qd) or
-        #: ``relative`` (the target's own velocity, -kd (qd - qd_target)); absent from configs before it
+        #: what the PD's damping pulls the velocity toward: ``absolute`` (zero, the authors' -kd qd),
+        #: ``relative`` (the target's own velocity, -kd (qd - qd_target)) or ``relative_root`` (the root's six
+        #: coordinates relative, the joints absolute); absent from configs before it
         self.damping = str(control.pop("damping", "absolute"))
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
@@ -87,10 +88,18 @@ class PDDynamics(nn.Module):
         """The velocity (B, 66) the damping pulls toward for a PD target moving from ``q_target_prev`` to
         ``q_target`` (B, 67) over the frame: None with ``control.damping: absolute`` (the authors' -kd qd: a
         body moving at v keeps a standing error kd v / kp behind its target), the target's velocity with
-        ``relative`` (-kd (qd - qd_target): no standing error at a constant velocity)."""
+        ``relative`` (-kd (qd - qd_target): no standing error at a constant velocity), and with ``relative_root``
+        the target's velocity on the root's six coordinates and zero on the joints.
+
+        In a fusing row the target is the filtered state and the PD starts at the prediction, so at a constant
+        velocity V the next prediction moves at a / (1 + a) V with absolute damping (a = kp dt / kd per unit
+        mass) and at V with relative damping (``tests/test_dynamics_parts.py``, docs/results.md)."""
         if self.damping == "absolute":
             return None
-        return state.difference(q_target, q_target_prev) / dt
+        reference = state.difference(q_target, q_target_prev) / dt
+        if self.damping == "relative_root":
+            reference = state.with_root_velocity_only(reference)
+        return reference
 
     def velocity_update(self, q_start, q_target, qd, kp, kd, m, h, lam, m_bias, dt: float, end_pose: bool = True,
                         m_inv=None, qd_ref=None):
