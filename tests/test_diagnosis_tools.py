@@ -1,5 +1,5 @@
 """The diagnosis tools' own arithmetic (tools/root_diagnosis.py's leg odometry, tools/dropout_gaps.py's gap
-ages, tools/contact_diagnosis.py's contact scores), against hand-built cases: their figures back claims in
+ages, tools/contact_diagnosis.py's contact scores, tools/velocity_carry.py's recursion), against hand-built cases: their figures back claims in
 docs/results.md."""
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from contact_diagnosis import contact_scores, stance_scores  # noqa: E402
 from dropout_gaps import by_age, observation_age  # noqa: E402
 from root_diagnosis import odometry_steps  # noqa: E402
+from velocity_carry import carried_by_recursion, measured_carry  # noqa: E402
 
 LEFT_HEEL = 3  # CONTACT_KEYPOINTS[0][0]: a point of the left foot
 
@@ -100,3 +101,26 @@ def test_stance_scores_measure_the_feet_against_the_truth_where_it_is_down():
     assert abs(s["float"] - 15.0) < 1e-9 and abs(s["float, head down"] - 10.0) < 1e-9
     assert abs(s["lowest"] - 2.5) < 1e-9 and abs(s["lowest, head down"]) < 1e-9
     assert abs(s["truth's lowest"] + 1.0) < 1e-9
+
+
+def test_the_carry_recursion_settles_at_a_over_1_plus_a_or_at_the_velocity():
+    """One sub-step, kp 4, kd 2, dt 0.1: a = 0.2, so absolute damping settles at 1/6 of the velocity whatever
+    the gain, relative damping at all of it (the same hand-worked case as tests/test_dynamics_parts.py)."""
+    for k in (0.3, 0.9):
+        absolute = carried_by_recursion(4.0, 2.0, k, False, 0.1, 1, False, 400)
+        relative = carried_by_recursion(4.0, 2.0, k, True, 0.1, 1, False, 400)
+        assert abs(absolute[-1] - 1 / 6) < 1e-6 and abs(relative[-1] - 1.0) < 1e-6
+        assert absolute[0] == 0.0  # started at rest
+
+
+def test_measured_carry_is_one_for_a_prediction_that_moves_with_the_truth_and_zero_for_one_that_stands():
+    t = 50
+    rest = state.identity_q(2, t, dtype=torch.float64)
+    along_x = torch.zeros(2, t, 3, dtype=torch.float64)
+    along_x[..., 0] = 0.03 * torch.arange(t, dtype=torch.float64)  # the root moves along x
+    gt = state.compose_q(along_x, state.root_quat(rest), state.joint_angles(rest))
+    q = gt.clone()
+    assert np.allclose(measured_carry(q, gt, gt), 1.0)  # the prediction is the true next state
+    standing = gt.clone()
+    standing[:, 1:] = gt[:, :-1]  # the prediction of frame t is the state of frame t - 1
+    assert np.allclose(measured_carry(q, standing, gt), 0.0)

@@ -8,7 +8,8 @@
 # test split), 3 seeds. `joints kp 100 / kd 20`: the M-scaled law with the joints' ceilings lowered (omega 7
 # rad/s, the root's kept), the joints' prediction closer to holding the pose. The 50 % rows drop half the frames
 # in bursts (observation.dropout_rate, as reports/dropout.md; trained on the same rate): what a prediction that
-# carries the velocity is worth across a gap, against holding the last observation.
+# carries the velocity is worth across a gap, against holding the last observation. cKF a/b: Q/R = a/b
+# (filter.ratio), as configs/ablation/ckf_ratios.yaml names them.
 name: velocity_carry
 title: "A prediction that carries the motion (validation subjects, 5 observation draws)"
 metrics: [mpjpe, mpjpe_g, grp, pck, accel, gd, skating]
@@ -27,9 +28,27 @@ rows:
   - name: "cKF 1/1 | M-scaled PD, relative damping"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=1,
                 dynamics=pd_mass_scaled, dynamics.control.damping=relative]
-  - name: "cKF 1/100 | M-scaled PD, relative damping"
+  - name: "cKF 100/1 | M-scaled PD, relative damping"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=100,
+                dynamics=pd_mass_scaled, dynamics.control.damping=relative]
+  - name: "cKF 1/100 | M-scaled PD, relative damping"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=0.01,
                 dynamics=pd_mass_scaled, dynamics.control.damping=relative]
   - name: "PD (only) | M-scaled PD, relative damping"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=none, dynamics=pd_mass_scaled,
                 dynamics.control.damping=relative]
+  - name: "TRACE (held) | 50 % missing"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=none, dynamics=none,
+                observation.dropout_rate=0.5]
+  - name: "OSDCap | 50 % missing"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_inertia_bias,
+                observation.dropout_rate=0.5]
+  - name: "OSDCap | M-scaled PD, relative damping, 50 % missing"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_mass_scaled,
+                dynamics.control.damping=relative, observation.dropout_rate=0.5]
+  - name: "cKF 1/1 | M-scaled PD, relative damping, 50 % missing"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=1,
+                dynamics=pd_mass_scaled, dynamics.control.damping=relative, observation.dropout_rate=0.5]
+  - name: "cKF 1/100 | M-scaled PD, relative damping, 50 % missing"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=0.01,
+                dynamics=pd_mass_scaled, dynamics.control.damping=relative, observation.dropout_rate=0.5]
