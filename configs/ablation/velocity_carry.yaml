@@ -6,8 +6,9 @@
 # PD is fast (the M-scaled law, kp 900 / kd 60: critically damped at 30 rad/s). Measured on the validation
 # subjects of the real-motion benchmark (dataset=cmu, dataset.evaluate_on=val, 5 observation draws; never the
 # test split), 3 seeds. `joints kp 100 / kd 20`: the M-scaled law with the joints' ceilings lowered (omega 7
-# rad/s, the root's kept), the joints' prediction closer to holding the pose. The 50 % rows drop half the frames
-# in bursts (observation.dropout_rate, as reports/dropout.md; trained on the same rate): what a prediction that
+# rad/s, the root's kept), the joints' prediction closer to holding the pose; `on the root`: relative damping on
+# the root's six coordinates, toward rest on the joints (dynamics.control.damping=relative_root). The 50 % rows
+# drop half the frames in bursts (observation.dropout_rate, as reports/dropout.md; trained on the same rate): what a prediction that
 # carries the velocity is worth across a gap, against holding the last observation. cKF a/b: Q/R = a/b
 # (filter.ratio), as configs/ablation/ckf_ratios.yaml names them.
 name: velocity_carry
@@ -25,6 +26,9 @@ rows:
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_mass_scaled,
                 dynamics.control.damping=relative, "dynamics.gains.kp_ceiling=[900,900,100]",
                 "dynamics.gains.kd_ceiling=[60,60,20]"]
+  - name: "OSDCap | M-scaled PD, relative damping on the root"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_mass_scaled,
+                dynamics.control.damping=relative_root]
   - name: "cKF 1/1 | M-scaled PD, relative damping"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=1,
                 dynamics=pd_mass_scaled, dynamics.control.damping=relative]
