@@ -1,7 +1,4 @@
 # Table 4 of the paper: classical Kalman filter with fixed process/measurement noise ratios Q/R.
-# The two `(ours)` rows: the ratio that trusts the prediction most, with the loop whose PD tracks on its own
-# (dynamics=pd_mass_scaled), and with the damping toward the target's velocity so that the prediction carries the
-# motion (dynamics.control.damping=relative; reports/velocity_carry.md, chosen on the validation subjects).
 name: ckf_ratios
 title: "Table 4: classical Kalman filter (Q/R ratios)"
 metrics: [mpjpe, mpjpe_g, mpjpe_pa, pck, grp, accel]
@@ -27,10 +24,6 @@ rows:
   - name: cKF_1/100
     overrides: [filter=classical_kf, filter.ratio=0.01, dynamics=pd_inertia_bias]
     paper: {mpjpe: 65.3, mpjpe_g: 132.3, mpjpe_pa: 44.0, pck: 93.5, grp: 110.2, accel: 9.7}
-  - name: "cKF_1/100, M-scaled PD (ours)"
-    overrides: [filter=classical_kf, filter.ratio=0.01, dynamics=pd_mass_scaled]
-  - name: "cKF_1/100, M-scaled PD, relative damping (ours)"
-    overrides: [filter=classical_kf, filter.ratio=0.01, dynamics=pd_mass_scaled, dynamics.control.damping=relative]
   - name: OSDCap
     overrides: [filter=kalmannet, dynamics=pd_inertia_bias]
     paper: {n_params: 7.2e6, mpjpe: 54.0, mpjpe_g: 111.0, mpjpe_pa: 40.0, pck: 95.9, grp: 94.8, accel: 8.7}
