@@ -1,6 +1,6 @@
 """The diagnosis tools' own arithmetic (tools/root_diagnosis.py's leg odometry, tools/dropout_gaps.py's gap
-ages, tools/contact_diagnosis.py's contact scores, tools/velocity_carry.py's recursion), against hand-built cases: their figures back claims in
-docs/results.md."""
+ages, tools/contact_diagnosis.py's contact scores, tools/velocity_carry.py's recursion), against hand-built
+cases: their figures back claims in docs/results.md."""
 
 from __future__ import annotations
 
