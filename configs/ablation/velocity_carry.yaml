@@ -50,6 +50,9 @@ rows:
   - name: "OSDCap | M-scaled PD, relative damping, 50 % missing"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_mass_scaled,
                 dynamics.control.damping=relative, observation.dropout_rate=0.5]
+  - name: "OSDCap | M-scaled PD, relative damping on the root, 50 % missing"
+    overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=kalmannet, dynamics=pd_mass_scaled,
+                dynamics.control.damping=relative_root, observation.dropout_rate=0.5]
   - name: "cKF 1/1 | M-scaled PD, relative damping, 50 % missing"
     overrides: [dataset=cmu, dataset.evaluate_on=val, dataset.eval_draws=5, filter=classical_kf, filter.ratio=1,
                 dynamics=pd_mass_scaled, dynamics.control.damping=relative, observation.dropout_rate=0.5]
