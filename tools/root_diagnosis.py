@@ -57,6 +57,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from learning_curve import ROWS, _cpu, epoch_windows  # noqa: E402
 
 
+def regression_slope(x: torch.Tensor, truth: torch.Tensor) -> float:
+    """The least-squares slope through the origin of x on truth (same shapes): (x . truth) / (truth . truth);
+    1 where x follows truth, 0 where it does not move with it."""
+    return float((x * truth).sum() / (truth * truth).sum())
+
+
 def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
     """Root-position figures (mm, means over windows and frames 1..T-1) of a rollout ``out`` (q, q_pred
     (B, T, 67), k_diag (B, T, 67) or absent) against the ground truth ``q_gt`` (B, T, 67), beside the
@@ -76,7 +82,7 @@ def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
     path_gt = (state.root_position(q_gt)[:, 1:] - state.root_position(q_gt)[:, :1])[..., :2]
     for name, q in (("filtered", out["q"]), ("observed", obs)):
         path = (state.root_position(q)[:, 1:] - state.root_position(q)[:, :1])[..., :2]
-        res[f"path_{name}"] = float((path * path_gt).sum() / (path_gt * path_gt).sum())
+        res[f"path_{name}"] = regression_slope(path, path_gt)
     if out.get("k_diag") is not None:
         k = state.root_position(out["k_diag"])[:, 1:]
         res.update({f"k_root_{ax}": float(k[..., i].mean()) for i, ax in enumerate("xyz")})
@@ -88,15 +94,15 @@ def root_errors(out: dict, obs: torch.Tensor, q_gt: torch.Tensor) -> dict:
         pred_step = state.root_position(out["q_pred"])[:, 1:] - state.root_position(out["q"])[:, :-1]
         gt_step = gt - state.root_position(q_gt)[:, :-1]
         res["step_gt"] = float(gt_step.norm(dim=-1).mean() * 1000)
-        res["velocity_carried"] = float((pred_step * gt_step).sum() / (gt_step * gt_step).sum())
+        res["velocity_carried"] = regression_slope(pred_step, gt_step)
         # over the window's first 10 steps and from step 20 on: a start-up from rest, or a steady shortfall
         for part, sl in (("velocity_carried_first_10", slice(0, 10)), ("velocity_carried_from_20", slice(19, None))):
             p, g = pred_step[:, sl], gt_step[:, sl]
-            res[part] = float((p * g).sum() / (g * g).sum()) if g.shape[1] else float("nan")
+            res[part] = regression_slope(p, g) if g.shape[1] else float("nan")
         # the same for the joint angles: how much of the limbs' motion the prediction carries
         ja = state.joint_angles
         pj, gj = ja(out["q_pred"])[:, 1:] - ja(out["q"])[:, :-1], ja(q_gt)[:, 1:] - ja(q_gt)[:, :-1]
-        res["joint_velocity_carried"] = float((pj * gj).sum() / (gj * gj).sum())
+        res["joint_velocity_carried"] = regression_slope(pj, gj)
     return res
 
 

@@ -35,6 +35,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from learning_curve import _cpu  # noqa: E402
+from root_diagnosis import regression_slope  # noqa: E402
 
 BLOCKS = ((1, 5), (5, 10), (10, 20), (20, 30), (30, 40), (40, 49))
 
@@ -72,7 +73,7 @@ def measured_carry(q: torch.Tensor, q_pred: torch.Tensor, q_gt: torch.Tensor) ->
 
     pred = (state.root_position(q_pred[:, 1:]) - state.root_position(q[:, :-1]))[..., :2]
     true = (state.root_position(q_gt[:, 1:]) - state.root_position(q_gt[:, :-1]))[..., :2]
-    return [float((pred[:, a - 1:b] * true[:, a - 1:b]).sum() / (true[:, a - 1:b] ** 2).sum()) for a, b in BLOCKS]
+    return [regression_slope(pred[:, a - 1:b], true[:, a - 1:b]) for a, b in BLOCKS]
 
 
 def diagnose(run_dir: str, n: int) -> dict:
