@@ -22,6 +22,8 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
 * ``train_throughput/osdcap``: frames per second, forward + backward + optimizer step, batch 64
   (``train_throughput_compiled`` with ``--compile``); ``train_throughput/osdcap_pd_mass_scaled`` the same with
   ``dynamics=pd_mass_scaled`` (the support at the centre of mass, the PD force M(q) a);
+  ``train_throughput/osdcap_pd_mass_scaled_relative_damping`` with ``dynamics.control.damping=relative`` too (the
+  PD damped toward its target's velocity);
   ``train_throughput/osdcap_pd_mass_scaled_restart_50pct_missing`` with ``model.after_gap=restart`` too, on a batch
   with half its frames missing in bursts (the loop restarts where a gap ends);
 * ``eval_throughput/<filter>``: frames per second of the non-learned rows;

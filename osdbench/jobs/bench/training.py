@@ -36,6 +36,8 @@ def training_batch(module, b, window, device, missing: float = 0.0):
 #: the loops whose training step is timed: row name -> (OSDCap's overrides, share of frames missing)
 TRAINING_LOOPS = {"osdcap": (["dynamics=pd_inertia_bias"], 0.0),
                   "osdcap_pd_mass_scaled": (["dynamics=pd_mass_scaled"], 0.0),
+                  "osdcap_pd_mass_scaled_relative_damping": (
+                      ["dynamics=pd_mass_scaled", "dynamics.control.damping=relative"], 0.0),
                   "osdcap_pd_mass_scaled_restart_50pct_missing": (
                       ["dynamics=pd_mass_scaled", "model.after_gap=restart"], 0.5),
                   "osdcap_lowest_foot_on_the_ground": (
