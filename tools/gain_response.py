@@ -5,9 +5,9 @@ at every frame.
     python tools/gain_response.py [--model default|RUN_DIR ...] [--noise clean per_frame trace_like]
                                   [--variant learned K=1,CH=I ...] [--split val|test] [--out reports/gain_response]
 
-Per model and observation model: the input's and the output's MPJPE (the benchmark's, frames 1 ... T-1,
-frame-weighted, as ``shipped_model_eval`` scores; both on the row's own skeleton, so the input's differs a
-little from row to row), the
+Per model and observation model: the input's and the output's MPJPE and MPJPE-G (the benchmark's, frames
+1 ... T-1, frame-weighted, as ``shipped_model_eval`` scores; both on the row's own skeleton, so the input's
+differs a little from row to row), the
 mean of K's diagonal over the 60 joint angles and over the root's 7 values, and
 ``K spread``, the std over frames of each joint-angle entry, averaged (0: a constant gain). A gain that
 weighs its input by how good it is would be near 1 on clean input and lower on a noisy one.
@@ -172,6 +172,7 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
                 fitted = fit_input(src, clip.fps, clip.fps, plausibility)
                 subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
                 q = torch.from_numpy(fitted.q).float()[None]
+                shift = q[0, 0, :2].clone().numpy()
                 q[..., :2] -= q[:, :1, :2].clone()  # at the origin at frame 0, as refine starts the loop
                 for m, system in systems.items():
                     if m in states:
@@ -179,21 +180,25 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
                     with torch.inference_mode():
                         res = system.rollout(q, None, subject)
                         kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, res["q"]))
-                    e_in, e_out = (score(k, clip.keypoints, clip.contacts)["mpjpe"] for k in (kp_in, kp_out))
+                    for kp in (kp_in, kp_out):  # back where refine's output puts it (MPJPE-G is not aligned)
+                        kp[..., :2] += shift
+                    s_in, s_out = (score(k, clip.keypoints, clip.contacts) for k in (kp_in, kp_out))
+                    e_in, e_out = s_in["mpjpe"], s_out["mpjpe"]
                     if res.get("k_diag") is None:
                         raise SystemExit(f"{m}: its filter does not fuse; this tool reads a fusing row's gain")
                     k = res["k_diag"][0, 1:]
                     joints = k[:, state.JOINT_ANGLES]
                     root = torch.cat([k[:, state.ROOT_POS], k[:, state.ROOT_QUAT_XYZ], k[:, state.ROOT_QUAT_W]], -1)
                     acc[m].append((e_in, e_out, joints.mean(-1).numpy(), float(root.mean()),
-                                   float(joints.std(0).mean())))
+                                   float(joints.std(0).mean()), s_in["mpjpe_g"], s_out["mpjpe_g"]))
                     if m in states:
                         records[m].append((c, e_in, np.stack(states[m]), joints.mean(-1).numpy()))
             for m, recs in acc.items():
                 w = np.array([len(r[2]) for r in recs], dtype=float)  # frames 1 ... T-1 of each clip
                 mean = lambda i: float(np.average([r[i] for r in recs], weights=w))  # noqa: E731
                 out.append({"model": m, "noise": noise, "clips": len(recs), "input mpjpe": mean(0),
-                            "output mpjpe": mean(1), "K joints": float(np.concatenate([r[2] for r in recs]).mean()),
+                            "output mpjpe": mean(1), "input mpjpe_g": mean(5), "output mpjpe_g": mean(6),
+                            "K joints": float(np.concatenate([r[2] for r in recs]).mean()),
                             "K root": mean(3), "K spread": mean(4)})
                 print(out[-1], flush=True)
     for m, recs in records.items():
@@ -227,7 +232,7 @@ def main(argv=None) -> int:
     text = (f"# Does the learned gain follow its input? (measured)\n\n`{command}` at code `{code_version()}`, "
             f"{time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' clips, each through "
             "the observation models below (as `tools/shipped_model_eval.py` draws them), fitted by refine's IK and "
-            "rolled over whole; MPJPE (the benchmark's), mm, input and output both on the row's own skeleton; K: the "
+            "rolled over whole; MPJPE and MPJPE-G (the benchmark's), mm, input and output both on the row's own skeleton; K: the "
             "Kalman gain's diagonal, mean over frames (joint "
             "angles, root), and its spread (std over frames per joint-angle entry, averaged).\n\n"
             + markdown_table(df.round(3)) + "\n")
