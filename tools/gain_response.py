@@ -232,8 +232,8 @@ def main(argv=None) -> int:
     text = (f"# Does the learned gain follow its input? (measured)\n\n`{command}` at code `{code_version()}`, "
             f"{time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' clips, each through "
             "the observation models below (as `tools/shipped_model_eval.py` draws them), fitted by refine's IK and "
-            "rolled over whole; MPJPE and MPJPE-G (the benchmark's), mm, input and output both on the row's own skeleton; K: the "
-            "Kalman gain's diagonal, mean over frames (joint "
+            "rolled over whole; MPJPE and MPJPE-G (the benchmark's), mm, input and output both on the row's own "
+            "skeleton; K: the Kalman gain's diagonal, mean over frames (joint "
             "angles, root), and its spread (std over frames per joint-angle entry, averaged).\n\n"
             + markdown_table(df.round(3)) + "\n")
     if probed:
