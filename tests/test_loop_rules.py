@@ -211,6 +211,39 @@ def test_after_a_gap_the_loop_restarts_from_the_observation_or_goes_on(rule):
     assert not torch.equal(out["k_diag"][1], fresh["k_diag"][1])   # its schedule is at its third step
 
 
+def test_after_a_gap_the_relative_damping_reference_can_leave_out_the_gaps_correction():
+    """``model.reference_after_gap: prediction`` (with ``dynamics.control.damping=relative``): on the first
+    frame observed again after a gap the damping pulls toward the prediction's velocity, not toward the filtered
+    state's, which holds the correction that closes the gap; a sequence that missed nothing is unchanged, and
+    the one after the gap ends the frame moving less toward the new observation."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    def rolled(reference):
+        torch.manual_seed(0)
+        cfg = compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1", "dynamics=pd_mass_scaled",
+                       "dynamics.control.damping=relative", f"model.reference_after_gap={reference}"])
+        system = OSDSystem.from_config(cfg).eval()
+        obs = _pose(batch=2).float()
+        moved = obs.clone()
+        moved[:, state.ROOT_POS] += torch.tensor([0.3, -0.2, 0.0])
+        with torch.no_grad():
+            ls = system.init_loop(obs)
+            ls, _ = system.step(ls, obs, torch.tensor([1.0, 1.0]))
+            ls, _ = system.step(ls, obs, torch.tensor([0.0, 1.0]))        # sequence 0 misses a frame
+            before = ls.q.clone()
+            ls, _ = system.step(ls, moved, torch.tensor([1.0, 1.0]))      # both see the moved observation
+        toward = (moved[:, state.ROOT_POS] - before[:, state.ROOT_POS])[:, :2]
+        lin = ls.qd[:, state.QD_ROOT_LIN][:, :2]
+        return (lin * toward).sum(-1) / toward.norm(dim=-1), ls.qd  # the root's speed toward it (B,), qd (B, 66)
+
+    speed_target, qd_target = rolled("target")
+    speed_pred, qd_pred = rolled("prediction")
+    assert torch.allclose(qd_pred[1], qd_target[1])             # no gap: the same step
+    assert speed_target[0] > 0.5                                 # the correction became a velocity (m/s)
+    assert speed_pred[0] < 0.5 * speed_target[0]                 # left out: only the PD's own pull is left
+
+
 def test_online_tracking_with_restarts_after_gaps_equals_the_offline_rollout(smoke_windows):
     """``model.after_gap=restart`` frame by frame: missing frames (NaN) given to ``OnlineTracker`` give the
     same poses as the offline rollout of the held observation with its validity mask."""

@@ -42,6 +42,9 @@ learn_observation_matrices: true  # C, H of eq. 3 trained (authors) | false: hel
                               # estimator's systematic error, in inputs that may not have it)
 after_gap: continue           # observations back after missing frames: continue from the state predicted through the
                               # gap | restart: the loop starts again from the observation (as at a sequence's start)
+reference_after_gap: target   # with dynamics.control.damping relative*: the damping's reference velocity on the first
+                              # observed frame after a gap: target: the filtered state's (the correction included) |
+                              # prediction: the prediction's own (ours; the gap's correction moves the state only)
 root_scale: none              # none: the observation's root as given (authors) | subject: its horizontal path times
                               # s ** root_scale_power, s the subject's body size from its bones (a monocular estimator
                               # that assumes an average body draws a subject of size s a path 1 / s long; ours, it

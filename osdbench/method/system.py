@@ -122,6 +122,8 @@ class OSDSystem(nn.Module):
         self.innovation = INNOVATIONS[model["innovation"]]()
         self.reset_rule = RESET_RULES[model["reset"]["rule"]](model["reset"]["threshold"])
         self.after_gap = AFTER_GAP_RULES[model.get("after_gap", "continue")]()  # absent from runs trained before it
+        # absent from runs trained before it: the filtered target's velocity, the correction included
+        self.reference_after_gap = str(model.get("reference_after_gap", "target"))
         state_dim = features.state_vector_dim(self.state_input)
         #: the GRU reads the mass matrix with the authors' gain input when the trunk does
         self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
@@ -318,7 +320,7 @@ class OSDSystem(nn.Module):
         q_filt = self._stand_on_ground(self.innovation.update(f.q_pred, k, innovation * gate),  # eq. 3
                                        net, ls.subject)
         qd_new, qdd, _, rho = self._simulate(ls, f, net, q_start=f.q_pred, q_target=q_filt, qd=qd, end_pose=False,
-                                             q_target_prev=ls.q)
+                                             qd_ref=self._damping_reference(ls, f, q_filt, valid))
         qd_new = self._plant_feet(q_filt, qd_new, rho, ls.subject)
         new = self._next_state(ls, f, q_filt, qd_new, obs_lp, rho, gain_state, d.obs, d.innovation)
         k_diag = torch.diagonal(k, dim1=-2, dim2=-1) * gate
@@ -336,7 +338,8 @@ class OSDSystem(nn.Module):
         # the PD tracks the (low-passed) observation (the sub-step rule picks the start pose and the output)
         rule = self.dynamics.integrator.error_rule
         qd_new, qdd, q_end, rho = self._simulate(ls, f, net, q_start=rule.tracking_start(q, f.q_pred),
-                                                 q_target=obs_lp, qd=qd, end_pose=True, q_target_prev=ls.obs_lp)
+                                                 q_target=obs_lp, qd=qd, end_pose=True,
+                                                 qd_ref=self.dynamics.damping_reference(obs_lp, ls.obs_lp, self.dt))
         q_next = self._stand_on_ground(rule.tracking_output(q_end, f.q_pred), net, ls.subject)
         qd_new = self._plant_feet(q_next, qd_new, rho, ls.subject)
         new = self._next_state(ls, f, q_next, qd_new, obs_lp, rho, None, ls.last_obs_diff, ls.last_innovation)
@@ -421,10 +424,10 @@ class OSDSystem(nn.Module):
         return self.filter.gain(gain_in, net["embedding"], ls.gain_state, ls.t,
                                 mass_matrix=f.priors[0] if self.gain_reads_mass else None)
 
-    def _simulate(self, ls: LoopState, f: Frame, net: dict, q_start, q_target, qd, end_pose: bool, q_target_prev):
+    def _simulate(self, ls: LoopState, f: Frame, net: dict, q_start, q_target, qd, end_pose: bool, qd_ref):
         """PD toward q_target + contact forces -> forward dynamics -> velocity (eq. 7-10): (qd_{t+1}, mean
-        qdd (B, 66), the sub-steps' end pose (B, 67), contact probabilities (B, 2)). ``q_target_prev``: the
-        last frame's target (the damping's reference velocity with ``dynamics.control.damping: relative``)."""
+        qdd (B, 66), the sub-steps' end pose (B, 67), contact probabilities (B, 2)). ``qd_ref`` (B, 66): the
+        velocity the damping pulls toward (None: toward rest, ``dynamics.control.damping: absolute``)."""
         dyn = self.dynamics
         # the priors here when the network did not need them: Pinocchio runs while a GPU works through the step
         m, h, _, m_inv = f.priors if f.priors is not None else dyn.priors.step(f.host)
@@ -434,8 +437,20 @@ class OSDSystem(nn.Module):
         lam = dyn.contacts.force(jac, rho, net["force"])
         qd_new, qdd, q_end = dyn.velocity_update(q_start, q_target, qd, kp, kd, m, h, lam, net["m_bias"], self.dt,
                                                  end_pose=end_pose, m_inv=m_inv,
-                                                 qd_ref=dyn.damping_reference(q_target, q_target_prev, self.dt))
+                                                 qd_ref=qd_ref)
         return qd_new, qdd, q_end, rho
+
+    def _damping_reference(self, ls: LoopState, f: Frame, q_filt: torch.Tensor, valid: torch.Tensor):
+        """The fusing step's damping reference (B, 66): the filtered target's velocity over the frame,
+        (q_{t+1|t+1} - q_{t|t}) / dt, its Kalman correction included. With ``model.reference_after_gap:
+        prediction``, on the first observed frame after missing ones the prediction's own, (q_{t+1|t} - q_{t|t}) /
+        dt: the correction that closes a gap (the drift of several frames, applied at once) moves the state, and
+        with relative damping it would otherwise become a velocity that the next prediction carries on."""
+        target = self.dynamics.damping_reference(q_filt, ls.q, self.dt)
+        if target is None or self.reference_after_gap == "target":
+            return target
+        back = (valid[:, None] > 0.5) & (ls.unobserved > 0)  # (B, 1): observed again after a gap
+        return torch.where(back, self.dynamics.damping_reference(f.q_pred, ls.q, self.dt), target)
 
     def _stand_on_ground(self, q: torch.Tensor, net: dict, subject) -> torch.Tensor:
         """With ``dynamics.contacts.ground``: the frame's estimate q (B, 67) with its root height moved so the feet
