@@ -322,3 +322,17 @@ def test_stage_two_overrides_reproduce_the_observation_config():
     changed = {**base, "jitter": 0.0123, "depth_drift": 0.0456}
     got = OmegaConf.to_container(compose(observation_overrides(changed)).observation, resolve=True)
     assert got == changed and got["randomize"] is None
+
+
+def test_bar_plots_number_long_row_names_and_key_them_in_order(tmp_path):
+    """Row names longer than ``MAX_TICK_LABEL`` would be cut off under the bars: the ticks become 1 ... N and a
+    key gives each number its row, in the table's order; short names stay as they are, with no key."""
+    from osdbench.jobs import report
+
+    short = ["TRACE", "OSDCap"]
+    assert report.tick_labels(short) == (short, None)
+    long = ["TRACE (held) 50%", "OSDCap, M-scaled PD, relative damping on the root, reference after a gap 50%"]
+    ticks, key = report.tick_labels(long)
+    assert ticks == ["1", "2"] and key.splitlines() == [f"1: {long[0]}", f"2: {long[1]}"]
+    df = pd.DataFrame({"row": long, "mpjpe_mean": [1.0, 2.0], "mpjpe_std": 0.1, "paper_mpjpe": np.nan})
+    assert report.bar_plot(df, "t", tmp_path / "b.png").stat().st_size > 1000

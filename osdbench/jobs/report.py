@@ -196,6 +196,18 @@ def curve_plot(cfg, df: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+#: row names longer than this (characters) are numbered on the bar plots' axes, with a key under the plots
+MAX_TICK_LABEL = 30
+
+
+def tick_labels(names: list[str]) -> tuple[list[str], str | None]:
+    """The bar plots' x tick labels for rows ``names`` and the key under the plots: the names themselves and no
+    key, or, when one is longer than :data:`MAX_TICK_LABEL`, the numbers 1 ... N and a key "i: name" per line."""
+    if max(map(len, names), default=0) <= MAX_TICK_LABEL:
+        return list(names), None
+    return [str(i + 1) for i in range(len(names))], "\n".join(f"{i + 1}: {n}" for i, n in enumerate(names))
+
+
 def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
     import matplotlib
 
@@ -203,16 +215,24 @@ def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     metrics = _metrics_of(df)
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.6), squeeze=False)
+    names = [str(r) for r in df["row"]]
+    ticks, key = tick_labels(names)
+    keyed = key is not None
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.6 + (0.18 * len(names) if keyed else 0)),
+                             squeeze=False)
     x = np.arange(len(df))
     for ax, m in zip(axes[0], metrics):
         ax.bar(x - 0.2, df[f"{m}_mean"], 0.4, yerr=df[f"{m}_std"], label="ours", color="tab:cyan")
         ax.bar(x + 0.2, df[f"paper_{m}"].astype(float), 0.4, label="paper", color="tab:gray", alpha=0.6)
         ax.set_title(f"{LABELS.get(m, m)} [{UNITS.get(m, '')}]", fontsize=9)
-        ax.set_xticks(x, df["row"], rotation=60, ha="right", fontsize=7)
+        ax.set_xticks(x, ticks, rotation=0 if keyed else 60, ha="center" if keyed else "right", fontsize=7)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    if keyed:
+        fig.text(0.01, 0.01, key, fontsize=7, va="bottom", ha="left")
+        fig.tight_layout(rect=(0, 0.18 * len(names) / (3.6 + 0.18 * len(names)) + 0.02, 1, 1))
+    else:
+        fig.tight_layout()
     outputs.save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
