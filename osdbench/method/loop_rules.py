@@ -103,6 +103,12 @@ class GeodesicInnovation:
 INNOVATIONS = {"product": ProductInnovation, "linear": LinearInnovation, "geodesic": GeodesicInnovation}
 
 
+def observed_after_gap(valid: torch.Tensor, unobserved: torch.Tensor) -> torch.Tensor:
+    """(B, 1) True where frame t+1 is observed (``valid`` (B,) > 0.5) after one or more missing frames
+    (``unobserved`` (B, 1): frames predicted since the last observation, before frame t+1)."""
+    return (valid > 0.5)[:, None] & (unobserved > 0)
+
+
 class ContinueAfterGap:
     """``after_gap: continue``: when an observation arrives after missing frames the loop goes on from the state
     it predicted through the gap (the authors' loop has no gaps)."""
@@ -124,7 +130,7 @@ class RestartAfterGap:
     def __call__(self, ls, obs, valid, start):
         """ls: the loop state before frame t+1, obs (B, 67) its (pre-filtered) observation, valid (B,) 1 where
         it exists; start: obs -> the loop state a sequence starting at obs begins with."""
-        back = (valid > 0.5)[:, None] & (ls.unobserved > 0)  # (B, 1): observed again after a gap
+        back = observed_after_gap(valid, ls.unobserved)
         if not bool(back.any()):  # (outside the compiled step: the loop syncs with the host every frame anyway)
             return ls
         return ls.where(back, start(obs))

@@ -33,7 +33,7 @@ import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import features, state
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, bone_length_shares
-from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart
+from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart, observed_after_gap
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
 from osdbench.simulators.contacts import (foot_jacobians, lowest_foot_height, rule_contact_logit, stance_height,
@@ -449,7 +449,7 @@ class OSDSystem(nn.Module):
         target = self.dynamics.damping_reference(q_filt, ls.q, self.dt)
         if target is None or self.reference_after_gap == "target":
             return target
-        back = (valid[:, None] > 0.5) & (ls.unobserved > 0)  # (B, 1): observed again after a gap
+        back = observed_after_gap(valid, ls.unobserved)
         return torch.where(back, self.dynamics.damping_reference(f.q_pred, ls.q, self.dt), target)
 
     def _stand_on_ground(self, q: torch.Tensor, net: dict, subject) -> torch.Tensor:
