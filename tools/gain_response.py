@@ -172,8 +172,8 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
                 fitted = fit_input(src, clip.fps, clip.fps, plausibility)
                 subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
                 q = torch.from_numpy(fitted.q).float()[None]
-                shift = q[0, 0, :2].clone().numpy()
-                q[..., :2] -= q[:, :1, :2].clone()  # at the origin at frame 0, as refine starts the loop
+                shift = q[:, :1, :2].clone()
+                q[..., :2] -= shift  # at the origin at frame 0, as refine starts the loop
                 for m, system in systems.items():
                     if m in states:
                         states[m].clear()
@@ -181,7 +181,7 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
                         res = system.rollout(q, None, subject)
                         kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, res["q"]))
                     for kp in (kp_in, kp_out):  # back where refine's output puts it (MPJPE-G is not aligned)
-                        kp[..., :2] += shift
+                        kp[..., :2] += shift[0].numpy()
                     s_in, s_out = (score(k, clip.keypoints, clip.contacts) for k in (kp_in, kp_out))
                     e_in, e_out = s_in["mpjpe"], s_out["mpjpe"]
                     if res.get("k_diag") is None:

@@ -218,8 +218,8 @@ def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
     names = [str(r) for r in df["row"]]
     ticks, key = tick_labels(names)
     keyed = key is not None
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.6 + (0.18 * len(names) if keyed else 0)),
-                             squeeze=False)
+    key_height = 0.18 * len(names) if keyed else 0.0  # inches under the plots for the key
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.6 + key_height), squeeze=False)
     x = np.arange(len(df))
     for ax, m in zip(axes[0], metrics):
         ax.bar(x - 0.2, df[f"{m}_mean"], 0.4, yerr=df[f"{m}_std"], label="ours", color="tab:cyan")
@@ -230,7 +230,7 @@ def bar_plot(df: pd.DataFrame, title: str, path: Path) -> Path:
     fig.suptitle(title, fontsize=10)
     if keyed:
         fig.text(0.01, 0.01, key, fontsize=7, va="bottom", ha="left")
-        fig.tight_layout(rect=(0, 0.18 * len(names) / (3.6 + 0.18 * len(names)) + 0.02, 1, 1))
+        fig.tight_layout(rect=(0, key_height / (3.6 + key_height) + 0.02, 1, 1))
     else:
         fig.tight_layout()
     outputs.save_figure(fig, path, dpi=110)
