@@ -8,7 +8,8 @@
     osdbench report [ablation=X]                Markdown + LaTeX tables and plots from reports/*.csv
     osdbench report validity [eval_dataset=cmu] reports/validity.{csv,md,png}: ours vs the paper, relative to TRACE
     osdbench data build|show|check|calibrate [overrides]
-    osdbench refine INPUT -o OUTPUT [--model default|RUN_DIR] [--fps F] [--up-axis A] [--units U] [--view]
+    osdbench refine INPUT -o OUTPUT [--model default|RUN_DIR] [--fps F] [--up-axis A] [--units U] [--passes 1|2]
+                    [--view]
                                                   the shipped model (or a trained row) over your own sequence
     osdbench model export RUN_DIR --command C | show [MODEL]
                                                   a trained run as a shipped model; a model's card
@@ -80,6 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--format", default="auto", dest="fmt",
                    choices=["auto", "states", "h36m17", "smpl24", "coco17", "bvh", "trace"],
                    help="the input's layout (default auto: from the file and the array's shape)")
+    r.add_argument("--passes", type=int, default=None, choices=[1, 2],
+                   help="2 (default): the row run forward and backward over the recording, met halfway (an offline "
+                        "smoother, osdbench.method.two_pass); 1: forward only, as the row runs online")
     v = sub.add_parser("view", help="see a refined recording: OUT.gif (animation) and OUT.html (3D, scrub, play)",
                        description="Write an animation (GIF: input vs refined skeletons over the ground, feet "
                        "coloured by contact, a time bar) and a self-contained HTML page (3D, play/pause, scrub, "
@@ -192,7 +196,7 @@ def _dispatch(args) -> int | None:
 
         model, input_path = _refine_paths(args)
         return refine.main(model, input_path, args.output, args.fps, args.up_axis, args.ground, args.units,
-                           view=args.view, fmt=args.fmt)
+                           view=args.view, fmt=args.fmt, passes=args.passes)
     if cmd == "model":
         from osdbench.jobs import model_export
 

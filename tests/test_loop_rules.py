@@ -140,6 +140,29 @@ def test_a_missing_observation_gets_no_update():
     assert torch.all(out["k_diag"][0] == 0) and torch.all(out["k_diag"][1] > 0)
 
 
+def test_an_observed_root_position_takes_the_observation_on_observed_frames_only():
+    """``model.root_position=observed``: the fused root position is the observation's where one came (the
+    joints still fused by the gain), the prediction's where none did; ``filtered`` stops short of it (K < 1)."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    obs0 = _pose(batch=2).float()
+    obs1 = obs0.clone()
+    obs1[:, state.ROOT_POS] += torch.tensor([[0.05, -0.03, 0.02], [0.04, 0.06, -0.01]])
+    obs1[:, state.JOINT_ANGLES] += 0.1
+    outs = {}
+    for rule in ("filtered", "observed"):
+        system = OSDSystem.from_config(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1",
+                                                f"model.root_position={rule}"])).eval()
+        with torch.no_grad():
+            outs[rule] = system.step(system.init_loop(obs0), obs1, torch.tensor([0.0, 1.0]))[1]
+    seen, held = outs["observed"], outs["filtered"]
+    assert torch.allclose(seen["q"][1, state.ROOT_POS], obs1[1, state.ROOT_POS], atol=1e-6)
+    assert not torch.allclose(held["q"][1, state.ROOT_POS], obs1[1, state.ROOT_POS], atol=1e-3)
+    assert torch.allclose(seen["q"][1, state.JOINT_ANGLES], held["q"][1, state.JOINT_ANGLES])  # joints: the gain's
+    assert torch.allclose(seen["q"][0], seen["q_pred"][0])  # missing: the prediction, root included
+
+
 @pytest.mark.parametrize("learn", [True, False])
 def test_observation_matrices_train_or_stay_at_identity(learn):
     """``model.learn_observation_matrices``: C and H of eq. 3 receive a gradient from a rollout's loss (the

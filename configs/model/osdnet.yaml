@@ -45,6 +45,9 @@ after_gap: continue           # observations back after missing frames: continue
 reference_after_gap: target   # with dynamics.control.damping relative*: the damping's reference velocity on the first
                               # observed frame after a gap: target: the filtered state's (the correction included) |
                               # prediction: the prediction's own (ours; the gap's correction moves the state only)
+root_position: filtered      # filtered: the root's position updated by the gain like every coordinate (authors) |
+                              # observed: set to the observation's on observed frames (ours: the prediction lags a
+                              # moving root and knows nothing of its place the observation lacks; docs/models.md)
 root_scale: none              # none: the observation's root as given (authors) | subject: its horizontal path times
                               # s ** root_scale_power, s the subject's body size from its bones (a monocular estimator
                               # that assumes an average body draws a subject of size s a path 1 / s long; ours, it

@@ -399,6 +399,11 @@ def difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     return torch.cat([linear, rotvec], -1).index_select(-1, constant_like(_DIFFERENCE_INDEX, rotvec))
 
 
+def midpoint(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
+    """(..., 67) the state halfway from q_a to q_b (..., 67): the position and joint angles averaged, the root
+    rotation q_a's moved by half the rotation to q_b's (the slerp midpoint). Symmetric up to float rounding."""
+    return integrate(q_a, 0.5 * difference(q_b, q_a), 1.0)
+
 
 def product_difference(q_to: torch.Tensor, q_from: torch.Tensor) -> torch.Tensor:
     """Difference (..., 67) in the q layout, as the authors' innovation (``get_pose_diff``): position and

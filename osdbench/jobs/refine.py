@@ -31,6 +31,10 @@ floor (their lowest foot point where the input's is, the median over frames: ``f
 ``OUTPUT.bvh`` (the proxy character, Y up, centimetres, Z-X-Y Euler channels as our joints: Blender and
 ``bvhio`` read it) and ``OUTPUT.png``
 (observation vs refined: root path, lowest foot point height).
+
+The row runs forward over the recording and again backward, the two met halfway at every frame
+(``--passes 2``, default: :mod:`osdbench.method.two_pass`, an offline smoother that cancels a causal filter's
+lag); ``--passes 1`` is the forward pass alone, as the row runs online (``OnlineTracker``).
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from osdbench.data.contacts import ground_height, foot_height_offset
 from osdbench.data.conventions import COCO17, H36M17, SMPL24, UP_TO_OURS, up_rotation
 from osdbench.data.schema import DataError
 from osdbench.core.metrics import FOOT_POINTS
+from osdbench.method import two_pass
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
@@ -302,7 +307,8 @@ UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 BODY_EXTENT_M = (0.3, 3.0)
 
 
-def check_options(fps: float, up_axis: str, ground: str, units: str, output: str | Path) -> None:
+def check_options(fps: float, up_axis: str, ground: str, units: str, output: str | Path,
+                  passes: int = two_pass.DEFAULT_PASSES) -> None:
     """Refuse bad options before anything is read or computed (one line each, naming the option)."""
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
         raise ValueError(f"--fps: {fps!r} is not a frame rate; expected a number > 0 (Hz), e.g. --fps 30")
@@ -311,6 +317,8 @@ def check_options(fps: float, up_axis: str, ground: str, units: str, output: str
         raise ValueError(f"--ground must be one of {', '.join(GROUND_MODES)}, got {ground!r}")
     if units not in UNITS:
         raise ValueError(f"--units must be one of {', '.join(UNITS)}, got {units!r}")
+    if passes not in two_pass.PASSES:
+        raise ValueError(f"--passes must be one of {', '.join(map(str, two_pass.PASSES))}, got {passes!r}")
     base = Path(output)
     outputs.require_writable(base.parent if str(base.parent) else Path("."))
 
@@ -393,11 +401,11 @@ def plausible_frames(q: np.ndarray, valid, plausibility, path) -> tuple[np.ndarr
     return q[held_source(ok)], valid
 
 
-def _frame_bar(frames: int):
-    """A progress bar over the loop's frames (stderr; hidden for short inputs)."""
+def _frame_bar(frames: int, passes: int = 1):
+    """A progress bar over the loop's steps, ``passes`` over ``frames`` (stderr; hidden for short inputs)."""
     from tqdm.auto import tqdm
 
-    return tqdm(total=frames - 1, desc="refine", unit="frame", leave=False, disable=frames < 2000)
+    return tqdm(total=passes * (frames - 1), desc="refine", unit="frame", leave=False, disable=frames < 2000)
 
 
 def load_row(model: str | Path) -> tuple[torch.nn.Module, object, str]:
@@ -466,7 +474,7 @@ def _resampled_points(points: np.ndarray, fps_in: float, fps_out: float) -> np.n
 
 def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
            up_axis: str = "z", ground: str = "refined", units: str = "m", fmt: str = "auto",
-           fitted: Fitted | None = None) -> dict:
+           fitted: Fitted | None = None, passes: int = two_pass.DEFAULT_PASSES) -> dict:
     """Refine one sequence with ``model`` (``default``, another shipped model, a model folder or a run folder:
     :func:`load_row`); returns the written paths and a summary. See the module docstring.
 
@@ -477,9 +485,10 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     15 cm on a CMU walk); ``physics`` keeps the heights the loop produced.
     ``units``: the input's length unit (m, cm, mm); ``fmt``: the input's layout (``FORMATS``; auto: by shape).
     ``fitted``: the input already brought to the row's rate (:func:`fit_input`), to refine one input with
-    several rows without fitting it again."""
+    several rows without fitting it again. ``passes``: 2 (default) runs the row forward and backward over the
+    recording and meets the two halfway (:mod:`osdbench.method.two_pass`); 1 the forward pass alone."""
     started = time.perf_counter()
-    check_options(fps, up_axis, ground, units, output)
+    check_options(fps, up_axis, ground, units, output, passes)
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     from osdbench.plumbing.config import root_section
@@ -502,10 +511,10 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     shift = np.r_[obs[0, state.ROOT_POS][:2], floor]
     obs = obs.copy()
     obs[:, state.ROOT_POS] -= shift
-    with torch.no_grad(), _frame_bar(len(obs)) as bar:
+    with torch.no_grad(), _frame_bar(len(obs), passes) as bar:
         vt = None if valid is None else torch.from_numpy(valid).float()[None]
-        out = system.rollout(torch.from_numpy(obs).float()[None], vt, subject, on_frame=bar.update)
-        q_ref = out["q"][0].double()
+        q_ref = two_pass.rollout(system, torch.from_numpy(obs).float()[None], vt, subject, passes,
+                                 on_frame=bar.update)[0].double()
         kp_ref = system.keypoints(q_ref.float()[None], subject)[0].double().numpy()
         kp_obs = fk_input(torch.from_numpy(obs).float()[None], subject=subject)[0].double().numpy()
         bones = system.fk.offsets_for(system.subject_bones(subject)).detach().double().numpy().reshape(-1, 26, 3)[0]
@@ -527,18 +536,20 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
                f"{cfg.filter.name} + {cfg.dynamics.name} ({label})")
     seconds = time.perf_counter() - started
     return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind, "model": label,
-            "height_shift_m": float(lift[2]), "seconds": seconds}
+            "height_shift_m": float(lift[2]), "seconds": seconds, "passes": passes}
 
 
 def main(model: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined",
-         units: str = "m", view: bool = False, fmt: str = "auto") -> int:
-    res = refine(model, input_path, output, fps, up_axis, ground, units, fmt)
+         units: str = "m", view: bool = False, fmt: str = "auto", passes: int | None = None) -> int:
+    passes = two_pass.DEFAULT_PASSES if passes is None else passes
+    res = refine(model, input_path, output, fps, up_axis, ground, units, fmt, passes=passes)
     if view:
         from osdbench.jobs.view import view as write_view
 
         res.update(write_view(res["npz"]))
     views = "".join(f", {res[k]}" for k in ("gif", "html") if k in res)
-    print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz; {res['model']}) in "
+    print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz; {res['model']}; "
+          f"{'forward and backward' if res['passes'] == 2 else 'forward'}) in "
           f"{res['seconds']:.1f} s "
           f"({res['frames'] / max(res['seconds'], 1e-9):.0f} frames/s): wrote {res['npz']}, {res['bvh']}, "
           f"{res['png']}{views}")

@@ -124,6 +124,8 @@ class OSDSystem(nn.Module):
         self.after_gap = AFTER_GAP_RULES[model.get("after_gap", "continue")]()  # absent from runs trained before it
         # absent from runs trained before it: the filtered target's velocity, the correction included
         self.reference_after_gap = str(model.get("reference_after_gap", "target"))
+        # absent from runs trained before it: the root's position filtered by the gain, as every coordinate
+        self.root_position = str(model.get("root_position", "filtered"))
         state_dim = features.state_vector_dim(self.state_input)
         #: the GRU reads the mass matrix with the authors' gain input when the trunk does
         self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
@@ -317,8 +319,8 @@ class OSDSystem(nn.Module):
         k, gain_state = self._gain(ls, x, qd, d, net, f)                       # eq. 5
         gate = valid[:, None].to(k)  # a missing observation: no update, K (valid x) = (valid K) x
         innovation = self.innovation.innovation(obs_c, hq, d.innovation if self.gain_input == "authors" else None)
-        q_filt = self._stand_on_ground(self.innovation.update(f.q_pred, k, innovation * gate),  # eq. 3
-                                       net, ls.subject)
+        q_upd = self.innovation.update(f.q_pred, k, innovation * gate)                # eq. 3
+        q_filt = self._stand_on_ground(self._root_position_rule(q_upd, obs_c, gate), net, ls.subject)
         qd_new, qdd, _, rho = self._simulate(ls, f, net, q_start=f.q_pred, q_target=q_filt, qd=qd, end_pose=False,
                                              qd_ref=self._damping_reference(ls, f, q_filt, valid))
         qd_new = self._plant_feet(q_filt, qd_new, rho, ls.subject)
@@ -411,6 +413,15 @@ class OSDSystem(nn.Module):
             return features.state_vector("authors", ls.q, ls.qd, f.obs, f.keypoints, ls.contacts, f.priors[2],
                                          raw_diff)
         return features.state_vector("compact", ls.q, qd, obs)
+
+    def _root_position_rule(self, q_upd: torch.Tensor, obs: torch.Tensor, observed: torch.Tensor) -> torch.Tensor:
+        """``model.root_position``: ``filtered`` leaves the update q_upd (B, 67) as eq. 3 gives it; ``observed``
+        puts the root's position at the observation's obs (B, 67) on observed frames (``observed`` (B, 1)), as a
+        gain whose root-position rows are the identity would: the PD-tracked body has nothing to say about where
+        the root is that the observation lacks (its prediction lags a moving root; docs/models.md)."""
+        if self.root_position == "filtered":
+            return q_upd
+        return torch.where(observed > 0.5, state.with_root_position(q_upd, obs), q_upd)
 
     def _gain(self, ls: LoopState, x, qd, d: Differences, net: dict, f: Frame):
         """K (B, 67, 67) and the gain's recurrent state (eq. 5)."""

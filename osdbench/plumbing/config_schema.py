@@ -97,6 +97,7 @@ RULES: tuple[Rule, ...] = (
     Rule("model.reset.rule", "choice", "one of authors, ours", choices=("authors", "ours")),
     Rule("model.after_gap", "choice", "one of continue, restart", choices=("continue", "restart")),
     Rule("model.reference_after_gap", "choice", "one of target, prediction", choices=("target", "prediction")),
+    Rule("model.root_position", "choice", "one of filtered, observed", choices=("filtered", "observed")),
     Rule("model.root_scale", "choice", "one of none, subject", choices=("none", "subject")),
     Rule("model.root_scale_power", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("model.initial_state", "choice", "one of observation, learned", choices=("observation", "learned")),

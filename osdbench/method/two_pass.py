@@ -1,0 +1,47 @@
+"""Refining a whole recording offline with a causal row: the loop run forward, and again over the recording
+reversed in time, the two estimates met halfway at every frame (a two-filter smoother with equal weights).
+
+A causal filter lags its input; run backward it leads by as much, so their midpoint cancels the lag to first
+order and averages two estimates of each frame's noise (``docs/models.md`` measures both on held-out
+estimators). The physics is time-symmetric where it matters here: a body tracking a target under gravity and
+ground contact is the same problem with the target played backward. Only for whole recordings
+(``osdbench refine``); ``OnlineTracker`` sees one frame at a time and stays one-pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from osdbench.core import state
+from osdbench.data.schema import held_source
+
+#: what ``osdbench refine --passes`` accepts: 1 (forward only, the method as trained) or 2 (forward and backward)
+PASSES = (1, 2)
+#: refine's default (``docs/models.md``: lower error than one pass on every held-out estimator measured)
+DEFAULT_PASSES = 2
+
+
+def reversed_in_time(obs: torch.Tensor, valid: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """obs (B, T, 67), valid (B, T) or None -> both played backward, each missing frame holding the last frame
+    observed *in the reversed order* (the data schema's rule), so the backward pass sees a well-formed input."""
+    obs, valid = obs.flip(1), None if valid is None else valid.flip(1)
+    if valid is None:
+        return obs, None
+    src = np.stack([held_source(v) for v in valid.cpu().numpy()])  # (B, T): one small index per sequence
+    return torch.gather(obs, 1, torch.from_numpy(src).to(obs.device)[..., None].expand_as(obs)), valid
+
+
+def rollout(system, obs: torch.Tensor, valid: torch.Tensor | None = None, subject: torch.Tensor | None = None,
+            passes: int = 2, on_frame=None) -> torch.Tensor:
+    """The refined poses (B, T, 67) of ``system`` (an ``OSDSystem``) over obs (B, T, 67), valid (B, T),
+    subject (B, 26): ``passes`` 1 is ``system.rollout``'s output; 2 the midpoint (:func:`state.midpoint`) of
+    the forward pass and the backward pass played forward again. ``on_frame`` is called after every step of
+    each pass (a progress bar over ``passes * (T - 1)`` frames)."""
+    if passes not in PASSES:
+        raise ValueError(f"passes must be one of {', '.join(map(str, PASSES))}, got {passes!r}")
+    forward = system.rollout(obs, valid, subject, on_frame=on_frame)["q"]
+    if passes == 1:
+        return forward
+    backward = system.rollout(*reversed_in_time(obs, valid), subject, on_frame=on_frame)["q"].flip(1)
+    return state.midpoint(forward, backward)
