@@ -2,7 +2,7 @@
 each refined by ``osdbench refine`` exactly as a user runs it, scored against the clip's ground truth.
 
     python tools/shipped_model_eval.py [--model default|RUN_DIR ...] [--noise clean per_frame ...]
-                                       [--clips N] [--split test|val] [--out reports/shipped_model]
+                                       [--clips N] [--split test|val] [--passes 1 2] [--out reports/shipped_model]
     python tools/shipped_model_eval.py --sample 06_01 per_frame tests/data/cmu_06_01_h36m17.npz
 
 For every clip of the ``--split`` subjects of ``dataset=cmu`` (test by default; none of them trained any row;
@@ -14,8 +14,10 @@ choose between candidate models on ``val``) and every observation model:
 * ``trace_like``: the benchmark's own (calibrated, angle-space) observation, written as states (T, 67): the
   family a row is trained on, for reference.
 
-Each input is refined by every ``--model``; the input row is what refine read (its IK fit, grounded), scored
-the same way. Metrics over frames 1 ... T-1 of each clip (the benchmark's), frame-weighted over clips.
+Each input is refined by every ``--model``, with each of ``--passes`` (refine's: 2, its default, runs the row
+forward and backward and meets the two halfway; 1 the forward pass alone); the input row is what refine read
+(its IK fit, grounded), scored the same way. Metrics over frames 1 ... T-1 of each clip (the benchmark's),
+frame-weighted over clips.
 Writes ``<out>.csv`` (per clip), ``<out>_summary.csv`` and ``<out>.md``.
 """
 
@@ -78,7 +80,9 @@ def write_input(path: Path, clip, noise: str, rng: np.random.Generator, ocfg: di
 
 
 def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: float = 1.0,
-             split: str = "test") -> pd.DataFrame:
+             split: str = "test", passes: tuple[int, ...] = (2,)) -> pd.DataFrame:
+    """One row per (clip, noise, model): the input's scores once, then each model's, refined with each of
+    ``passes`` (refine's ``--passes``; with more than one, the model column says which: ``M (1 pass)``)."""
     from tqdm.auto import tqdm
 
     from osdbench.core.state import Plausibility
@@ -98,9 +102,10 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
             t0 = time.perf_counter()
             fitted = fit_input(src, clip.fps, clip.fps, plausibility)  # once for every model (the rows run at 25 Hz)
             fit_s = time.perf_counter() - t0
-            for m, model in enumerate(models):
+            runs = [(model, n) for model in models for n in passes]
+            for m, (model, n) in enumerate(runs):
                 t0 = time.perf_counter()
-                res = refine(model, src, Path(tmp) / f"{c}-{noise}-{m}", fps=clip.fps, fitted=fitted)
+                res = refine(model, src, Path(tmp) / f"{c}-{noise}-{m}", fps=clip.fps, fitted=fitted, passes=n)
                 if res["fps"] != clip.fps:
                     raise SystemExit(f"{model}: runs at {res['fps']:g} Hz; this tool fits inputs at the clips' "
                                      f"{clip.fps:g} Hz")
@@ -110,7 +115,8 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
                 if m == 0:
                     rows.append({**base, "model": "input", **score(out["input_keypoints"], clip.keypoints,
                                                                     clip.contacts)})
-                rows.append({**base, "model": model, "fit_s": fit_s, "loop_s": time.perf_counter() - t0,
+                label = model if len(passes) == 1 else f"{model} ({n} pass{'es' if n > 1 else ''})"
+                rows.append({**base, "model": label, "fit_s": fit_s, "loop_s": time.perf_counter() - t0,
                              **score(out["keypoints"], clip.keypoints, clip.contacts)})
     return pd.DataFrame(rows)
 
@@ -158,6 +164,8 @@ def main(argv=None) -> int:
                    help="the cmu subjects to refine: test (the card's figures) or val (to choose a model)")
     p.add_argument("--scale", type=float, default=1.0,
                    help="multiply the joint-space models' error (the same draws; clean and trace_like unchanged)")
+    p.add_argument("--passes", nargs="+", type=int, default=[2], choices=[1, 2],
+                   help="refine's --passes to score each model with (default 2, refine's default; 1 2: both)")
     p.add_argument("--out", default="reports/shipped_model")
     a = p.parse_args(argv)
     if a.sample:
@@ -166,7 +174,7 @@ def main(argv=None) -> int:
     from osdbench.plumbing.versions import git_commit
 
     started, commit = time.perf_counter(), git_commit()  # the code that ran, read before it runs
-    df = evaluate(a.model, a.noise, a.clips, a.scale, a.split)
+    df = evaluate(a.model, a.noise, a.clips, a.scale, a.split, tuple(a.passes))
     base = Path(a.out)
     named = lambda ext: base.parent / f"{base.name}{ext}"  # noqa: E731 - not with_suffix: a stem may hold a dot
     outputs.write_table(df, named(".csv"), index=False, float_format="%.4g")
@@ -174,7 +182,7 @@ def main(argv=None) -> int:
     outputs.write_table(summ, named("_summary.csv"), index=False, float_format="%.4g")
     head = ["# Refining estimators the model was not trained with (held-out CMU clips)", "",
             f"Generated by `python tools/shipped_model_eval.py --model {' '.join(a.model)} --scale {a.scale:g} "
-            f"--split {a.split}` at "
+            f"--split {a.split} --passes {' '.join(map(str, a.passes))}` at "
             f"code `{commit}` in {time.perf_counter() - started:.0f} s: the {df['clip'].nunique()} clips of the "
             f"cmu {a.split} subjects, each through the observation models below, refined by `osdbench refine`; `input` "
             "is what refine read (its IK fit, grounded). Frames 1 ... T-1, frame-weighted; mm, skating in %. "
