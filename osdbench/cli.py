@@ -11,7 +11,7 @@
     osdbench refine INPUT -o OUTPUT [--model default|RUN_DIR] [--fps F] [--up-axis A] [--units U] [--passes 1|2]
                     [--view]
                                                   the shipped model (or a trained row) over your own sequence
-    osdbench model export RUN_DIR --command C | show [MODEL]
+    osdbench model export RUN_DIR --command C [--set KEY=VALUE] | show [MODEL]
                                                   a trained run as a shipped model; a model's card
     osdbench view OUTPUT.npz [-o OUT] [--truth T.npz] [--no-gif]
                                                   an animation (GIF) and a self-contained 3D page (HTML) of it
@@ -105,6 +105,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="export: the command that trained the run (recorded in the card; required)")
     m.add_argument("--known-issue", default=None,
                    help="export: one line the card keeps and refine prints with every use (where it is known to fail)")
+    m.add_argument("--set", action="append", default=None, dest="rules", metavar="KEY=VALUE",
+                   help="export: a loop rule without weights the model refines by instead of the run's "
+                        "(model.root_position, model.after_gap, model.reference_after_gap); repeatable")
     c = sub.add_parser("character", help="the proxy character")
     c.add_argument("action", choices=["export", "info"])
     c.add_argument("path", nargs="?", default="proxy.urdf")
@@ -205,7 +208,8 @@ def _dispatch(args) -> int | None:
             return 0
         if not args.target or not args.train_command:
             raise ValueError("model export: expected RUN_DIR and --command 'the osdbench run ... that trained it'")
-        out = model_export.export(args.target, args.train_command, args.name, args.out, args.known_issue)
+        out = model_export.export(args.target, args.train_command, args.name, args.out, args.known_issue,
+                                  model_export.parse_rules(args.rules))
         print(f"wrote {out} (card.json, config.yaml, weights.pt)")
         return 0
     if cmd == "view":

@@ -151,3 +151,38 @@ def test_the_shipped_model_fits_this_code_and_runs_on_the_example(tmp_path):
     assert np.isfinite(out["keypoints"]).all()
     assert acc_out < 0.7 * acc_in, (acc_in, acc_out)
     assert mpjpe_out < 1.2 * mpjpe_in, (mpjpe_in, mpjpe_out)
+
+
+def _smoke_run(tmp_path, system, cfg):
+    """A run folder as ``osdbench run`` leaves it: config, final checkpoint (Lightning's ``state_dict`` under
+    ``system.``), metrics with the commit it was trained at."""
+    run = tmp_path / "run" / "seed0"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    torch.save({"state_dict": {f"system.{k}": v for k, v in system.state_dict().items()}},
+               run / "checkpoints" / "final.ckpt")
+    (run / "metrics.json").write_text(json.dumps({"git_commit": "abc1234", "metrics": {"mpjpe": {"mean": 50.0}}}))
+    return run
+
+
+def test_export_can_set_a_weightless_loop_rule_and_records_it(tiny, tmp_path):
+    """``model export --set model.root_position=observed``: the folder refines by the rule with the run's weights
+    unchanged, the card lists it; a key that has weights behind it, or no ``=``, is one line."""
+    from osdbench.jobs import model_export
+
+    _path, system = tiny
+    run = _smoke_run(tmp_path, system, compose(["profile=smoke"]))
+    rules = model_export.parse_rules(["model.root_position=observed"])
+    out = model_export.export(run, "osdbench run profile=smoke", name="tiny", out=tmp_path / "m", rules=rules)
+    loaded = pretrained.load_pretrained(out)
+    assert loaded.system.root_position == "observed" and loaded.card["loop_rules"] == rules
+    assert loaded.card["test_metrics"] == {"mpjpe": 50.0}
+    ours, theirs = system.state_dict(), loaded.system.state_dict()
+    assert all(torch.equal(ours[k].float(), theirs[k].float()) for k in ours)
+    plain = pretrained.load_pretrained(model_export.export(run, "osdbench run profile=smoke", out=tmp_path / "p"))
+    assert plain.system.root_position == "filtered" and "loop_rules" not in plain.card
+    for bad in ("model.hidden=3", "model.root_position"):
+        with pytest.raises(ValueError, match="expected KEY=VALUE with KEY one of model.root_position"):
+            model_export.parse_rules([bad])
+    with pytest.raises(ValueError, match="config key 'model.root_position'"):
+        model_export.export(run, "c", out=tmp_path / "q", rules={"model.root_position": "sideways"})

@@ -3,7 +3,8 @@
 Export reads the run's ``config.yaml``, ``checkpoints/final.ckpt`` and ``metrics.json`` (through
 :func:`osdbench.training.runner.load_system`, so a damaged run is one line) and writes a model folder
 (:mod:`osdbench.method.pretrained`): the card records the training ``command`` (``--command``), the commit the
-run was trained at, its dataset and observation model, and its test-split metrics. Without ``--out`` it
+run was trained at, its dataset and observation model, its test-split metrics, and the weightless loop rules
+``--set`` changed (``loop_rules``: the model refines by them). Without ``--out`` it
 replaces the package's model ``--name`` (``osdbench/models/<name>/``), which ``osdbench refine INPUT`` and
 ``OnlineTracker.from_pretrained()`` load.
 """
@@ -19,17 +20,46 @@ from osdbench.method import pretrained
 
 #: test-split metrics copied from the run into the card
 CARD_METRICS = ("mpjpe", "mpjpe_g", "mpjpe_pa", "grp", "accel", "gd", "skating")
+#: the loop's rules without weights that ``--set`` may change at export (the model then refines by them; the
+#: card lists them, and its test metrics stay the run's, as trained)
+WEIGHTLESS_RULES = ("model.root_position", "model.after_gap", "model.reference_after_gap")
+
+
+def parse_rules(pairs: list[str] | None) -> dict[str, str]:
+    """``["model.root_position=observed", ...]`` -> {key: value}; a key outside :data:`WEIGHTLESS_RULES` (one
+    that would change what the weights mean) or a pair without ``=`` is refused in one line."""
+    rules = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or key not in WEIGHTLESS_RULES:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE with KEY one of {', '.join(WEIGHTLESS_RULES)} "
+                             "(the loop's rules without weights)")
+        rules[key] = value
+    return rules
 
 
 def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, out: str | Path | None = None,
-           known_issue: str | None = None) -> Path:
+           known_issue: str | None = None, rules: dict[str, str] | None = None) -> Path:
     """Write the run as a model folder (module docstring); ``known_issue``: one line the card keeps and refine
-    prints whenever the model is used (what a user must know, e.g. where it is measured to fail)."""
+    prints whenever the model is used (what a user must know, e.g. where it is measured to fail); ``rules``:
+    weightless loop rules the model refines by instead of the run's (:func:`parse_rules`; the card's
+    ``loop_rules``), checked by the config schema and built with the run's weights."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config_schema import validate
     from osdbench.training.runner import load_system, run_config
 
     run_dir = Path(run_dir)
     system = load_system(run_dir)
     cfg = run_config(run_dir)
+    if rules:
+        for key, value in rules.items():
+            OmegaConf.update(cfg, key, value, force_add=True)
+        problems = validate(cfg)
+        if problems:
+            raise ValueError(f"--set: {problems[0]}")
+        trained = system
+        system = OSDSystem.from_config(cfg).eval()
+        system.load_state_dict(trained.state_dict())  # the same weights: the rules have none
     metrics_path = run_dir / "metrics.json"
     if not metrics_path.exists():
         raise FileNotFoundError(f"{metrics_path}: the run has not been evaluated; run `osdbench run` with its "
@@ -48,6 +78,8 @@ def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, ou
         "n_params": int(result.get("n_params", 0)), "test_split": str(cfg.dataset.get("evaluate_on", "test")),
         "test_metrics": {k: round(summary[k]["mean"], 2) for k in CARD_METRICS if k in summary},
     }
+    if rules:
+        card["loop_rules"] = dict(rules)
     if known_issue:
         card["known_issue"] = str(known_issue)
     target = Path(out) if out is not None else pretrained.MODELS_DIR / name
@@ -65,6 +97,9 @@ def show(model: str = pretrained.DEFAULT) -> str:
     if metrics:
         lines.append(f"  {card.get('dataset')} {card.get('test_split', 'test')} split: "
                      + ", ".join(f"{k} {v:.1f}" for k, v in metrics.items()))
+    if card.get("loop_rules"):
+        lines.append("  refines with (set at export; the metrics above are the run's, as trained): "
+                     + ", ".join(f"{k}={v}" for k, v in card["loop_rules"].items()))
     if card.get("known_issue"):
         lines.append(f"  known issue: {card['known_issue']}")
     lines.append("  held-out estimators: docs/models.md")
