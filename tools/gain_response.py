@@ -3,7 +3,8 @@ observation models (as ``tools/shipped_model_eval.py`` writes and fits them), it
 at every frame.
 
     python tools/gain_response.py [--model default|RUN_DIR ...] [--noise clean per_frame trace_like]
-                                  [--variant learned K=1,CH=I ...] [--split val|test] [--out reports/gain_response]
+                                  [--variant learned K=1,CH=I ...] [--split val|test] [--passes 1|2]
+                                  [--out reports/gain_response]
 
 Per model and observation model: the input's and the output's MPJPE and MPJPE-G (the benchmark's, frames
 1 ... T-1, frame-weighted, as ``shipped_model_eval`` scores; both on the row's own skeleton, so the input's
@@ -139,13 +140,14 @@ def probe(records: list[tuple]) -> dict:
     return {"R2 from GRU state": ridge_r2(h, y, groups), "R2 from K diag": ridge_r2(k, y, groups)}
 
 
-def rows(models: list[str], noises: list[str], split: str, variants: list[str], probed: list | None = None
-         ) -> list[dict]:
+def rows(models: list[str], noises: list[str], split: str, variants: list[str], probed: list | None = None,
+         passes: int = 1) -> list[dict]:
     """The table's rows; with ``probed`` (a list), what each learned row's GRU state knows of the input's error
     (:func:`probe`) is appended to it, one dict per model."""
     from osdbench.core import state
     from osdbench.core.state import Plausibility
     from osdbench.jobs.refine import fit_input, load_row
+    from osdbench.method import two_pass
     from osdbench.plumbing.config import root_section
 
     plausibility = Plausibility.from_config(root_section("plausibility"))
@@ -178,8 +180,9 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
                     if m in states:
                         states[m].clear()
                     with torch.inference_mode():
-                        res = system.rollout(q, None, subject)
-                        kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, res["q"]))
+                        res = system.rollout(q, None, subject)  # (the gain read from the forward pass)
+                        q_out = res["q"] if passes == 1 else two_pass.rollout(system, q, None, subject, passes)
+                        kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, q_out))
                     for kp in (kp_in, kp_out):  # back where refine's output puts it (MPJPE-G is not aligned)
                         kp[..., :2] += shift[0].numpy()
                     s_in, s_out = (score(k, clip.keypoints, clip.contacts) for k in (kp_in, kp_out))
@@ -216,6 +219,9 @@ def main(argv=None) -> int:
                    help="learned (as trained) or parts such as K=1,CH=I,alpha=1,update=geodesic (apply_variant)")
     p.add_argument("--probe", action="store_true",
                    help="also: how well the gain's GRU state predicts the input's error on clips it never saw")
+    p.add_argument("--passes", type=int, choices=(1, 2), default=1,
+                   help="the output of 1 pass (the loop as it runs online) or 2 (forward and backward, met halfway: "
+                        "refine's default); K is read from the forward pass either way")
     p.add_argument("--out", default="reports/gain_response")
     a = p.parse_args(argv)
     from osdbench.jobs.bench.timing import machine
@@ -224,7 +230,7 @@ def main(argv=None) -> int:
 
     t0 = time.time()
     probed = [] if a.probe else None
-    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.variant, probed))
+    df = pd.DataFrame(rows(a.model, a.noise, a.split, a.variant, probed, a.passes))
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")
