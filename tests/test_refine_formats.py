@@ -161,5 +161,18 @@ def test_summary_says_frames_per_second(tmp_path, clip, passthrough, capsys):
     q, _kp = clip
     np.savez(tmp_path / "states.npz", q=q)
     assert refine.main(str(passthrough), str(tmp_path / "states.npz"), str(tmp_path / "o"), 50.0, "z") == 0
-    assert re.search(r"refined 25 frames \(states input, 25 Hz; \S+\) in [\d.]+ s \(\d+ frames/s\)",
-                     capsys.readouterr().out)
+    assert re.search(r"refined 25 frames \(states input, 25 Hz; \S+; forward and backward\) in [\d.]+ s "
+                     r"\(\d+ frames/s\)", capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("fmt", ["smpl24", "coco17", "h36m17", "bvh"])
+def test_the_shipped_model_gives_clean_input_back_in_each_format(tmp_path, clip, fmt):
+    """The done-when of the shipped model: clean ground truth, refined by ``default`` (no run named), comes back
+    within 10 mm root-relative on the scored joints, and within 15 mm of where it was, in every format."""
+    q, kp = clip
+    res = refine.refine("default", _written(tmp_path, fmt, q, kp), tmp_path / f"out_{fmt}", fps=50.0)
+    out = np.load(res["npz"])["keypoints"][:, list(EVAL_KEYPOINTS)]
+    truth = kp[::2][: len(out), list(EVAL_KEYPOINTS)]
+    mpjpe = np.linalg.norm((out - out[:, :1]) - (truth - truth[:, :1]), axis=-1).mean()
+    assert mpjpe < 0.010, (fmt, mpjpe)
+    assert np.linalg.norm(out - truth, axis=-1).mean() < 0.015, fmt

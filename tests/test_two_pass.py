@@ -86,3 +86,17 @@ def test_refine_runs_two_passes_by_default_and_one_on_request(tmp_path, capsys):
         refine.refine(tmp_path, tmp_path / "missing.npz", tmp_path / "x", fps=50.0, passes=3)
     assert refine.main(str(tmp_path), str(tmp_path / "in.npz"), str(tmp_path / "m"), 50.0, "z") == 0
     assert "forward and backward" in capsys.readouterr().out
+
+
+def test_the_reversed_hold_matches_the_data_schemas_rule():
+    """Batched over sequences, the same frames as ``data.schema.held_source`` (the rule's numpy reference), a
+    sequence that starts with missing frames included."""
+    from osdbench.data.schema import held_source
+
+    valid = torch.tensor([[0.0, 0.0, 1.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 1.0, 1.0, 1.0]])
+    obs = state.identity_q(2, 6)
+    obs[..., 0] = torch.arange(6, dtype=obs.dtype)
+    rev, _ = two_pass.reversed_in_time(obs, valid)
+    for b in range(2):
+        want = held_source(valid[b].flip(0).numpy())
+        assert rev[b, :, 0].tolist() == obs[b].flip(0)[want, 0].tolist()

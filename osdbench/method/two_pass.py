@@ -10,11 +10,9 @@ ground contact is the same problem with the target played backward. Only for who
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from osdbench.core import state
-from osdbench.data.schema import held_source
 
 #: what ``osdbench refine --passes`` accepts: 1 (forward only, the method as trained) or 2 (forward and backward)
 PASSES = (1, 2)
@@ -28,8 +26,11 @@ def reversed_in_time(obs: torch.Tensor, valid: torch.Tensor | None) -> tuple[tor
     obs, valid = obs.flip(1), None if valid is None else valid.flip(1)
     if valid is None:
         return obs, None
-    src = np.stack([held_source(v) for v in valid.cpu().numpy()])  # (B, T): one small index per sequence
-    return torch.gather(obs, 1, torch.from_numpy(src).to(obs.device)[..., None].expand_as(obs)), valid
+    seen = valid > 0.5
+    frame = torch.arange(obs.shape[1], device=obs.device).expand_as(seen)
+    src = torch.cummax(torch.where(seen, frame, -1), dim=1).values  # the last observed frame so far, (B, T)
+    src = torch.where(src < 0, seen.to(torch.int8).argmax(1, keepdim=True), src)  # before it: the first observed
+    return torch.gather(obs, 1, src[..., None].expand_as(obs)), valid
 
 
 def rollout(system, obs: torch.Tensor, valid: torch.Tensor | None = None, subject: torch.Tensor | None = None,
