@@ -1,4 +1,4 @@
-name: shipped/osdcap
+name: shipped/osdcap_i1
 seed: 0
 seeds:
 - 0
@@ -50,6 +50,8 @@ dataset:
   evaluate_on: test
   test_clips: null
   train_draws: 4
+  draw_schedule: all
+  eval_draws: 1
   calibration_every: 1
   ik_iters: 400
   max_residual_mm: 30.0
@@ -61,29 +63,35 @@ filter:
   init_weight_std: 0.001
   dropout: 0.9
 dynamics:
-  name: pd_inertia_bias
+  name: pd_mass_scaled
   inertia_bias: true
   control:
-    joint_control: authors
+    joint_control: torque
     torque_scaling: mass_matrix
     force_clamp:
-    - 1500.0
-    - 500.0
-    - 100.0
+    - 100000.0
+    - 100000.0
+    - 100000.0
+    damping: relative
   gains:
     kp_ceiling:
-    - 25.0
-    - 12.0
-    - 1.6
+    - 900.0
+    - 900.0
+    - 900.0
     kd_ceiling:
-    - 1.5
-    - 0.1
-    - 0.05
+    - 60.0
+    - 60.0
+    - 60.0
     temperature: 1.0
     learnable: true
   contacts:
-    jacobian: authors
+    jacobian: com
     grf_compensation: 0.15
+    no_slip: false
+    ground: none
+    ground_point: lowest
+    support: authors
+    support_floor: 0.1
   integration:
     substeps: 2
     substep_error: reevaluate
@@ -107,7 +115,26 @@ model:
   complementary_learnable: true
   observation_noise: 0.005
   gain_input: authors
-  innovation: product
+  gain_reads_sizes: false
+  gain_reads_gap: false
+  feet_frame: world
+  feet_unit: null
+  contact_prior: none
+  contact_prior_rule:
+  - 0.1
+  - 0.02
+  - 0.01
+  - 0.005
+  contact_prior_feet: loop
+  innovation: geodesic
+  learn_observation_matrices: false
+  after_gap: continue
+  reference_after_gap: target
+  root_position: observed
+  root_scale: none
+  root_scale_power: 1.0
+  initial_state: observation
+  initial_velocity: zero
   reset:
     rule: authors
     threshold: 1.6
@@ -140,6 +167,8 @@ trainer:
     - 1.0
     authors_scale: 1.6
     tracking_t_term: state
+    sequence_weight: none
+    sequence_weight_floor: 0.05
     quamo_weights:
     - 0.1
     - 1.0
@@ -162,37 +191,37 @@ observation:
   camera_height:
   - 0.8
   - 1.8
-  jitter: 0.00933
-  root_jitter: 0.00062
-  depth_drift: 0.10846
+  jitter: 0.00897
+  root_jitter: 0.00127
+  depth_drift: 0.06817
   depth_drift_timescale: 1.5
-  lateral_drift: 0.0254
-  pose_bias: 0.01548
+  lateral_drift: 0.04224
+  pose_bias: 0.01246
   pose_bias_timescale: 2.0
-  burst_rate: 0.73214
+  burst_rate: 0.71103
   burst_frames: 10
-  burst_magnitude: 0.06136
-  float_height: 0.00107
-  root_rot_noise: 0.00435
-  root_flip_rate: 0.00078
+  burst_magnitude: 0.10933
+  float_height: 0.01833
+  root_rot_noise: 0.01084
+  root_flip_rate: 0.01675
   root_flip_frames: 6
-  definition_offset: 0.02064
+  definition_offset: 0.01661
   definition_seed: 7
-  mean_pose_shrinkage: 0.01662
-  motion_lag: 0.01904
+  mean_pose_shrinkage: 0.05628
+  motion_lag: 0.03512
   depth_scale_gain: 1.0
-  depth_jitter: 0.00303
+  depth_jitter: 0.00084
   occluded_limb_share: 0.7
-  ground_snap: 0.2629
+  ground_snap: 0.03237
   ground_snap_timescale: 0.3
-  depth_pose_error: 0.14022
-  foot_snap: 0.78045
+  depth_pose_error: 0.21157
+  foot_snap: 0.68229
   dropout_rate: 0.0
   dropout_burst: 5
   randomize:
     intensity:
     - 0.1
-    - 2.5
+    - 1.0
     per_key:
     - 0.5
     - 2.0
