@@ -66,7 +66,8 @@ def test_bench_quick_writes_a_well_formed_csv(tmp_path):
     assert {"name", "size", "batch", "unit", "median", "p95", "cpu", "cores", "torch_threads"} <= set(df.columns)
     assert df["median"].notna().all() and (df["median"] > 0).all()
     names = set(df["name"])
-    assert {"online_latency/kalmannet", "train_throughput/osdcap", "priors_M_h/threads1"} <= names
+    assert {"online_latency/kalmannet", "train_throughput/osdcap", "priors_M_h/threads1",
+            "refine_throughput/default/passes=2"} <= names
     assert 1 in set(df["torch_threads"])  # the one-core latency rows
     net = df[df["name"].str.startswith(("online_latency", "train_throughput"))]
     assert (net["floor_us"] > 0).all() and (net["ratio"] > 0).all() and (net["peak_gflops"] > 0).all()

@@ -27,6 +27,8 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
   ``train_throughput/osdcap_pd_mass_scaled_restart_50pct_missing`` with ``model.after_gap=restart`` too, on a batch
   with half its frames missing in bursts (the loop restarts where a gap ends);
 * ``eval_throughput/<filter>``: frames per second of the non-learned rows;
+* ``refine_throughput/default/passes=1|2``: frames per second of the shipped model's loop over a 1,000-frame
+  recording as ``osdbench refine`` runs it, forward only and forward and backward (the IK not included);
 * ``sweep_wall/ckf_ratios`` (``--sweep``): wall time of ``osdbench sweep ablation=ckf_ratios
   profile=default`` in a scratch directory;
 * ``sweep_throughput/n_workers=1|auto`` (``--parts throughput``): trials per hour of the same sweep with

@@ -15,7 +15,8 @@ from osdbench.jobs.bench.online import bench_online, bench_step_parts
 from osdbench.jobs.bench.precision import bench_precision
 from osdbench.jobs.bench.ukf import bench_ukf
 from osdbench.jobs.bench.priors import bench_priors
-from osdbench.jobs.bench.training import bench_training, bench_eval, bench_sweep, bench_sweep_throughput
+from osdbench.jobs.bench.training import (bench_training, bench_eval, bench_refine, bench_sweep,
+                                          bench_sweep_throughput)
 from osdbench.jobs.bench.render import compare, write_markdown
 
 
@@ -26,6 +27,7 @@ PARTS = {  # part -> the row names it writes
     "ukf": ("ukf_step/",),
     "priors": ("priors_M_h/",),
     "eval": ("eval_throughput/",),
+    "refine": ("refine_throughput/",),
     "training": ("train_throughput/",),
     "sweep": ("sweep_wall/",),
     "throughput": ("sweep_throughput/",),
@@ -33,7 +35,7 @@ PARTS = {  # part -> the row names it writes
 }
 
 
-DEFAULT_PARTS = ("online", "parts", "priors", "eval", "training")
+DEFAULT_PARTS = ("online", "parts", "priors", "eval", "refine", "training")
 
 
 def parse_parts(text: str | None, compiled: bool, sweep: bool) -> list[str]:
@@ -78,6 +80,8 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
                  lambda: bench_priors(rows, [1, 8] if quick else [1, 8, 64, 256], repeats, warmup)))
     jobs.append(("eval", "evaluation throughput", all_threads, False,
                  lambda: bench_eval(rows, all_threads, 2 if quick else 5, 1, 20 if quick else 50, device)))
+    jobs.append(("refine", "refine's loop, the shipped model, 1 and 2 passes", all_threads, False,
+                 lambda: bench_refine(rows, all_threads, 2 if quick else 3, 1, 50 if quick else 1000)))
     jobs.append(("training", "training throughput", all_threads, True,
                  lambda: bench_training(rows, sizes, all_threads, *train_args)))
     jobs.append(("compiled", "training throughput, compiled", all_threads, True,

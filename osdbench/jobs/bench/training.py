@@ -95,6 +95,22 @@ def bench_eval(rows, threads, repeats, warmup, window, device):
                      "unit": "frames/s", "median": 64 * window / med, "p95": 64 * window / p95})
 
 
+def bench_refine(rows, threads, repeats, warmup, frames):
+    """``refine_throughput/default/passes=<n>``: frames per second of the shipped model's loop over one
+    recording of ``frames`` frames as refine runs it (``two_pass.rollout``; the IK of joints input not
+    included), forward only and forward and backward."""
+    from osdbench.jobs.refine import load_row
+    from osdbench.method import two_pass
+
+    system = load_row("default")[0]
+    obs = rest_observation("cpu", (1, frames))
+    with torch.no_grad():
+        for n in two_pass.PASSES:
+            med, p95 = median_time(lambda n=n: two_pass.rollout(system, obs, passes=n), repeats, warmup)
+            rows.append({"name": f"refine_throughput/default/passes={n}", "size": "shipped", "batch": 1,
+                         "torch_threads": threads, "unit": "frames/s", "median": frames / med, "p95": frames / p95})
+
+
 def bench_sweep(rows, threads):
     import subprocess
     import sys
