@@ -181,7 +181,8 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
                         states[m].clear()
                     with torch.inference_mode():
                         res = system.rollout(q, None, subject)  # (the gain read from the forward pass)
-                        q_out = res["q"] if passes == 1 else two_pass.rollout(system, q, None, subject, passes)
+                        q_out = res["q"] if passes == 1 else two_pass.met_with_backward(system, res["q"], q, None,
+                                                                                        subject)
                         kp_in, kp_out = (system.keypoints(x, subject)[0].numpy() for x in (q, q_out))
                     for kp in (kp_in, kp_out):  # back where refine's output puts it (MPJPE-G is not aligned)
                         kp[..., :2] += shift[0].numpy()

@@ -36,13 +36,19 @@ def reversed_in_time(obs: torch.Tensor, valid: torch.Tensor | None) -> tuple[tor
 def rollout(system, obs: torch.Tensor, valid: torch.Tensor | None = None, subject: torch.Tensor | None = None,
             passes: int = 2, on_frame=None) -> torch.Tensor:
     """The refined poses (B, T, 67) of ``system`` (an ``OSDSystem``) over obs (B, T, 67), valid (B, T),
-    subject (B, 26): ``passes`` 1 is ``system.rollout``'s output; 2 the midpoint (:func:`state.midpoint`) of
-    the forward pass and the backward pass played forward again. ``on_frame`` is called after every step of
-    each pass (a progress bar over ``passes * (T - 1)`` frames)."""
+    subject (B, 26): ``passes`` 1 is ``system.rollout``'s output; 2 that output met halfway with the backward
+    pass (:func:`met_with_backward`). ``on_frame`` is called after every step of each pass (a progress bar over
+    ``passes * (T - 1)`` frames)."""
     if passes not in PASSES:
         raise ValueError(f"passes must be one of {', '.join(map(str, PASSES))}, got {passes!r}")
     forward = system.rollout(obs, valid, subject, on_frame=on_frame)["q"]
-    if passes == 1:
-        return forward
+    return forward if passes == 1 else met_with_backward(system, forward, obs, valid, subject, on_frame)
+
+
+def met_with_backward(system, forward: torch.Tensor, obs: torch.Tensor, valid: torch.Tensor | None = None,
+                      subject: torch.Tensor | None = None, on_frame=None) -> torch.Tensor:
+    """The midpoint (:func:`state.midpoint`, (B, T, 67)) of ``forward`` (B, T, 67), the system's forward pass
+    over obs, and its backward pass (:func:`reversed_in_time`) played forward again: for a caller that already
+    has the forward pass (and what else it returned)."""
     backward = system.rollout(*reversed_in_time(obs, valid), subject, on_frame=on_frame)["q"].flip(1)
     return state.midpoint(forward, backward)
