@@ -16,6 +16,7 @@ from osdbench.simulators.kinematics import ForwardKinematics
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from contact_diagnosis import contact_scores, stance_scores  # noqa: E402
 from dropout_gaps import by_age, observation_age  # noqa: E402
+from prediction_error import constant_velocity, constant_velocity_keypoints  # noqa: E402
 from root_diagnosis import odometry_steps  # noqa: E402
 from velocity_carry import carried_by_recursion, measured_carry  # noqa: E402
 
@@ -124,3 +125,26 @@ def test_measured_carry_is_one_for_a_prediction_that_moves_with_the_truth_and_ze
     standing = gt.clone()
     standing[:, 1:] = gt[:, :-1]  # the prediction of frame t is the state of frame t - 1
     assert np.allclose(measured_carry(q, standing, gt), 0.0)
+
+
+def test_constant_velocity_carries_uniform_motion_exactly_and_misses_an_acceleration_by_its_size():
+    """A root moving and yawing at constant rates and joints turning uniformly is extrapolated exactly (frames 2
+    on); a joint angle accelerating at a per frame^2 comes out a short, as 2 x_{t-1} - x_{t-2} must; the first
+    two frames are copied."""
+    t = 8
+    n = torch.arange(t, dtype=torch.float64)
+    q = state.identity_q(1, t, dtype=torch.float64)
+    q[0, :, state.ROOT_POS] = torch.stack([0.1 * n, -0.05 * n, 0.9 + 0 * n], -1)
+    q[0, :, state.JOINT_ANGLES] = 0.02 * n[:, None] * torch.arange(1, 61, dtype=torch.float64)[None] / 60
+    yaw = 0.2 * n
+    q = state.with_root_quat(q, torch.stack([0 * n, 0 * n, torch.sin(yaw / 2), torch.cos(yaw / 2)], -1)[None])
+    assert torch.allclose(constant_velocity(q), q, atol=1e-12)
+    a = 0.01
+    q[0, :, 10] += 0.5 * a * n ** 2
+    miss = q[0, 2:, 10] - constant_velocity(q)[0, 2:, 10]
+    assert torch.allclose(miss, torch.full_like(miss, a), atol=1e-12)
+    kp = np.random.default_rng(0).normal(size=(t, 26, 3))
+    kp[2:] = kp[:2].mean(0)  # stands still from frame 2: the extrapolation of frames 0, 1 moves on
+    cv = constant_velocity_keypoints(kp)
+    assert np.array_equal(cv[:2], kp[:2])
+    assert np.allclose(cv[2], 2 * kp[1] - kp[0]) and np.allclose(cv[4:], kp[4:])

@@ -33,7 +33,7 @@ import torch
 from omegaconf import OmegaConf
 
 from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
-from shipped_model_eval import NOISE, test_clips, write_input  # noqa: E402
+from shipped_model_eval import NOISE, loop_input, test_clips  # noqa: E402
 
 
 def _wrap_gain(system, after) -> None:
@@ -146,7 +146,7 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
     (:func:`probe`) is appended to it, one dict per model."""
     from osdbench.core import state
     from osdbench.core.state import Plausibility
-    from osdbench.jobs.refine import fit_input, load_row
+    from osdbench.jobs.refine import load_row
     from osdbench.method import two_pass
     from osdbench.plumbing.config import root_section
 
@@ -169,13 +169,7 @@ def rows(models: list[str], noises: list[str], split: str, variants: list[str], 
             acc = {m: [] for m in systems}
             kind, cfg_noise = observation_model(noise, ocfg)
             for c, clip in enumerate(clips):
-                rng = np.random.default_rng([c, NOISE.index(kind)])  # the draws of shipped_model_eval
-                src = write_input(Path(tmp) / f"{c}.npz", clip, kind, rng, cfg_noise)
-                fitted = fit_input(src, clip.fps, clip.fps, plausibility)
-                subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
-                q = torch.from_numpy(fitted.q).float()[None]
-                shift = q[:, :1, :2].clone()
-                q[..., :2] -= shift  # at the origin at frame 0, as refine starts the loop
+                q, shift, subject = loop_input(clip, c, kind, cfg_noise, tmp, plausibility)
                 for m, system in systems.items():
                     if m in states:
                         states[m].clear()

@@ -79,6 +79,24 @@ def write_input(path: Path, clip, noise: str, rng: np.random.Generator, ocfg: di
     return path
 
 
+def loop_input(clip, c: int, noise: str, ocfg: dict, tmp: Path, plausibility, scale: float = 1.0):
+    """Held-out clip ``c`` through ``noise`` (the draw :func:`evaluate` makes), fitted by refine's IK and put
+    where refine starts its loop: (q (1, T, 67) with its root at the origin in x, y at frame 0, the horizontal
+    shift (1, 1, 2) taken off, the fitted bone log scales (1, 26) or None)."""
+    import torch
+
+    from osdbench.jobs.refine import fit_input
+
+    rng = np.random.default_rng([c, NOISE.index(noise)])
+    src = write_input(Path(tmp) / f"{c}.npz", clip, noise, rng, ocfg, scale)
+    fitted = fit_input(src, clip.fps, clip.fps, plausibility)
+    subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
+    q = torch.from_numpy(fitted.q).float()[None]
+    shift = q[:, :1, :2].clone()
+    q[..., :2] -= shift
+    return q, shift, subject
+
+
 def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: float = 1.0,
              split: str = "test", passes: tuple[int, ...] = (2,)) -> pd.DataFrame:
     """One row per (clip, noise, model): the input's scores once, then each model's, refined with each of
