@@ -16,6 +16,7 @@ from osdbench.simulators.kinematics import ForwardKinematics
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from contact_diagnosis import contact_scores, stance_scores  # noqa: E402
 from dropout_gaps import by_age, observation_age  # noqa: E402
+from shipped_model_eval import against_input  # noqa: E402
 from prediction_error import constant_velocity, constant_velocity_keypoints  # noqa: E402
 from root_diagnosis import odometry_steps  # noqa: E402
 from velocity_carry import carried_by_recursion, measured_carry  # noqa: E402
@@ -148,3 +149,19 @@ def test_constant_velocity_carries_uniform_motion_exactly_and_misses_an_accelera
     cv = constant_velocity_keypoints(kp)
     assert np.array_equal(cv[:2], kp[:2])
     assert np.allclose(cv[2], 2 * kp[1] - kp[0]) and np.allclose(cv[4:], kp[4:])
+
+
+def test_against_input_pairs_each_model_with_the_input_of_its_own_clip_and_draw():
+    """Hand-worked: two (clip, draw) units of 11 and 21 frames (weights 10, 20); the model is 1 mm below the
+    input on the first and 2 mm above on the second: mean (10 * -1 + 20 * 2) / 30 = 1, standard error
+    sqrt(10^2 2^2 + 20^2 1^2) / 30. Rows are shuffled, so a pairing by position would fail."""
+    import pandas as pd
+
+    rows = [("a", 0, 11, "input", 20.0), ("b", 1, 21, "input", 30.0), ("b", 1, 21, "m", 32.0),
+            ("a", 0, 11, "m", 19.0)]
+    df = pd.DataFrame([{"noise": "n", "clip": c, "draw": d, "frames": f, "model": m, "mpjpe": v, "mpjpe_g": 2 * v}
+                       for c, d, f, m, v in rows])
+    out = against_input(df).set_index("model").loc["m"]
+    assert out["units"] == 2
+    assert np.isclose(out["mpjpe - input"], 1.0) and np.isclose(out["mpjpe_g - input"], 2.0)
+    assert np.isclose(out["mpjpe se"], np.sqrt(10 ** 2 * 2 ** 2 + 20 ** 2 * 1 ** 2) / 30)

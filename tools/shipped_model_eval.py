@@ -2,7 +2,8 @@
 each refined by ``osdbench refine`` exactly as a user runs it, scored against the clip's ground truth.
 
     python tools/shipped_model_eval.py [--model default|RUN_DIR ...] [--noise clean per_frame ...]
-                                       [--clips N] [--split test|val] [--passes 1 2] [--out reports/shipped_model]
+                                       [--clips N] [--split test|val] [--passes 1 2] [--draws N]
+                                       [--out reports/shipped_model]
     python tools/shipped_model_eval.py --sample 06_01 per_frame tests/data/cmu_06_01_h36m17.npz
 
 For every clip of the ``--split`` subjects of ``dataset=cmu`` (test by default; none of them trained any row;
@@ -18,7 +19,9 @@ Each input is refined by every ``--model``, with each of ``--passes`` (refine's:
 forward and backward and meets the two halfway; 1 the forward pass alone); the input row is what refine read
 (its IK fit, grounded), scored the same way. Metrics over frames 1 ... T-1 of each clip (the benchmark's),
 frame-weighted over clips.
-Writes ``<out>.csv`` (per clip), ``<out>_summary.csv`` and ``<out>.md``.
+``--draws N``: N independent draws of each noise per clip; ``<out>_paired.csv`` gives each model's difference to
+the input, paired on the same clip and draw, with its standard error (:func:`against_input`).
+Writes ``<out>.csv`` (per clip and draw), ``<out>_summary.csv``, ``<out>_paired.csv`` and ``<out>.md``.
 """
 
 from __future__ import annotations
@@ -79,16 +82,22 @@ def write_input(path: Path, clip, noise: str, rng: np.random.Generator, ocfg: di
     return path
 
 
+def noise_rng(c: int, noise: str, draw: int = 0) -> np.random.Generator:
+    """The generator of clip ``c``'s ``draw``-th draw of ``noise`` (draw 0: the draw every report before
+    ``--draws`` made)."""
+    key = [c, NOISE.index(noise)]
+    return np.random.default_rng(key if draw == 0 else [*key, draw])
+
+
 def loop_input(clip, c: int, noise: str, ocfg: dict, tmp: Path, plausibility, scale: float = 1.0):
-    """Held-out clip ``c`` through ``noise`` (the draw :func:`evaluate` makes), fitted by refine's IK and put
+    """Held-out clip ``c`` through ``noise`` (draw 0 of :func:`evaluate`), fitted by refine's IK and put
     where refine starts its loop: (q (1, T, 67) with its root at the origin in x, y at frame 0, the horizontal
     shift (1, 1, 2) taken off, the fitted bone log scales (1, 26) or None)."""
     import torch
 
     from osdbench.jobs.refine import fit_input
 
-    rng = np.random.default_rng([c, NOISE.index(noise)])
-    src = write_input(Path(tmp) / f"{c}.npz", clip, noise, rng, ocfg, scale)
+    src = write_input(Path(tmp) / f"{c}.npz", clip, noise, noise_rng(c, noise), ocfg, scale)
     fitted = fit_input(src, clip.fps, clip.fps, plausibility)
     subject = None if fitted.log_scale is None else torch.as_tensor(fitted.log_scale).float()[None]
     q = torch.from_numpy(fitted.q).float()[None]
@@ -98,9 +107,10 @@ def loop_input(clip, c: int, noise: str, ocfg: dict, tmp: Path, plausibility, sc
 
 
 def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: float = 1.0,
-             split: str = "test", passes: tuple[int, ...] = (2,)) -> pd.DataFrame:
-    """One row per (clip, noise, model): the input's scores once, then each model's, refined with each of
-    ``passes`` (refine's ``--passes``; with more than one, the model column says which: ``M (1 pass)``)."""
+             split: str = "test", passes: tuple[int, ...] = (2,), draws: int = 1) -> pd.DataFrame:
+    """One row per (clip, noise, draw, model): the input's scores once, then each model's, refined with each of
+    ``passes`` (refine's ``--passes``; with more than one, the model column says which: ``M (1 pass)``);
+    ``draws`` independent draws of each noise per clip (:func:`noise_rng`)."""
     from tqdm.auto import tqdm
 
     from osdbench.core.state import Plausibility
@@ -112,11 +122,10 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
     ocfg = OmegaConf.to_container(cfg.observation, resolve=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        jobs = [(c, n) for n in noises for c in range(len(clips))]
-        for c, noise in tqdm(jobs, desc="clips", unit="clip"):
+        jobs = [(c, n, d) for n in noises for c in range(len(clips)) for d in range(draws)]
+        for c, noise, d in tqdm(jobs, desc="clips", unit="clip"):
             clip = clips[c]
-            rng = np.random.default_rng([c, NOISE.index(noise) if noise in NOISE else 99])
-            src = write_input(Path(tmp) / f"{c}-{noise}.npz", clip, noise, rng, ocfg, scale)
+            src = write_input(Path(tmp) / f"{c}-{noise}.npz", clip, noise, noise_rng(c, noise, d), ocfg, scale)
             t0 = time.perf_counter()
             fitted = fit_input(src, clip.fps, clip.fps, plausibility)  # once for every model (the rows run at 25 Hz)
             fit_s = time.perf_counter() - t0
@@ -128,8 +137,8 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
                     raise SystemExit(f"{model}: runs at {res['fps']:g} Hz; this tool fits inputs at the clips' "
                                      f"{clip.fps:g} Hz")
                 out = np.load(res["npz"])
-                base = {"clip": clip.meta["name"], "kind": clip.meta.get("action", ""), "noise": noise, "scale": scale,
-                        "frames": len(out["keypoints"])}
+                base = {"clip": clip.meta["name"], "kind": clip.meta.get("action", ""), "noise": noise, "draw": d,
+                        "scale": scale, "frames": len(out["keypoints"])}
                 if m == 0:
                     rows.append({**base, "model": "input", **score(out["input_keypoints"], clip.keypoints,
                                                                     clip.contacts)})
@@ -151,6 +160,26 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def against_input(df: pd.DataFrame, metrics: tuple[str, ...] = ("mpjpe", "mpjpe_g")) -> pd.DataFrame:
+    """Per (noise, model): each metric's output minus the input's, paired on the same (clip, draw), its
+    frame-weighted mean (the summary's difference) and that mean's standard error over the (clip, draw) units,
+    ``sqrt(sum w^2 (d - mean)^2) / sum w``: whether a model is below its input by more than the draws' scatter."""
+    keys = ["noise", "clip", "draw"]
+    base = df[df["model"] == "input"].set_index(keys)
+    rows = []
+    for (noise, model), g in df[df["model"] != "input"].groupby(["noise", "model"], sort=False):
+        g = g.set_index(keys)
+        w = (g["frames"] - 1).to_numpy(float)
+        row = {"noise": noise, "model": model, "units": len(g)}
+        for k in metrics:
+            d = (g[k] - base.loc[g.index, k]).to_numpy(float)
+            mean = float(np.average(d, weights=w))
+            row[f"{k} - input"] = mean
+            row[f"{k} se"] = float(np.sqrt(np.sum(w ** 2 * (d - mean) ** 2)) / w.sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def write_sample(clip_name: str, noise: str, path: Path) -> None:
     """A held-out clip through ``noise`` as Human3.6M-17 joints (``joints3d``, float32, metres, z up, 25 Hz),
     and its ground truth beside it (``<stem>_truth.npz``: ``keypoints`` (T, 26, 3), for ``osdbench view
@@ -161,7 +190,7 @@ def write_sample(clip_name: str, noise: str, path: Path) -> None:
         raise SystemExit(f"--sample: {clip_name} is not a test clip ({', '.join(names)})")
     c = names.index(clip_name)
     clip = clips[c]
-    rng = np.random.default_rng([c, NOISE.index(noise)])
+    rng = noise_rng(c, noise)
     from osdbench.data import joint_noise
 
     joints = joint_noise.noisy_joints(h36m17_of(clip.keypoints), noise, rng, clip.fps, limbs_h36m17())
@@ -184,6 +213,9 @@ def main(argv=None) -> int:
                    help="multiply the joint-space models' error (the same draws; clean and trace_like unchanged)")
     p.add_argument("--passes", nargs="+", type=int, default=[2], choices=[1, 2],
                    help="refine's --passes to score each model with (default 2, refine's default; 1 2: both)")
+    p.add_argument("--draws", type=int, default=1,
+                   help="independent draws of each noise per clip (default 1); the differences to the input get "
+                        "standard errors over the (clip, draw) pairs")
     p.add_argument("--out", default="reports/shipped_model")
     a = p.parse_args(argv)
     if a.sample:
@@ -192,7 +224,7 @@ def main(argv=None) -> int:
     from osdbench.plumbing.versions import git_commit
 
     started, commit = time.perf_counter(), git_commit()  # the code that ran, read before it runs
-    df = evaluate(a.model, a.noise, a.clips, a.scale, a.split, tuple(a.passes))
+    df = evaluate(a.model, a.noise, a.clips, a.scale, a.split, tuple(a.passes), a.draws)
     base = Path(a.out)
     named = lambda ext: base.parent / f"{base.name}{ext}"  # noqa: E731 - not with_suffix: a stem may hold a dot
     outputs.write_table(df, named(".csv"), index=False, float_format="%.4g")
@@ -200,13 +232,19 @@ def main(argv=None) -> int:
     outputs.write_table(summ, named("_summary.csv"), index=False, float_format="%.4g")
     head = ["# Refining estimators the model was not trained with (held-out CMU clips)", "",
             f"Generated by `python tools/shipped_model_eval.py --model {' '.join(a.model)} --scale {a.scale:g} "
-            f"--split {a.split} --passes {' '.join(map(str, a.passes))}` at "
+            f"--split {a.split} --passes {' '.join(map(str, a.passes))} --draws {a.draws}` at "
             f"code `{commit}` in {time.perf_counter() - started:.0f} s: the {df['clip'].nunique()} clips of the "
-            f"cmu {a.split} subjects, each through the observation models below, refined by `osdbench refine`; `input` "
+            f"cmu {a.split} subjects, each through the observation models below ({a.draws} draw"
+            f"{'s' if a.draws > 1 else ''} each), refined by `osdbench refine`; `input` "
             "is what refine read (its IK fit, grounded). Frames 1 ... T-1, frame-weighted; mm, skating in %. "
             "Observation models: `osdbench/data/joint_noise.py` (joint space, never trained on) and `trace_like` "
             "(the benchmark's, the family the rows train on).", "", ""]
     table = outputs.markdown_table(summ)
+    paired = against_input(df)
+    outputs.write_table(paired, named("_paired.csv"), index=False, float_format="%.4g")
+    table += ("\n\n## Against the input, paired\n\nEach model's metric minus the input's on the same clip and draw: "
+              "the frame-weighted mean and its standard error over the (clip, draw) pairs (mm; below 0: lower than "
+              "the input).\n\n" + outputs.markdown_table(paired.round(3)))
     outputs.write_text(named(".md"), "\n".join(head) + table + "\n")
     print(table)
     return 0
