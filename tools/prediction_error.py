@@ -100,8 +100,7 @@ def rows(models: list[str], noises: list[str], split: str) -> list[dict]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", nargs="+", default=["default"])
-    p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "occlusion"],
-                   choices=[n for n in NOISE if n != "trace_like"])
+    p.add_argument("--noise", nargs="+", default=["clean", "per_frame", "occlusion"], choices=NOISE)
     p.add_argument("--split", choices=("val", "test"), default="val")
     p.add_argument("--out", default="reports/prediction_error")
     a = p.parse_args(argv)

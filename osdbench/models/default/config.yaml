@@ -1,4 +1,4 @@
-name: shipped/osdcap_i1
+name: shipped/osdcap_i05
 seed: 0
 seeds:
 - 0
@@ -220,8 +220,8 @@ observation:
   dropout_burst: 5
   randomize:
     intensity:
-    - 0.1
-    - 1.0
+    - 0.03
+    - 0.5
     per_key:
     - 0.5
     - 2.0
