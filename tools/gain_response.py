@@ -21,11 +21,9 @@ Writes ``<out>.csv`` and ``<out>.md``; names the CPU.
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -33,7 +31,7 @@ import torch
 from omegaconf import OmegaConf
 
 from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
-from shipped_model_eval import NOISE, loop_input, test_clips  # noqa: E402
+from shipped_model_eval import NOISE, begin_report, loop_input, test_clips  # noqa: E402
 
 
 def _wrap_gain(system, after) -> None:
@@ -219,19 +217,13 @@ def main(argv=None) -> int:
                         "refine's default); K is read from the forward pass either way")
     p.add_argument("--out", default="reports/gain_response")
     a = p.parse_args(argv)
-    from osdbench.jobs.bench.timing import machine
     from osdbench.plumbing.outputs import markdown_table
-    from osdbench.training.runner import code_version
 
     t0 = time.time()
     probed = [] if a.probe else None
     df = pd.DataFrame(rows(a.model, a.noise, a.split, a.variant, probed, a.passes))
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")
-    command = shlex.join(["python", "tools/gain_response.py", *(argv if argv is not None else sys.argv[1:])])
-    text = (f"# Does the learned gain follow its input? (measured)\n\n`{command}` at code `{code_version()}`, "
-            f"{time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' clips, each through "
+    md, head = begin_report(df, a.out, "gain_response.py", argv, "Does the learned gain follow its input?", t0)
+    text = (head + f"the cmu {a.split} subjects' clips, each through "
             "the observation models below (as `tools/shipped_model_eval.py` draws them), fitted by refine's IK and "
             "rolled over whole; MPJPE and MPJPE-G (the benchmark's), mm, input and output both on the row's own "
             "skeleton; K: the Kalman gain's diagonal, mean over frames (joint "
@@ -243,8 +235,8 @@ def main(argv=None) -> int:
                  "the GRU state h at that frame (standardised, lambda 10), and from K's joint-angle diagonal alone. "
                  "R^2 near 1: the state knows how good the input is; a gain that does not follow it does not use it."
                  "\n\n" + markdown_table(pd.DataFrame(probed).round(3)) + "\n")
-    out.with_suffix(".md").write_text(text)
-    print(f"wrote {out.with_suffix('.md')}")
+    md.write_text(text)
+    print(f"wrote {md}")
     return 0
 
 

@@ -24,7 +24,6 @@ not; the gain can then only trade the observation's noise against ``cv``'s error
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import tempfile
 import time
@@ -36,7 +35,7 @@ import torch
 from omegaconf import OmegaConf
 
 from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
-from shipped_model_eval import NOISE, loop_input, test_clips  # noqa: E402
+from shipped_model_eval import NOISE, begin_report, loop_input, test_clips  # noqa: E402
 
 ROWS = ("input", "output", "prediction", "cv(output)", "cv(truth)")
 
@@ -104,26 +103,21 @@ def main(argv=None) -> int:
     p.add_argument("--split", choices=("val", "test"), default="val")
     p.add_argument("--out", default="reports/prediction_error")
     a = p.parse_args(argv)
-    from osdbench.jobs.bench.timing import machine
     from osdbench.plumbing.outputs import markdown_table
-    from osdbench.training.runner import code_version
 
     t0 = time.time()
     df = pd.DataFrame(rows(a.model, a.noise, a.split))
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out.with_suffix(".csv"), index=False, float_format="%.4g")
+    md, head = begin_report(df, a.out, "prediction_error.py", argv, "Does the physics predict better than "
+                            "kinematics?", t0)
     wide = df.pivot_table(index=["model", "noise"], columns="row", values="mpjpe", sort=False)[list(ROWS)]
-    command = shlex.join(["python", "tools/prediction_error.py", *(argv if argv is not None else sys.argv[1:])])
-    text = (f"# Does the physics predict better than kinematics? (measured)\n\n`{command}` at code "
-            f"`{code_version()}`, {time.time() - t0:.0f} s ({machine('cpu')['cpu']}): the cmu {a.split} subjects' "
+    text = (head + f"the cmu {a.split} subjects' "
             "clips through each observation model (as `tools/shipped_model_eval.py` draws them), fitted by "
             "refine's IK, rolled forward once. MPJPE (mm, frames 2 ... T-1, frame-weighted) of the input, the "
             "row's filtered output, its one-step prediction q_{t+1|t}, and constant-velocity extrapolations of "
             "its output and of the truth (`tools/prediction_error.py`'s docstring).\n\n"
             + markdown_table(wide.round(2).reset_index()) + "\n\nMPJPE-G beside MPJPE, every row: `"
-            + out.with_suffix(".csv").name + "`.\n")
-    out.with_suffix(".md").write_text(text)
+            + Path(a.out).with_suffix(".csv").name + "`.\n")
+    md.write_text(text)
     print(text)
     return 0
 

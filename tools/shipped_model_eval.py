@@ -82,6 +82,24 @@ def write_input(path: Path, clip, noise: str, rng: np.random.Generator, ocfg: di
     return path
 
 
+def begin_report(df: pd.DataFrame, out: str, tool: str, argv, title: str, started: float) -> tuple[Path, str]:
+    """Write ``df`` as ``<out>.csv`` and return (``<out>.md``'s path, the report's first lines: ``title``, the
+    command ``tool`` ran with ``argv`` (None: this process's), the code version, the seconds since ``started``
+    and the CPU), for the measuring tools that share these clips."""
+    import shlex
+
+    from osdbench.jobs.bench.timing import machine
+    from osdbench.training.runner import code_version
+
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(path.with_suffix(".csv"), index=False, float_format="%.4g")
+    command = shlex.join(["python", f"tools/{tool}", *(argv if argv is not None else sys.argv[1:])])
+    head = (f"# {title} (measured)\n\n`{command}` at code `{code_version()}`, {time.time() - started:.0f} s "
+            f"({machine('cpu')['cpu']}): ")
+    return path.with_suffix(".md"), head
+
+
 def noise_rng(c: int, noise: str, draw: int = 0) -> np.random.Generator:
     """The generator of clip ``c``'s ``draw``-th draw of ``noise`` (draw 0: the draw every report before
     ``--draws`` made)."""
