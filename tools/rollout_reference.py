@@ -137,7 +137,7 @@ def write(path: str, cache: str) -> None:
 
 
 def check(path: str, cache: str, tol: float) -> int:
-    store = torch.load(path, weights_only=False)
+    store = torch.load(path, weights_only=True)  # tensors, lists, dicts and strings only
     worst_all = 0.0
     bad = 0
     for i, row in enumerate(store["rows"]):

@@ -25,7 +25,6 @@ reproduces that): on 90 Hz recordings their 25 Hz sequences are 45 Hz motion, 1.
 
 from __future__ import annotations
 
-import pickle
 import re
 from pathlib import Path
 
@@ -33,6 +32,8 @@ import numpy as np
 
 from . import conventions as cv
 from .real import Entry, RawRecording, check_clock, check_units, register, require_dir, split_of
+from osdbench.plumbing.safe_files import load_pickle
+
 from .schema import DataError
 from .trace import find_trace, trace_observation
 
@@ -42,10 +43,9 @@ def _pickle(path: Path) -> dict:
         raise DataError(f"{path}: file not found (SportsPose layout: data/<session>/<S>/calib.pkl and "
                         "data/<session>/<S>/<activity>/<activity>NNNN.npy)")
     try:
-        with open(path, "rb") as f:
-            return pickle.load(f)
-    except Exception as e:  # noqa: BLE001 - any unpickling error is a bad file
-        raise DataError(f"{path}: not a readable pickle ({e})") from None
+        return load_pickle(path)
+    except ValueError as e:  # a damaged pickle, or one naming more than arrays and containers
+        raise DataError(str(e)) from None
 
 
 def read_camera(path: Path, index: int, rotated: bool) -> cv.Camera:

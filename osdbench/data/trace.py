@@ -37,6 +37,7 @@ from scipy.spatial.transform import Rotation
 
 from osdbench.core import state
 from osdbench.core.skeleton import JOINT_NAMES
+from osdbench.plumbing.safe_files import UnsafeFileError, load_numpy
 
 from .schema import DataError, held_source
 
@@ -64,14 +65,19 @@ class TraceTrack:
     n_rows_beyond: int      # detections after the last frame (e.g. a video longer than the mocap), dropped
 
 
+#: the most video frames a TRACE result may index (its frame indices allocate the placed track)
+MAX_VIDEO_FRAMES = 1_000_000
+
+
 def _outputs(path: Path) -> dict:
     if not path.exists():
         raise DataError(f"{path}: file not found; run TRACE (ROMP trace2) on the sequence's video and keep its "
                         "<video>.npz result there (or set dataset.trace_patterns)")
     try:
-        z = np.load(path, allow_pickle=True)
-        raw = z["outputs"]
+        raw = load_numpy(path)["outputs"]
         outputs = raw.item() if raw.dtype == object else None
+    except UnsafeFileError as e:
+        raise DataError(str(e)) from None
     except Exception as e:  # noqa: BLE001
         raise DataError(f"{path}: field 'outputs': not readable ({e}); expected TRACE's np.savez(path, "
                         "outputs=dict, imgpaths=list)") from None
@@ -100,7 +106,12 @@ def _column(path: Path, outputs: dict, key: str, width: int | None, dtype=np.flo
 def video_frames(path: Path) -> int:
     """Number of video frames a TRACE file covers (its last ``reorganize_idx`` + 1), for a video without
     ground truth to fix the count."""
-    return int(_column(path, _outputs(path), "reorganize_idx", None, np.int64).max()) + 1
+    frames = int(_column(path, _outputs(path), "reorganize_idx", None, np.int64).max()) + 1
+    if frames > MAX_VIDEO_FRAMES:
+        raise DataError(f"{path}: field 'outputs.reorganize_idx': a frame index of {frames - 1}; a video of at most "
+                        f"{MAX_VIDEO_FRAMES} frames was expected (over 9 hours at 30 Hz): keep TRACE's own "
+                        "outputs, whose indices count the video's frames")
+    return frames
 
 
 def read_trace(path: Path, n_frames: int, track: str | int = "auto") -> TraceTrack:

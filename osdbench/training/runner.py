@@ -118,7 +118,7 @@ def read_checkpoint(path: Path, sha256: str | None = None) -> dict:
         raise CheckpointError(f"{path}: damaged checkpoint (its checksum differs from the one recorded when it "
                               f"was written); {fix}")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)  # tensors and plain values only: no code
         return ckpt["state_dict"]
     except Exception as e:  # noqa: BLE001 - any failure to read it means the file is not a usable checkpoint
         raise CheckpointError(f"{path}: damaged checkpoint ({_reason(e, 120)}); {fix}") from None
@@ -235,7 +235,8 @@ def train(cfg, module: OSDModule, dm: MotionDataModule, out: Path, progress: boo
         log.warning("%s was damaged; training from the first epoch", last)
     t0 = time.perf_counter()
     try:
-        trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.exists() else None)
+        trainer.fit(module, datamodule=dm, ckpt_path=str(last) if last.exists() else None,
+                    weights_only=True)
     except SystemExit:
         # Lightning turns Ctrl-C into sys.exit(1) and ignores SIGINT from then on: restore both, so the
         # CLI prints "interrupted ... run the same command again to resume" and exits 130
@@ -266,8 +267,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
     warnings.filterwarnings("ignore", ".*LeafSpec.*")
     resolve_device(cfg)  # device=cuda without a GPU is refused before anything, reused weights or not
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
-    out = run_dir(cfg)
-    out.mkdir(parents=True, exist_ok=True)
+    out = outputs.require_writable(run_dir(cfg))  # one line naming the folder when runs_dir cannot hold it
     outputs.write_text(out / "config.yaml", OmegaConf.to_yaml(cfg))
     dm = MotionDataModule(cfg)
     dm.setup()
