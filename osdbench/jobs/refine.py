@@ -40,6 +40,7 @@ lag); ``--passes 1`` is the forward pass alone, as the row runs online (``Online
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,31 @@ def _array_of(path: Path, z) -> tuple[str, np.ndarray]:
         return keys[0], np.asarray(z[keys[0]])
     raise DataError(f"{path}: no array named {', '.join(STATE_KEYS + JOINT_KEYS)} (keys: {', '.join(keys)}); "
                     "save states as q=(T, 67) or joints as joints3d=(T, J, 3)")
+
+
+def read_numpy(path: Path):
+    """A ``.npy`` array or a ``.npz`` archive's members, with nothing a pickle in it names run
+    (:func:`osdbench.plumbing.safe_files.load_numpy`); every failure is a :class:`DataError` naming the file."""
+    from osdbench.plumbing.safe_files import load_numpy
+
+    if path.is_dir():
+        raise DataError(f"{path}: a folder, not a file; name the .npz / .npy / .bvh file to refine")
+    try:
+        return load_numpy(path)
+    except PermissionError as e:
+        raise DataError(f"{path}: not readable ({e.strerror}); check its permissions") from None
+    except ValueError as e:
+        raise DataError(str(e)) from None
+
+
+def _real_numbers(path: Path, field: str, arr) -> np.ndarray:
+    """``arr`` as float64, refusing what is not real numbers (strings, objects, complex values)."""
+    arr = np.asarray(arr)
+    if arr.dtype.kind not in "biuf":
+        what = {"c": "complex numbers", "U": "text", "S": "bytes", "O": "Python objects"}.get(arr.dtype.kind,
+                                                                                            f"dtype {arr.dtype}")
+        raise DataError(f"{path}: field {field!r}: holds {what}; expected real numbers (float) in metres")
+    return arr.astype(np.float64)
 
 
 #: joint layouts refine reads (``--format``), by name: their order and our keypoint for each joint
@@ -136,10 +162,7 @@ def read_input(path: str | Path, up_axis: str, fmt: str = "auto") -> Input:
     if path.suffix not in (".npz", ".npy"):
         raise DataError(f"{path}: unknown format {path.suffix!r}; expected a TRACE .npz, a .npz / .npy of "
                         "states (T, 67) or joints (T, 17 | 24, 3), or a .bvh")
-    try:
-        z = np.load(path, allow_pickle=True)
-    except Exception as e:  # noqa: BLE001
-        raise DataError(f"{path}: not a readable numpy file ({e})") from None
+    z = read_numpy(path)
     rot = up_rotation(up_axis, "--up-axis")
     if path.suffix == ".npz" and "outputs" in z.keys():
         from osdbench.data.trace import read_trace, smpl_to_q, video_frames
@@ -148,7 +171,9 @@ def read_input(path: str | Path, up_axis: str, fmt: str = "auto") -> Input:
         q = smpl_to_q(tr.cam_trans, tr.thetas, rot, lambda p: p @ rot.T)
         return Input(q, "trace", tr.valid.astype(np.float64))
     field, arr = ("array", z) if path.suffix == ".npy" else _array_of(path, z)
-    arr = np.asarray(arr, dtype=np.float64)
+    arr = _real_numbers(path, field, arr)
+    if arr.ndim in (2, 3) and len(arr) < MIN_FRAMES:  # before any statistic of the frames is taken
+        raise DataError(f"{path}: field {field!r}: {len(arr)} frame(s); refine needs at least {MIN_FRAMES}")
     if arr.ndim == 2 and arr.shape[1] == state.Q_DIM and fmt in ("auto", "states"):
         kind = "states"
         if up_axis != "z":
@@ -301,6 +326,11 @@ def plot(path: Path, kp_obs: np.ndarray, kp_ref: np.ndarray, fps: float, title: 
 GROUND_MODES = ("refined", "physics")
 
 
+#: the files refine writes beside each other: OUTPUT.npz, OUTPUT.bvh, OUTPUT.png
+OUTPUT_SUFFIXES = (".npz", ".bvh", ".png")
+#: the input frame rates (Hz) refine accepts (``--fps``): below, one frame would become thousands at the row's
+#: rate; above, not a motion recording
+FPS_RANGE = (1.0, 1000.0)
 #: metres per unit of ``--units``
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 #: a body's per-frame joint extent (metres) outside this range is not a person in metres
@@ -308,10 +338,14 @@ BODY_EXTENT_M = (0.3, 3.0)
 
 
 def check_options(fps: float, up_axis: str, ground: str, units: str, output: str | Path,
-                  passes: int = two_pass.DEFAULT_PASSES) -> None:
-    """Refuse bad options before anything is read or computed (one line each, naming the option)."""
+                  passes: int = two_pass.DEFAULT_PASSES, input_path: str | Path = "refined") -> Path:
+    """Refuse bad options before anything is read or computed (one line each, naming the option); returns the
+    output stem (``outputs.output_stem``: a folder ``-o`` gets the input's name inside it)."""
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
         raise ValueError(f"--fps: {fps!r} is not a frame rate; expected a number > 0 (Hz), e.g. --fps 30")
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise ValueError(f"--fps: {fps:g} Hz is outside the frame rates of motion recordings; expected a number in "
+                         f"[{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}] (Hz), e.g. --fps 30")
     up_rotation(up_axis, "--up-axis")
     if ground not in GROUND_MODES:
         raise ValueError(f"--ground must be one of {', '.join(GROUND_MODES)}, got {ground!r}")
@@ -319,8 +353,20 @@ def check_options(fps: float, up_axis: str, ground: str, units: str, output: str
         raise ValueError(f"--units must be one of {', '.join(UNITS)}, got {units!r}")
     if passes not in two_pass.PASSES:
         raise ValueError(f"--passes must be one of {', '.join(map(str, two_pass.PASSES))}, got {passes!r}")
-    base = Path(output)
+    base = outputs.output_stem(output, OUTPUT_SUFFIXES, Path(input_path).stem)
     outputs.require_writable(base.parent if str(base.parent) else Path("."))
+    for suffix in OUTPUT_SUFFIXES:  # before any work: a result that cannot be written is not computed
+        target = outputs.with_extension(base, suffix)
+        if target.is_dir():
+            raise outputs.OutputError(f"{target}: a folder stands where refine writes its output; move it or "
+                                      "choose another -o")
+        if target.exists() and not target.is_symlink() and not os.access(target, os.W_OK):
+            raise outputs.OutputError(f"{target}: cannot be replaced (read-only or immutable); make it writable or "
+                                      "choose another -o")
+        if target.resolve() == Path(input_path).resolve():
+            raise outputs.OutputError(f"-o {output}: refine would write over its input {input_path}; choose another "
+                                      "-o")
+    return base
 
 
 #: frames per IK fit: a longer input is fitted in chunks of this many (bounded memory), its bones first, on
@@ -363,7 +409,7 @@ def fit_long(target: np.ndarray, ids: list[int], iters: int, chunk: int | None =
     return np.concatenate(parts), log_scale, float(sum(resids) / len(target))
 
 
-def in_metres(arr: np.ndarray, kind: str, units: str, path) -> np.ndarray:
+def in_metres(arr: np.ndarray, kind: str, units: str, path, check_up: bool = False) -> np.ndarray:
     """Positions to metres by ``--units``; joints whose body extent does not look like a person in metres
     are refused with the likely unit (``--units`` to say it). (A BVH's unit is found from its thighs.)"""
     arr = arr.copy()
@@ -380,7 +426,24 @@ def in_metres(arr: np.ndarray, kind: str, units: str, path) -> np.ndarray:
         hint = f"; they look like {guess}: pass --units {guess}" if guess and guess != units else ""
         raise DataError(f"{path}: the joints span {extent:.3g} m per frame in --units {units}, not a body "
                         f"({lo:g}-{hi:g} m){hint}")
+    if check_up:
+        _check_upright(arr, path)
     return arr
+
+
+#: a body whose median height (its joints' extent along z) is below this share of its longest horizontal extent
+#: lies along the floor: most likely joints given in a y-up frame without --up-axis
+UPRIGHT_SHARE = 0.5
+
+
+def _check_upright(joints: np.ndarray, path) -> None:
+    """Refuse joints (T, J, 3) that lie along the floor in every frame when no ``--up-axis`` was given."""
+    extent = np.median(np.ptp(joints, axis=1), axis=0)  # (3,) metres: x, y, z
+    if extent[2] < UPRIGHT_SHARE * extent[:2].max():
+        axis = "xy"[int(np.argmax(extent[:2]))]
+        raise DataError(f"{path}: the body is {extent[2]:.2f} m tall and {extent[:2].max():.2f} m long along {axis} "
+                        f"with z up: its up axis looks like {axis}; pass --up-axis {axis} (or -{axis}, e.g. an image "
+                        "camera frame), or --up-axis z if the person really lies down")
 
 
 def plausible_frames(q: np.ndarray, valid, plausibility, path) -> tuple[np.ndarray, np.ndarray | None]:
@@ -434,14 +497,16 @@ class Fitted:
     kind: str
 
 
-def fit_input(input_path: str | Path, fps: float, rate: float, plausibility, up_axis: str = "z", units: str = "m",
-              fmt: str = "auto") -> Fitted:
+def fit_input(input_path: str | Path, fps: float, rate: float, plausibility, up_axis: str | None = "z",
+              units: str = "m", fmt: str = "auto") -> Fitted:
     """Read an input (:func:`read_input`, :func:`in_metres`) and bring it to states at ``rate`` Hz: joints are
     resampled first (linearly, from ``fps``), then fitted by the IK at the row's rate (:func:`to_states`: half
     the frames of a 50 Hz input); states are resampled as states (slerp for the root). Frames outside the
-    physical ranges become missing (:func:`plausible_frames`)."""
-    seq = read_input(input_path, up_axis, fmt)
-    seq.values = in_metres(seq.values, seq.kind, units, input_path)
+    physical ranges become missing (:func:`plausible_frames`). ``up_axis`` None: z, and joints that lie along
+    the floor in every frame are refused (the axis not given, not said)."""
+    seq = read_input(input_path, up_axis or "z", fmt)
+    seq.values = in_metres(seq.values, seq.kind, units, input_path, check_up=up_axis is None)
+    _check_length(int(len(seq.values) * float(rate) / float(fps)), input_path, fps, rate)  # before allocating
     if seq.joints:
         seq.values = _resampled_points(seq.values, float(fps), float(rate))
         _check_length(len(seq.values), input_path, fps, rate)
@@ -455,7 +520,14 @@ def fit_input(input_path: str | Path, fps: float, rate: float, plausibility, up_
     return Fitted(q, valid, log_scale, seq.kind)
 
 
+#: the most frames refine takes at the row's rate (11 hours at 25 Hz): a longer input is cut before it is read whole
+MAX_FRAMES = 1_000_000
+
+
 def _check_length(frames: int, input_path, fps: float, rate: float) -> None:
+    if frames > MAX_FRAMES:
+        raise DataError(f"{input_path}: {frames} frames at {rate:g} Hz from {fps:g} Hz; refine takes at most "
+                        f"{MAX_FRAMES} (is --fps right? else cut the recording into parts)")
     if frames < MIN_FRAMES:
         raise DataError(f"{input_path}: {frames} frames at {rate:g} Hz after resampling from {fps:g} Hz; "
                         f"refine needs at least {MIN_FRAMES} (is --fps right?)")
@@ -473,7 +545,7 @@ def _resampled_points(points: np.ndarray, fps_in: float, fps_out: float) -> np.n
 
 
 def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
-           up_axis: str = "z", ground: str = "refined", units: str = "m", fmt: str = "auto",
+           up_axis: str | None = "z", ground: str = "refined", units: str = "m", fmt: str = "auto",
            fitted: Fitted | None = None, passes: int = two_pass.DEFAULT_PASSES) -> dict:
     """Refine one sequence with ``model`` (``default``, another shipped model, a model folder or a run folder:
     :func:`load_row`); returns the written paths and a summary. See the module docstring.
@@ -488,7 +560,7 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     several rows without fitting it again. ``passes``: 2 (default) runs the row forward and backward over the
     recording and meets the two halfway (:mod:`osdbench.method.two_pass`); 1 the forward pass alone."""
     started = time.perf_counter()
-    check_options(fps, up_axis, ground, units, output, passes)
+    stem = check_options(fps, up_axis or "z", ground, units, output, passes, input_path)
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     from osdbench.plumbing.config import root_section
@@ -526,20 +598,18 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     obs[:, state.ROOT_POS] += back
     kp_ref += back + lift
     kp_obs += back
-    base = Path(output)
-    base = base.with_suffix("") if base.suffix in (".npz", ".bvh", ".png") else base
-    base.parent.mkdir(parents=True, exist_ok=True)
-    npz = base.with_suffix(".npz")
-    np.savez(npz, q=q_ref, keypoints=kp_ref, observation=obs, input_keypoints=kp_obs, fps=rate, bone_offsets=bones)
-    bvh = write_bvh(base.with_suffix(".bvh"), q_ref, bones, rate)
-    png = plot(base.with_suffix(".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
+    base = stem
+    npz = outputs.save_npz(outputs.with_extension(base, ".npz"), q=q_ref, keypoints=kp_ref, observation=obs,
+                           input_keypoints=kp_obs, fps=rate, bone_offsets=bones)
+    bvh = write_bvh(outputs.with_extension(base, ".bvh"), q_ref, bones, rate)
+    png = plot(outputs.with_extension(base, ".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
                f"{cfg.filter.name} + {cfg.dynamics.name} ({label})")
     seconds = time.perf_counter() - started
     return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind, "model": label,
             "height_shift_m": float(lift[2]), "seconds": seconds, "passes": passes}
 
 
-def main(model: str, input_path: str, output: str, fps: float, up_axis: str, ground: str = "refined",
+def main(model: str, input_path: str, output: str, fps: float, up_axis: str | None, ground: str = "refined",
          units: str = "m", view: bool = False, fmt: str = "auto", passes: int | None = None) -> int:
     passes = two_pass.DEFAULT_PASSES if passes is None else passes
     res = refine(model, input_path, output, fps, up_axis, ground, units, fmt, passes=passes)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from osdbench.plumbing import outputs
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, KEYPOINT_PARENTS, N_KEYPOINTS
 
 #: refine's output keys the viewer reads (``osdbench/jobs/refine.py``)
@@ -80,6 +81,18 @@ def _keypoints(path: Path, field: str, value: np.ndarray) -> np.ndarray:
     return a
 
 
+#: frame rates (Hz) a refine output may carry
+FPS_RANGE = (0.1, 1000.0)
+
+
+def _frame_rate(path: Path, value) -> float:
+    a = np.asarray(value)
+    if a.shape != () or a.dtype.kind not in "iuf" or not FPS_RANGE[0] <= float(a) <= FPS_RANGE[1]:
+        raise ViewError(f"{path}: field 'fps' is {a.tolist()!r}; expected one frame rate in Hz between "
+                        f"{FPS_RANGE[0]:g} and {FPS_RANGE[1]:g} (refine writes it)")
+    return float(a)
+
+
 def load_scene(output_npz: str | Path, truth: str | Path | None = None) -> Scene:
     """The scene of one refine output (``OUTPUT.npz``: keypoints, observation, fps, bone_offsets, and
     input_keypoints where refine wrote them), optionally with a ground truth's keypoints."""
@@ -98,6 +111,10 @@ def load_scene(output_npz: str | Path, truth: str | Path | None = None) -> Scene
     if "input_keypoints" in data:
         inp = _keypoints(path, "input_keypoints", data["input_keypoints"])
     else:  # outputs written before refine saved them: the observation on the output's skeleton
+        bones = np.asarray(data["bone_offsets"])
+        if bones.shape != (N_KEYPOINTS, 3) or np.asarray(data["observation"]).ndim != 2:
+            raise ViewError(f"{path}: field 'bone_offsets' has shape {bones.shape} (expected ({N_KEYPOINTS}, 3)): "
+                            "an output of an older osdbench; refine the recording again")
         with torch.no_grad():
             inp = forward_kinematics(torch.as_tensor(data["observation"], dtype=torch.float64),
                                      torch.as_tensor(data["bone_offsets"], dtype=torch.float64)).numpy()
@@ -111,7 +128,9 @@ def load_scene(output_npz: str | Path, truth: str | Path | None = None) -> Scene
         if len(gt) != len(refined):
             raise ViewError(f"{tpath}: 'keypoints' has {len(gt)} frames, the refined recording {len(refined)}; "
                             "give the truth on the refined recording's frames (its rate, from frame 0)")
-    fps = float(np.asarray(data["fps"]))
+    if len(refined) < 2:
+        raise ViewError(f"{path}: field 'keypoints' has {len(refined)} frame(s); an animation needs at least 2")
+    fps = _frame_rate(path, data["fps"])
     return Scene(fps=fps, input=inp, refined=refined, input_contacts=contact_labels(inp),
                  refined_contacts=contact_labels(refined), truth=gt, title=path.stem)
 
@@ -181,7 +200,7 @@ def write_animation(scene: Scene, path: str | Path, max_frames: int = MAX_GIF_FR
         return []
 
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(path, writer=PillowWriter(fps=max(1.0, scene.fps / step)))
+    outputs.atomic_write(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=max(1.0, scene.fps / step))))
     plt.close(fig)
     return path
 
@@ -207,21 +226,18 @@ def scene_json(scene: Scene) -> str:
 
 def write_html(scene: Scene, path: str | Path) -> Path:
     """The self-contained page (``PAGE`` with the scene's JSON inlined)."""
-    path = Path(path)
-    path.write_text(PAGE.replace("/*SCENE*/null", scene_json(scene)), encoding="utf-8")
-    return path
+    return outputs.write_text(path, PAGE.replace("/*SCENE*/null", scene_json(scene)))
 
 
 def view(output_npz: str | Path, out: str | Path | None = None, truth: str | Path | None = None,
          gif: bool = True) -> dict[str, Path]:
     """Write the animation and the page of a refine output; returns their paths."""
     scene = load_scene(output_npz, truth)
-    base = Path(out) if out is not None else Path(output_npz)
-    base = base.with_suffix("") if base.suffix in (".npz", ".gif", ".html") else base
-    base.parent.mkdir(parents=True, exist_ok=True)
-    written = {"html": write_html(scene, base.with_suffix(".html"))}
+    base = outputs.output_stem(out if out is not None else output_npz, (".npz", ".gif", ".html"),
+                               Path(output_npz).stem)
+    written = {"html": write_html(scene, outputs.with_extension(base, ".html"))}
     if gif:
-        written["gif"] = write_animation(scene, base.with_suffix(".gif"))
+        written["gif"] = write_animation(scene, outputs.with_extension(base, ".gif"))
     return written
 
 

@@ -25,10 +25,34 @@ def _explain(path: Path, e: OSError) -> str:
     if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return (f"{path}: not writable ({e.strerror}); make {path.parent} writable or choose another folder "
                 "(reports_dir=..., runs_dir=...)")
+    if e.errno == errno.EISDIR:
+        return f"{path}: a folder stands there; move it or choose another output path"
     if e.errno in (errno.ENOTDIR, errno.EEXIST):
         return (f"{path}: cannot write there ({e.strerror}: a file stands where a folder is needed); move it or "
                 "choose another path")
     return f"{path}: cannot write ({e.strerror or e})"
+
+
+def output_stem(output: str | Path, suffixes: tuple[str, ...], default_name: str) -> Path:
+    """The path stem a command writes ``<stem><suffix>`` files to, from the user's ``-o``: a folder (an existing
+    one, or a path ending in ``/``) gets ``default_name`` inside it; one of the command's own ``suffixes`` is
+    dropped (``out/walk.npz`` -> ``out/walk``); any other dot stays part of the name (``out/walk.v2`` ->
+    ``out/walk.v2.npz``, not ``out/walk.npz``)."""
+    text = str(output)
+    if not text.strip():
+        raise OutputError("-o: empty output path; give a path stem such as out/walk")
+    base = Path(output)
+    if text.endswith(("/", os.sep)) or base.is_dir():
+        return base / default_name
+    if base.name in ("", ".", ".."):
+        raise OutputError(f"-o {text}: not a file name; give a path stem such as out/walk")
+    return base.with_name(base.name[: -len(base.suffix)]) if base.suffix in suffixes else base
+
+
+def with_extension(stem: Path, suffix: str) -> Path:
+    """``stem`` plus ``suffix`` (``walk.v2`` + ``.npz`` -> ``walk.v2.npz``; ``Path.with_suffix`` would replace
+    ``.v2``)."""
+    return stem.with_name(stem.name + suffix)
 
 
 def require_writable(folder: str | Path) -> Path:
@@ -48,7 +72,7 @@ def require_writable(folder: str | Path) -> Path:
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp_path)`` and move the result over ``path``; on any error nothing is left behind."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp{path.suffix}")  # the suffix kept: writers read it
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write(tmp)
@@ -75,6 +99,17 @@ def write_table(df, path: str | Path, **to_csv) -> Path:
                               "the existing file is kept")
         raise OutputError(f"{path}: the run produced no rows; nothing written")
     return atomic_write(path, lambda tmp: df.to_csv(tmp, **to_csv))
+
+
+def save_npz(path: str | Path, **arrays) -> Path:
+    """``np.savez`` through :func:`atomic_write` (a symlink at ``path`` is replaced, never written through)."""
+    import numpy as np
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:  # a file object: np.savez would append .npz to the temporary name
+            np.savez(f, **arrays)
+
+    return atomic_write(path, write)
 
 
 def save_figure(fig, path: str | Path, **savefig) -> Path:
