@@ -67,13 +67,45 @@ def group_options(group: str) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
 
 
+#: keys a ``+key=value`` override may add (none of the YAML files sets them; the code reads them when given):
+#: ``plots`` (report), ``eval_only`` (run: evaluate without training), ``rebuild`` (data build), a study's
+#: search ranges
+ADDABLE_KEYS = ("plots", "eval_only", "rebuild", "study.params.*")
+
+
+def _addable(key: str) -> bool:
+    return any(key == k or (k.endswith(".*") and key.startswith(k[:-1])) for k in ADDABLE_KEYS)
+
+
+def _check_override_forms(overrides: list[str]) -> None:
+    """Refuse, before composing, the override forms osdbench would otherwise take silently or fail on later:
+    deletions (every key is read), Hydra's own ``hydra.*`` keys (osdbench composes; no Hydra job runs) and
+    additions of keys nothing reads (a typo)."""
+    for ov in overrides:
+        m = re.match(r"^(~|\+\+|\+)?([^=~+][^=]*?)(=.*)?$", ov)
+        if not m:
+            continue
+        prefix, key = m.group(1) or "", m.group(2).strip()
+        if key == "hydra" or key.startswith("hydra."):
+            raise ConfigError(f"override {ov!r}: osdbench does not read Hydra's own hydra.* keys (it composes "
+                              "configs/ with Hydra's compose API; no Hydra job, run dir or sweeper runs); drop it")
+        if prefix == "~":
+            raise ConfigError(f"override {ov!r}: deleting a key is not supported (osdbench reads every key of its "
+                              f"config); set it instead, e.g. {key}=VALUE")
+        if prefix in ("+", "++") and key not in GROUPS and not _addable(key):
+            raise ConfigError(f"override {ov!r}: osdbench reads no key '{key}', so adding it would change nothing; "
+                              f"check the spelling (drop the + to set a key that exists; keys that may be added: "
+                              f"{', '.join(ADDABLE_KEYS)})")
+
+
 def _check_group_overrides(overrides: list[str]) -> None:
+    _check_override_forms(overrides)
     for ov in overrides:
         m = re.match(r"^[+~]?([A-Za-z_]+)=(.*)$", ov)
         if not m or m.group(1) not in GROUPS:
             continue
         group, option = m.group(1), m.group(2)
-        if option in ("null", "") and group in ("ablation", "study", "launcher"):
+        if option == "null" and group in ("ablation", "study", "launcher"):
             continue
         options = group_options(group)
         if option not in options:
@@ -133,13 +165,54 @@ def _compose(overrides: list[str], config_name: str) -> DictConfig:
         raise ConfigError(msg.splitlines()[0]) from None
     finally:
         GlobalHydra.instance().clear()
-    OmegaConf.resolve(cfg)
+    _resolve(cfg)
     from osdbench.plumbing.config_schema import validate
 
-    problems = validate(cfg)
+    problems = validate(cfg) + _unknown_eval_dataset(cfg)
     if problems:
         raise ConfigError("\n".join(problems))
     return cfg
+
+
+def _unknown_eval_dataset(cfg: DictConfig) -> list[str]:
+    """``eval_dataset`` names a dataset option (checked here, at compose time, not after a row has trained)."""
+    name = cfg.get("eval_dataset")
+    options = group_options("dataset")
+    if name is None or name in options:
+        return []
+    return [f"config key 'eval_dataset': unknown dataset {name!r}; valid dataset choices: {', '.join(options)}"]
+
+
+def _resolve(cfg: DictConfig) -> None:
+    """``OmegaConf.resolve`` with an interpolation that names no key (``${nope}``) as one line naming the key."""
+    from omegaconf.errors import InterpolationResolutionError
+
+    try:
+        OmegaConf.resolve(cfg)
+    except InterpolationResolutionError as e:
+        key = getattr(e, "full_key", None) or _unresolvable_key(cfg) or "?"
+        raise ConfigError(f"config key '{key}': {str(e).splitlines()[0]}; an interpolation ${{...}} must name "
+                          "an existing key (e.g. ${dataset.fps}) or a resolver osdbench registers, or give a "
+                          "plain value") from None
+
+
+def _unresolvable_key(node, path: str = "") -> str | None:
+    """The dotted key of the first value of ``node`` whose interpolation cannot be resolved."""
+    from omegaconf import ListConfig
+    from omegaconf.errors import InterpolationResolutionError
+
+    keys = range(len(node)) if isinstance(node, ListConfig) else list(node.keys())
+    for k in keys:
+        key = f"{path}.{k}" if path else str(k)
+        try:
+            value = node[k]
+        except InterpolationResolutionError:
+            return key
+        if isinstance(value, (DictConfig, ListConfig)):
+            found = _unresolvable_key(value, key)
+            if found:
+                return found
+    return None
 
 
 def _unknown_key_message(overrides: list[str], key: str, parts: list[str]) -> str:

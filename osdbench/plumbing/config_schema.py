@@ -28,6 +28,34 @@ def positive(v):
     return v > 0
 
 
+#: the highest frame rate (Hz) a config or an input may name: above it a recording's frames are not motion but
+#: a typo (and its buffers would not fit in memory)
+MAX_FPS = 1000.0
+
+
+def relative_inside(v: str) -> bool:
+    """A path that stays inside the folder it is joined to: relative, with no ``..`` part."""
+    from pathlib import PurePosixPath, PureWindowsPath
+
+    p = PurePosixPath(v.replace("\\", "/"))
+    return not (p.is_absolute() or PureWindowsPath(v).drive or ".." in p.parts)
+
+
+def _in_memory_sqlite(url: str) -> bool:
+    return url.startswith("sqlite") and (url.rstrip("/").endswith(":memory:") or url.rstrip("/") in
+                                         ("sqlite:", "sqlite://"))
+
+
+#: the fields each type of a study's search range needs
+SEARCH_RANGE_FIELDS = {"float": ("low", "high"), "int": ("low", "high"), "categorical": ("choices",),
+                       "float_list": ("low", "high", "size")}
+
+
+def _search_range_ok(v) -> bool:
+    return isinstance(v, dict) and v.get("type") in SEARCH_RANGE_FIELDS and all(
+        f in v for f in SEARCH_RANGE_FIELDS[v["type"]])
+
+
 RULES: tuple[Rule, ...] = (
     Rule("seed", "int", "an integer in [0, 2^32)", lambda v: 0 <= v < 2 ** 32),
     Rule("seeds", "int_list", "a non-empty list of distinct integers in [0, 2^32), e.g. [0,1,2]",
@@ -45,7 +73,7 @@ RULES: tuple[Rule, ...] = (
     Rule("launcher.workers", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("launcher.timeout_min", "int", "an integer >= 1 (minutes)", lambda v: v >= 1),
     Rule("launcher.cpus_per_task", "int", "an integer >= 1", lambda v: v >= 1),
-    Rule("dataset.fps", "number", "a number > 0", positive),
+    Rule("dataset.fps", "number", f"a number in (0, {MAX_FPS:g}] (Hz)", lambda v: 0 < v <= MAX_FPS),
     Rule("dataset.window", "int", "an integer >= 2", lambda v: v >= 2),
     Rule("dataset.stride", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.seed", "int", "an integer"),
@@ -126,7 +154,9 @@ RULES: tuple[Rule, ...] = (
     Rule("trainer.gamma", "number", "a finite number > 0", positive),
     Rule("trainer.grad_clip", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("trainer.num_workers", "int", "an integer >= 0", lambda v: v >= 0),
-    Rule("trainer.limit_train_batches", "number", "a number in (0, 1] or an integer count", positive),
+    Rule("trainer.limit_train_batches", "value", "a fraction in (0, 1] or an integer count >= 1",
+         lambda v: (isinstance(v, int) and not isinstance(v, bool) and v >= 1)
+         or (isinstance(v, float) and 0 < v <= 1)),
     Rule("dynamics.control.joint_control", "choice", "one of authors, prescribed, torque",
          choices=("authors", "prescribed", "torque")),
     Rule("dynamics.control.torque_scaling", "choice", "one of mass_matrix, total_mass",
@@ -166,12 +196,17 @@ RULES: tuple[Rule, ...] = (
     Rule("dynamics.frozen_joints", "str_list", "a list of the proxy's joint names (osdbench/core/skeleton.py)"),
     # names, paths and storage
     *(Rule(k, "str", "a non-empty string") for k in (
-        "name", "profile_name", "dataset.name", "filter.name", "dynamics.name", "model.name", "observation.name",
+        "profile_name", "dataset.name", "filter.name", "dynamics.name", "model.name", "observation.name",
         "ablation.name", "ablation.title", "study.name", "runs_dir", "reports_dir", "cache_dir", "dataset.root",
         "dataset.metadata", "dataset.camera_npy", "dataset.session", "dataset.pose_field", "launcher.folder")),
-    Rule("storage", "value", "null or a database URL (sqlite:///..., postgresql://...)",
-         lambda v: v is None or (isinstance(v, str) and "://" in v)),
-    Rule("eval_dataset", "value", "null or a dataset name", lambda v: v is None or (isinstance(v, str) and v != "")),
+    Rule("name", "str", "a relative path inside runs_dir (no leading /, no '..'), e.g. ckf/row1", relative_inside),
+    Rule("storage", "value", "null or a database URL on disk or a server (sqlite:///runs/sweeps.db, "
+         "postgresql://...; an in-memory SQLite database is lost when the sweep's workers end)",
+         lambda v: v is None or (isinstance(v, str) and "://" in v and not _in_memory_sqlite(v))),
+    Rule("eval_dataset", "value", "null or a dataset name (configs/dataset/; the composer checks the name)",
+         lambda v: v is None or isinstance(v, str)),
+    Rule("study.params.*", "value", "a search range {type: float|int, low, high} or {type: categorical, choices} "
+         "or {type: float_list, low, high, size}", lambda v: _search_range_ok(v)),
     # datasets
     Rule("dataset.allow_missing", "bool", "true or false"),
     Rule("dataset.trace_video_rotated", "bool", "true or false"),
@@ -197,7 +232,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.trace_patterns", "str_list", "a non-empty list of path patterns", lambda v: len(v) > 0),
     Rule("dataset.trace_root", "str", "a folder path"),
     # filters and the model
-    Rule("filter.fps", "number", "a number > 0 (Hz)", positive),
+    Rule("filter.fps", "number", f"a number in (0, {MAX_FPS:g}] (Hz)", lambda v: 0 < v <= MAX_FPS),
     Rule("model.complementary_alpha", "value", "null or a number in [0, 1]",
          lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1)),
     Rule("model.complementary_learnable", "bool", "true or false"),
