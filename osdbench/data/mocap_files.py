@@ -22,6 +22,7 @@ Hz, the capture is 60 Hz), so the caller passes the rate its manifest records an
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,10 +155,84 @@ def to_ours(raw: np.ndarray, jmap: JointMap, rig: str, path: Path) -> MocapClip:
     return MocapClip(points[n:], jmap.ids, rig, units, up, n, check)
 
 
+#: the channel names a BVH may use (the format's six; bvhio reads no others)
+BVH_CHANNELS = frozenset(f"{axis}{kind}" for axis in "XYZ" for kind in ("position", "rotation"))
+#: the most frames a BVH may declare (over 11 hours at 25 Hz): more is a damaged header, not a recording
+BVH_MAX_FRAMES = 1_000_000
+
+
+def check_bvh(path: Path) -> int:
+    """Check a BVH file against the format before any parser reads it (bvhio loops forever on a file with no
+    ``MOTION`` section or fewer data lines than ``Frames:``); returns its frame count. Every problem is one
+    :class:`DataError` naming the file, the field and the fix."""
+    fix = "export the BVH again from its source"
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text BVH file (binary content); give a .bvh exported as text, or "
+                        "--format auto for a .npz / .npy") from None
+    lines = text.splitlines()
+    if not lines or lines[0].strip() != "HIERARCHY":
+        raise DataError(f"{path}: field 'HIERARCHY': the file does not start with it; not a BVH file ({fix})")
+    try:
+        motion = next(i for i, line in enumerate(lines) if line.strip() == "MOTION")
+    except StopIteration:
+        raise DataError(f"{path}: field 'MOTION': missing; the file has a skeleton but no motion ({fix})") from None
+    n_channels = 0
+    for i, line in enumerate(lines[1:motion], start=2):
+        words = line.split()
+        if words[:1] == ["CHANNELS"]:
+            try:
+                count = int(words[1])
+            except (IndexError, ValueError):
+                raise DataError(f"{path}: line {i}: field 'CHANNELS': no channel count ({fix})") from None
+            names = words[2:]
+            unknown = sorted(set(names) - BVH_CHANNELS)
+            if unknown or len(names) != count:
+                what = f"unknown channel(s) {', '.join(unknown)}" if unknown else \
+                    f"{count} channels declared, {len(names)} named"
+                raise DataError(f"{path}: line {i}: field 'CHANNELS': {what}; a BVH channel is one of "
+                                f"{', '.join(sorted(BVH_CHANNELS))}")
+            n_channels += count
+    header = {}
+    for key in ("Frames:", "Frame Time:"):
+        line = lines[motion + 1 + len(header)] if motion + 1 + len(header) < len(lines) else ""
+        if not line.strip().startswith(key):
+            raise DataError(f"{path}: field '{key[:-1]}': missing after MOTION ({fix})")
+        header[key] = line.split(":", 1)[1].strip()
+    try:
+        frames, frame_time = int(header["Frames:"]), float(header["Frame Time:"])
+    except ValueError:
+        raise DataError(f"{path}: field 'Frames' / 'Frame Time': {header['Frames:']!r} / {header['Frame Time:']!r} "
+                        f"are not a whole number and a number of seconds ({fix})") from None
+    if not 1 <= frames <= BVH_MAX_FRAMES:
+        raise DataError(f"{path}: field 'Frames': {frames}; expected 1 to {BVH_MAX_FRAMES} frames ({fix})")
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        raise DataError(f"{path}: field 'Frame Time': {frame_time!r}; expected seconds per frame > 0, e.g. 0.04")
+    data = [line for line in lines[motion + 3:] if line.strip()]
+    if len(data) < frames:
+        raise DataError(f"{path}: field 'MOTION': 'Frames: {frames}' but {len(data)} data lines; set Frames to "
+                        f"{len(data)} or {fix}")
+    values = np.array(" ".join(data[:frames]).split())
+    if len(values) != frames * n_channels:
+        raise DataError(f"{path}: field 'MOTION': {len(values)} values for {frames} frames of {n_channels} channels; "
+                        f"every frame needs one value per channel ({fix})")
+    try:
+        numbers = values.astype(np.float64)
+    except ValueError:
+        raise DataError(f"{path}: field 'MOTION': a value that is not a number ({fix})") from None
+    if not np.isfinite(numbers).all():
+        bad = int(np.flatnonzero(~np.isfinite(numbers))[0]) // max(n_channels, 1)
+        raise DataError(f"{path}: field 'MOTION': NaN or infinite values (first at frame {bad}); {fix}")
+    return frames
+
+
 def read_bvh(path: Path) -> MocapClip:
-    """A BVH file of any rig in ``OURS_FOR_CMU_RIG`` -> its keypoints in our frame."""
+    """A BVH file of any rig in ``OURS_FOR_CMU_RIG`` -> its keypoints in our frame (checked first:
+    :func:`check_bvh`)."""
     import bvhio
 
+    check_bvh(path)
     root = bvhio.readAsHierarchy(str(path))
     joints = {j[0].Name: j[0] for j in root.layout()}
     rig = detect_rig(set(joints), path)
@@ -175,7 +250,12 @@ def read_amp(path: Path) -> tuple[MocapClip, float]:
     """NVIDIA poselib SkeletonMotion ``.npy`` -> (its keypoints in our frame, its fps)."""
     from scipy.spatial.transform import Rotation
 
-    d = np.load(path, allow_pickle=True).item()
+    from osdbench.plumbing.safe_files import load_numpy
+
+    try:
+        d = load_numpy(path).item()
+    except ValueError as e:
+        raise DataError(str(e)) from None
     names = list(d["skeleton_tree"]["node_names"])
     parents = np.asarray(d["skeleton_tree"]["parent_indices"]["arr"])
     local_t = np.asarray(d["skeleton_tree"]["local_translation"]["arr"], dtype=np.float64)
