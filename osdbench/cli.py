@@ -27,6 +27,19 @@ import sys
 
 from osdbench.plumbing.config import ConfigError, compose, to_yaml
 
+def _count(lowest: int):
+    """An argparse type: a whole number >= ``lowest``, refused in one line naming the option's rule."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if value < lowest:
+            raise argparse.ArgumentTypeError(f"{value} is below {lowest}; expected a whole number >= {lowest}")
+        return value
+    return parse
+
+
 EPILOG = "Overrides use Hydra's grammar, e.g. filter=classical_kf filter.ratio=10 profile=smoke seeds=[0,1]."
 
 
@@ -55,9 +68,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="retarget-cmu: refit just these manifest files, keep the other clips of the asset")
     d.add_argument("--mocap-root", default="data/cmu_sources",
                    help="retarget-cmu: the CMU clips folder tools/gather_cmu.py wrote")
+    d.add_argument("--force", action="store_true",
+                   help="retarget-cmu: replace the shipped asset by a full refit (a copy is kept in assets/.backups/)")
     d.add_argument("overrides", nargs="*")
-    d.add_argument("--trials", type=int, default=300, help="calibrate: stage-1 Optuna trials (observation only)")
-    d.add_argument("--learned-trials", type=int, default=0,
+    d.add_argument("--trials", type=_count(1), default=300, help="calibrate: stage-1 Optuna trials (observation only)")
+    d.add_argument("--learned-trials", type=_count(0), default=0,
                    help="calibrate: stage-2 grid points (each trains cKF 1/1 once, minutes on 2 cores)")
     r = sub.add_parser("refine", help="refine your own sequence with the shipped model or a trained row "
                        "(npz + BVH + PNG)",
@@ -70,8 +85,9 @@ def _parser() -> argparse.ArgumentParser:
                    "a model folder (osdbench model export) or a run folder runs/<name>/seed<k>/")
     r.add_argument("-o", "--output", required=True, help="output path stem (OUTPUT.npz, .bvh, .png)")
     r.add_argument("--fps", type=float, default=25.0, help="frame rate of the input (default 25)")
-    r.add_argument("--up-axis", default="z", help="the input's up direction: z (ours), y, -z, or -y (an image "
-                   "camera frame, e.g. TRACE's)")
+    r.add_argument("--up-axis", default=None, help="the input's up direction: z (ours; the default, and joints "
+                   "lying along the floor in every frame are then refused), y, -z, -y (an image camera frame, e.g. "
+                   "TRACE's), x or -x")
     r.add_argument("--units", default="m", choices=["m", "cm", "mm"],
                    help="the input's length unit (default m); joints that do not span a body in it are refused")
     r.add_argument("--ground", default="refined", choices=["refined", "physics"],
@@ -105,6 +121,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="export: the command that trained the run (recorded in the card; required)")
     m.add_argument("--known-issue", default=None,
                    help="export: one line the card keeps and refine prints with every use (where it is known to fail)")
+    m.add_argument("--force", action="store_true",
+                   help="export: replace an existing model folder (the shipped default included; a copy is kept "
+                        "in .backups/ beside it)")
     m.add_argument("--set", action="append", default=None, dest="rules", metavar="KEY=VALUE",
                    help="export: a loop rule without weights the model refines by instead of the run's "
                         "(model.root_position, model.after_gap, model.reference_after_gap); repeatable")
@@ -127,7 +146,19 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _joined_negative_axes(argv: list[str]) -> list[str]:
+    """``--up-axis -y`` as ``--up-axis=-y``: argparse reads a value starting with ``-`` as the next option."""
+    out: list[str] = []
+    for a in argv:
+        if out and out[-1] == "--up-axis" and a in ("-x", "-y", "-z"):
+            out[-1] = f"--up-axis={a}"
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = _joined_negative_axes(list(sys.argv[1:] if argv is None else argv))
     args, unknown = _parser().parse_known_args(argv)
     if unknown:  # overrides given after an option (e.g. `data calibrate --trials 5 profile=smoke`)
         bad = [u for u in unknown if u.startswith("-")]
@@ -154,12 +185,16 @@ def main(argv: list[str] | None = None) -> int:
         from osdbench.plumbing.outputs import OutputError
         from osdbench.method.system import ConfigurationError
 
-        if isinstance(e, (DataError, NonFiniteLossError, ConfigurationError, FileNotFoundError, ValueError,
-                          OutputError)) \
-                and not args.verbose:
+        if args.verbose:
+            raise
+        if isinstance(e, (DataError, NonFiniteLossError, ConfigurationError, ValueError, OutputError)) \
+                or type(e).__name__ == "SweepIncomplete":  # its message is a worker's line (jobs/sweep.py)
             print(f"osdbench: error: {e}", file=sys.stderr)
-            return 1
-        raise
+        else:
+            from osdbench.plumbing.errors import one_line
+
+            print(f"osdbench: error: {one_line(e)}", file=sys.stderr)
+        return 1
 
 
 def _refine_paths(args) -> tuple[str, str]:
@@ -193,7 +228,7 @@ def _dispatch(args) -> int | None:
         from osdbench.jobs import data_commands
 
         return data_commands.main(args.action, overrides, trials=args.trials, mocap_root=args.mocap_root,
-                                  learned_trials=args.learned_trials, only=args.only)
+                                  learned_trials=args.learned_trials, only=args.only, force=args.force)
     if cmd == "refine":
         from osdbench.jobs import refine
 
@@ -209,7 +244,7 @@ def _dispatch(args) -> int | None:
         if not args.target or not args.train_command:
             raise ValueError("model export: expected RUN_DIR and --command 'the osdbench run ... that trained it'")
         out = model_export.export(args.target, args.train_command, args.name, args.out, args.known_issue,
-                                  model_export.parse_rules(args.rules))
+                                  model_export.parse_rules(args.rules), force=args.force)
         print(f"wrote {out} (card.json, config.yaml, weights.pt)")
         return 0
     if cmd == "view":

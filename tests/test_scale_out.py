@@ -138,11 +138,21 @@ def test_slurm_executor_parameters_and_sqlite_warning(tmp_path, monkeypatch):
     submitit = pytest.importorskip("submitit")
     from osdbench.jobs import launch
 
-    # no SLURM here: submitit checks for `srun` before building the executor
-    monkeypatch.setattr(submitit.SlurmExecutor, "affinity", classmethod(lambda cls: 1))
+    from osdbench.plumbing.config import ConfigError
 
     cfg = compose(["ablation=ckf_ratios", "launcher=slurm", "launcher.partition=gpu", "launcher.workers=8",
                    "launcher.timeout_min=30", f"runs_dir={tmp_path}"])
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    with pytest.raises(ConfigError, match="launcher=slurm needs SLURM's srun and sbatch on PATH"):
+        launch.make_executor(cfg)
+    # no SLURM here: stand-in srun and sbatch on PATH (never run), and submitit's own check of `srun` skipped
+    tools = tmp_path / "bin"
+    tools.mkdir()
+    for tool in ("srun", "sbatch"):
+        (tools / tool).write_text("#!/bin/sh\nexit 1\n")
+        (tools / tool).chmod(0o755)
+    monkeypatch.setenv("PATH", str(tools))
+    monkeypatch.setattr(submitit.SlurmExecutor, "affinity", classmethod(lambda cls: 1))
     ex = launch.make_executor(cfg)
     params = ex._executor.parameters
     assert params["partition"] == "gpu" and params["time"] == 30 and params["array_parallelism"] == 8

@@ -76,6 +76,10 @@ def load_dataset(cfg, rebuild: bool = False) -> list[Sequence]:
             return load_sequences(path)
         except DataError as e:
             raise DataError(f"{e} [a damaged cache: rebuild it with +rebuild=true, or delete {path}]") from None
+    if cacheable:  # before the build: a cache that cannot be written is one line now, not after minutes
+        from osdbench.plumbing.outputs import require_writable
+
+        require_writable(path.parent)
     t0 = time.perf_counter()
     seqs = builder(cfg)
     if cacheable:

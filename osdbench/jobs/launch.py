@@ -48,6 +48,15 @@ def make_executor(cfg):
         from osdbench.plumbing.config import ConfigError
 
         raise ConfigError(f"launcher.name must be one of {', '.join(LAUNCHERS)}, got {name!r}")
+    if name == "slurm":
+        import shutil
+
+        missing = [tool for tool in ("srun", "sbatch") if shutil.which(tool) is None]
+        if missing:
+            from osdbench.plumbing.config import ConfigError
+
+            raise ConfigError(f"launcher=slurm needs SLURM's {' and '.join(missing)} on PATH: run the sweep on a "
+                              "SLURM login node, or use launcher=local")
     folder = Path(str(lc.folder)) / "%j"
     ex = submitit.AutoExecutor(folder=str(folder), cluster=name)
     params = {"timeout_min": int(lc.timeout_min), "cpus_per_task": int(lc.cpus_per_task),

@@ -317,7 +317,7 @@ def die_with_parent() -> None:
         os._exit(1)
 
 
-def _worker_entry(overrides):
+def _worker_entry(overrides, failures=None):
     die_with_parent()
     single_thread()
     # Ctrl-C reaches the whole process group: the parent says how to resume and exits, and the workers die
@@ -327,6 +327,13 @@ def _worker_entry(overrides):
         worker(overrides)
     except KeyboardInterrupt:
         sys.exit(130)
+    except Exception as e:  # noqa: BLE001 - the sweep that started this worker reports it, in one line
+        if failures is None:
+            raise
+        from osdbench.plumbing.errors import one_line
+
+        failures.put(str(e) if isinstance(e, ValueError) else one_line(e))
+        sys.exit(1)
 
 
 def worker_job(overrides: list[str]) -> int:
@@ -468,7 +475,9 @@ def main(overrides: list[str], progress: bool = True, show_status: bool = False)
         bar.close()
         return _finish(cfg, study)
     ctx = mp.get_context("spawn")
-    procs = [ctx.Process(target=_worker_entry, args=(list(overrides),), daemon=False) for _ in range(n_workers)]
+    failures = ctx.SimpleQueue()  # each failed worker's one line
+    procs = [ctx.Process(target=_worker_entry, args=(list(overrides), failures), daemon=False)
+             for _ in range(n_workers)]
     for p in procs:
         p.start()
     try:
@@ -479,7 +488,10 @@ def main(overrides: list[str], progress: bool = True, show_status: bool = False)
         for p in procs:
             p.join(timeout=0.1)
     bar.close()
-    return _finish(cfg, study)
+    failed = []
+    while not failures.empty():
+        failed.append(failures.get())
+    return _finish(cfg, study, failed[0] if failed else None)
 
 
 def _launch(cfg, overrides, study, progress: bool) -> int:
@@ -514,10 +526,16 @@ def _launch(cfg, overrides, study, progress: bool) -> int:
     return _finish(cfg, study)
 
 
-def _finish(cfg, study) -> int:
+class SweepIncomplete(RuntimeError):
+    """A worker failed and the grid is not complete; the message is the worker's line and the count."""
+
+
+def _finish(cfg, study, failure: str | None = None) -> int:
     from osdbench.jobs.report import write_ablation_csv
 
     d, r, left = progress_counts(study, cfg)
+    if d < len(grid(cfg)) and failure:
+        raise SweepIncomplete(f"{failure} [sweep incomplete: {d}/{len(grid(cfg))} trials done]")
     if d < len(grid(cfg)):
         print(f"sweep incomplete: {d}/{len(grid(cfg))} trials done; run the same command again to resume",
               flush=True)
