@@ -193,17 +193,33 @@ def _manifest_rows(path: Path) -> list[dict]:
     return rows
 
 
+def read_sources_manifest(mocap_root: Path) -> list[dict]:
+    """The clips of ``mocap_root/manifest.json`` (``tools/gather_cmu.py`` writes it), checked: a non-empty list
+    of objects with the fields retargeting reads; one :class:`DataError` line naming the file and field."""
+    where = mocap_root / "manifest.json"
+    try:
+        manifest = json.loads(where.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DataError(f"{where}: not valid JSON ({e}); gather the sources again with `python "
+                        "tools/gather_cmu.py`") from None
+    if not isinstance(manifest, list) or not manifest or not all(isinstance(e, dict) for e in manifest):
+        raise DataError(f"{where}: expected a non-empty list of clips (objects with file, path, rig, fps, subject, "
+                        "kind, license); gather the sources with `python tools/gather_cmu.py`")
+    for i, entry in enumerate(manifest):
+        missing = [k for k in ("file", "rig", "fps", "subject", "kind", "license") if k not in entry]
+        if missing:
+            raise DataError(f"{where}: clip {i}: field '{missing[0]}': missing; gather the sources with `python "
+                            "tools/gather_cmu.py` (it writes the manifest retarget-cmu reads)")
+    return manifest
+
+
 def retarget(mocap_root: Path, out_path: Path, d, only: list[str] | None = None) -> list[dict]:
     """Retarget every clip of ``mocap_root/manifest.json`` (``tools/gather_cmu.py``) and write the asset
     and its manifest; returns one report row per clip (kept or excluded with its reason). ``only``: refit
     just these files (manifest ``file`` names) and keep every other clip of the existing asset as it is."""
     from tqdm import tqdm
 
-    manifest = json.loads((mocap_root / "manifest.json").read_text())
-    missing = [k for k in ("rig", "fps", "subject", "kind", "license") if k not in manifest[0]]
-    if missing:
-        raise DataError(f"{mocap_root / 'manifest.json'}: field '{missing[0]}': missing; gather the sources "
-                        "with `python tools/gather_cmu.py` (it writes the manifest retarget-cmu reads)")
+    manifest = read_sources_manifest(mocap_root)
     old_rows, old_seqs = {}, {}
     if only:
         unknown = sorted(set(only) - {e["file"] for e in manifest})

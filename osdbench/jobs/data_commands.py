@@ -169,17 +169,33 @@ def show(cfg) -> int:
     return 0
 
 
-def retarget_cmu(cfg, mocap_root: str, only: list[str] | None = None) -> int:
+def retarget_cmu(cfg, mocap_root: str, only: list[str] | None = None, force: bool = False) -> int:
+    """Refit the shipped CMU asset from ``mocap_root``; a full refit replaces the existing asset only with
+    ``force``, and keeps a copy of it (and of its manifest) under ``assets/.backups/<UTC time>/`` first."""
     import shutil
 
-    from osdbench.data.cmu import asset_path, retarget, retargeting_report
+    from osdbench.data.cmu import asset_path, read_sources_manifest, retarget, retargeting_report
 
     root = Path(mocap_root)
     if not (root / "manifest.json").exists():
         raise FileNotFoundError(f"{root}/manifest.json not found: gather the CMU clips with `python "
                                 "tools/gather_cmu.py --out data/cmu_sources ...` (docs/data.md) and pass "
                                 "--mocap-root data/cmu_sources")
+    read_sources_manifest(root)  # a damaged or empty manifest is refused before anything is replaced
     out = asset_path()
+    if out.exists() and not only:
+        if not force:
+            raise ValueError(f"{out}: the shipped asset would be replaced by the clips of {root} alone; pass --force "
+                             "to replace it (a copy is kept in assets/.backups/), or --only FILE ... to refit some "
+                             "clips and keep the others")
+        from osdbench.data.cmu import MANIFEST
+
+        backup = out.parent / ".backups" / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        backup.mkdir(parents=True, exist_ok=True)
+        for kept in (out, out.parent / MANIFEST):
+            if kept.exists():
+                shutil.copy2(kept, backup / kept.name)
+        print(f"kept the asset it replaces at {backup}", flush=True)
     t0 = time.perf_counter()
     report = retarget(root, out, cfg.dataset, only)
     for lic in sorted((root / "licenses").glob("*.txt")):
@@ -193,9 +209,9 @@ def retarget_cmu(cfg, mocap_root: str, only: list[str] | None = None) -> int:
 
 
 def main(action: str, overrides: list[str], trials: int = 300, mocap_root: str = "data/cmu_sources",
-         learned_trials: int = 0, only: list[str] | None = None) -> int:
+         learned_trials: int = 0, only: list[str] | None = None, force: bool = False) -> int:
     if action == "retarget-cmu":  # the retargeting settings are the cmu dataset's
-        return retarget_cmu(compose(["dataset=cmu", *overrides]), mocap_root, only)
+        return retarget_cmu(compose(["dataset=cmu", *overrides]), mocap_root, only, force=force)
     cfg = compose(overrides)
     with torch.no_grad():  # a context, not a global switch: the caller's autograd state is left as it was
         if action == "build":

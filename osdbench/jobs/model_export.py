@@ -12,6 +12,7 @@ replaces the package's model ``--name`` (``osdbench/models/<name>/``), which ``o
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from omegaconf import OmegaConf
@@ -39,15 +40,17 @@ def parse_rules(pairs: list[str] | None) -> dict[str, str]:
 
 
 def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, out: str | Path | None = None,
-           known_issue: str | None = None, rules: dict[str, str] | None = None) -> Path:
+           known_issue: str | None = None, rules: dict[str, str] | None = None, force: bool = False) -> Path:
     """Write the run as a model folder (module docstring); ``known_issue``: one line the card keeps and refine
     prints whenever the model is used (what a user must know, e.g. where it is measured to fail); ``rules``:
     weightless loop rules the model refines by instead of the run's (:func:`parse_rules`; the card's
-    ``loop_rules``), checked by the config schema and built with the run's weights."""
+    ``loop_rules``), checked by the config schema and built with the run's weights. An existing model folder is
+    replaced only with ``force``, and then copied first to ``.backups/<name>-<time>/`` beside it."""
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config_schema import validate
     from osdbench.training.runner import load_system, run_config
 
+    target = export_target(name, out, force)
     run_dir = Path(run_dir)
     system = load_system(run_dir)
     cfg = run_config(run_dir)
@@ -82,8 +85,46 @@ def export(run_dir: str | Path, command: str, name: str = pretrained.DEFAULT, ou
         card["loop_rules"] = dict(rules)
     if known_issue:
         card["known_issue"] = str(known_issue)
-    target = Path(out) if out is not None else pretrained.MODELS_DIR / name
+    backup_model(target)
     return pretrained.write_model(target, system, OmegaConf.create(OmegaConf.to_container(cfg, resolve=True)), card)
+
+
+#: a model's name: one folder name
+MODEL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+def export_target(name: str, out: str | Path | None, force: bool) -> Path:
+    """The folder ``export`` writes, checked before anything is loaded: ``--name`` one plain folder name (the
+    model stays inside ``osdbench/models/``), ``--out`` not a file, an existing model replaced only with
+    ``--force``."""
+    if not MODEL_NAME.match(str(name)) or str(name) in (".", ".."):
+        raise ValueError(f"--name {name!r}: a model's name is one folder name (letters, digits, _ . -), e.g. "
+                         "--name walk_v2; use --out PATH to write elsewhere")
+    target = Path(out) if out is not None else pretrained.MODELS_DIR / str(name)
+    if target.exists() and not target.is_dir():
+        raise ValueError(f"--out {target}: a file stands there; give a folder path (it is created)")
+    if (target / pretrained.CARD).exists() and not force:
+        which = "the shipped model" if target.resolve().parent == pretrained.MODELS_DIR.resolve() else "a model"
+        raise ValueError(f"{target}: {which} {target.name!r} is there; pass --force to replace it (it is copied to "
+                         f"{target.parent / BACKUPS}/ first), or --name / --out for a new one")
+    return target
+
+
+#: the folder beside a replaced model that keeps its earlier copies
+BACKUPS = ".backups"
+
+
+def backup_model(target: Path) -> Path | None:
+    """Copy the model folder at ``target`` (if any) to ``<parent>/.backups/<name>-<UTC time>/``; returns it."""
+    import shutil
+    import time
+
+    if not (target / pretrained.CARD).exists():
+        return None
+    dest = target.parent / BACKUPS / f"{target.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
+    shutil.copytree(target, dest, dirs_exist_ok=True)
+    print(f"kept the model it replaces at {dest}", flush=True)
+    return dest
 
 
 def show(model: str = pretrained.DEFAULT) -> str:

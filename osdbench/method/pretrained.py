@@ -31,6 +31,8 @@ MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 FORMAT = 1
 CARD, CONFIG, WEIGHTS = "card.json", "config.yaml", "weights.pt"
 DEFAULT = "default"
+#: the fields every card holds (``write_model`` writes them)
+CARD_FIELDS = ("format", "osdbench", "name", "filter", "dynamics")
 
 
 class PretrainedError(ValueError):
@@ -88,6 +90,14 @@ def read_card(path: Path) -> dict:
                               "model again with `osdbench model export RUN_DIR`") from None
     if not isinstance(card, dict):
         raise PretrainedError(f"{path / CARD}: not a model card (a JSON object); export the model again")
+    missing = [k for k in CARD_FIELDS if k not in card]
+    if missing:
+        raise PretrainedError(f"{path / CARD}: field(s) {', '.join(missing)} missing; not a card `osdbench model "
+                              "export` wrote: export the model again")
+    fmt = card["format"]
+    if not isinstance(fmt, int) or isinstance(fmt, bool) or fmt < 1:
+        raise PretrainedError(f"{path / CARD}: field 'format' is {fmt!r}; expected a whole number >= 1 (this code "
+                              f"writes {FORMAT}): export the model again")
     return card
 
 
@@ -97,7 +107,7 @@ def load_pretrained(model: str | Path = DEFAULT) -> Pretrained:
 
     path = locate(model)
     card = read_card(path)
-    if int(card.get("format", 0)) > FORMAT:
+    if card["format"] > FORMAT:
         raise _mismatch(path, card, f"model format {card.get('format')}, this code reads {FORMAT}")
     try:
         cfg = OmegaConf.load(path / CONFIG)
@@ -119,7 +129,8 @@ def load_pretrained(model: str | Path = DEFAULT) -> Pretrained:
 
 
 def write_model(out: Path, system: torch.nn.Module, cfg, card: dict) -> Path:
-    """Write a model folder: ``card`` (with ``format``, this code's version and commit added), the resolved
+    """Write a model folder: ``card`` (with ``format``, this code's version and commit, and the config's filter
+    and dynamics added where the card does not give them), the resolved
     ``cfg`` and the system's float32 weights."""
     from osdbench.plumbing import outputs
 
@@ -130,6 +141,7 @@ def write_model(out: Path, system: torch.nn.Module, cfg, card: dict) -> Path:
     torch.save(weights, tmp)
     tmp.replace(out / WEIGHTS)
     outputs.write_text(out / CONFIG, OmegaConf.to_yaml(cfg, resolve=True))
-    full = {"format": FORMAT, "osdbench": __version__, "git_commit": git_commit(), **card}
+    full = {"format": FORMAT, "osdbench": __version__, "git_commit": git_commit(), "filter": str(cfg.filter.name),
+            "dynamics": str(cfg.dynamics.name), **card}
     outputs.write_text(out / CARD, json.dumps(full, indent=2) + "\n")
     return out
