@@ -8,7 +8,12 @@ from dataclasses import replace
 import torch
 
 from osdbench.core import state
+from osdbench.core.skeleton import N_KEYPOINTS
 from osdbench.method.system import ConfigurationError, OSDSystem
+
+
+#: bone log scales per skeleton: one per keypoint (its bone from the parent)
+N_BONES = N_KEYPOINTS
 
 
 class OnlineTracker:
@@ -59,13 +64,26 @@ class OnlineTracker:
     def reset(self, subject=None):
         """Forget the sequence: the next frame starts new sequences (any batch size), of the person whose bone
         log scales are ``subject`` (26,) or (B, 26) (None = the average proxy)."""
-        self.subject = None if subject is None else torch.as_tensor(subject, dtype=self._dtype).reshape(-1, 26)
+        self.subject = None if subject is None else self._bones(subject)
         self.ls = None
         self._y0: torch.Tensor | None = None  # the first (filtered) observation: a starting velocity may read it
         self._obs_state = None
         self._t = -1
         self._held: torch.Tensor | None = None
         self.valid: torch.Tensor | None = None
+
+    def _bones(self, subject) -> torch.Tensor:
+        """``subject`` as (B, 26) bone log scales; one line naming the shape expected otherwise."""
+        try:
+            bones = torch.as_tensor(subject, dtype=self._dtype)
+        except (TypeError, ValueError, RuntimeError) as e:
+            raise ValueError(f"subject: expected bone log scales (26,) or (B, 26) of numbers ({e})") from None
+        if bones.dim() not in (1, 2) or bones.shape[-1] != N_BONES:
+            raise ValueError(f"subject: expected bone log scales of shape ({N_BONES},) or (B, {N_BONES}) (an IK fit's "
+                             f"bone_log_scale), got {tuple(bones.shape)}")
+        if not torch.isfinite(bones).all():
+            raise ValueError("subject: bone log scales hold NaN or inf")
+        return bones.reshape(-1, N_BONES)
 
     def _checked(self, observation) -> tuple[torch.Tensor, torch.Tensor, bool]:
         """(B, 67) observation with bad rows replaced by the held one, (B,) validity, single-frame input."""
@@ -83,6 +101,9 @@ class OnlineTracker:
         if self._held is not None and obs.shape[0] != self._held.shape[0]:
             raise ValueError(f"observation: batch size changed from {self._held.shape[0]} to {obs.shape[0]} "
                              "mid-sequence; call tracker.reset() to start new sequences")
+        if self.subject is not None and self.subject.shape[0] not in (1, obs.shape[0]):
+            raise ValueError(f"observation: batch size {obs.shape[0]}, but subject gives {self.subject.shape[0]} "
+                             "skeletons; give one skeleton (26,) or one per sequence (B, 26)")
         ok = self.plausibility(obs)
         held = self._held if self._held is not None else state.identity_q(obs.shape[0], dtype=obs.dtype)
         # valid rows (all finite) pass unchanged (online results must equal the offline rollout's); bad rows
@@ -95,9 +116,13 @@ class OnlineTracker:
         # inference mode skips autograd's view and version bookkeeping (~0.25 ms a frame at batch 1); a
         # compiled step runs under no_grad instead (dynamo's guards reject inference tensors' key set)
         with torch.no_grad() if self.system.compiled else torch.inference_mode():
-            return self._step(observation, return_valid)
+            pose, ok = self._step(observation)
+        # the caller's copy, made outside inference mode: a normal tensor it may edit in place (or through
+        # .numpy()) without that ever reaching the loop state
+        pose = pose.clone()
+        return (pose, ok.clone()) if return_valid else pose
 
-    def _step(self, observation, return_valid: bool):
+    def _step(self, observation) -> tuple[torch.Tensor, torch.Tensor]:
         obs, ok, single = self._checked(observation)
         self.valid = ok
         sysm, filt = self.system, self.system.filter
@@ -116,11 +141,9 @@ class OnlineTracker:
             self._y0 = y
             pose = self.ls.q
         else:
-            if self._t == 1 and sysm.start.needs_second_frame:  # the starting velocity reads frame 1 (as rollout)
+            # the starting velocity reads frame 1 (as rollout); a controller that owns its loop starts its own
+            if self._t == 1 and not sysm.dynamics.drives_loop and sysm.start.needs_second_frame:
                 self.ls = replace(self.ls, qd=sysm.start.velocity(self.ls.q, self._y0, y))
             self.ls, out = sysm.step(self.ls, y, ok.to(y))
             pose = out["q"]
-        pose = pose[0] if single else pose
-        if return_valid:
-            return pose, (ok[0] if single else ok)
-        return pose
+        return (pose[0], ok[0]) if single else (pose, ok)
