@@ -290,11 +290,11 @@ def test_report_checks_its_csv(tmp_path, capsys):
     assert main(args) == 1 and f"{rep / 'ckf_ratios.csv'}: empty file" in capsys.readouterr().err
     (rep / "ckf_ratios.csv").write_text("row,mpjpe_mean\nTRACE,1.0\n")
     assert main(args) == 1 and "column 'seeds' missing" in capsys.readouterr().err
-    pd.DataFrame({"row": ["a", "b"], "seeds": ["0", "0"], "n_params": [0, 0], "dataset": "synthetic",
+    pd.DataFrame({"row": ["TRACE", "cKF_kin_only"], "seeds": ["0", "0"], "n_params": [0, 0], "dataset": "synthetic",
                   "profile": "default", "git_commit": "x", "mpjpe_mean": [1.0, np.nan],
                   "mpjpe_std": [0.0, np.nan]}).to_csv(rep / "ckf_ratios.csv", index=False)
     assert main(args) == 0
-    assert "| b | - | n/a (" in (rep / "ckf_ratios.md").read_text()
+    assert "| cKF_kin_only | - | n/a (" in (rep / "ckf_ratios.md").read_text()
 
 
 def test_damaged_cache_and_meta_say_how_to_fix(tmp_path):

@@ -251,7 +251,7 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
     from osdbench.data.datamodule import MotionDataModule
     from osdbench.training.evaluate import evaluate
     from osdbench.training.lightning_module import OSDModule
-    from osdbench.training.runner import run_dir
+    from osdbench.training.runner import read_checkpoint, run_dir
 
     rcfg = compose([f"profile={cfg.get('profile_name', 'default')}", "filter=kalmannet",
                     "dynamics=pd_inertia_bias", f"dataset={cfg.dataset.name}", f"runs_dir={cfg.runs_dir}",
@@ -262,7 +262,7 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
         log.info("no trained OSDCap run at %s: skipping trajectory plots", ckpt)
         return []
     module = OSDModule(rcfg)
-    module.load_state_dict(torch.load(ckpt, map_location="cpu", weights_only=False)["state_dict"])
+    module.load_state_dict(read_checkpoint(ckpt))  # weights_only: a checkpoint runs no code
     dm = MotionDataModule(rcfg)
     dm.setup()
     _, kept = evaluate(module.system, dm.test_set, batch_size=8, keep_outputs=1)
@@ -323,8 +323,9 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
 REQUIRED_COLUMNS = ("row", "seeds", "n_params", "dataset", "profile", "git_commit")
 
 
-def read_table(csv_path: Path) -> pd.DataFrame:
-    """An ablation CSV, checked: readable, not empty, the columns the renderers use, NaN cells reported."""
+def read_table(csv_path: Path, rows: list[str] | None = None) -> pd.DataFrame:
+    """An ablation CSV, checked: readable, not empty, the columns the renderers use (every ``_mean`` with its
+    ``_std``), each row once and, given the table's ``rows``, only those; NaN cells reported."""
     try:
         df = pd.read_csv(csv_path, dtype={"git_commit": str})  # an all-digit hash keeps its leading zeros
     except pd.errors.EmptyDataError:
@@ -339,6 +340,17 @@ def read_table(csv_path: Path) -> pd.DataFrame:
                          "<metric>_mean/_std columns, as `osdbench sweep` writes)")
     if len(df) == 0:
         raise ValueError(f"{csv_path}: no rows; rerun `osdbench sweep` for this ablation")
+    rerun = "rerun `osdbench sweep` for this ablation (it rewrites the file)"
+    no_std = [m for m in _metrics_of(df) if f"{m}_std" not in df.columns]
+    if no_std:
+        raise ValueError(f"{csv_path}: column '{no_std[0]}_std' missing beside '{no_std[0]}_mean'; {rerun}")
+    names = df["row"].astype(str)
+    twice = names[names.duplicated()].tolist()
+    if twice:
+        raise ValueError(f"{csv_path}: row {twice[0]!r} appears more than once; {rerun}")
+    stray = [r for r in names if rows is not None and r not in rows]
+    if stray:
+        raise ValueError(f"{csv_path}: row {stray[0]!r} is not a row of this table ({', '.join(rows)}); {rerun}")
     numeric = [c for c in df.columns if c.endswith(("_mean", "_std")) or c == "n_params"]
     for c in numeric:
         values = pd.to_numeric(df[c], errors="coerce")
@@ -354,7 +366,7 @@ def read_table(csv_path: Path) -> pd.DataFrame:
 
 
 def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
-    df = read_table(csv_path)
+    df = read_table(csv_path, [str(r.name) for r in cfg.ablation.rows])
     title = str(cfg.ablation.title)
     stem = csv_path.with_suffix("")
     md = stem.with_suffix(".md")
