@@ -43,8 +43,16 @@ def _count(lowest: int):
 EPILOG = "Overrides use Hydra's grammar, e.g. filter=classical_kf filter.ratio=10 profile=smoke seeds=[0,1]."
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse with its usage errors as the one line every other error is (``osdbench: error: ...``), the
+    command's ``--help`` named for the rest."""
+
+    def error(self, message: str):
+        self.exit(2, f"osdbench: error: {message}; see `{self.prog} --help`\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="osdbench", description="Physics-based human motion capture benchmarks "
+    p = _OneLineParser(prog="osdbench", description="Physics-based human motion capture benchmarks "
                                 "(OSDCap ablations): pluggable filters, dynamics and datasets.", epilog=EPILOG)
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)

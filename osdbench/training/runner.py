@@ -13,6 +13,8 @@ import functools
 import hashlib
 import json
 import os
+import pickle
+import re
 import shutil
 import logging
 import subprocess
@@ -120,6 +122,12 @@ def read_checkpoint(path: Path, sha256: str | None = None) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)  # tensors and plain values only: no code
         return ckpt["state_dict"]
+    except pickle.UnpicklingError as e:
+        refused = re.search(r"Unsupported global: GLOBAL (\S+)", str(e))
+        if refused is None:
+            raise CheckpointError(f"{path}: damaged checkpoint ({_reason(e, 120)}); {fix}") from None
+        raise CheckpointError(f"{path}: holds a pickled {refused.group(1)}, which osdbench does not load (a checkpoint "
+                              f"is read as tensors and plain values only: a pickle can run code); {fix}") from None
     except Exception as e:  # noqa: BLE001 - any failure to read it means the file is not a usable checkpoint
         raise CheckpointError(f"{path}: damaged checkpoint ({_reason(e, 120)}); {fix}") from None
 
