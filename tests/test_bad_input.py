@@ -81,6 +81,18 @@ def test_plain_object_arrays_still_read(tmp_path):
     assert np.array_equal(got["plain"], np.ones(3))
 
 
+def test_trace_frame_index_bounded_before_allocation(tmp_path):
+    from osdbench.data.trace import MAX_VIDEO_FRAMES, video_frames
+
+    path = tmp_path / "v.mp4.npz"
+    outputs_ = {"cam_trans": np.zeros((2, 3)), "smpl_thetas": np.zeros((2, 72)),
+                "reorganize_idx": np.array([0, 10 ** 9]), "track_ids": np.zeros(2, int)}
+    np.savez(path, outputs=np.array(outputs_, dtype=object))
+    with pytest.raises(DataError, match=rf"field 'outputs.reorganize_idx': a frame index of {10 ** 9}; .*"
+                                        rf"{MAX_VIDEO_FRAMES}"):
+        video_frames(path)
+
+
 def test_sportspose_calibration_pickle_payload_refused(tmp_path):
     from osdbench.plumbing.safe_files import UnsafeFileError, load_pickle
 
@@ -100,7 +112,7 @@ def test_checkpoint_payload_refused_without_running(tmp_path):
     marker = tmp_path / "ran"
     path = tmp_path / "last.ckpt"
     torch.save({"state_dict": {"w": torch.ones(2)}, "hook": Payload(marker)}, path)
-    with pytest.raises(CheckpointError, match="last.ckpt: damaged checkpoint"):
+    with pytest.raises(CheckpointError, match="last.ckpt: holds a pickled io.open, which osdbench does not load"):
         read_checkpoint(path)
     assert not marker.exists()
     torch.save({"state_dict": {"w": torch.ones(2)}, "epoch": 3}, path)
@@ -288,6 +300,7 @@ def test_view_refuses_one_frame(tmp_path):
     ("storage=sqlite:///:memory:", "storage"),
     ("dataset.fps=1e9", "dataset.fps"),
     ("eval_dataset=nope", "eval_dataset"),
+    ("dataset.seed=-1", "dataset.seed"),  # once numpy's "expected non-negative integer", naming no key
 ])
 def test_config_refusals(override, match):
     with pytest.raises(ConfigError, match=match):

@@ -101,7 +101,8 @@ def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(
     assert not system.compiled
     tracker = OnlineTracker(system)
     poses = [tracker.step(smoke_windows[0, t]) for t in range(4)]
-    assert torch.is_inference(poses[-1])
+    assert torch.is_inference(tracker.ls.q)  # the loop ran in inference mode ...
+    assert not torch.is_inference(poses[-1])  # ... and the caller got a normal tensor it may edit
     system.train()
     out = system.rollout(smoke_windows[:2, :6])
     (out["q"].square().sum() + out["qdd"].square().sum()).backward()

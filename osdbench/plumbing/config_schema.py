@@ -76,7 +76,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.fps", "number", f"a number in (0, {MAX_FPS:g}] (Hz)", lambda v: 0 < v <= MAX_FPS),
     Rule("dataset.window", "int", "an integer >= 2", lambda v: v >= 2),
     Rule("dataset.stride", "int", "an integer >= 1", lambda v: v >= 1),
-    Rule("dataset.seed", "int", "an integer"),
+    Rule("dataset.seed", "int", "an integer in [0, 2^32) (numpy seeds its generator with it)", lambda v: 0 <= v < 2 ** 32),
     Rule("dataset.n_subjects", "int", "an integer >= 2", lambda v: v >= 2),
     Rule("dataset.clips_per_family", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dataset.clip_seconds", "number", "a number > 0", positive),
