@@ -41,6 +41,12 @@ def test_sweep_writes_table_4(uninterrupted):
     assert np.isclose(trace["mpjpe_mean"], _observation_mpjpe(uninterrupted), rtol=1e-4)
     # ... and a kinematic Kalman filter smooths: lower acceleration error than the raw observation
     assert df.set_index("row").loc["cKF_kin_only", "accel_mean"] < trace["accel_mean"]
+    # per kind of motion: every row on every kind of the test split, the kinds' windows adding up to the table's
+    by = pd.read_csv(uninterrupted / "reports" / "ckf_ratios_smoke_by_kind.csv")
+    assert set(by["row"]) == set(df["row"]) and by.groupby("row")["kind"].nunique().min() > 1
+    trace_kinds = by[by.row == "TRACE"]
+    weighted = (trace_kinds["mpjpe_mean"] * trace_kinds["windows"]).sum() / trace_kinds["windows"].sum()
+    assert np.isclose(weighted, trace["mpjpe_mean"], rtol=1e-3)
 
 
 def _observation_mpjpe(tmp) -> float:

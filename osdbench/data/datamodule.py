@@ -19,14 +19,17 @@ class WindowDataset(Dataset):
     """Windows as float32 tensors; items are dicts with q (W, 67), keypoints (W, 26, 3),
     observation (W, 67), contacts (W, 2), valid (W,) (1 = observed frame), bone_log_scale (26,) (the
     sequence's own skeleton; zeros = the average proxy where ``arrays`` has none) and ``index``. ``draws``
-    (N,): which observation draw of its clip each window comes from (0 where the data has one)."""
+    (N,): which observation draw of its clip each window comes from (0 where the data has one); ``kinds``
+    (N,): the kind of motion of its clip (the sequence's ``action``: walk, dance, ...; "?" where none is given)."""
 
-    def __init__(self, arrays: dict[str, np.ndarray], names: list[str], draws: np.ndarray | None = None):
+    def __init__(self, arrays: dict[str, np.ndarray], names: list[str], draws: np.ndarray | None = None,
+                 kinds: list[str] | None = None):
         arrays = dict(arrays)
         arrays.setdefault("bone_log_scale", np.zeros((len(arrays["q"]), N_KEYPOINTS)))
         self.tensors = {k: torch.as_tensor(arrays[k], dtype=torch.float32) for k in FIELDS}
         self.names = names
         self.draws = np.zeros(len(names), dtype=int) if draws is None else np.asarray(draws, dtype=int)
+        self.kinds = ["?"] * len(names) if kinds is None else [str(k) for k in kinds]
 
     def __len__(self):
         return self.tensors["q"].shape[0]
@@ -41,7 +44,8 @@ def windows_for(seqs, cfg) -> WindowDataset:
     seqs = [resample(s, float(cfg.dataset.fps)) for s in seqs]
     arr = make_windows(seqs, int(cfg.dataset.window), int(cfg.dataset.stride), str(cfg.dataset.align))
     names = [f"{seqs[i].meta.get('name', i)}@{st}" for i, st in zip(arr["seq_index"], arr["start"])]
-    return WindowDataset(arr, names, [int(seqs[i].meta.get("draw", 0)) for i in arr["seq_index"]])
+    return WindowDataset(arr, names, [int(seqs[i].meta.get("draw", 0)) for i in arr["seq_index"]],
+                         [str(seqs[i].meta.get("action", "?")) for i in arr["seq_index"]])
 
 
 def draw_of_epoch(draws: np.ndarray, epoch: int) -> np.ndarray:

@@ -19,6 +19,7 @@ from osdbench.plumbing.config import compose, group_options
 from osdbench.plumbing import outputs
 from osdbench.plumbing.outputs import csv_suffix, run_group
 from osdbench.core.metrics import HIGHER_IS_BETTER
+from osdbench.jobs import by_kind
 
 SIGNED = {"foot_float"}  # metrics whose best value is the one nearest 0
 
@@ -83,6 +84,9 @@ def write_ablation_csv(cfg, study) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{cfg.ablation.name}{csv_suffix(cfg)}.csv"
     outputs.write_table(df, path, index=False, float_format="%.4f")
+    per_kind = by_kind.by_kind_frame(cfg, results)
+    if len(per_kind):
+        outputs.write_table(per_kind, by_kind.by_kind_path(path), index=False, float_format="%.4f")
     return path
 
 
@@ -374,6 +378,10 @@ def render(cfg, csv_path: Path, plots: bool = True) -> list[Path]:
     tex = stem.with_suffix(".tex")
     outputs.write_text(tex, to_latex(df, title))
     written = [md, tex]
+    commit = str(df["git_commit"].iloc[0]) if len(df) else None
+    per_kind = by_kind.render(csv_path, title, [str(r.name) for r in cfg.ablation.rows], commit)
+    if per_kind is not None:
+        written.append(per_kind)
     if plots:
         written.append(bar_plot(df, title, stem.parent / f"{stem.name}_bars.png"))
         if cfg.ablation.get("curve"):

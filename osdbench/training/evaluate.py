@@ -44,10 +44,25 @@ def evaluate(system, dataset, batch_size: int = 64, metrics=ALL_METRICS, keep_ou
                     kept.setdefault(key, []).append(val[take].cpu().numpy())
     df = pd.concat(rows, ignore_index=True)
     df.insert(0, "window", dataset.names[: len(df)])
+    df.insert(1, "kind", list(getattr(dataset, "kinds", ["?"] * len(df)))[: len(df)])
     return df, {k: np.concatenate(v) for k, v in kept.items()}
+
+
+#: the columns of an evaluation frame that name a window rather than measure it
+LABEL_COLUMNS = ("window", "kind")
 
 
 def summarize(df: pd.DataFrame) -> dict[str, dict[str, float]]:
     """Mean and std over windows for each metric column."""
     return {c: {"mean": float(df[c].mean()), "std": float(df[c].std(ddof=0))}
-            for c in df.columns if c != "window"}
+            for c in df.columns if c not in LABEL_COLUMNS}
+
+
+def summarize_by_kind(df: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Per kind of motion (the ``kind`` column of :func:`evaluate`'s frame): its number of windows and the mean
+    over them of each metric, ``{kind: {"windows": n, metric: mean, ...}}``."""
+    if "kind" not in df.columns:
+        return {}
+    metrics = [c for c in df.columns if c not in LABEL_COLUMNS]
+    return {str(kind): {"windows": int(len(part)), **{m: float(part[m].mean()) for m in metrics}}
+            for kind, part in df.groupby("kind", sort=True)}

@@ -28,7 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from osdbench.plumbing.config import compose
 from osdbench.data.datamodule import MotionDataModule
 from osdbench.data.datasets import config_hash
-from osdbench.training.evaluate import evaluate, summarize
+from osdbench.training.evaluate import evaluate, summarize, summarize_by_kind
 from osdbench.training.lightning_module import NonFiniteLossError, OSDModule
 from osdbench.method.model import count_parameters
 from osdbench.plumbing import outputs
@@ -344,7 +344,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         "profile": str(cfg.get("profile_name", "?")), "filter": str(cfg.filter.name),
         "dynamics": str(cfg.dynamics.name), "online": bool(module.system.online), "n_params": n_params,
         "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),
-        "metrics": summary, "config_hash": thash, "git_commit": git_commit(),
+        "metrics": summary, "metrics_by_kind": summarize_by_kind(df), "config_hash": thash, "git_commit": git_commit(),
         "code_version": version, "weights_from": reused_from,
     }
     outputs.write_table(df, out / "per_sequence.csv", index=False)
