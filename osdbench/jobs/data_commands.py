@@ -102,6 +102,15 @@ def _trace_folder(path: Path) -> Path:
     return next((p for p in path.parents if p.name == "TRACE_results"), path.parent)
 
 
+def minutes_by_kind(seqs) -> dict[str, float]:
+    """Minutes of motion per kind (each sequence's ``action``), kinds in name order, to 0.1 min."""
+    minutes: dict[str, float] = {}
+    for s in seqs:
+        kind = str(s.meta.get("action", "?"))
+        minutes[kind] = minutes.get(kind, 0.0) + s.n_frames / s.fps / 60
+    return {k: round(v, 1) for k, v in sorted(minutes.items())}
+
+
 def show(cfg) -> int:
     import matplotlib
 
@@ -131,9 +140,19 @@ def show(cfg) -> int:
                      "subjects": " ".join(subjects) if len(subjects) <= 12 else f"{len(subjects)} subjects",
                      "windows": len(w),
                      **{f"n_{k}": v for k, v in sorted(c["families"].items())},
+                     **{f"min_{k}": v for k, v in minutes_by_kind(ss).items()},
                      **{f"obs_{k}": round(v, 1) for k, v in m.items()},
                      "contact_rule_agreement_%": round(100 * agree, 1)})
-    df = pd.DataFrame(rows).set_index("split").T
+    df = pd.DataFrame(rows).set_index("split")
+    counts = sorted(c for c in df.columns if c.startswith(("n_", "min_")))
+    df[counts] = df[counts].fillna(0)  # a kind a split lacks: none of it there
+    for c in counts:
+        if c.startswith("n_"):
+            df[c] = df[c].astype(int)
+    counts.sort(key=lambda c: (not c.startswith("n_"), c))
+    last = ["contact_rule_agreement_%"]
+    df = df[[c for c in df.columns if not c.startswith(("n_", "min_", "obs_")) and c not in last] + counts
+            + [c for c in df.columns if c.startswith("obs_")] + last].T
     print(f"dataset {cfg.dataset.name} (observation vs ground truth; mm, %, mm/frame^2)")
     print(df.to_string())
     w = windows_for(split(seqs, "test"), cfg)
