@@ -88,6 +88,26 @@ def test_bad_inputs_get_one_line_naming_file_and_field(tmp_path, case, match):
     assert "\n" not in str(e.value)
 
 
+def test_animation_frames_move_and_leave_no_trail(tmp_path):
+    """Each GIF frame is drawn on the restored background (blitting): the refined skeleton's blue pixels
+    move with the walk and do not pile up frame after frame; the frame delay is the recording's rate."""
+    from PIL import Image
+
+    kp, _ = write_refine_output(tmp_path / "out.npz", frames=30)
+    gif = Image.open(view.view(tmp_path / "out.npz")["gif"])
+    blue = []
+    for i in (0, 15, 29):
+        gif.seek(i)
+        rgb = np.asarray(gif.convert("RGB")).astype(int)
+        rgb = rgb[: int(0.85 * len(rgb))]  # above the time bar (blue too, and growing by design)
+        blue.append((rgb[..., 2] - rgb[..., 0] > 80) & (rgb[..., 2] > 120))  # tab:blue, not the grey or white
+    counts = [int(b.sum()) for b in blue]
+    assert min(counts) > 50 and max(counts) < 2.0 * min(counts), counts  # a trail would grow the count
+    centroids = [np.argwhere(b).mean(0) for b in blue]
+    assert np.linalg.norm(centroids[2] - centroids[0]) > 3.0  # the walk moves across the picture
+    assert gif.info["duration"] == pytest.approx(1000 / 25, abs=1)
+
+
 def test_animation_and_page_are_written(tmp_path):
     from PIL import Image
 

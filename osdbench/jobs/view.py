@@ -139,6 +139,7 @@ def load_scene(output_npz: str | Path, truth: str | Path | None = None) -> Scene
 # the animation
 # ---------------------------------------------------------------------------------------------
 BONES = [(k, p) for k, p in enumerate(KEYPOINT_PARENTS) if p >= 0]
+BONE_ENDS = np.array([(p, k) for k, p in BONES])  # (25, 2): each bone's parent and child keypoint
 FEET = [list(f) for f in CONTACT_KEYPOINTS]
 
 
@@ -151,16 +152,21 @@ def _limits(scene: Scene) -> tuple[np.ndarray, float, float]:
 
 
 def write_animation(scene: Scene, path: str | Path, max_frames: int = MAX_GIF_FRAMES) -> Path:
-    """A GIF of the scene (every frame up to ``max_frames``, evenly subsampled beyond), Pillow's writer."""
-    import logging
+    """A GIF of the scene (every frame up to ``max_frames``, evenly subsampled beyond), written by Pillow.
 
+    The still parts (axes, ticks, labels, ground plane, legend) are drawn once and kept as a background; each
+    frame restores it and draws only the moving artists (the skeletons, the feet, the title, the time bar):
+    matplotlib's blitting, one draw of ~60 artists a frame instead of the whole figure (the 3D axes' ticks and
+    labels were 70 % of a frame's time)."""
     import matplotlib
 
     matplotlib.use("Agg")
-    logging.getLogger("matplotlib.animation").setLevel(logging.WARNING)  # not "Animation.save using ..."
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.colors import to_rgb
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+    from PIL import Image
 
     path = Path(path)
     step = max(1, int(np.ceil(scene.frames / max_frames)))
@@ -171,38 +177,58 @@ def write_animation(scene: Scene, path: str | Path, max_frames: int = MAX_GIF_FR
     bar = fig.add_axes([0.08, 0.04, 0.84, 0.025])
     gx, gy = np.meshgrid(np.linspace(centre[0] - half, centre[0] + half, 2),
                          np.linspace(centre[1] - half, centre[1] + half, 2))
-    lines = {w: [ax.plot([], [], [], color=c, lw=2)[0] for _ in BONES]
-             for w, c in (("input", "0.6"), ("refined", "tab:blue"))}
-    feet = {w: ax.scatter([], [], [], s=18) for w in lines}
+    colour = {"input": "0.6", "refined": "tab:blue"}
+    skeletons = {w: ax.add_collection3d(Line3DCollection(getattr(scene, w)[0][BONE_ENDS], colors=c, linewidths=2,
+                                                         animated=True), autolim=False)
+                 for w, c in colour.items()}  # one artist a skeleton: its 25 bones as segments
+    feet = {w: ax.scatter([], [], [], s=18, animated=True) for w in colour}
     ax.plot_surface(gx, gy, np.zeros_like(gx), color="0.85", alpha=0.4)
     ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
            zlim=(0, top), xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
     ax.set_box_aspect((1, 1, top / (2 * half)))  # metres the same along every axis
-    ax.legend([lines["input"][0], lines["refined"][0]], ["input", "refined"], loc="upper left")
+    ax.legend([Line2D([], [], color=c, lw=2) for c in colour.values()], list(colour), loc="upper left")
     bar.set(xlim=(0, scene.frames / scene.fps), ylim=(0, 1), yticks=[], xlabel="")
     bar.tick_params(labelsize=7)
-    progress = bar.add_patch(Rectangle((0, 0), 0, 1, color="tab:blue"))  # the time bar
-    title = ax.set_title("")
+    progress = bar.add_patch(Rectangle((0, 0), 0, 1, color="tab:blue", animated=True))  # the time bar
+    # a figure text where the axes' title sat (an animated axes title is placed as if empty: over the legend)
+    title = fig.text(0.5, 0.946, "", ha="center", va="center", fontsize="large", animated=True)
+    canvas = fig.canvas
+    canvas.draw()  # the still parts, once (and the 3D axes' projection the moving artists draw with)
+    background = canvas.copy_from_bbox(fig.bbox)
 
-    def draw(i):
+    def draw(i: int) -> Image.Image:
+        canvas.restore_region(background)
         for which, pts in (("input", scene.input[i]), ("refined", scene.refined[i])):
-            for line, (k, p) in zip(lines[which], BONES):
-                line.set_data_3d(*pts[[p, k]].T)
+            skeletons[which].set_segments(pts[BONE_ENDS])  # (25, 2, 3): parent, child
             contacts = getattr(scene, f"{which}_contacts")[i]
-            foot_pts = pts[sum(FEET, [])]
-            colours = ["tab:red" if contacts[f] else ("0.6" if which == "input" else "tab:blue")
-                       for f in range(2) for _ in FEET[f]]
-            feet[which]._offsets3d = tuple(foot_pts.T)
-            feet[which].set_color(colours)
+            feet[which]._offsets3d = tuple(pts[sum(FEET, [])].T)
+            feet[which].set_color(["tab:red" if contacts[f] else colour[which] for f in range(2) for _ in FEET[f]])
+            for artist in (skeletons[which], feet[which]):
+                artist.do_3d_projection()  # what the axes' own draw does before drawing a 3D collection
+                ax.draw_artist(artist)
         t = i / scene.fps
         progress.set_width(t)
+        bar.draw_artist(progress)
         title.set_text(f"{scene.title}  t = {t:5.2f} s  (red: foot in contact)")
-        return []
+        fig.draw_artist(title)
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    outputs.atomic_write(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=max(1.0, scene.fps / step))))
+    first = draw(frames[0])
+    # one palette for every frame: the first frame's (median cut) with the moving artists' colours added (a
+    # foot may turn red later); mapping a frame onto it is 0.4 ms, a median cut of its own 20 ms
+    swatch = np.concatenate([first, np.repeat(np.array([to_rgb(c) for c in (*colour.values(), "tab:red")])[:, None]
+                                              .repeat(first.shape[1], 1) * 255, 4, axis=0).astype(np.uint8)])
+    palette = Image.fromarray(swatch).quantize()
+    images = [Image.fromarray(first if i == frames[0] else draw(i)).quantize(palette=palette,
+                                                                             dither=Image.Dither.NONE)
+              for i in frames]
     plt.close(fig)
-    return path
+    duration_ms = 1000.0 * step / max(scene.fps, 1e-9)
+
+    def write(tmp: Path) -> None:
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=duration_ms, loop=0)
+
+    return outputs.atomic_write(path, write)
 
 
 # ---------------------------------------------------------------------------------------------
