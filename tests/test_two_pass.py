@@ -68,6 +68,28 @@ def test_two_passes_cancel_a_causal_filters_lag(tmp_path):
         two_pass.rollout(system, obs, passes=3)
 
 
+def test_two_passes_batched_equal_the_passes_run_apart(tmp_path, smoke_windows):
+    """The forward and backward passes run as one batch (speed) give what the two run one after the other
+    give: the forward rollout met with the backward one (``met_with_backward``), missing frames included."""
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    torch.manual_seed(0)
+    system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"])).eval()
+    obs = smoke_windows[:2, :30]
+    valid = torch.ones(2, 30)
+    valid[0, 10:14] = 0.0
+    valid[1, 25:] = 0.0
+    steps = []
+    with torch.no_grad():
+        batched = two_pass.rollout(system, obs, valid, passes=2, on_frame=lambda *a: steps.append(1))
+        forward = system.rollout(obs, valid)["q"]
+        apart = two_pass.met_with_backward(system, forward, obs, valid)
+    assert torch.allclose(batched, apart, atol=1e-5)
+    assert not torch.allclose(batched, forward, atol=1e-3)  # the backward pass does change the output
+    assert len(steps) == 2 * 29  # the progress bar counts both passes' steps
+
+
 def test_refine_runs_two_passes_by_default_and_one_on_request(tmp_path, capsys):
     """refine's default is the two-pass output, ``--passes 1`` the forward pass alone; a third value is refused
     before anything is read."""

@@ -41,8 +41,17 @@ def rollout(system, obs: torch.Tensor, valid: torch.Tensor | None = None, subjec
     ``passes * (T - 1)`` frames)."""
     if passes not in PASSES:
         raise ValueError(f"passes must be one of {', '.join(map(str, PASSES))}, got {passes!r}")
-    forward = system.rollout(obs, valid, subject, on_frame=on_frame)["q"]
-    return forward if passes == 1 else met_with_backward(system, forward, obs, valid, subject, on_frame)
+    if passes == 1:
+        return system.rollout(obs, valid, subject, on_frame=on_frame)["q"]
+    # both passes as one batch of 2B sequences (they are independent): one loop over T frames, not two (the
+    # loop's per-step cost barely grows with the batch; refine's two passes took twice one pass's time)
+    back_obs, back_valid = reversed_in_time(obs, valid)
+    both_valid = None if valid is None else torch.cat([valid, back_valid])
+    both_subject = None if subject is None else torch.cat([subject, subject])
+    counted = None if on_frame is None else (lambda *a: (on_frame(*a), on_frame(*a)))  # a step of each pass
+    q = system.rollout(torch.cat([obs, back_obs]), both_valid, both_subject, on_frame=counted)["q"]
+    forward, backward = q[: len(obs)], q[len(obs):].flip(1)
+    return state.midpoint(forward, backward)
 
 
 def met_with_backward(system, forward: torch.Tensor, obs: torch.Tensor, valid: torch.Tensor | None = None,
