@@ -371,7 +371,7 @@ def check_options(fps: float, up_axis: str, ground: str, units: str, output: str
 
 #: frames per IK fit: a longer input is fitted in chunks of this many (bounded memory), its bones first, on
 #: this many frames spread over the whole recording
-IK_CHUNK = 1000
+IK_CHUNK = 2000
 
 
 def fit_long(target: np.ndarray, ids: list[int], iters: int, chunk: int | None = None, feet=None
@@ -388,17 +388,16 @@ def fit_long(target: np.ndarray, ids: list[int], iters: int, chunk: int | None =
     from osdbench.data.ik import fit_clip
 
     chunk = IK_CHUNK if chunk is None else int(chunk)
-    def feet_of(rows, slide: bool = True):
-        if feet is None:
-            return None
-        return replace(feet, stance=feet.stance[rows], slide_weight=feet.slide_weight if slide else 0.0)
+    def feet_of(rows):
+        return None if feet is None else replace(feet, stance=feet.stance[rows])
 
     if len(target) <= chunk:
         q, _kp, log_scale, resid = fit_clip(target, ids, iters=iters, feet=feet)
         return q, log_scale, resid
     sample = np.linspace(0, len(target) - 1, chunk).round().astype(int)
-    # the bones from frames far apart: no slide term between them
-    _q, _kp, log_scale, _r = fit_clip(target[sample], ids, iters=iters, feet=feet_of(sample, slide=False))
+    # the bones from frames far apart; only the bones are kept, and the foot terms' stage moves no bone (only
+    # the ankles' and feet's pitch): it is not run
+    _q, _kp, log_scale, _r = fit_clip(target[sample], ids, iters=iters, feet=None)
     parts, resids = [], []
     starts = range(0, len(target), chunk)
     for lo in tqdm(starts, desc="IK", unit="chunk", leave=False):
