@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from osdbench.cli import main
@@ -94,6 +95,23 @@ def test_bench_parts_rerun_keeps_the_other_rows(tmp_path):
     assert second[second["name"].str.startswith("eval")]["median"].tolist() == \
         first[first["name"].str.startswith("eval")]["median"].tolist()
     assert main(["bench", "--quick", "--parts", "nope", "--output", str(out)]) == 1
+
+
+def test_refine_end_to_end_recording_is_a_continuous_walk_of_h36m_joints():
+    """The bench's 1-minute input: Human3.6M-17 joints (the shipped walk's), played forward and back with no
+    jump at the turns, standing on the floor."""
+    from osdbench.jobs.bench.main import parse_parts
+    from osdbench.jobs.bench.refine_e2e import recording
+
+    rec = recording(1500)
+    assert rec.shape == (1500, 17, 3) and np.isfinite(rec).all()
+    steps = np.linalg.norm(np.diff(rec, axis=0), axis=-1).max(-1)  # the fastest joint's move a frame (m)
+    turns = np.flatnonzero(steps == 0)  # played back from where it stopped: the turn repeats a frame
+    assert len(turns) >= 4 and np.allclose(np.diff(turns), turns[0] + 1)
+    assert steps.max() == steps[: turns[0]].max()  # no move larger than the clip's own (a restart would jump)
+    assert -0.05 < rec[..., 2].min() < 0.1 and 1.2 < rec[..., 2].max() < 2.1
+    assert "refine_e2e" in parse_parts("refine_e2e", False, False)
+    assert "refine_e2e" not in parse_parts(None, False, False)  # a minute a repeat: asked for by name
 
 
 def test_quantized_linear_formats_equal_a_product_with_the_rounded_weights():

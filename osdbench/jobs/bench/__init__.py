@@ -29,6 +29,9 @@ Rows (``name``, ``size``, ``batch``, ``torch_threads``):
 * ``eval_throughput/<filter>``: frames per second of the non-learned rows;
 * ``refine_throughput/default/passes=1|2``: frames per second of the shipped model's loop over a 1,000-frame
   recording as ``osdbench refine`` runs it, forward only and forward and backward (the IK not included);
+* ``refine_end_to_end/103_frames``, ``refine_end_to_end/1500_frames_view`` (``--parts refine_e2e``): the wall
+  time of ``osdbench refine`` as a command (start-up, IK, both passes, files; the second with ``--view``) on
+  Human3.6M joints from a shipped CMU walk (``osdbench/jobs/bench/refine_e2e.py``);
 * ``sweep_wall/ckf_ratios`` (``--sweep``): wall time of ``osdbench sweep ablation=ckf_ratios
   profile=default`` in a scratch directory;
 * ``sweep_throughput/n_workers=1|auto`` (``--parts throughput``): trials per hour of the same sweep with

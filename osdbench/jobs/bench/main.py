@@ -17,6 +17,7 @@ from osdbench.jobs.bench.ukf import bench_ukf
 from osdbench.jobs.bench.priors import bench_priors
 from osdbench.jobs.bench.training import (bench_training, bench_eval, bench_refine, bench_sweep,
                                           bench_sweep_throughput)
+from osdbench.jobs.bench.refine_e2e import bench_refine_end_to_end
 from osdbench.jobs.bench.render import compare, write_markdown
 
 
@@ -28,6 +29,7 @@ PARTS = {  # part -> the row names it writes
     "priors": ("priors_M_h/",),
     "eval": ("eval_throughput/",),
     "refine": ("refine_throughput/",),
+    "refine_e2e": ("refine_end_to_end/",),
     "training": ("train_throughput/",),
     "sweep": ("sweep_wall/",),
     "throughput": ("sweep_throughput/",),
@@ -82,6 +84,8 @@ def main(overrides: list[str], quick: bool = False, sweep: bool = False, output:
                  lambda: bench_eval(rows, all_threads, 2 if quick else 5, 1, 20 if quick else 50, device)))
     jobs.append(("refine", "refine's loop, the shipped model, 1 and 2 passes", all_threads, False,
                  lambda: bench_refine(rows, all_threads, 2 if quick else 3, 1, 50 if quick else 1000)))
+    jobs.append(("refine_e2e", "osdbench refine as a command, end to end", all_threads, False,
+                 lambda: bench_refine_end_to_end(rows, 1 if quick else 3)))
     jobs.append(("training", "training throughput", all_threads, True,
                  lambda: bench_training(rows, sizes, all_threads, *train_args)))
     jobs.append(("compiled", "training throughput, compiled", all_threads, True,
