@@ -3,6 +3,7 @@
 import json
 import os
 
+import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 import torch
@@ -23,9 +24,14 @@ def test_run_is_deterministic_and_writes_results(tmp_path, smoke_cache):
     b = run(_cfg(tmp_path / "b", smoke_cache), progress=False, print_table=False)
     assert a["metrics"] == b["metrics"]  # bit-identical on CPU with the same seed
     out = tmp_path / "a" / a["name"] / "seed0"
-    assert json.loads((out / "metrics.json").read_text())["metrics"] == a["metrics"]
+    recorded = json.loads((out / "metrics.json").read_text())
+    assert recorded["metrics"] == a["metrics"]
+    import numpy
+
+    assert recorded["versions"]["torch"] == torch.__version__ and recorded["versions"]["numpy"] == numpy.__version__
+    assert set(recorded["metrics_by_kind"]) == set(pd.read_csv(out / "per_sequence.csv")["kind"])
     per_seq = (out / "per_sequence.csv").read_text().splitlines()
-    assert per_seq[0].startswith("window,mpjpe") and len(per_seq) == a["n_test_windows"] + 1
+    assert per_seq[0].startswith("window,kind,mpjpe") and len(per_seq) == a["n_test_windows"] + 1
     assert (out / "checkpoints" / "final.ckpt").exists() and (out / "logs" / "metrics.csv").exists()
     # a second run with the same config reuses the trained weights and gives the same numbers
     c = run(_cfg(tmp_path / "a", smoke_cache), progress=False, print_table=False)

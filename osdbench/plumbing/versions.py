@@ -31,3 +31,23 @@ def git_commit() -> str:
         return head + ("-dirty" if dirty else "")
     except Exception:  # noqa: BLE001 - not a git checkout (installed wheel)
         return "unknown"
+
+
+#: the installed distributions a run's numbers depend on (their versions go into each run's metrics.json)
+RESULT_LIBRARIES = ("osdbench", "torch", "numpy", "scipy", "pin", "lightning", "filterpy", "optuna", "pandas")
+
+
+@functools.lru_cache(maxsize=1)
+def library_versions() -> dict[str, str]:
+    """Python's and each of :data:`RESULT_LIBRARIES`' installed version ("not installed" where absent), as
+    ``importlib.metadata`` reads them (no import of the libraries themselves)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = {"python": platform.python_version()}
+    for name in RESULT_LIBRARIES:
+        try:
+            found[name] = version(name)
+        except PackageNotFoundError:
+            found[name] = "not installed"
+    return found

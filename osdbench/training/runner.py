@@ -1,7 +1,8 @@
 """``osdbench run``: train one ablation row if needed, evaluate it on the test split, write results.
 
-Writes ``runs/<name>/seed<k>/``: ``config.yaml``, ``metrics.json`` (mean/std per metric, parameter
-count, training time, config hash, code version), ``per_sequence.csv`` (one row per test window), CSV
+Writes ``runs/<name>/seed<k>/``: ``config.yaml``, ``metrics.json`` (mean/std per metric and per kind of
+motion, parameter count, training time, config hash, code version, Python's and the libraries' versions),
+``per_sequence.csv`` (one row per test window: its name, kind and metrics), CSV
 logs and checkpoints. Trained weights are reused when the training config *and* the code version are
 unchanged: from the run's own ``checkpoints/final.ckpt``, or from ``runs/trained/`` where another row or
 ablation trained the same config (``weights_from`` in ``metrics.json`` says so).
@@ -32,7 +33,7 @@ from osdbench.training.evaluate import evaluate, summarize, summarize_by_kind
 from osdbench.training.lightning_module import NonFiniteLossError, OSDModule
 from osdbench.method.model import count_parameters
 from osdbench.plumbing import outputs
-from osdbench.plumbing.versions import git_commit  # noqa: F401 - runner.git_commit, as before
+from osdbench.plumbing.versions import git_commit, library_versions
 
 log = logging.getLogger("osdbench.run")
 
@@ -345,7 +346,7 @@ def run(cfg, progress: bool = True, print_table: bool = True, callbacks: list | 
         "dynamics": str(cfg.dynamics.name), "online": bool(module.system.online), "n_params": n_params,
         "train_time_s": train_time, "eval_time_s": eval_time, "n_test_windows": len(df),
         "metrics": summary, "metrics_by_kind": summarize_by_kind(df), "config_hash": thash, "git_commit": git_commit(),
-        "code_version": version, "weights_from": reused_from,
+        "code_version": version, "weights_from": reused_from, "versions": library_versions(),
     }
     outputs.write_table(df, out / "per_sequence.csv", index=False)
     outputs.write_text(out / "metrics.json", json.dumps(result, indent=2))
