@@ -5,7 +5,6 @@ absence of what the code would have done."""
 
 import io
 import json
-import os
 import pickle
 import sqlite3
 import zipfile

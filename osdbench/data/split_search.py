@@ -14,8 +14,9 @@ of motion recorded by one subject alone lands on one side only. The rules a spli
 
 :func:`search` scores all 3^U assignments of the U units (U <= 16: 43 M assignments in chunks) and returns the
 best: fewest broken coverage rules, then the sizes met, then the fewest key kinds missing from validation,
-then the most even key kinds (the smallest train/test minute ratio over them, the larger the better). What no assignment meets is what the data cannot
-give: the rows of the best split's :func:`rule_report` say which rule and by how much.
+then the most even key kinds (the smallest train/test minute ratio over them, the larger the better). What
+no assignment meets is what the data cannot give: the rows of the best split's :func:`rule_report` say
+which rule and by how much.
 """
 
 from __future__ import annotations
