@@ -318,11 +318,12 @@ def die_with_parent() -> None:
 
 
 def _worker_entry(overrides, failures=None):
+    # Ctrl-C reaches the whole process group: the parent says how to resume and exits, and the workers die
+    # with it (PR_SET_PDEATHSIG) without a traceback each; their running trial is retried on resume. (They
+    # start with SIGINT ignored already, by :func:`main`; this keeps it so for any other caller.)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent()
     single_thread()
-    # Ctrl-C reaches the whole process group: the parent says how to resume and exits, and the workers die
-    # with it (PR_SET_PDEATHSIG) without a traceback each; their running trial is retried on resume
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         worker(overrides)
     except KeyboardInterrupt:
@@ -478,8 +479,15 @@ def main(overrides: list[str], progress: bool = True, show_status: bool = False)
     failures = ctx.SimpleQueue()  # each failed worker's one line
     procs = [ctx.Process(target=_worker_entry, args=(list(overrides), failures), daemon=False)
              for _ in range(n_workers)]
-    for p in procs:
-        p.start()
+    # the workers start with SIGINT ignored (a spawned Python keeps an inherited SIG_IGN): a Ctrl-C to the
+    # process group while one is still importing torch would otherwise print its traceback; the parent's own
+    # handler is back before the first worker runs a trial
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        for p in procs:
+            p.start()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     try:
         while any(p.is_alive() for p in procs):
             time.sleep(1.0)
