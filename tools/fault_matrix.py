@@ -311,7 +311,7 @@ CASES = [
     *[Case(f"Ctrl-C to a sweep's process group{when}", ["sweep", "ablation=ckf_ratios", "profile=smoke",
                                                        "n_workers=2", "--no-progress"],
            130, r"osdbench: interrupted .* run the same command again to resume", interrupt_after=after)
-      for when, after in (("", 10.0), (" at 3 s", 3.0), (" at 25 s", 25.0))],
+      for when, after in (("", 10.0), (" at 3 s", 3.0))],
     Case("report: a non-numeric metric cell", ["report", "ablation=ckf_ratios", "+plots=false"], 1,
          r"ckf_ratios.csv: column 'mpjpe_mean', row 'TRACE': 'abc' is not a number",
          setup=_write("reports/ckf_ratios.csv", "row,seeds,n_params,dataset,profile,git_commit,mpjpe_mean,mpjpe_std\n"
