@@ -368,8 +368,7 @@ def _object_npy(obj) -> bytes:
     import numpy as np
 
     buf = io.BytesIO()
-    np.save(buf, np.array(obj, dtype=object) if not isinstance(obj, list) else np.array(obj, dtype=object),
-            allow_pickle=True)
+    np.save(buf, np.array(obj, dtype=object), allow_pickle=True)
     return buf.getvalue()
 
 
