@@ -20,6 +20,9 @@ eval_dataset: null       # evaluate on another dataset's test split (e.g. cmu) a
 eval_from_frame: 1       # metrics over frames 1..T-1 of each window (the authors'); 0 scores the given frame too
 character:
   inertia: authors       # authors: their URDF (revolute links 1e-5 kg, diag(0.1) kg m^2) | shapes: box/cylinder/sphere
+  urdf: null             # null: the proxy (our segments' masses at half-bone, 69.89 kg) | PATH: the bodies of a URDF
+                         # of the authors' structure, e.g. common/smpl_human.urdf of your own OSDCap clone (69.55 kg;
+                         # never shipped: their repository has no licence); osdbench/simulators/character.py
 device: cpu              # cpu | cuda | auto
 # an observation outside these ranges is missing (flagged, held, no Kalman update): OnlineTracker and
 # `osdbench refine` (osdbench/core/state.py, Plausibility)

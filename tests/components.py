@@ -17,8 +17,9 @@ def section(group: str, option: str, *overrides: str) -> dict:
     return OmegaConf.to_container(cfg[group], resolve=True)
 
 
-def dynamics(option: str = "pd", *overrides: str, character_inertia: str = "authors"):
-    return DYNAMICS.build(section("dynamics", option, *overrides), provided={"character_inertia": character_inertia})
+def dynamics(option: str = "pd", *overrides: str, character_inertia: str = "authors", character_urdf=None):
+    return DYNAMICS.build(section("dynamics", option, *overrides),
+                          provided={"character_inertia": character_inertia, "character_urdf": character_urdf})
 
 
 def filter_(option: str, *overrides: str, **provided):

@@ -111,7 +111,8 @@ def test_untrained_contact_forces_turn_the_root_only_from_the_rest_pose_start(ja
 @pytest.mark.parametrize("rule", ["fixed", "reevaluate"])
 def test_one_sub_step_is_one_explicit_euler_step_whatever_the_rule(rule):
     dyn = components.dynamics("pd", "dynamics.control.joint_control=prescribed")
-    one = SubstepIntegrator(substeps=1, substep_error=rule, quat_mode="exp", velocity_limit=50.0)
+    one = SubstepIntegrator(substeps=1, substep_error=rule, pd_error="quaternion_vector",
+                            quat_mode="exp", velocity_limit=50.0)
     q = state.identity_q(1, dtype=torch.float64)
     target = q.clone()
     target[:, state.JOINT_ANGLES] = 0.1
@@ -139,7 +140,8 @@ def test_reevaluated_error_shrinks_as_the_sub_steps_approach_the_target():
     zero = torch.zeros(1, state.QD_DIM, dtype=torch.float64)
     out = {}
     for rule in ("fixed", "reevaluate"):
-        integ = SubstepIntegrator(substeps=2, substep_error=rule, quat_mode="exp", velocity_limit=50.0)
+        integ = SubstepIntegrator(substeps=2, substep_error=rule, pd_error="quaternion_vector",
+                            quat_mode="exp", velocity_limit=50.0)
         out[rule] = integ.velocity_update(dyn.law, q, target, args["qd"], kp, kd, m, zero, zero, None, 0.1)[0]
     # hand-worked (dt/2 = 0.05): fixed qd = 2 * 0.05 * 400 * 0.1 = 4.0; re-evaluated: first push 2.0, pose
     # moves 0.05 * 2.0 = 0.1 (the whole error), second push 0 -> 2.0
@@ -331,7 +333,8 @@ def test_the_contact_prior_adds_the_rule_to_the_heads_logit(prior):
 def test_the_contact_prior_reads_the_observations_feet_or_the_loops(feet):
     """A body standing still with its feet 2 cm up, observed so, while the loop's estimate floats 30 cm above it:
     the rule on the observation's feet says down (margins 8 and 4: logit ~ +4), on the loop's feet up (~ -22),
-    whatever the untrained head adds."""
+    whatever the untrained head adds (at temperature 1: at the authors' 0.1 the untrained head's logit is ten times
+    its raw output)."""
     import dataclasses
 
     from osdbench.core.metrics import FOOT_POINTS
@@ -339,7 +342,8 @@ def test_the_contact_prior_reads_the_observations_feet_or_the_loops(feet):
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
 
-    system = OSDSystem.from_config(compose(["model.contact_prior=paper_rule", f"model.contact_prior_feet={feet}"]))
+    system = OSDSystem.from_config(compose(["model.contact_prior=paper_rule", f"model.contact_prior_feet={feet}",
+                                            "model.contact_temperature=1.0"]))
     system.eval()
     rows = [FOOT_POINTS.index(k) for k in FOOT_KEYPOINTS]
     q = state.identity_q(1, dtype=torch.float32)

@@ -18,8 +18,9 @@ gains:                           # PD gains = ceiling * sigmoid(x / T), per grou
   # With control.joint_control=prescribed the gains are accelerations per unit error: use [900]*3 / [60]*3.
   kp_ceiling: [25.0, 12.0, 1.6]
   kd_ceiling: [1.5, 0.1, 0.05]
-  temperature: 1.0
+  temperature: 0.5               # sigmoid(x / T) (authors: pd_temp 0.5)
   learnable: true                # the ceilings are trained (authors)
+  per_coordinate: true           # one learned ceiling per coordinate, 66 each (authors: lim_p, lim_d) | false: per group
 contacts:
   jacobian: authors              # authors: root-translation rows the identity (the ground pushes the pelvis), the
                                  # other 63 from OSDNet's head starting near zero | com: the centre of mass's
@@ -42,9 +43,14 @@ contacts:
 integration:
   substeps: 2                    # the authors' two half-steps (dt/2)
   substep_error: reevaluate      # reevaluate: PD error against each sub-step's integrated pose (authors) | fixed
+  pd_error: quaternion_vector    # the root rotation's PD error: quaternion_vector: the vector part of quat_target
+                                 # quat^-1, sin(a/2) axis (authors: get_pose_error) | rotation_vector: a axis
   quat_mode: linear              # root rotation integration: linear q + 0.5 (w x q) dt, normalised (authors) | exp
   velocity_limit: 50.0           # |qd| clamp (m/s, rad/s), a safety net against divergence (not in the authors')
 priors:                          # from Pinocchio, detached
-  mass_regularization: 1.0e-4    # added to diag(M) before inversion (the authors invert M as is)
+  mass_regularization: 0.0       # added to diag(M) before inversion (the authors invert M as is: 0)
+  root_angular_velocity: body    # how M and h read qd's root angular velocity: body: in the root frame, as RBDL's
+                                 # floating base reads it in the authors' loop (their integrator turns the root by it
+                                 # as a world-frame velocity: so does ours) | world: as the loop integrates it
   bias_velocity_scale: 0.1       # h(q, s qd): the authors evaluate Coriolis/centrifugal terms at 0.1 qd
   threads: 1                     # threads for the Pinocchio priors

@@ -15,6 +15,7 @@ skeleton: subject             # subject: each sequence's own bones (the retarget
                               # average: the same average bones for every sequence (docs/decisions.md)
 complementary_alpha: 0.9      # low-pass (1 - a) prev + a obs on the observed joint angles (authors); null = off
 complementary_learnable: true
+contact_temperature: 0.1      # contact probabilities sigmoid(logit / T) (authors: c_temp 0.1)
 observation_noise: 5.0e-3     # Gaussian noise on the observation in training (authors); 0 = off
 # the loop (osdbench/method/loop_rules.py, osdbench/core/features.py)
 gain_input: authors           # authors: the gain network reads [state vector, (M), last obs. diff & innovation,

@@ -484,55 +484,73 @@ _ROOT_QUAT_INDEX_NP = _ROOT_QUAT_INDEX.numpy()
 _QUAT_MATRIX_MAP_NP = _QUAT_MATRIX_MAP.double().numpy()
 
 
-def _root_block(r: np.ndarray) -> np.ndarray:
-    """blockdiag(R, R) (..., 6, 6) from root rotations (..., 3, 3)."""
+#: where the root's angular velocity in qd is expressed (``dynamics.priors.root_angular_velocity``): ``world``
+#: (what the loop integrates: ``quat + 0.5 (w x quat) dt``) or ``body`` (the root frame: how RBDL's floating base,
+#: a translation then a spherical joint, reads qd; the authors' priors). The linear part is world-frame in both.
+ROOT_ANGULAR_FRAMES = ("world", "body")
+
+
+def _check_angular(angular: str) -> None:
+    if angular not in ROOT_ANGULAR_FRAMES:
+        raise ValueError(f"root angular velocity frame must be one of {', '.join(ROOT_ANGULAR_FRAMES)}, "
+                         f"got {angular!r}")
+
+
+def _root_block(r: np.ndarray, angular: str = "world") -> np.ndarray:
+    """blockdiag(R, R) (..., 6, 6) from root rotations (..., 3, 3); blockdiag(R, I) with ``angular="body"``."""
+    _check_angular(angular)
     r6 = np.zeros((*r.shape[:-2], 6, 6))
     r6[..., 0:3, 0:3] = r
-    r6[..., 3:6, 3:6] = r
+    r6[..., 3:6, 3:6] = r if angular == "world" else np.eye(3)
     return r6
 
 
-def _rotate_root_rows(r: np.ndarray, x: np.ndarray, transpose: bool) -> np.ndarray:
-    """x (..., 66) with its root linear and angular parts rotated by R (or R^T): blockdiag(R, R, I) x."""
+def _rotate_root_rows(r: np.ndarray, x: np.ndarray, transpose: bool, angular: str = "world") -> np.ndarray:
+    """x (..., 66) with its root linear and angular parts rotated by R (or R^T): blockdiag(R, R, I) x; with
+    ``angular="body"`` the angular part is already Pinocchio's (LOCAL) and stays: blockdiag(R, I, I) x."""
+    _check_angular(angular)
     if transpose:
         r = np.swapaxes(r, -1, -2)
     out = np.array(x, dtype=np.float64, copy=True)
     out[..., 0:3] = (r @ out[..., 0:3, None])[..., 0]
-    out[..., 3:6] = (r @ out[..., 3:6, None])[..., 0]
+    if angular == "world":
+        out[..., 3:6] = (r @ out[..., 3:6, None])[..., 0]
     return out
 
 
-def velocity_transform(q: np.ndarray) -> np.ndarray:
-    """T(q) (..., 66, 66) with ``v_pinocchio = T @ qd_ours``: blockdiag(R^T, R^T, I).
+def velocity_transform(q: np.ndarray, angular: str = "world") -> np.ndarray:
+    """T(q) (..., 66, 66) with ``v_pinocchio = T @ qd_ours``: blockdiag(R^T, R^T, I) (``angular="body"``:
+    blockdiag(R^T, I, I)).
 
     Generalized forces map back with the transpose: ``tau_ours = T^T tau_pinocchio``. (The conversions
     below apply T blockwise, without forming it.)
     """
     q = np.asarray(q, dtype=np.float64)
-    rt = np.swapaxes(root_rotation_np(q), -1, -2)
     t = np.broadcast_to(np.eye(QD_DIM), (*q.shape[:-1], QD_DIM, QD_DIM)).copy()
-    t[..., 0:3, 0:3] = rt
-    t[..., 3:6, 3:6] = rt
+    t[..., 0:6, 0:6] = np.swapaxes(_root_block(root_rotation_np(q), angular), -1, -2)
     return t
 
 
-def to_pinocchio_v(q: np.ndarray, qd: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
-    """Our world-frame qd (..., 66) at q -> Pinocchio's LOCAL-frame v (..., 66) (``r``: root_rotation_np(q))."""
+def to_pinocchio_v(q: np.ndarray, qd: np.ndarray, r: np.ndarray | None = None, angular: str = "world") -> np.ndarray:
+    """Our qd (..., 66) at q -> Pinocchio's LOCAL-frame v (..., 66) (``r``: root_rotation_np(q); ``angular``:
+    where qd's root angular velocity is expressed, ``ROOT_ANGULAR_FRAMES``)."""
     r = root_rotation_np(q) if r is None else r
-    return _rotate_root_rows(r, qd, transpose=True)
+    return _rotate_root_rows(r, qd, transpose=True, angular=angular)
 
 
-def from_pinocchio_v(q: np.ndarray, v_pin: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
-    """Pinocchio LOCAL v (..., 66) -> our world-frame qd (..., 66)."""
+def from_pinocchio_v(q: np.ndarray, v_pin: np.ndarray, r: np.ndarray | None = None, angular: str = "world"
+                     ) -> np.ndarray:
+    """Pinocchio LOCAL v (..., 66) -> our qd (..., 66) (``angular``: as :func:`to_pinocchio_v`)."""
     r = root_rotation_np(q) if r is None else r
-    return _rotate_root_rows(r, v_pin, transpose=False)
+    return _rotate_root_rows(r, v_pin, transpose=False, angular=angular)
 
 
 def pinocchio_acceleration_offset(v_pin: np.ndarray) -> np.ndarray:
     """c (..., 66) with ``a_pinocchio = T qdd_ours + c``: the term dT/dt qd = [-w_local x v_local, 0, 0].
 
     Pinocchio's free-flyer acceleration is the time derivative of the LOCAL spatial velocity; for our
-    world-frame velocities, d/dt(R^T pdot) = R^T pddot - w_local x (R^T pdot) and d/dt(R^T w) = R^T wdot.
+    world-frame linear velocities, d/dt(R^T pdot) = R^T pddot - w_local x (R^T pdot); the angular part has no
+    offset in either frame (d/dt(R^T w) = R^T wdot, and a body-frame w is Pinocchio's own).
     """
     v_pin = np.asarray(v_pin, dtype=np.float64)
     c = np.zeros_like(v_pin)
@@ -543,25 +561,27 @@ def pinocchio_acceleration_offset(v_pin: np.ndarray) -> np.ndarray:
     return c
 
 
-def to_pinocchio_a(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-    """Our world-frame acceleration qdd (..., 66) -> Pinocchio's a (..., 66)."""
-    return to_pinocchio_v(q, qdd) + pinocchio_acceleration_offset(to_pinocchio_v(q, qd))
+def to_pinocchio_a(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, angular: str = "world") -> np.ndarray:
+    """Our acceleration qdd (..., 66) -> Pinocchio's a (..., 66)."""
+    return (to_pinocchio_v(q, qdd, angular=angular)
+            + pinocchio_acceleration_offset(to_pinocchio_v(q, qd, angular=angular)))
 
 
-def force_from_pinocchio(q: np.ndarray, tau_pin: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
+def force_from_pinocchio(q: np.ndarray, tau_pin: np.ndarray, r: np.ndarray | None = None, angular: str = "world"
+                         ) -> np.ndarray:
     """Generalized force in Pinocchio's coordinates (..., 66) -> ours: ``T^T tau_pin``."""
-    # T^T = blockdiag(R, R, I), the same map as for velocities from Pinocchio
-    return from_pinocchio_v(q, tau_pin, r)
+    # T^T = blockdiag(R, R, I) (body: blockdiag(R, I, I)), the same map as for velocities from Pinocchio
+    return from_pinocchio_v(q, tau_pin, r, angular=angular)
 
 
 def matrix_from_pinocchio(q: np.ndarray, m_pin: np.ndarray, r: np.ndarray | None = None,
-                          out: np.ndarray | None = None) -> np.ndarray:
+                          out: np.ndarray | None = None, angular: str = "world") -> np.ndarray:
     """A (..., 66, 66) quadratic form in Pinocchio's velocity (mass matrix) -> ours: ``T^T M T``.
 
     Only the six root rows and columns change: ``rows[:6] = R6 M[:6]``, then ``cols[:6] = M[:, :6] R6^T``
-    with R6 = blockdiag(R, R). ``out`` may be ``m_pin`` itself (in place).
+    with R6 = blockdiag(R, R) (body: blockdiag(R, I)). ``out`` may be ``m_pin`` itself (in place).
     """
-    r6 = _root_block(root_rotation_np(q) if r is None else r)
+    r6 = _root_block(root_rotation_np(q) if r is None else r, angular)
     out = np.array(m_pin, dtype=np.float64, copy=True) if out is None else out
     if out is not m_pin:
         out[...] = m_pin
@@ -570,9 +590,9 @@ def matrix_from_pinocchio(q: np.ndarray, m_pin: np.ndarray, r: np.ndarray | None
     return out
 
 
-def jacobian_from_pinocchio(q: np.ndarray, j_pin: np.ndarray) -> np.ndarray:
+def jacobian_from_pinocchio(q: np.ndarray, j_pin: np.ndarray, angular: str = "world") -> np.ndarray:
     """A Jacobian (..., k, 66) w.r.t. Pinocchio's v -> w.r.t. our qd: ``J T``."""
-    r6t = np.swapaxes(_root_block(root_rotation_np(q)), -1, -2)
+    r6t = np.swapaxes(_root_block(root_rotation_np(q), angular), -1, -2)
     out = np.array(j_pin, dtype=np.float64, copy=True)
     out[..., :, 0:6] = out[..., :, 0:6] @ r6t
     return out

@@ -112,10 +112,11 @@ class OSDSystem(nn.Module):
     """Filter + dynamics + OSDNet + FK for one ablation row, each built from its own config section."""
 
     def __init__(self, filter: dict, dynamics: dict, model: dict, fps: float, character_inertia: str,
-                 compile: bool):
+                 compile: bool, character_urdf: str | None):
         super().__init__()
         self.dt = 1.0 / float(fps)
-        self.dynamics = DYNAMICS.build(dynamics, provided={"character_inertia": character_inertia})
+        self.dynamics = DYNAMICS.build(dynamics, provided={"character_inertia": character_inertia,
+                                                           "character_urdf": character_urdf})
         # what the networks read (osdbench/core/features.py) and the loop's variants (loop_rules.py)
         self.state_input = model["state_input"]
         self.gain_input = model["gain_input"]
@@ -142,6 +143,8 @@ class OSDSystem(nn.Module):
         self.contact_prior_rule = model.get("contact_prior_rule")  # read with paper_rule only
         #: whose feet the rule reads: the loop's own at q_t (``loop``) or the newest observation's (``observation``)
         self.contact_prior_feet = str(model.get("contact_prior_feet", "loop"))  # absent from runs trained before it
+        #: the contact head's sigmoid temperature (absent from runs trained before it: 1, no temperature)
+        self.contact_temperature = float(model.get("contact_temperature", 1.0))
         feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
             features.SIZES if self.gain_reads_sizes else 0) + (features.GAP if self.gain_reads_gap else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
@@ -182,10 +185,12 @@ class OSDSystem(nn.Module):
     @classmethod
     def from_config(cls, cfg) -> OSDSystem:
         """From a composed root config: its ``filter``, ``dynamics`` and ``model`` sections, the data's rate
-        (``dataset.fps``), ``character.inertia`` and ``compile``."""
+        (``dataset.fps``), ``character.inertia``, ``character.urdf`` and ``compile``."""
         section = lambda node: OmegaConf.to_container(node, resolve=True)  # noqa: E731
         return cls(filter=section(cfg.filter), dynamics=section(cfg.dynamics), model=section(cfg.model),
                    fps=float(cfg.dataset.fps), character_inertia=str(cfg.character.inertia),
+                   # (run configs written before ``character.urdf`` lack it: the proxy)
+                   character_urdf=cfg.character.get("urdf"),
                    compile=bool(cfg.compile))
 
     def _build_body_model(self, model: dict, state_dim: int) -> None:
@@ -274,7 +279,8 @@ class OSDSystem(nn.Module):
         zeros = q0.new_zeros(q0.shape[0], state.Q_DIM)
         # distinct tensors (not q0 three times): torch.compile guards on aliasing and would recompile
         feet0 = self._feet(q0, subject)
-        return LoopState(q0, qd0, q0.clone(), q0.clone(), feet0, gs, t0, q0.clone(),
+        # the low-pass starts from the first observation as it arrived (the authors' qh_pre = qh_0), not from q0
+        return LoopState(q0, qd0, q0.clone(), q0.clone(), feet0, gs, t0, obs0.clone(),
                          contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
                          last_innovation=zeros.clone(), subject=subject, unobserved=q0.new_zeros(q0.shape[0], 1),
                          obs_feet=feet0.clone() if self._prior_reads_observation else None)
@@ -315,7 +321,7 @@ class OSDSystem(nn.Module):
         obs_c = self._conditioned(obs_lp)                                      # C q_hat (+ training noise)
         d = self._differences(ls, obs_c, hq, f.obs)
         x = self._state_vector(ls, qd, f, obs_c, d.raw_obs)
-        net = self._with_contact_prior(self.net(x, f.feet_features, self._mass_input(f)), ls, f)
+        net = self._network(x, ls, f)
         k, gain_state = self._gain(ls, x, qd, d, net, f)                       # eq. 5
         gate = valid[:, None].to(k)  # a missing observation: no update, K (valid x) = (valid K) x
         innovation = self.innovation.innovation(obs_c, hq, d.innovation if self.gain_input == "authors" else None)
@@ -336,7 +342,7 @@ class OSDSystem(nn.Module):
             obs = f.obs
         obs_lp = self._low_pass(ls.obs_lp, obs)
         x = self._state_vector(ls, qd, f, obs_lp, None)
-        net = self._with_contact_prior(self.net(x, f.feet_features, self._mass_input(f)), ls, f)
+        net = self._network(x, ls, f)
         # the PD tracks the (low-passed) observation (the sub-step rule picks the start pose and the output)
         rule = self.dynamics.integrator.error_rule
         qd_new, qdd, q_end, rho = self._simulate(ls, f, net, q_start=rule.tracking_start(q, f.q_pred),
@@ -363,6 +369,15 @@ class OSDSystem(nn.Module):
                                                self.feet_unit)
         obs_feet = self._feet(obs, ls.subject) if self._prior_reads_observation else None
         return Frame(q_pred, obs, valid[:, None] > 0.5, host, priors, keypoints, feet, feet_features, obs_feet)
+
+    def _network(self, x: torch.Tensor, ls: LoopState, f: Frame) -> dict:
+        """OSDNet's heads on the state vector x (B, state_dim), the contact logit (B, 2) divided by
+        ``model.contact_temperature`` (the authors' sigmoid(logit / 0.1): an untrained head's contacts span most
+        of (0, 1) instead of sitting at 0.5) and with the contact prior added."""
+        net = self.net(x, f.feet_features, self._mass_input(f))
+        if self.contact_temperature != 1.0:
+            net = {**net, "contact_logit": net["contact_logit"] / self.contact_temperature}
+        return self._with_contact_prior(net, ls, f)
 
     @property
     def _prior_reads_observation(self) -> bool:

@@ -8,6 +8,8 @@ A rule applies only where its key exists (a dataset without ``ik_iters`` is not 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -106,6 +108,8 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
     Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),
     Rule("character.inertia", "choice", "one of authors, shapes", choices=("authors", "shapes")),
+    Rule("character.urdf", "value", "null or the path of an existing URDF file",
+         lambda v: v is None or (isinstance(v, str) and Path(v).is_file())),
     Rule("filter.ratio", "number", "a finite number > 0 (Q/R)", positive),
     Rule("filter.sigma", "number", "a finite number > 0", positive),
     Rule("filter.kernel", "int", "an odd integer >= 1", lambda v: v >= 1 and v % 2 == 1),
@@ -170,15 +174,19 @@ RULES: tuple[Rule, ...] = (
          lambda v: len(v) == 3 and min(v) > 0),
     Rule("dynamics.gains.temperature", "number", "a finite number > 0", positive),
     Rule("dynamics.gains.learnable", "bool", "true or false"),
+    Rule("dynamics.gains.per_coordinate", "bool", "true or false"),
     Rule("dynamics.contacts.jacobian", "choice", "one of authors, com, predicted, pinocchio",
          choices=("authors", "com", "predicted", "pinocchio")),
     Rule("dynamics.contacts.grf_compensation", "number", "a finite number in [0, 0.5)", lambda v: 0 <= v < 0.5),
     Rule("dynamics.integration.substeps", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dynamics.integration.substep_error", "choice", "one of reevaluate, fixed", choices=("reevaluate", "fixed")),
+    Rule("dynamics.integration.pd_error", "choice", "one of quaternion_vector, rotation_vector",
+         choices=("quaternion_vector", "rotation_vector")),
     Rule("dynamics.integration.quat_mode", "choice", "one of linear, exp", choices=("linear", "exp")),
     Rule("dynamics.integration.velocity_limit", "number", "a finite number > 0", positive),
     Rule("dynamics.priors.mass_regularization", "number", "a finite number >= 0", lambda v: v >= 0),
     Rule("dynamics.priors.bias_velocity_scale", "number", "a finite number >= 0", lambda v: v >= 0),
+    Rule("dynamics.priors.root_angular_velocity", "choice", "one of body, world", choices=("body", "world")),
     Rule("dynamics.priors.threads", "int", "an integer >= 1", lambda v: v >= 1),
     Rule("dynamics.inertia_bias", "bool", "true or false"),
     Rule("dynamics.quaternion_integration", "choice", "one of exact, first_order, authors_exact",
@@ -237,6 +245,7 @@ RULES: tuple[Rule, ...] = (
     Rule("model.complementary_alpha", "value", "null or a number in [0, 1]",
          lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1)),
     Rule("model.complementary_learnable", "bool", "true or false"),
+    Rule("model.contact_temperature", "number", "a finite number > 0", positive),
     Rule("model.feed_mass_matrix", "bool", "true or false"),
     Rule("model.learn_bone_lengths", "bool", "true or false"),
     Rule("model.learn_observation_matrices", "bool", "true or false"),

@@ -6,6 +6,12 @@ Pinocchio's velocity order equals ours (``osdbench.core.state``). One frame per 
     >>> char = Character()                # Human3.6M average, 69.89 kg
     >>> char.model.nq, char.model.nv       # (67, 66)
     >>> char.export_urdf("proxy.urdf")
+    >>> Character(urdf="OSDCap/common/smpl_human.urdf")   # the authors' body (69.55 kg), from the user's clone
+
+With ``urdf`` (``character.urdf=PATH``) the bodies' masses, centres, inertias and the joints' placements are
+read from a URDF of the same structure (20 ball joints, each three revolute joints z, x, y, in our joint order)
+written in the authors' body frame (x left, y up, z forward), turned into ours (``core.authors_frame``); the
+keypoint frames stay our skeleton's.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
+from osdbench.core.authors_frame import AUTHORS_TO_OURS
 from osdbench.core.skeleton import (
     JOINT_KEYPOINT,
     JOINT_NAMES,
@@ -44,6 +51,7 @@ def segment_shape_placement(seg: Segment) -> pin.SE3:
 
 
 INERTIA_CONVENTIONS = ("authors", "shapes")
+
 #: the authors' URDF: each revolute link of a Z-X-Y chain (and every segment) carries this rotational inertia
 AUTHORS_LINK_INERTIA = 0.1   # kg m^2, diag(0.1, 0.1, 0.1)
 AUTHORS_LINK_MASS = 1e-5     # kg, each revolute link
@@ -84,12 +92,13 @@ class Character:
     boxes, cylinders and spheres; toes and hands ~1e-4 kg m^2).
     """
 
-    def __init__(self, skeleton: Skeleton | None = None, inertia: str = "authors"):
+    def __init__(self, skeleton: Skeleton | None = None, inertia: str = "authors", urdf: str | Path | None = None):
         if inertia not in INERTIA_CONVENTIONS:
             raise ValueError(f"character.inertia must be one of {', '.join(INERTIA_CONVENTIONS)}, got {inertia!r}")
         self.inertia = inertia
         self.skeleton = skeleton or Skeleton()
-        self.model = self._build_model()
+        self.urdf_path = None if urdf is None else Path(urdf)
+        self.model = self._build_model() if urdf is None else self._model_from_urdf(self.urdf_path)
         self.data = self.model.createData()
         self.keypoint_frame_ids = [self.model.getFrameId(f"kp_{n}") for n in KEYPOINT_NAMES]
 
@@ -126,6 +135,100 @@ class Character:
                 placement = pin.SE3(np.eye(3), offsets[k])
             model.addFrame(pin.Frame(f"kp_{name}", parent, placement, pin.FrameType.OP_FRAME))
         return model
+
+    def _model_from_urdf(self, path: Path) -> pin.Model:
+        """Our tree (free-flyer root, Z-X-Y chains, keypoint frames) with the URDF's placements and bodies turned
+        into our frame. A revolute link before the last of its chain must carry an inertia that no rotation
+        changes (its centre at the joint, isotropic): the two chains turn about different axes in between."""
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such URDF file (character.urdf); give the URDF in your own clone")
+        src = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+        n_rev = src.njoints - 2
+        if n_rev != 3 * len(JOINT_NAMES):
+            raise ValueError(f"{path}: {n_rev} revolute joints, expected {3 * len(JOINT_NAMES)} (20 ball joints as "
+                             "z, x, y revolute chains); fix: character.urdf=null for the proxy")
+        rot = np.array(AUTHORS_TO_OURS)
+
+        def ours(inertia: pin.Inertia) -> pin.Inertia:
+            return pin.Inertia(inertia.mass, rot @ inertia.lever, rot @ inertia.inertia @ rot.T)
+
+        for k in range(2, src.njoints):
+            axis = ("z", "x", "y")[(k - 2) % 3]
+            if not src.joints[k].shortname().endswith("R" + axis.upper()):
+                raise ValueError(f"{path}: joint {src.names[k]!r} is {src.joints[k].shortname()}, expected a "
+                                 f"revolute joint about {axis} (each ball joint z, x, y, in order)")
+            body = src.inertias[k]
+            # (the authors' collar links: 1e-5 kg 5 cm off the joint, a first moment of 5e-7 kg m: negligible)
+            if axis != "y" and (body.mass * np.linalg.norm(body.lever) > 1e-6
+                                or np.abs(body.inertia - body.inertia[0, 0] * np.eye(3)).max() > 1e-9):
+                raise ValueError(f"{path}: link of {src.names[k]!r} has its centre off the joint or an "
+                                 "anisotropic inertia; only the last link of a chain may")
+        chains = self._urdf_chains(src, rot, path)
+        model = pin.Model()
+        model.name = f"urdf:{path.name}"
+        root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+        model.appendBodyToJoint(root, ours(src.inertias[1]), pin.SE3.Identity())
+        last = {-1: root}
+        for j, name in enumerate(JOINT_NAMES):
+            kp = JOINT_KEYPOINT[j]
+            parent_joint = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
+            src_first = chains[j]
+            placement = pin.SE3(np.eye(3), rot @ src.jointPlacements[src_first].translation)
+            for i, (suffix, jtype, _) in enumerate(_AXES):
+                parent_joint = model.addJoint(parent_joint, jtype(), placement, f"{name}_{suffix}")
+                model.appendBodyToJoint(parent_joint, ours(src.inertias[src_first + i]), pin.SE3.Identity())
+                placement = pin.SE3.Identity()
+            last[j] = parent_joint
+        offsets = self.skeleton.offsets
+        for k, name in enumerate(KEYPOINT_NAMES):
+            j = KEYPOINT_JOINT[k]
+            if j >= 0 or k == 0:
+                parent, placement = last[j], pin.SE3.Identity()
+            else:
+                parent = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[k]]]
+                placement = pin.SE3(np.eye(3), offsets[k])
+            model.addFrame(pin.Frame(f"kp_{name}", parent, placement, pin.FrameType.OP_FRAME))
+        return model
+
+    def _urdf_chains(self, src: pin.Model, rot: np.ndarray, path: Path) -> list[int]:
+        """For each of our joints (``JOINT_NAMES`` order), the index of its z joint in the URDF's model: the chain
+        under the chain matched to its parent joint whose origin and first child's origin, turned into our frame,
+        are nearest its own (a URDF's joint order is its parser's, not ours)."""
+        starts = [k for k in range(2, src.njoints) if (k - 2) % 3 == 0]
+        chain_of_last = {k + 2: k for k in starts}  # a chain's y joint -> its z joint
+        parent_chain = {k: (-1 if src.parents[k] == 1 else chain_of_last.get(src.parents[k])) for k in starts}
+        offsets = self.skeleton.offsets
+        # a chain's place and its first child chain's (collars and the neck may start at one point)
+        children = {k: [c for c in starts if parent_chain[c] == k] for k in starts}
+        n = len(JOINT_NAMES)
+        our_children = {j: [c for c in range(n) if KEYPOINT_JOINT[KEYPOINT_PARENTS[JOINT_KEYPOINT[c]]] == j]
+                        for j in range(n)}
+
+        def signature(k):
+            first = rot @ src.jointPlacements[k].translation
+            child = rot @ src.jointPlacements[children[k][0]].translation if children[k] else np.zeros(3)
+            return np.concatenate([first, child])
+
+        def our_signature(j):
+            child = offsets[JOINT_KEYPOINT[our_children[j][0]]] if our_children[j] else np.zeros(3)
+            return np.concatenate([offsets[JOINT_KEYPOINT[j]], child])
+
+        matched, taken = {-1: -1}, set()
+        for j, name in enumerate(JOINT_NAMES):
+            kp = JOINT_KEYPOINT[j]
+            under = matched[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
+            candidates = [k for k in starts if parent_chain[k] == under and k not in taken]
+            if not candidates:
+                raise ValueError(f"{path}: no ball joint left for our {name!r}: the URDF's tree is not the "
+                                 "authors' (20 ball joints: legs, spine, collars, arms, neck, head)")
+            dist = [np.linalg.norm(signature(k) - our_signature(j)) for k in candidates]
+            best = candidates[int(np.argmin(dist))]
+            if min(dist) > 0.05:
+                raise ValueError(f"{path}: the joint nearest our {name!r} ({src.names[best]!r}) is "
+                                 f"{min(dist) * 100:.0f} cm from its place: not the authors' proxy")
+            matched[j] = best
+            taken.add(best)
+        return [matched[j] for j in range(len(JOINT_NAMES))]
 
     # ------------------------------------------------------------------------------------
     def urdf(self) -> str:

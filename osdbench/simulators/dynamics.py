@@ -49,19 +49,20 @@ class PDDynamics(nn.Module):
     """Meta-PD controller and forward dynamics on the proxy character (B batched sequences per call).
 
     ``requires``: what the system provides besides the YAML (the character's inertia convention, from the
-    root config's ``character.inertia``).
+    root config's ``character.inertia`` and ``character.urdf``: a URDF of the authors' structure whose bodies replace
+    the proxy's, or None).
     """
 
     simulates = True
     drives_loop = False  # the system runs the loop (OSDSystem); dynamics=quamo owns its own
-    requires = ("character_inertia",)
+    requires = ("character_inertia", "character_urdf")
 
     def __init__(self, name: str, inertia_bias: bool, control: dict, gains: dict, contacts: dict,
-                 integration: dict, priors: dict, character_inertia: str):
+                 integration: dict, priors: dict, character_inertia: str, character_urdf: str | None):
         super().__init__()
         self.name = name
         self.inertia_bias = bool(inertia_bias)
-        self.character = Character(inertia=character_inertia)
+        self.character = Character(inertia=character_inertia, urdf=character_urdf)
         self.total_mass = self.character.total_mass
         control = dict(control)
         #: what the PD's damping pulls the velocity toward: ``absolute`` (zero, the authors' -kd qd),
@@ -70,14 +71,18 @@ class PDDynamics(nn.Module):
         self.damping = str(control.pop("damping", "absolute"))
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
-        self.gains = PDGains(**gains)
+        # (run configs written before ``per_coordinate`` lack it: one ceiling per group)
+        self.gains = PDGains(**{"per_coordinate": False, **gains})
         # (run configs written before ``no_slip``, ``ground``, ``ground_point`` or ``support`` existed lack them:
         # they ran without)
         self.contacts = ContactModel(**{"no_slip": False, "ground": "none", "ground_point": "lowest",
                                         "support": "authors", "support_floor": 0.1, **contacts},
                                      compensate_double_support=self.law.compensates_double_support)
-        self.integrator = SubstepIntegrator(**integration)
-        self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
+        # (run configs written before ``pd_error`` lack it: they ran with the full rotation vector)
+        self.integrator = SubstepIntegrator(**{"pd_error": "rotation_vector", **integration})
+        # (run configs written before ``root_angular_velocity`` lack it: their priors read it in the world frame)
+        self.priors = RigidBodyPriors(self.character, **{"root_angular_velocity": "world", **priors},
+                                      with_inverse=self.law.needs_inverse)
 
     @property
     def force_per_unit_mass(self) -> bool:

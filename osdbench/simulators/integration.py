@@ -1,7 +1,11 @@
 """Semi-implicit integration of one frame in sub-steps (paper eq. 10), configured by
 ``dynamics.integration``: ``substeps``, the rule for the PD error inside the frame (``substep_error``), the
-root-rotation integration (``quat_mode``) and the velocity clamp (``velocity_limit``, a safety net the
-authors do not have).
+form of the PD error (``pd_error``), the root-rotation integration (``quat_mode``) and the velocity clamp
+(``velocity_limit``, a safety net the authors do not have).
+
+The PD error forms (``PD_ERRORS``): ``quaternion_vector`` (the authors' ``get_pose_error``: positions and joint
+angles subtract, the root rotation is the vector part of ``quat_target quat^-1`` with w >= 0, sin(a / 2) axis)
+and ``rotation_vector`` (the root rotation's full rotation vector, a axis: twice the authors' for small angles).
 
 The sub-step error rules, chosen at construction:
 
@@ -45,11 +49,17 @@ class ReevaluatedError(FixedError):
 
 SUBSTEP_ERRORS = {"fixed": FixedError, "reevaluate": ReevaluatedError}
 
+#: (q_target, q) (B, 67) -> the PD error (B, 66)
+PD_ERRORS = {"quaternion_vector": state.product_error, "rotation_vector": state.difference}
+
 
 class SubstepIntegrator:
-    def __init__(self, substeps: int, substep_error: str, quat_mode: str, velocity_limit: float):
+    def __init__(self, substeps: int, substep_error: str, pd_error: str, quat_mode: str, velocity_limit: float):
         self.substeps = int(substeps)
         self.error_rule = SUBSTEP_ERRORS[substep_error]()
+        if pd_error not in PD_ERRORS:
+            raise ValueError(f"dynamics.integration.pd_error must be one of {', '.join(PD_ERRORS)}, got {pd_error!r}")
+        self.pd_error = PD_ERRORS[pd_error]
         self.quat_mode = quat_mode
         self.velocity_limit = float(velocity_limit)
 
@@ -68,7 +78,7 @@ class SubstepIntegrator:
         velocity the damping pulls toward (the laws read the velocity only in their damping term, -kd qd), or
         None (toward zero, the authors').
         """
-        err = state.difference(q_target, q_start)
+        err = self.pd_error(q_target, q_start)
         m_inv = law.inverse_inertia(m, m_bias, m_inv)  # M is fixed over the frame: invert it once
         moves = self.error_rule.moves_pose
         q_s = q_start
@@ -76,7 +86,7 @@ class SubstepIntegrator:
         h_step = dt / self.substeps
         for i in range(self.substeps):
             if moves and i > 0:
-                err = state.difference(q_target, q_s)
+                err = self.pd_error(q_target, q_s)
             qdd = law.acceleration(err, qd if qd_ref is None else qd - qd_ref, kp, kd, m, h, lam, m_bias, m_inv)
             qd = (qd + qdd * h_step).clamp(-self.velocity_limit, self.velocity_limit)
             if moves and (end_pose or i < self.substeps - 1):

@@ -1,8 +1,11 @@
 """The rigid-body priors one step reads from Pinocchio: M(q), h(q, s qd), the centre of mass and
 (M + eps I)^-1, as detached tensors (opaque to torch.compile).
 
-Configured by ``dynamics.priors``: ``mass_regularization`` (eps), ``bias_velocity_scale`` (s: the authors
-evaluate Coriolis and centrifugal terms at 0.1 qd) and ``threads`` for the Pinocchio pool.
+Configured by ``dynamics.priors``: ``mass_regularization`` (eps; the authors invert M as is: 0),
+``bias_velocity_scale`` (s: the authors evaluate Coriolis and centrifugal terms at 0.1 qd),
+``root_angular_velocity`` (how M and h read qd's root angular velocity: ``body``, as RBDL's floating base
+reads it in the authors' loop, or ``world``, as the loop integrates it; ``state.ROOT_ANGULAR_FRAMES``) and
+``threads`` for the Pinocchio pool.
 """
 
 from __future__ import annotations
@@ -29,11 +32,13 @@ class RigidBodyPriors:
     apply the full inverse)."""
 
     def __init__(self, character: Character, mass_regularization: float, bias_velocity_scale: float,
-                 threads: int, with_inverse: bool):
+                 root_angular_velocity: str, threads: int, with_inverse: bool):
         self.character = character
         self.eps = float(mass_regularization)
         self.bias_velocity_scale = float(bias_velocity_scale)
-        self.pool = PriorsPool(character, n_threads=threads, inverse_regularization=self.eps if with_inverse else None)
+        self.root_angular_velocity = str(root_angular_velocity)
+        self.pool = PriorsPool(character, n_threads=threads, inverse_regularization=self.eps if with_inverse else None,
+                               root_angular_velocity=self.root_angular_velocity)
 
     @torch.compiler.disable
     def host_state(self, q: torch.Tensor, qd: torch.Tensor):

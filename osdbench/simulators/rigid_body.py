@@ -52,33 +52,34 @@ def pinocchio_mass_matrix(char: Character, q_pin: np.ndarray, data: pin.Data | N
     return np.triu(m) + np.triu(m, 1).T
 
 
-def mass_matrix(char: Character, q) -> np.ndarray:
-    """M(q) (B, 66, 66) in our coordinates, symmetric positive definite."""
+def mass_matrix(char: Character, q, angular: str = "world") -> np.ndarray:
+    """M(q) (B, 66, 66) in our coordinates, symmetric positive definite (``angular``: the frame of qd's root
+    angular velocity, ``state.ROOT_ANGULAR_FRAMES``)."""
     q, _ = _batched(q)
     q_pin = state.to_pinocchio_q(q)
     m_pin = np.stack([pinocchio_mass_matrix(char, qp) for qp in q_pin])
-    return state.matrix_from_pinocchio(q, m_pin)
+    return state.matrix_from_pinocchio(q, m_pin, angular=angular)
 
 
-def nonlinear_effects(char: Character, q, qd) -> np.ndarray:
+def nonlinear_effects(char: Character, q, qd, angular: str = "world") -> np.ndarray:
     """h(q, qd) (B, 66): Coriolis, centrifugal and gravity in our coordinates, ``M qdd + h = tau``.
 
     With ``a_pin = T qdd + c`` (state.pinocchio_acceleration_offset): ``h = T^T rnea(q, v_pin, c)``.
     """
     q, qd = _batched(q, qd)
     q_pin = state.to_pinocchio_q(q)
-    v_pin = state.to_pinocchio_v(q, qd)
+    v_pin = state.to_pinocchio_v(q, qd, angular=angular)
     c = state.pinocchio_acceleration_offset(v_pin)
     h_pin = np.stack([pin.rnea(char.model, char.data, qp, vp, cp).copy() for qp, vp, cp in zip(q_pin, v_pin, c)])
-    return state.force_from_pinocchio(q, h_pin)
+    return state.force_from_pinocchio(q, h_pin, angular=angular)
 
 
-def gravity(char: Character, q) -> np.ndarray:
+def gravity(char: Character, q, angular: str = "world") -> np.ndarray:
     """Generalized gravity h(q, 0) (B, 66) in our coordinates."""
     q, _ = _batched(q)
     q_pin = state.to_pinocchio_q(q)
     g_pin = np.stack([pin.computeGeneralizedGravity(char.model, char.data, qp).copy() for qp in q_pin])
-    return state.force_from_pinocchio(q, g_pin)
+    return state.force_from_pinocchio(q, g_pin, angular=angular)
 
 
 def center_of_mass(char: Character, q) -> np.ndarray:
@@ -133,8 +134,13 @@ class PriorsPool:
     Cholesky factorisation and inverse in torch (19 us against 44 us a sample on one Xeon core).
     """
 
-    def __init__(self, char: Character, n_threads: int = 1, inverse_regularization: float | None = None):
+    def __init__(self, char: Character, n_threads: int = 1, inverse_regularization: float | None = None,
+                 root_angular_velocity: str = "world"):
+        if root_angular_velocity not in state.ROOT_ANGULAR_FRAMES:
+            raise ValueError(f"dynamics.priors.root_angular_velocity must be one of "
+                             f"{', '.join(state.ROOT_ANGULAR_FRAMES)}, got {root_angular_velocity!r}")
         self.char = char
+        self.angular = root_angular_velocity
         self.n_threads = max(1, int(n_threads))
         self._datas = [char.model.createData() for _ in range(self.n_threads)]
         self._pool = ThreadPoolExecutor(self.n_threads) if self.n_threads > 1 else None
@@ -187,7 +193,7 @@ class PriorsPool:
         n = q.shape[0]
         r = state.root_rotation_np(q)
         q_pin = state.to_pinocchio_q(q)
-        v_pin = state.to_pinocchio_v(q, qd, r)
+        v_pin = state.to_pinocchio_v(q, qd, r, angular=self.angular)
         c = state.pinocchio_acceleration_offset(v_pin)
         m_pin = np.empty((n, state.QD_DIM, state.QD_DIM))
         h_pin = np.empty((n, state.QD_DIM))
@@ -203,6 +209,7 @@ class PriorsPool:
             for f in futs:
                 f.result()
         com = q[:, state.ROOT_POS] + np.einsum("bij,bj->bi", r, com_root)
-        m_inv = None if minv_pin is None else state.matrix_from_pinocchio(q, minv_pin, r, out=minv_pin)
-        return (state.matrix_from_pinocchio(q, m_pin, r, out=m_pin), state.force_from_pinocchio(q, h_pin, r), com,
-                m_inv)
+        a = self.angular
+        m_inv = None if minv_pin is None else state.matrix_from_pinocchio(q, minv_pin, r, out=minv_pin, angular=a)
+        return (state.matrix_from_pinocchio(q, m_pin, r, out=m_pin, angular=a),
+                state.force_from_pinocchio(q, h_pin, r, angular=a), com, m_inv)
