@@ -394,13 +394,14 @@ def commit(path: Path) -> str:
 
 
 def report(args, data, loops, priors, tracking) -> str:
-    import platform
+    from osdbench.jobs.bench.timing import machine
 
+    cpu = machine("cpu")["cpu"]
     lines = ["# Our loop beside the authors' own (issue 53)", "",
              f"Command: `python tools/authors_parity.py --authors-snapshot {args.authors_snapshot_label} "
              f"--pytorch3d {args.pytorch3d_label}`", "",
              f"osdbench {commit(REPO)}; the authors' snapshot {args.authors_commit}; CPU: "
-             f"{platform.processor() or platform.machine()}; torch {torch.__version__}, float32.", "",
+             f"{cpu}; torch {torch.__version__}, float32.", "",
              f"Inputs: {len(data['names'])} CMU walks of the test split ({', '.join(data['names'])}), {FRAMES} frames, "
              "dt = 1/30, in their body frame and Euler axes (`to_authors`). Their RBDL calls are answered by "
              "Pinocchio in RBDL's floating-base conventions (`osdbench/simulators/floating_base.py`).", "",
