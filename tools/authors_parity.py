@@ -400,7 +400,10 @@ def report(args, data, loops, priors, tracking) -> str:
     lines = ["# Our loop beside the authors' own (issue 53)", "",
              f"Command: `python tools/authors_parity.py --authors-snapshot {args.authors_snapshot_label} "
              f"--pytorch3d {args.pytorch3d_label}`", "",
-             f"osdbench {commit(REPO)}; the authors' snapshot {args.authors_commit}; CPU: "
+             "OSDCAP_SNAPSHOT: a clone of github.com/cuongle1206/OSDCap; PYTORCH3D_SNAPSHOT: of "
+             "github.com/facebookresearch/pytorch3d (its `pytorch3d/transforms` is read, pure Python).", "",
+             f"osdbench {commit(REPO)}; the authors' snapshot {args.authors_commit}; pytorch3d "
+             f"{args.pytorch3d_commit}; CPU: "
              f"{cpu}; torch {torch.__version__}, float32.", "",
              f"Inputs: {len(data['names'])} CMU walks of the test split ({', '.join(data['names'])}), {FRAMES} frames, "
              "dt = 1/30, in their body frame and Euler axes (`to_authors`). Their RBDL calls are answered by "
@@ -448,9 +451,11 @@ def main(argv=None) -> int:
     ap.add_argument("--authors-snapshot", required=True, type=Path, help="a snapshot of cuongle1206/OSDCap")
     ap.add_argument("--pytorch3d", required=True, type=Path, help="a source snapshot of facebookresearch/pytorch3d")
     ap.add_argument("--authors-commit", default=None, help="their commit, when the snapshot is not a git checkout")
+    ap.add_argument("--pytorch3d-commit", default=None, help="pytorch3d's commit, when not a git checkout")
     ap.add_argument("--out", type=Path, default=REPO / "reports" / "authors_parity.md")
     args = ap.parse_args(argv)
     args.authors_commit = args.authors_commit or commit(args.authors_snapshot)
+    args.pytorch3d_commit = args.pytorch3d_commit or commit(args.pytorch3d)
     args.authors_snapshot_label, args.pytorch3d_label = "OSDCAP_SNAPSHOT", "PYTORCH3D_SNAPSHOT"
     torch.set_num_threads(1)
     authors = import_authors(args.authors_snapshot.resolve(), args.pytorch3d.resolve())
