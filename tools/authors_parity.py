@@ -388,7 +388,8 @@ def commit(path: Path) -> str:
     with contextlib.suppress(Exception):
         out = subprocess.run(["git", "-C", str(path), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
         if out.returncode == 0:
-            dirty = subprocess.run(["git", "-C", str(path), "status", "--porcelain"], capture_output=True, text=True)
+            dirty = subprocess.run(["git", "-C", str(path), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True)
             return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
     return "unknown (not a git checkout)"
 
