@@ -256,3 +256,68 @@ def test_contact_temperature_divides_the_head_logit():
     with torch.no_grad():
         a, b = hot.rollout(obs)["contact_logit"], cold.rollout(obs)["contact_logit"]
     assert torch.allclose(b[:, 1], a[:, 1] / 0.1, rtol=1e-5, atol=1e-5)
+
+
+# ---- the authors' network and gain, the upgrades of old run configs ---------------------------------------
+def test_authors_contact_input_by_hand():
+    from osdbench.core.features import AUTHORS_CONTACT_INPUT, authors_contact_input
+
+    kp = torch.zeros(1, 26, 3)
+    kp[0, 3] = torch.tensor([0.1, 0.2, 0.3])           # the left ankle moved by (0.1, -0.2, 0.3): L1 0.6
+    before = kp.clone()
+    before[0, 3] = torch.tensor([0.0, 0.4, 0.0])
+    q = state.identity_q(1, dtype=torch.float32)
+    q[0, state.JOINT_ANGLES] = torch.arange(60.0)
+    x = authors_contact_input(kp, before, q, torch.tensor([[0.2, 0.8]]), torch.tensor([[1.0, 2.0, 3.0]]))
+    assert x.shape == (1, AUTHORS_CONTACT_INPUT) == (1, 73)
+    assert torch.allclose(x[0, 33 + 3], torch.tensor(0.6)) and x[0, 33:44].sum() == x[0, 36]
+    assert torch.equal(x[0, 44:68], torch.arange(24.0))  # the legs' 8 joints, as their q[6:30]
+    assert torch.equal(x[0, 68:], torch.tensor([0.2, 0.8, 1.0, 2.0, 3.0]))
+
+
+def test_authors_network_starts_as_theirs():
+    from osdbench.method.authors_net import AuthorsOSDNet
+
+    torch.manual_seed(0)
+    net = AuthorsOSDNet(349, hidden=64, n_layers=3, head_width=16, feed_mass_matrix=True, inertia_bias=True)
+    assert len({id(net.norm)}) == 1 and not hasattr(net, "norm_1")          # one LayerNorm for the trunk
+    out = net(torch.randn(4, 349), torch.randn(4, 73), torch.randn(4, 66, 66))
+    assert out["raw_gains"].shape == (4, 132) and out["jacobian"].shape == (4, 2, 66, 3)
+    assert torch.equal(out["jacobian"][:, :, :3], torch.zeros(4, 2, 3, 3))  # the identity rows are the loop's
+    assert out["m_bias"].abs().max() < 1e-3 and torch.allclose(out["m_bias"], out["m_bias"].transpose(1, 2))
+    vertical = out["force"][..., 2]
+    assert torch.allclose(vertical.mean(), torch.tensor(9.81), atol=2.0)    # about g per foot, untrained
+    assert out["force"][..., :2].abs().max() > 0.05                         # and sideways noise, as theirs
+
+
+def test_authors_gain_is_a_gru_on_its_input():
+    from osdbench.filters.kalmannet import KalmanNetGain
+
+    gain = KalmanNetGain("authors", head_width=8, init_diag=0.5, init_weight_std=1e-3, dropout=0.9, feature_dim=30,
+                         embedding_dim=12, gru_size=6, reads_mass_matrix=False).eval()
+    assert gain.gru.weight_ih.shape == (18, 30)                             # no projection before the GRU
+    k, h = gain.gain(torch.randn(2, 30), torch.randn(2, 12), torch.zeros(2, 6), 0)
+    assert k.shape == (2, 67, 67) and h.shape == (2, 6)
+    assert torch.allclose(torch.diagonal(k, dim1=1, dim2=2), torch.full((2, 67), 0.5), atol=0.05)
+
+
+def test_a_run_config_written_before_issue_53_keeps_its_meaning():
+    from omegaconf import OmegaConf, open_dict
+
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+    from osdbench.plumbing.run_config_upgrades import UPGRADES
+
+    cfg = compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"])
+    with open_dict(cfg):
+        for key, *_ in UPGRADES:
+            section, _, leaf = key.rpartition(".")
+            del OmegaConf.select(cfg, section)[leaf]
+    old = OSDSystem.from_config(cfg)
+    assert old.heads == "ours" and old.contact_temperature == 1.0 and old.filter.architecture == "projected"
+    dyn = old.dynamics
+    assert dyn.integrator.pd_error is PD_ERRORS["rotation_vector"] and dyn.priors.root_angular_velocity == "world"
+    assert dyn.gains.log_kp_ceiling.shape == (3,) and dyn.character.urdf_path is None
+    assert "heads" not in cfg.model                                           # the caller's config is left as it was
+    new = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"]))
+    assert new.heads == "authors" and new.filter.architecture == "authors"

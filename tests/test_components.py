@@ -113,10 +113,10 @@ def _leaves(d, prefix=""):
 
 def test_the_system_reads_every_key_of_the_model_section():
     """``model`` is read by the system itself: every key of configs/model/osdnet.yaml is used by a row that
-    fuses and one that tracks (``name`` names the group's option)."""
+    fuses or one that tracks, with the authors' heads or ours (``name`` names the group's option)."""
     seen = set()
-    for filt in ("kalmannet", "none"):
-        cfg = compose(["profile=smoke", f"filter={filt}", "dynamics=pd_inertia_bias"])
+    for filt, heads in (("kalmannet", "authors"), ("none", "authors"), ("kalmannet", "ours"), ("none", "ours")):
+        cfg = compose(["profile=smoke", f"filter={filt}", "dynamics=pd_inertia_bias", f"model.heads={heads}"])
         model = OmegaConf.to_container(cfg.model, resolve=True)
         OSDSystem(filter=OmegaConf.to_container(cfg.filter), dynamics=OmegaConf.to_container(cfg.dynamics),
                   model=_Reads(model, seen), fps=25.0, character_inertia="authors", compile=False,

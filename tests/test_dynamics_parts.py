@@ -97,7 +97,8 @@ def test_untrained_contact_forces_turn_the_root_only_from_the_rest_pose_start(ja
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
 
-    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.jacobian={jacobian}"]))
+    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.jacobian={jacobian}",
+                                            "model.heads=ours"]))  # (the rest-pose start is our Jacobian head's)
     q = state.identity_q(1)
     jac = system.dynamics.contacts.jacobians(system.dynamics.character, q,
                                              system.net.jacobian_head.bias.detach().view(1, 2, state.QD_DIM, 3))

@@ -38,8 +38,12 @@ def test_authors_gain_input_reads_last_frames_innovation():
 def test_both_forms_build_and_step(smoke_windows):
     obs = torch.as_tensor(smoke_windows[:2, :6]).float()
     for over in (["model.state_input=authors", "model.gain_input=authors", "model.innovation=product"],
-                 ["model.state_input=compact", "model.gain_input=compact", "model.innovation=linear"],
-                 ["model.state_input=compact", "model.gain_input=authors", "model.innovation=product"]):
+                 ["model.state_input=compact", "model.gain_input=compact", "model.innovation=linear",
+                  "model.heads=ours"],
+                 ["model.state_input=compact", "model.gain_input=authors", "model.innovation=product",
+                  "model.heads=ours"],
+                 ["model.state_input=authors", "model.gain_input=authors", "model.heads=ours",
+                  "filter.architecture=projected"]):
         cfg = compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias", *over])
         sysm = OSDSystem.from_config(cfg).eval()
         with torch.no_grad():

@@ -191,7 +191,7 @@ def test_the_gain_reads_how_long_the_loop_has_gone_without_an_observation():
     torch.manual_seed(0)
     system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "model.gain_reads_gap=true"])).eval()
     plain = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet"]))
-    assert system.filter.input[0].in_features == plain.filter.input[0].in_features + features.GAP
+    assert system.filter.gru.input_size == plain.filter.gru.input_size + features.GAP
     obs = _pose(batch=1).float()
     seen = []
     with torch.no_grad():

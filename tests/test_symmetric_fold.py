@@ -100,8 +100,10 @@ def test_tail_cache_follows_in_place_weight_updates():
 def test_system_rollout_without_autograd_equals_the_autograd_one(feed):
     """The folded path (no autograd: tracker, evaluation) gives the training path's outputs."""
     torch.manual_seed(0)
+    # (our heads and projected gain: the folded paths are theirs; the authors' network has none)
     system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
-                                f"model.feed_mass_matrix={str(feed).lower()}"])).double().eval()
+                                            "model.heads=ours", "filter.architecture=projected",
+                                            f"model.feed_mass_matrix={str(feed).lower()}"])).double().eval()
     with torch.no_grad():  # the inertia head's near-zero init would hide a wrong fold: make it matter
         system.net.inertia_head.weight.normal_()
     g = torch.Generator().manual_seed(3)

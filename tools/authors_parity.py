@@ -220,6 +220,92 @@ def run_ours(system, obs: torch.Tensor, run: dict) -> torch.Tensor:
     return torch.stack(out, 1)
 
 
+class TheirKinematics(torch.nn.Module):
+    """Our ``system.fk`` answered by their ``forward_kinematics`` (the same 67 numbers mean their pose)."""
+
+    def __init__(self, utils, bones):
+        super().__init__()
+        self.utils, self.bones = utils, bones
+
+    def forward(self, q, keypoints=None, subject=None):
+        lead = q.shape[:-1]
+        p = self.utils.forward_kinematics(int(np.prod(lead)), q.reshape(-1, q.shape[-1]), self.bones)
+        p = p.reshape(*lead, 26, 3)
+        return p if keypoints is None else p[..., list(keypoints), :]
+
+
+def map_parameters(system, osd) -> int:
+    """Their OSDNet's parameters onto our system (``model.heads: authors``, ``filter.architecture: authors``):
+    returns how many values were copied. Their GRU reads [state, M, differences], ours [state, differences, M]."""
+    from osdbench.method.authors_net import AUTHORS_PARAMETERS
+
+    theirs = dict(osd.named_parameters())
+    copied = 0
+    with torch.no_grad():
+        for ours, name in AUTHORS_PARAMETERS.items():
+            target = system.net.get_parameter(ours) if hasattr(system.net, "get_parameter") else None
+            if target is None or name not in theirs:
+                continue
+            target.copy_(theirs[name])
+            copied += target.numel()
+        dyn = system.dynamics
+        dyn.gains.log_kp_ceiling.copy_(osd.lim_p.log())
+        dyn.gains.log_kd_ceiling.copy_(osd.lim_d.log())
+        dyn.contacts.grf_compensation.fill_(float(osd.grf_comp))
+        system.comp_alpha.fill_(float(osd.comp_filter))
+        copied += 66 * 2 + 2
+        if system.filter.fuses:
+            f = system.filter
+            w = theirs["gru.weight_ih_l0"]
+            n_state, n_m = 349, 66 * 66
+            f.gru.weight_ih.copy_(torch.cat([w[:, :n_state], w[:, n_state + n_m:], w[:, n_state:n_state + n_m]], 1))
+            for ours, name in (("weight_hh", "weight_hh_l0"), ("bias_ih", "bias_ih_l0"), ("bias_hh", "bias_hh_l0")):
+                getattr(f.gru, ours).copy_(theirs[f"gru.{name}"])
+            for ours, name in (("gru_norm", "norm_gru"), ("gru_branch", "gru_2out_k"), ("trunk_branch", "hid_2out_k"),
+                               ("out", "out_2k")):
+                getattr(f, ours).weight.copy_(theirs[f"{name}.weight"])
+                getattr(f, ours).bias.copy_(theirs[f"{name}.bias"])
+            system.H.copy_(osd.obs_model)
+            system.C.copy_(osd.adp_model)
+            copied += sum(p.numel() for p in f.parameters()) + 2 * 67 * 67
+    return copied
+
+
+def run_ours_whole(authors: Namespace, system, obs: torch.Tensor, run: dict, contacts0: torch.Tensor) -> torch.Tensor:
+    """(c): our loop with its own network (their parameters mapped in), their FK and their priors substituted
+    (the two pieces whose meaning depends on the body frame and Euler axes): q (B, T - 1, 67)."""
+    priors, frame = run["priors"], {"t": 0}
+    system.fk = TheirKinematics(authors.utils, run["osdnet"].bone_length.detach())
+    system.dynamics.priors.step = lambda _host: (priors[frame["t"]][1], priors[frame["t"]][2], priors[frame["t"]][3],
+                                                 torch.linalg.inv(priors[frame["t"]][1]))
+    with torch.no_grad():
+        ls = system.init_loop(obs[:, 0].float())
+        q0 = run["q0"].float()
+        ls = replace(ls, q=q0, qd=run["qd0"].float(), q_prev=q0, q_prior=q0, contacts=contacts0.float(),
+                     feet=system.fk(q0, (3, 4, 5, 8, 9, 10)))
+        out = []
+        for t in range(obs.shape[1] - 1):
+            frame["t"] = t
+            ls, o = system.step(ls, obs[:, t + 1].float())
+            out.append(o["q"])
+    return torch.stack(out, 1)
+
+
+def compare_whole_loops(authors: Namespace, data: dict, urdf: Path) -> list[dict]:
+    """(c): per row, the largest root-relative keypoint difference (mm) over the first 1 / 5 / 10 / 20 frames."""
+    obs, truth = to_authors(data["observation"]), to_authors(data["q"])
+    rows = []
+    for row, base in ROWS.items():
+        run = run_authors(authors, obs, truth, data["contacts"], use_osd=row == "fused")
+        system = our_system(base + [f"character.urdf={urdf}"])
+        copied = map_parameters(system, run["osdnet"])
+        ours = run_ours_whole(authors, system, obs, run, data["contacts"][:, 0])
+        n_theirs = sum(p.numel() for p in run["osdnet"].parameters())
+        rows.append({"row": row, "copied": copied, "theirs": n_theirs,
+                     "mm": [root_relative_mm(authors, run["q"][:, :k], ours[:, :k]) for k in (1, 5, 10, 20)]})
+    return rows
+
+
 def root_relative_mm(authors: Namespace, qa: torch.Tensor, qb: torch.Tensor) -> float:
     """The largest root-relative keypoint difference (mm) of two (B, T, 67) trajectories, by their FK."""
     u = authors.utils
@@ -394,7 +480,7 @@ def commit(path: Path) -> str:
     return "unknown (not a git checkout)"
 
 
-def report(args, data, loops, priors, tracking) -> str:
+def report(args, data, loops, whole, priors, tracking) -> str:
     from osdbench.jobs.bench.timing import machine
 
     cpu = machine("cpu")["cpu"]
@@ -414,6 +500,16 @@ def report(args, data, loops, priors, tracking) -> str:
              "| row | variant | k = 1 | k = 5 | k = 10 | k = 20 |", "|---|---|---|---|---|---|"]
     for r in loops:
         lines.append(f"| {r['row']} | {r['variant']} | " + " | ".join(f"{v:.4f}" for v in r["mm"]) + " |")
+    lines += ["", "## (c) The whole loops: our network with their parameters mapped in", "",
+              "Ours with `model.heads: authors` and `filter.architecture: authors` (the defaults), their OSDNet's "
+              "parameters copied one to one (`osdbench/method/authors_net.py`, `AUTHORS_PARAMETERS`), from their "
+              "start and their first contacts; their forward kinematics and priors substituted (the 67 numbers are "
+              "their pose: our FK and Pinocchio read them in our body frame). Largest root-relative keypoint "
+              "difference (mm) over the first k frames.", "",
+              "| row | values copied / theirs | k = 1 | k = 5 | k = 10 | k = 20 |", "|---|---|---|---|---|---|"]
+    for r in whole:
+        lines.append(f"| {r['row']} | {r['copied']:,} / {r['theirs']:,} | "
+                     + " | ".join(f"{v:.4f}" for v in r["mm"]) + " |")
     lines += ["", "## (b) The priors at the same physical poses: ours against their URDF", "",
               f"{priors[0]['poses']} poses (the walks' truth at frames 0, 5, 10, 15); ours taken into their "
               "coordinates by the change of body frame and Euler axes (J^T M J; J^T (h + M dJ/dt qd) at a velocity "
@@ -463,9 +559,10 @@ def main(argv=None) -> int:
     data = walks()
     urdf = args.authors_snapshot.resolve() / "common" / "smpl_human.urdf"
     loops = compare_loops(authors, data, urdf)
+    whole = compare_whole_loops(authors, data, urdf)
     priors = compare_priors(authors, data, urdf)
     tracking = untrained_tracking(authors, data)
-    text = report(args, data, loops, priors, tracking)
+    text = report(args, data, loops, whole, priors, tracking)
     args.out.write_text(text)
     print(text)
     return 0

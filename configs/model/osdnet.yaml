@@ -5,6 +5,10 @@ name: osdnet
 hidden: 256
 gru_size: 128                 # KalmanNet GRU size (appendix A)
 n_layers: 3
+heads: authors                # authors: their heads (common/networks.py; osdbench/method/authors_net.py): two layers
+                              # each, one LayerNorm shared by the trunk, contact and force heads on their 73 values |
+                              # ours: one-layer heads on the trunk and the feet's 36 values (before issue 53)
+head_width: 128               # authors: each head's hidden width (their out_dim)
 feed_mass_matrix: true        # feed flattened M(q) (66^2 values) into the trunk (authors' code)
 state_input: authors          # authors: [keypoints, q, qd, obs, pose error, contacts, COM] (349) | compact:
                               # [q, qd, obs - q] (200); osdbench/core/features.py

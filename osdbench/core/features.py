@@ -20,6 +20,10 @@ Two forms of each, a config value (``model.state_input``, ``model.gain_input``):
     state vector = [q_t | qd_t | observation - q_t (raw)]         (+ M(q_t) flattened, as above)
     gain input   = [q_t | qd_t | evolution | update | innovation | observation - q_t]   (current frame, raw)
 
+The contact and force heads read (``model.heads``): ``authors``, their 73 values (:func:`authors_contact_input`: the
+11 leg keypoints of q_t, how far each moved over the last frame (L1), the 8 leg joints' angles, the last contacts,
+the centre of mass); ``ours``, the 6 foot points' positions and velocities (36, :func:`feet_features`).
+
 With ``model.gain_reads_sizes`` the gain input ends with the *sizes* of the two observation differences it reads,
 ``log(|d| + 1e-3)`` per value (66 each, w dropped; :func:`difference_sizes`): a noise level is a second moment,
 which the differences' signed values reach only through the GRU's own nonlinearity. With ``model.gain_reads_gap``
@@ -75,6 +79,22 @@ def feet_features(feet: torch.Tensor, feet_prev: torch.Tensor, root: torch.Tenso
     if unit is None:
         return torch.cat([feet, (feet - feet_prev) / dt], -1).flatten(1)
     return torch.cat([feet, feet - feet_prev], -1).flatten(1) / unit
+
+
+#: the authors' contact input: the first 11 keypoints (root and legs) and the first 8 joints (the legs)
+LEG_KEYPOINTS = 11
+LEG_JOINTS = 8
+AUTHORS_CONTACT_INPUT = LEG_KEYPOINTS * 3 + LEG_KEYPOINTS + LEG_JOINTS * 3 + N_CONTACTS + 3  # 73
+
+
+def authors_contact_input(keypoints: torch.Tensor, keypoints_prev: torch.Tensor, q: torch.Tensor,
+                          contacts: torch.Tensor, com: torch.Tensor) -> torch.Tensor:
+    """The authors' contact and force heads' input (B, 73) (``contact_input`` in their ``main.py``): keypoints of
+    q_t (B, 26, 3) and of q_{t-1}, q_t (B, 67), the last contacts (B, 2), the centre of mass (B, 3)."""
+    legs = keypoints[:, :LEG_KEYPOINTS]
+    moved = (legs - keypoints_prev[:, :LEG_KEYPOINTS]).abs().sum(-1)
+    angles = state.joint_angles(q)[:, :LEG_JOINTS].flatten(1)
+    return torch.cat([legs.flatten(1), moved, angles, contacts, com], -1)
 
 
 def gap_length(unobserved: torch.Tensor) -> torch.Tensor:

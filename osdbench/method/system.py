@@ -21,7 +21,8 @@ two network-input forms of ``osdbench/core/features.py``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+import copy
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import torch
@@ -34,8 +35,10 @@ import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import features, state
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, bone_length_shares
 from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart, observed_after_gap
+from osdbench.method.authors_net import AuthorsOSDNet
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
+from osdbench.plumbing.run_config_upgrades import upgrade
 from osdbench.simulators.contacts import (foot_jacobians, lowest_foot_height, rule_contact_logit, stance_height,
                                          stance_slip_velocity)
 from osdbench.simulators.kinematics import ForwardKinematics
@@ -143,8 +146,10 @@ class OSDSystem(nn.Module):
         self.contact_prior_rule = model.get("contact_prior_rule")  # read with paper_rule only
         #: whose feet the rule reads: the loop's own at q_t (``loop``) or the newest observation's (``observation``)
         self.contact_prior_feet = str(model.get("contact_prior_feet", "loop"))  # absent from runs trained before it
-        #: the contact head's sigmoid temperature (absent from runs trained before it: 1, no temperature)
-        self.contact_temperature = float(model.get("contact_temperature", 1.0))
+        #: the contact head's sigmoid temperature (the authors' 0.1)
+        self.contact_temperature = float(model["contact_temperature"])
+        #: whose OSDNet: ``authors`` (common/networks.py: two-layer heads, the 73-value contact input) | ``ours``
+        self.heads = str(model["heads"])
         feature_dim = features.gain_input_dim(self.gain_input, state_dim) + (
             features.SIZES if self.gain_reads_sizes else 0) + (features.GAP if self.gain_reads_gap else 0)
         provided = {"feature_dim": feature_dim + (state.QD_DIM ** 2 if self.gain_reads_mass else 0),
@@ -186,15 +191,35 @@ class OSDSystem(nn.Module):
     def from_config(cls, cfg) -> OSDSystem:
         """From a composed root config: its ``filter``, ``dynamics`` and ``model`` sections, the data's rate
         (``dataset.fps``), ``character.inertia``, ``character.urdf`` and ``compile``."""
+        cfg = upgrade(copy.deepcopy(cfg))  # a run's config of before a key: what it meant then
         section = lambda node: OmegaConf.to_container(node, resolve=True)  # noqa: E731
         return cls(filter=section(cfg.filter), dynamics=section(cfg.dynamics), model=section(cfg.model),
                    fps=float(cfg.dataset.fps), character_inertia=str(cfg.character.inertia),
-                   # (run configs written before ``character.urdf`` lack it: the proxy)
-                   character_urdf=cfg.character.get("urdf"),
+                   character_urdf=cfg.character.urdf,
                    compile=bool(cfg.compile))
 
     def _build_body_model(self, model: dict, state_dim: int) -> None:
         """OSDNet, the complementary low-pass and the training noise of the rows that simulate."""
+        dyn = self.dynamics
+        if self.heads == "authors":
+            if self.state_input != "authors":
+                raise ConfigurationError("model.heads=authors reads the authors' state (keypoints, centre of mass): "
+                                         "set model.state_input=authors, or model.heads=ours")
+            self.net = AuthorsOSDNet(state_dim, hidden=int(model["hidden"]), n_layers=int(model["n_layers"]),
+                                     head_width=int(model["head_width"]),
+                                     feed_mass_matrix=bool(model["feed_mass_matrix"]), inertia_bias=dyn.inertia_bias)
+        else:
+            self._build_our_net(model, state_dim)
+        # complementary low-pass on the observed joint angles (authors: learnable alpha, init 0.9)
+        alpha = model["complementary_alpha"]
+        self.comp_alpha = None if alpha is None else nn.Parameter(
+            torch.tensor(float(alpha)), requires_grad=bool(model["complementary_learnable"]))
+        self.observation_noise = float(model["observation_noise"])
+        noise_mask = torch.ones(state.Q_DIM)
+        noise_mask[state.ROOT_QUAT_W] = 0.0  # the authors leave the quaternion's w noise-free
+        self.register_buffer("noise_mask", noise_mask, persistent=False)
+
+    def _build_our_net(self, model: dict, state_dim: int) -> None:
         dyn = self.dynamics
         # the Jacobian head starts at the rest pose's Jacobians (jacobian: predicted) or near zero
         rest_j = (foot_jacobians(dyn.character, state.identity_q(1, dtype=torch.float64))[0].float()
@@ -206,14 +231,6 @@ class OSDSystem(nn.Module):
                           # mass in the dynamics; otherwise forces in newtons (bias 9.81 m_total)
                           total_mass=1.0 if dyn.force_per_unit_mass else dyn.total_mass,
                           rest_jacobian=rest_j)
-        # complementary low-pass on the observed joint angles (authors: learnable alpha, init 0.9)
-        alpha = model["complementary_alpha"]
-        self.comp_alpha = None if alpha is None else nn.Parameter(
-            torch.tensor(float(alpha)), requires_grad=bool(model["complementary_learnable"]))
-        self.observation_noise = float(model["observation_noise"])
-        noise_mask = torch.ones(state.Q_DIM)
-        noise_mask[state.ROOT_QUAT_W] = 0.0  # the authors leave the quaternion's w noise-free
-        self.register_buffer("noise_mask", noise_mask, persistent=False)
 
     @property
     def has_loop(self) -> bool:
@@ -374,10 +391,19 @@ class OSDSystem(nn.Module):
         """OSDNet's heads on the state vector x (B, state_dim), the contact logit (B, 2) divided by
         ``model.contact_temperature`` (the authors' sigmoid(logit / 0.1): an untrained head's contacts span most
         of (0, 1) instead of sitting at 0.5) and with the contact prior added."""
-        net = self.net(x, f.feet_features, self._mass_input(f))
+        net = self.net(x, self._contact_input(ls, f), self._mass_input(f))
         if self.contact_temperature != 1.0:
             net = {**net, "contact_logit": net["contact_logit"] / self.contact_temperature}
         return self._with_contact_prior(net, ls, f)
+
+    def _contact_input(self, ls: LoopState, f: Frame) -> torch.Tensor:
+        """What the contact and force heads read besides the embedding: the authors' 73 values (``model.heads:
+        authors``: leg keypoints of q_t and how far they moved, leg angles, last contacts, centre of mass) or the
+        feet's positions and velocities (36, ``ours``)."""
+        if self.heads != "authors":
+            return f.feet_features
+        before = self.fk(ls.q_prev, subject=ls.subject)
+        return features.authors_contact_input(f.keypoints, before, ls.q, ls.contacts, f.priors[2])
 
     @property
     def _prior_reads_observation(self) -> bool:
@@ -412,13 +438,17 @@ class OSDSystem(nn.Module):
         return state.normalize_root_quat(obs_c)
 
     def _differences(self, ls: LoopState, obs_c, hq, obs_raw) -> Differences:
-        """The frame's differences; in the authors' form the five product differences in one batched call."""
+        """The frame's differences; in the authors' form the five product differences in one batched call, the
+        evolution and update zero (w included) at a sequence's first step, as the authors start them (a product
+        difference of no motion has w = 1)."""
         if self.gain_input != "authors":
             return Differences(*features.observation_differences("compact", obs_c, ls.q, hq))
         pairs = [(obs_c, ls.q), (obs_c, hq), (ls.q, ls.q_prev), (ls.q, ls.q_prior)]
         if self.state_input == "authors":
             pairs.append((obs_raw, ls.q))
-        return Differences(*features.product_differences(*pairs))
+        d = Differences(*features.product_differences(*pairs))
+        started = torch.as_tensor(ls.t, device=obs_c.device).reshape(-1, 1) > 0
+        return replace(d, evolution=d.evolution * started, update=d.update * started)
 
     def _state_vector(self, ls: LoopState, qd, f: Frame, obs, raw_diff) -> torch.Tensor:
         """OSDNet's input (B, state_dim): the authors' form reads the observation and velocity as they arrived

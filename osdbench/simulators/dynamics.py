@@ -71,18 +71,14 @@ class PDDynamics(nn.Module):
         self.damping = str(control.pop("damping", "absolute"))
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
-        # (run configs written before ``per_coordinate`` lack it: one ceiling per group)
-        self.gains = PDGains(**{"per_coordinate": False, **gains})
+        self.gains = PDGains(**gains)
         # (run configs written before ``no_slip``, ``ground``, ``ground_point`` or ``support`` existed lack them:
         # they ran without)
         self.contacts = ContactModel(**{"no_slip": False, "ground": "none", "ground_point": "lowest",
                                         "support": "authors", "support_floor": 0.1, **contacts},
                                      compensate_double_support=self.law.compensates_double_support)
-        # (run configs written before ``pd_error`` lack it: they ran with the full rotation vector)
-        self.integrator = SubstepIntegrator(**{"pd_error": "rotation_vector", **integration})
-        # (run configs written before ``root_angular_velocity`` lack it: their priors read it in the world frame)
-        self.priors = RigidBodyPriors(self.character, **{"root_angular_velocity": "world", **priors},
-                                      with_inverse=self.law.needs_inverse)
+        self.integrator = SubstepIntegrator(**integration)
+        self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
 
     @property
     def force_per_unit_mass(self) -> bool:
