@@ -505,7 +505,9 @@ def report(args, data, loops, whole, priors, tracking) -> str:
               "parameters copied one to one (`osdbench/method/authors_net.py`, `AUTHORS_PARAMETERS`), from their "
               "start and their first contacts; their forward kinematics and priors substituted (the 67 numbers are "
               "their pose: our FK and Pinocchio read them in our body frame). Largest root-relative keypoint "
-              "difference (mm) over the first k frames.", "",
+              "difference (mm) over the first k frames. Not copied: their start's maps and offset (`q_mapp`, "
+              "`qd_mapp`, `qd_bias`, `offset`: the start is given as theirs), their bones (their FK is substituted) "
+              "and, PD-only, the H and C it does not use.", "",
               "| row | values copied / theirs | k = 1 | k = 5 | k = 10 | k = 20 |", "|---|---|---|---|---|---|"]
     for r in whole:
         lines.append(f"| {r['row']} | {r['copied']:,} / {r['theirs']:,} | "
@@ -538,8 +540,8 @@ def report(args, data, loops, whole, priors, tracking) -> str:
     for who in ("theirs", "ours"):
         lines.append(f"| {who} | " + " | ".join(f"{v:.1f}" for v in tracking[who]) + " | "
                      + " | ".join(f"{v:.2f}" for v in tracking[f"{who}_pelvis"]) + " |")
-    lines += ["", "Their untrained network and ours differ (heads, initialisation): these rows show what each "
-              "loop does before training, not a parity figure.", ""]
+    lines += ["", "Each loop with its own untrained network (the same architecture, different random draws), ours "
+              "on our proxy in our body frame (no URDF): what each does before training, not a parity figure.", ""]
     return "\n".join(lines)
 
 
