@@ -282,7 +282,7 @@ def run_ours_whole(authors: Namespace, system, obs: torch.Tensor, run: dict, con
         ls = system.init_loop(obs[:, 0].float())
         q0 = run["q0"].float()
         ls = replace(ls, q=q0, qd=run["qd0"].float(), q_prev=q0, q_prior=q0, contacts=contacts0.float(),
-                     feet=system.fk(q0, (3, 4, 5, 8, 9, 10)))
+                     feet=system.fk(q0, (3, 4, 5, 8, 9, 10)), prev_keypoints=system.fk(q0))
         out = []
         for t in range(obs.shape[1] - 1):
             frame["t"] = t

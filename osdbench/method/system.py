@@ -71,6 +71,8 @@ class LoopState:
     unobserved: torch.Tensor | None = None       # (B, 1) frames predicted since the last observation (0: t observed)
     obs_feet: torch.Tensor | None = None         # foot points of the last observation (B, 6, 3), read by the contact
                                                  # prior on the observation (``model.contact_prior_feet``)
+    prev_keypoints: torch.Tensor | None = None   # keypoints of q_{t-1} (B, 26, 3), read by the authors' contact
+                                                 # input (``model.heads: authors``): how far the legs moved
 
     def where(self, mask: torch.Tensor, other: LoopState) -> LoopState:
         """This state with ``other``'s (the same batch) in the sequences where ``mask`` (B, 1) is true; the
@@ -300,7 +302,8 @@ class OSDSystem(nn.Module):
         return LoopState(q0, qd0, q0.clone(), q0.clone(), feet0, gs, t0, obs0.clone(),
                          contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
                          last_innovation=zeros.clone(), subject=subject, unobserved=q0.new_zeros(q0.shape[0], 1),
-                         obs_feet=feet0.clone() if self._prior_reads_observation else None)
+                         obs_feet=feet0.clone() if self._prior_reads_observation else None,
+                         prev_keypoints=self.fk(q0, subject=subject) if self.heads == "authors" else None)
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -402,8 +405,7 @@ class OSDSystem(nn.Module):
         feet's positions and velocities (36, ``ours``)."""
         if self.heads != "authors":
             return f.feet_features
-        before = self.fk(ls.q_prev, subject=ls.subject)
-        return features.authors_contact_input(f.keypoints, before, ls.q, ls.contacts, f.priors[2])
+        return features.authors_contact_input(f.keypoints, ls.prev_keypoints, ls.q, ls.contacts, f.priors[2])
 
     @property
     def _prior_reads_observation(self) -> bool:
@@ -539,7 +541,8 @@ class OSDSystem(nn.Module):
         return LoopState(q=q_next, qd=qd_new, q_prev=ls.q, q_prior=f.q_pred, feet=f.feet, gain_state=gain_state,
                          t=ls.t + 1, obs_lp=obs_lp, contacts=rho, last_obs_diff=obs_diff, last_innovation=innovation,
                          subject=ls.subject, unobserved=unobserved,
-                         obs_feet=f.obs_feet if f.obs_feet is not None else ls.obs_feet)
+                         obs_feet=f.obs_feet if f.obs_feet is not None else ls.obs_feet,
+                         prev_keypoints=f.keypoints if ls.prev_keypoints is not None else None)
 
     @staticmethod
     def _outputs(f: Frame, q_next, qdd, net, k_diag) -> dict:
