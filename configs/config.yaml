@@ -20,6 +20,10 @@ eval_dataset: null       # evaluate on another dataset's test split (e.g. cmu) a
 eval_from_frame: 1       # metrics over frames 1..T-1 of each window (the authors'); 0 scores the given frame too
 character:
   inertia: authors       # authors: their URDF (revolute links 1e-5 kg, diag(0.1) kg m^2) | shapes: box/cylinder/sphere
+  frame: authors         # the body frame and Euler axes the loop's state is written in: authors: x left, y up, z
+                         # forward, each joint Rz Rx Ry about those axes (their utils.py / URDF; the data and the
+                         # outputs stay ours: converted at the loop's edge, osdbench/core/authors_frame.py) |
+                         # ours: x right, y forward, z up (before issue 53)
   urdf: null             # null: the proxy (our segments' masses at half-bone, 69.89 kg) | PATH: the bodies of a URDF
                          # of the authors' structure, e.g. common/smpl_human.urdf of your own OSDCap clone (69.55 kg;
                          # never shipped: their repository has no licence); osdbench/simulators/character.py

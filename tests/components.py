@@ -17,9 +17,11 @@ def section(group: str, option: str, *overrides: str) -> dict:
     return OmegaConf.to_container(cfg[group], resolve=True)
 
 
-def dynamics(option: str = "pd", *overrides: str, character_inertia: str = "authors", character_urdf=None):
+def dynamics(option: str = "pd", *overrides: str, character_inertia: str = "authors", character_urdf=None,
+             character_frame: str = "ours"):
     return DYNAMICS.build(section("dynamics", option, *overrides),
-                          provided={"character_inertia": character_inertia, "character_urdf": character_urdf})
+                          provided={"character_inertia": character_inertia, "character_urdf": character_urdf,
+                                    "character_frame": character_frame})
 
 
 def filter_(option: str, *overrides: str, **provided):

@@ -321,3 +321,47 @@ def test_a_run_config_written_before_issue_53_keeps_its_meaning():
     assert "heads" not in cfg.model                                           # the caller's config is left as it was
     new = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias"]))
     assert new.heads == "authors" and new.filter.architecture == "authors"
+
+
+# ---- the loop in the authors' body frame (character.frame) ------------------------------------------------
+def test_a_character_in_their_frame_reads_their_numbers(authors_urdf, rng):
+    """Their URDF in their frame: Pinocchio's M, h, centre of mass at their 67 numbers are RBDL's (no change of
+    coordinates); our proxy built in their frame is our proxy's body (gravity and centre of mass at the pose)."""
+    body = FloatingBaseBody(authors_urdf)
+    pool = PriorsPool(Character(urdf=authors_urdf, frame="authors"), root_angular_velocity="body")
+    q_ours = torch.from_numpy(random_q(rng, 3))
+    qt = to_authors(q_ours).numpy()
+    qd = rng.normal(size=(3, 66))
+    m, h, com, _ = pool.priors(qt, qd, inverse=False)
+    for b in range(3):
+        assert np.allclose(m[b], body.mass_matrix(qt[b]), atol=1e-10)
+        assert np.allclose(h[b], body.nonlinear_effects(qt[b], qd[b]), atol=1e-9)
+        assert np.allclose(com[b], body.center_of_mass(qt[b])[0], atol=1e-12)
+    ours, theirs = Character(), Character(frame="authors")
+    com_o = PriorsPool(ours).priors(q_ours.numpy(), np.zeros((3, 66)), inverse=False)[2]
+    com_t = PriorsPool(theirs).priors(qt, np.zeros((3, 66)), inverse=False)[2]
+    assert np.allclose(com_o, com_t, atol=1e-12)
+    assert np.allclose(keypoint_positions(ours, q_ours.numpy()), keypoint_positions(theirs, qt), atol=1e-12)
+
+
+def test_the_loop_reads_and_returns_our_convention_in_either_frame():
+    from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
+
+    torch.manual_seed(0)
+    obs = state.identity_q(2, 4, dtype=torch.float64)
+    obs[..., state.ROOT_HEIGHT] += 0.9
+    obs[..., state.JOINT_ANGLES] += 0.2 * torch.randn(2, 4, 60, dtype=torch.float64)
+    for frame in ("authors", "ours"):
+        system = OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "dynamics=pd_inertia_bias",
+                                                f"character.frame={frame}"])).double().eval()
+        assert system.authors_frame == (frame == "authors")
+        with torch.no_grad():
+            ls = system.init_loop(obs[:, 0])
+            # the loop's own state is theirs; what it gives back is ours
+            assert torch.allclose(state.align_quat_hemisphere(system.loop_pose(ls), obs[:, 0]), obs[:, 0], atol=1e-9)
+            if frame == "authors":
+                assert torch.allclose(ls.q, to_authors(obs[:, 0]), atol=1e-9)
+            out = system.rollout(obs)
+        assert out["q"].shape == obs.shape
+        assert torch.allclose(state.align_quat_hemisphere(out["q"][:, 0], obs[:, 0]), obs[:, 0], atol=1e-9)

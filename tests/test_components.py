@@ -26,7 +26,7 @@ from osdbench.simulators.priors import RigidBodyPriors
 
 #: what a system provides to the components that ask (``requires``)
 PROVIDED = {"feature_dim": 40, "embedding_dim": 16, "gru_size": 8, "reads_mass_matrix": False,
-            "character_inertia": "authors", "character_urdf": None}
+            "character_inertia": "authors", "character_urdf": None, "character_frame": "ours"}
 PARTS = [PDGains, ContactModel, SubstepIntegrator, RigidBodyPriors, ForceLaw, TorqueLaw, OSDNet, OSDSystem]
 
 
@@ -120,7 +120,7 @@ def test_the_system_reads_every_key_of_the_model_section():
         model = OmegaConf.to_container(cfg.model, resolve=True)
         OSDSystem(filter=OmegaConf.to_container(cfg.filter), dynamics=OmegaConf.to_container(cfg.dynamics),
                   model=_Reads(model, seen), fps=25.0, character_inertia="authors", compile=False,
-                  character_urdf=None)
+                  character_urdf=None, character_frame="authors")
     unread = sorted(set(_leaves(model)) - seen - {"name"})
     assert not unread, f"model keys no code reads: {unread}"
 

@@ -201,13 +201,13 @@ def test_a_planted_foot_stays_put_in_the_prediction_with_no_slip(no_slip):
     from osdbench.plumbing.config import compose
 
     system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.no_slip={no_slip}"]))
-    q = state.identity_q(1)
+    q = system.to_loop(state.identity_q(1).float())  # the loop's own convention (character.frame)
     qd = torch.zeros(1, state.QD_DIM)
     qd[:, 6:9] = 2.0  # the left hip's three angles
     out = system._plant_feet(q, qd, torch.tensor([[1.0, 0.0]]), None)
     left = list(CONTACT_KEYPOINTS[0])
-    before = system.fk(q)[:, left, :2]
-    after = system.fk(system.dynamics.integrator.predict(q, out, system.dt))[:, left, :2]
+    before = system._loop_fk(q, None)[:, left, :2]
+    after = system._loop_fk(system.dynamics.integrator.predict(q, out, system.dt), None)[:, left, :2]
     moved = (after - before).mean(1).norm()
     assert (moved < 1e-4) if no_slip else (moved > 1e-2), float(moved)
     assert torch.equal(out[:, 2:], qd[:, 2:])  # only the root's horizontal velocity changes
@@ -247,7 +247,9 @@ def test_the_feet_in_contact_stand_on_the_ground_with_ground(ground):
     from osdbench.method.system import OSDSystem
     from osdbench.plumbing.config import compose
 
-    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.ground={ground}"]))
+    # (the rule on the loop's own states, built here in our convention: character.frame=ours)
+    system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.ground={ground}",
+                                            "character.frame=ours"]))
     q = state.identity_q(1)
     hip = state.JOINT_ANGLES.start + 3 * JOINT_NAMES.index("r_hip")
     q[:, hip : hip + 3] = torch.tensor([0.6, 0.6, 0.0])  # the right leg swung up
@@ -273,7 +275,7 @@ def test_ground_point_mean_stands_the_mean_of_the_foots_points_on_the_ground(gro
     from osdbench.plumbing.config import compose
 
     system = OSDSystem.from_config(compose(["filter=none", "dynamics=pd", f"dynamics.contacts.ground={ground}",
-                                            "dynamics.contacts.ground_point=mean"]))
+                                            "dynamics.contacts.ground_point=mean", "character.frame=ours"]))
     q = state.identity_q(1)
     hip = state.JOINT_ANGLES.start + 3 * JOINT_NAMES.index("r_hip")
     ankle = state.JOINT_ANGLES.start + 3 * JOINT_NAMES.index("l_ankle")
@@ -344,6 +346,7 @@ def test_the_contact_prior_reads_the_observations_feet_or_the_loops(feet):
     from osdbench.plumbing.config import compose
 
     system = OSDSystem.from_config(compose(["model.contact_prior=paper_rule", f"model.contact_prior_feet={feet}",
+                                            "character.frame=ours",  # (states built here in our convention)
                                             "model.contact_temperature=1.0"]))
     system.eval()
     rows = [FOOT_POINTS.index(k) for k in FOOT_KEYPOINTS]

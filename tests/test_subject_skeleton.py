@@ -115,7 +115,7 @@ def test_the_loop_state_carries_the_subjects_feet(smoke_windows):
     system = system.double()
     with torch.inference_mode():
         ls = system.init_loop(obs[:, 0], subject)
-        start = ls.q.clone()
+        start = system.loop_pose(ls).clone()  # in our convention, as the IK's forward kinematics reads it
         ls, _ = system.step(ls, obs[:, 1])
     for b in range(2):
         ref = keypoints_of(start[b:b + 1].numpy(), subject[b].numpy())[0, list(FOOT_POINTS)]

@@ -206,7 +206,8 @@ def substitute(system, run: dict) -> None:
 
 
 def run_ours(system, obs: torch.Tensor, run: dict) -> torch.Tensor:
-    """Our loop from their start on ``obs`` (B, T, 67) with their outputs substituted: q (B, T - 1, 67)."""
+    """Our loop from their start on ``obs`` (B, T, 67, our convention: the loop turns it into theirs) with their
+    outputs substituted: q (B, T - 1, 67) in their convention."""
     frame = substitute(system, run)
     with torch.no_grad():
         ls = system.init_loop(obs[:, 0].float())
@@ -217,21 +218,7 @@ def run_ours(system, obs: torch.Tensor, run: dict) -> torch.Tensor:
             frame["t"] = t
             ls, o = system.step(ls, obs[:, t + 1].float())
             out.append(o["q"])
-    return torch.stack(out, 1)
-
-
-class TheirKinematics(torch.nn.Module):
-    """Our ``system.fk`` answered by their ``forward_kinematics`` (the same 67 numbers mean their pose)."""
-
-    def __init__(self, utils, bones):
-        super().__init__()
-        self.utils, self.bones = utils, bones
-
-    def forward(self, q, keypoints=None, subject=None):
-        lead = q.shape[:-1]
-        p = self.utils.forward_kinematics(int(np.prod(lead)), q.reshape(-1, q.shape[-1]), self.bones)
-        p = p.reshape(*lead, 26, 3)
-        return p if keypoints is None else p[..., list(keypoints), :]
+    return to_authors(torch.stack(out, 1))
 
 
 def map_parameters(system, osd) -> int:
@@ -272,37 +259,49 @@ def map_parameters(system, osd) -> int:
 
 
 def run_ours_whole(authors: Namespace, system, obs: torch.Tensor, run: dict, contacts0: torch.Tensor) -> torch.Tensor:
-    """(c): our loop with its own network (their parameters mapped in), their FK and their priors substituted
-    (the two pieces whose meaning depends on the body frame and Euler axes): q (B, T - 1, 67)."""
-    priors, frame = run["priors"], {"t": 0}
-    system.fk = TheirKinematics(authors.utils, run["osdnet"].bone_length.detach())
-    system.dynamics.priors.step = lambda _host: (priors[frame["t"]][1], priors[frame["t"]][2], priors[frame["t"]][3],
-                                                 torch.linalg.inv(priors[frame["t"]][1]))
+    """(c): our loop as it is (their parameters mapped in, our forward kinematics and our priors on their URDF)
+    from their start and first contacts, on ``obs`` (B, T, 67, ours): q (B, T - 1, 67) in their convention."""
     with torch.no_grad():
         ls = system.init_loop(obs[:, 0].float())
         q0 = run["q0"].float()
         ls = replace(ls, q=q0, qd=run["qd0"].float(), q_prev=q0, q_prior=q0, contacts=contacts0.float(),
-                     feet=system.fk(q0, (3, 4, 5, 8, 9, 10)), prev_keypoints=system.fk(q0))
+                     feet=system._feet(q0, None), prev_keypoints=system._loop_fk(q0, None))
         out = []
         for t in range(obs.shape[1] - 1):
-            frame["t"] = t
             ls, o = system.step(ls, obs[:, t + 1].float())
             out.append(o["q"])
-    return torch.stack(out, 1)
+    return to_authors(torch.stack(out, 1))
+
+
+def with_their_com_bug(system) -> None:
+    """Our priors' centre of mass replaced by batch element 0's for every sequence, as their ``get_dynamics``
+    computes it (``CalcCenterOfMass(humanoid, q_np[0, :], ...)``): to show that this is what remains."""
+    step = system.dynamics.priors.step
+
+    def first_com(host):
+        m, h, com, m_inv = step(host)
+        return m, h, com[:1].expand_as(com).clone(), m_inv
+    system.dynamics.priors.step = first_com
 
 
 def compare_whole_loops(authors: Namespace, data: dict, urdf: Path) -> list[dict]:
-    """(c): per row, the largest root-relative keypoint difference (mm) over the first 1 / 5 / 10 / 20 frames."""
+    """(c): per row and sequence, the largest root-relative keypoint difference (mm) over the first 1 / 5 / 10 /
+    20 frames; as shipped, and with their centre-of-mass bug reproduced."""
     obs, truth = to_authors(data["observation"]), to_authors(data["q"])
     rows = []
     for row, base in ROWS.items():
         run = run_authors(authors, obs, truth, data["contacts"], use_osd=row == "fused")
-        system = our_system(base + [f"character.urdf={urdf}"])
-        copied = map_parameters(system, run["osdnet"])
-        ours = run_ours_whole(authors, system, obs, run, data["contacts"][:, 0])
-        n_theirs = sum(p.numel() for p in run["osdnet"].parameters())
-        rows.append({"row": row, "copied": copied, "theirs": n_theirs,
-                     "mm": [root_relative_mm(authors, run["q"][:, :k], ours[:, :k]) for k in (1, 5, 10, 20)]})
+        for variant in ("as shipped, their URDF given", "with their COM input (batch element 0's for all)"):
+            system = our_system(base + [f"character.urdf={urdf}"])
+            copied = map_parameters(system, run["osdnet"])
+            if "COM" in variant:
+                with_their_com_bug(system)
+            ours = run_ours_whole(authors, system, data["observation"], run, data["contacts"][:, 0])
+            n_theirs = sum(p.numel() for p in run["osdnet"].parameters())
+            for b, name in enumerate(data["names"]):
+                rows.append({"row": row, "variant": variant, "clip": name, "copied": copied, "theirs": n_theirs,
+                             "mm": [root_relative_mm(authors, run["q"][b:b + 1, :k], ours[b:b + 1, :k])
+                                    for k in (1, 5, 10, 20)]})
     return rows
 
 
@@ -365,7 +364,7 @@ def compare_loops(authors: Namespace, data: dict, urdf: Path) -> list[dict]:
         for label, extra in {**DEPARTURES, "no URDF given: our proxy's total mass, 69.89 kg": None}.items():
             overrides = base + (extra if extra is not None else []) + ([f"character.urdf={urdf}"] if extra is not None
                                                                        else [])
-            ours = run_ours(our_system(overrides), obs, run)
+            ours = run_ours(our_system(overrides), data["observation"], run)
             diff = [root_relative_mm(authors, run["q"][:, :k], ours[:, :k]) for k in (1, 5, 10, 20)]
             rows.append({"row": row, "variant": label, "mm": diff})
     return rows
@@ -415,22 +414,28 @@ def compare_priors(authors: Namespace, data: dict, urdf: Path) -> list[dict]:
     fk_theirs = u.forward_kinematics(qt.shape[0], q_theirs.float(), u.bone_length_h36m).double()
     stripped = without_intermediate_inertia(urdf)
     rows = []
-    for label, char in (("our proxy (character.urdf=null)", Character()),
-                        ("their URDF read into ours (character.urdf=PATH)", Character(urdf=urdf)),
-                        ("both without the rotational inertia of the z and x links (a check)",
+    identity = np.broadcast_to(np.eye(66), jac.shape)
+    for label, char in (("our proxy in our frame (character.urdf=null, character.frame=ours)", Character()),
+                        ("our proxy in their frame (character.urdf=null; the default)", Character(frame="authors")),
+                        ("their URDF in our frame (character.frame=ours)", Character(urdf=urdf)),
+                        ("their URDF in their frame (character.urdf=PATH; the default frame)",
+                         Character(urdf=urdf, frame="authors")),
+                        ("their URDF in our frame, both without the z and x links' rotational inertia (a check)",
                          Character(urdf=stripped))):
         theirs = type(body)(stripped) if "check" in label else body  # the check strips both sides
         m_t = np.stack([theirs.mass_matrix(q) for q in qt])
         h_t = np.stack([theirs.nonlinear_effects(q, v) for q, v in zip(qt, vt)])
         pool = PriorsPool(char, root_angular_velocity="body")
-        qd_ours = np.einsum("bij,bj->bi", jac, vt)
-        m_o, g_o, com_o, _ = pool.priors(q_ours.numpy(), np.zeros_like(qd_ours), inverse=False)
-        _, h_o, _, _ = pool.priors(q_ours.numpy(), qd_ours, inverse=False)
-        jt = np.swapaxes(jac, -1, -2)
-        m_o_t = jt @ m_o @ jac
+        # a model in their frame reads their numbers as they are (J = I); one in ours reads ours, mapped by J
+        own, j, j_dot = (q_theirs, identity, 0 * jdot) if char.frame == "authors" else (q_ours, jac, jdot)
+        qd_ours = np.einsum("bij,bj->bi", j, vt)
+        m_o, g_o, com_o, _ = pool.priors(own.numpy(), np.zeros_like(qd_ours), inverse=False)
+        _, h_o, _, _ = pool.priors(own.numpy(), qd_ours, inverse=False)
+        jt = np.swapaxes(j, -1, -2)
+        m_o_t = jt @ m_o @ j
         g_o_t = np.einsum("bij,bj->bi", jt, g_o)
-        h_o_t = np.einsum("bij,bj->bi", jt, h_o + np.einsum("bij,bj->bi", m_o, np.einsum("bij,bj->bi", jdot, vt)))
-        fk = torch.from_numpy(keypoint_positions(char, q_ours.numpy()))
+        h_o_t = np.einsum("bij,bj->bi", jt, h_o + np.einsum("bij,bj->bi", m_o, np.einsum("bij,bj->bi", j_dot, vt)))
+        fk = torch.from_numpy(keypoint_positions(char, own.numpy()))
         rows.append({"label": label, "mass": char.total_mass, "mass_theirs": body.total_mass,
                      "com_mm": float(np.linalg.norm(com_o - com_t, axis=-1).max() * 1000),
                      "m_rel": rel(m_o_t, m_t), "g_rel": rel(g_o_t, g_t), "h_rel": rel(h_o_t, h_t),
@@ -500,17 +505,20 @@ def report(args, data, loops, whole, priors, tracking) -> str:
              "| row | variant | k = 1 | k = 5 | k = 10 | k = 20 |", "|---|---|---|---|---|---|"]
     for r in loops:
         lines.append(f"| {r['row']} | {r['variant']} | " + " | ".join(f"{v:.4f}" for v in r["mm"]) + " |")
-    lines += ["", "## (c) The whole loops: our network with their parameters mapped in", "",
-              "Ours with `model.heads: authors` and `filter.architecture: authors` (the defaults), their OSDNet's "
-              "parameters copied one to one (`osdbench/method/authors_net.py`, `AUTHORS_PARAMETERS`), from their "
-              "start and their first contacts; their forward kinematics and priors substituted (the 67 numbers are "
-              "their pose: our FK and Pinocchio read them in our body frame). Largest root-relative keypoint "
-              "difference (mm) over the first k frames. Not copied: their start's maps and offset (`q_mapp`, "
-              "`qd_mapp`, `qd_bias`, `offset`: the start is given as theirs), their bones (their FK is substituted) "
-              "and, PD-only, the H and C it does not use.", "",
-              "| row | values copied / theirs | k = 1 | k = 5 | k = 10 | k = 20 |", "|---|---|---|---|---|---|"]
+    lines += ["", "## (c) The whole loops: nothing substituted but their start", "",
+              "Ours as shipped (the authors' network, gain and body frame are the defaults) with their URDF given "
+              "(`character.urdf=PATH`), their OSDNet's parameters copied one to one (`osdbench/method/authors_net.py`, "
+              "`AUTHORS_PARAMETERS`), from their start and their first contacts; our own forward kinematics, "
+              "priors, features and loop. Largest root-relative keypoint difference (mm) over the first k frames, "
+              "per clip. Not copied: their start's maps and offset (`q_mapp`, `qd_mapp`, `qd_bias`, `offset`: the "
+              "start is given as theirs), their bones (ours are the same Human3.6M average, in per-bone log scales) "
+              "and, PD-only, the H and C it does not use. What remains on the second clip is their centre-of-mass "
+              "input: their `get_dynamics` gives every sequence batch element 0's (`common/utils.py:113`); ours "
+              "is each sequence's own, and with theirs reproduced the second clip agrees too.", "",
+              "| row | variant | clip | values copied / theirs | k = 1 | k = 5 | k = 10 | k = 20 |",
+              "|---|---|---|---|---|---|---|---|"]
     for r in whole:
-        lines.append(f"| {r['row']} | {r['copied']:,} / {r['theirs']:,} | "
+        lines.append(f"| {r['row']} | {r['variant']} | {r['clip']} | {r['copied']:,} / {r['theirs']:,} | "
                      + " | ".join(f"{v:.4f}" for v in r["mm"]) + " |")
     lines += ["", "## (b) The priors at the same physical poses: ours against their URDF", "",
               f"{priors[0]['poses']} poses (the walks' truth at frames 0, 5, 10, 15); ours taken into their "
@@ -541,7 +549,8 @@ def report(args, data, loops, whole, priors, tracking) -> str:
         lines.append(f"| {who} | " + " | ".join(f"{v:.1f}" for v in tracking[who]) + " | "
                      + " | ".join(f"{v:.2f}" for v in tracking[f"{who}_pelvis"]) + " |")
     lines += ["", "Each loop with its own untrained network (the same architecture, different random draws), ours "
-              "on our proxy in our body frame (no URDF): what each does before training, not a parity figure.", ""]
+              "as shipped without a URDF (our proxy's masses, their body frame): what each does before training, "
+              "not a parity figure.", ""]
     return "\n".join(lines)
 
 

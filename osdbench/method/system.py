@@ -32,7 +32,7 @@ from torch.nn import functional as F
 
 import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
-from osdbench.core import features, state
+from osdbench.core import authors_frame, features, state
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, bone_length_shares
 from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart, observed_after_gap
 from osdbench.method.authors_net import AuthorsOSDNet
@@ -117,11 +117,16 @@ class OSDSystem(nn.Module):
     """Filter + dynamics + OSDNet + FK for one ablation row, each built from its own config section."""
 
     def __init__(self, filter: dict, dynamics: dict, model: dict, fps: float, character_inertia: str,
-                 compile: bool, character_urdf: str | None):
+                 compile: bool, character_urdf: str | None, character_frame: str):
         super().__init__()
         self.dt = 1.0 / float(fps)
         self.dynamics = DYNAMICS.build(dynamics, provided={"character_inertia": character_inertia,
-                                                           "character_urdf": character_urdf})
+                                                           "character_urdf": character_urdf,
+                                                           "character_frame": character_frame})
+        #: the loop's state in the authors' body frame and Euler axes (``character.frame: authors``): the data and
+        #: the outputs are ours, converted at the loop's edge (init_loop, step); a controller that owns its loop
+        #: (quamo) and the rows without a loop read ours
+        self.authors_frame = character_frame == "authors" and bool(self.dynamics.simulates)
         # what the networks read (osdbench/core/features.py) and the loop's variants (loop_rules.py)
         self.state_input = model["state_input"]
         self.gain_input = model["gain_input"]
@@ -192,12 +197,12 @@ class OSDSystem(nn.Module):
     @classmethod
     def from_config(cls, cfg) -> OSDSystem:
         """From a composed root config: its ``filter``, ``dynamics`` and ``model`` sections, the data's rate
-        (``dataset.fps``), ``character.inertia``, ``character.urdf`` and ``compile``."""
+        (``dataset.fps``), ``character.inertia``, ``character.urdf``, ``character.frame`` and ``compile``."""
         cfg = upgrade(copy.deepcopy(cfg))  # a run's config of before a key: what it meant then
         section = lambda node: OmegaConf.to_container(node, resolve=True)  # noqa: E731
         return cls(filter=section(cfg.filter), dynamics=section(cfg.dynamics), model=section(cfg.model),
                    fps=float(cfg.dataset.fps), character_inertia=str(cfg.character.inertia),
-                   character_urdf=cfg.character.urdf,
+                   character_urdf=cfg.character.urdf, character_frame=str(cfg.character.frame),
                    compile=bool(cfg.compile))
 
     def _build_body_model(self, model: dict, state_dim: int) -> None:
@@ -278,8 +283,30 @@ class OSDSystem(nn.Module):
         (per ``model.skeleton``): what the loss and the metrics compare with the ground truth."""
         return self.fk(q, subject=self.subject_bones(subject))
 
+    # ---- the loop's body frame (character.frame) -----------------------------------------------
+    def to_loop(self, q: torch.Tensor) -> torch.Tensor:
+        """A state (..., 67) in our convention -> the loop's (the authors' body frame and Euler axes with
+        ``character.frame: authors``; as given otherwise)."""
+        return authors_frame.to_authors(q).to(q.dtype) if self.authors_frame else q
+
+    def from_loop(self, q: torch.Tensor) -> torch.Tensor:
+        """A loop state (..., 67) -> our convention (the inverse of :meth:`to_loop`)."""
+        return authors_frame.from_authors(q).to(q.dtype) if self.authors_frame else q
+
+    def loop_pose(self, ls: LoopState) -> torch.Tensor:
+        """The pose (B, 67) of a loop state, in our convention."""
+        return self.from_loop(ls.q)
+
+    def start_velocity(self, ls: LoopState, obs0: torch.Tensor, obs1: torch.Tensor) -> torch.Tensor:
+        """``model.initial_velocity`` of a loop started at ``ls`` from observations obs0, obs1 (B, 67, ours)."""
+        return self.start.velocity(ls.q, self.to_loop(obs0), self.to_loop(obs1))
+
+    def _loop_fk(self, q: torch.Tensor, subject: torch.Tensor | None, keypoints=None) -> torch.Tensor:
+        """World keypoints (B, K, 3) of a loop state (the same in either body frame)."""
+        return self.fk(self.from_loop(q), keypoints, subject=subject)
+
     def _feet(self, q: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
-        return self.fk(q, FOOT_POINTS, subject=subject)
+        return self._loop_fk(q, subject, FOOT_POINTS)
 
     def init_loop(self, obs0: torch.Tensor, subject: torch.Tensor | None = None,
                   obs1: torch.Tensor | None = None) -> LoopState:
@@ -291,6 +318,11 @@ class OSDSystem(nn.Module):
             subject = subject.to(obs0)
         if self.dynamics.drives_loop:  # the controller's own state (dynamics=quamo)
             return self.dynamics.start(obs0, self._root_relative_keypoints(obs0, subject))
+        return self._start(self.to_loop(obs0), subject, None if obs1 is None else self.to_loop(obs1))
+
+    def _start(self, obs0: torch.Tensor, subject: torch.Tensor | None, obs1: torch.Tensor | None = None
+               ) -> LoopState:
+        """:meth:`init_loop` on observations already in the loop's convention."""
         q0 = self.start.pose(obs0)
         qd0 = self.start.velocity(q0, obs0, obs1)
         gs = self.filter.init_gain_state(q0.shape[0], q0.device, q0.dtype) if self.filter.fuses else None
@@ -303,7 +335,7 @@ class OSDSystem(nn.Module):
                          contacts=q0.new_zeros(q0.shape[0], features.N_CONTACTS), last_obs_diff=zeros,
                          last_innovation=zeros.clone(), subject=subject, unobserved=q0.new_zeros(q0.shape[0], 1),
                          obs_feet=feet0.clone() if self._prior_reads_observation else None,
-                         prev_keypoints=self.fk(q0, subject=subject) if self.heads == "authors" else None)
+                         prev_keypoints=self._loop_fk(q0, subject) if self.heads == "authors" else None)
 
     def step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor | None = None
              ) -> tuple[LoopState, dict]:
@@ -319,12 +351,16 @@ class OSDSystem(nn.Module):
             return new, {"q": new.q}
         if valid_next is None:
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
-        ls = self.after_gap(ls, obs_next, valid_next, lambda obs: self.init_loop(obs, ls.subject))
+        obs_next = self.to_loop(obs_next)
+        ls = self.after_gap(ls, obs_next, valid_next, lambda obs: self._start(obs, ls.subject))
         if self.compiled and not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
             symmetric_fold.refresh(self)
         # (Pinocchio stays inside the compiled function, as graph breaks: passing its outputs in as graph
         # inputs was ~0.03 ms a frame faster but corrupted the heap in compiled training, torch 2.13)
-        return self._step(ls, obs_next, valid_next)
+        new, out = self._step(ls, obs_next, valid_next)
+        if self.authors_frame:  # the poses back in our convention (the velocities, qdd and K stay the loop's)
+            out = {**out, "q": self.from_loop(out["q"]), "q_pred": self.from_loop(out["q_pred"])}
+        return new, out
 
     def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
         frame = self._frame(ls, obs_next, valid)
@@ -383,7 +419,7 @@ class OSDSystem(nn.Module):
         authors_state = self.state_input == "authors"
         # the state vector carries the centre of mass / M: the priors before the network
         priors = dyn.priors.step(host) if authors_state or self.net.feed_mass_matrix else None
-        keypoints = self.fk(ls.q, subject=ls.subject) if authors_state else None
+        keypoints = self._loop_fk(ls.q, ls.subject) if authors_state else None
         feet = keypoints[:, FOOT_POINTS] if authors_state else self._feet(ls.q, ls.subject)
         feet_features = features.feet_features(feet, ls.feet, state.root_position(ls.q), self.dt, self.feet_frame,
                                                self.feet_unit)
@@ -598,7 +634,7 @@ class OSDSystem(nn.Module):
             valid = torch.ones(obs.shape[:2], dtype=obs.dtype, device=obs.device)
         valid = valid.to(obs)
         ls = self.init_loop(obs[:, 0], subject, obs[:, 1] if obs.shape[1] > 1 else None)
-        q0 = ls.q[:, None]
+        q0 = self.loop_pose(ls)[:, None]
         outs = []
         for t in range(obs.shape[1] - 1):
             ls, o = self.step(ls, obs[:, t + 1], valid[:, t + 1])

@@ -139,11 +139,11 @@ class OnlineTracker:
         elif self.ls is None:
             self.ls = sysm.init_loop(y, subject)
             self._y0 = y
-            pose = self.ls.q
+            pose = sysm.loop_pose(self.ls)
         else:
             # the starting velocity reads frame 1 (as rollout); a controller that owns its loop starts its own
             if self._t == 1 and not sysm.dynamics.drives_loop and sysm.start.needs_second_frame:
-                self.ls = replace(self.ls, qd=sysm.start.velocity(self.ls.q, self._y0, y))
+                self.ls = replace(self.ls, qd=sysm.start_velocity(self.ls, self._y0, y))
             self.ls, out = sysm.step(self.ls, y, ok.to(y))
             pose = out["q"]
         return (pose[0], ok[0]) if single else (pose, ok)

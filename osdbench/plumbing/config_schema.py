@@ -108,6 +108,7 @@ RULES: tuple[Rule, ...] = (
     Rule("dataset.align", "choice", "one of window, recording", choices=("window", "recording")),
     Rule("eval_from_frame", "int", "0 or 1", lambda v: v in (0, 1)),
     Rule("character.inertia", "choice", "one of authors, shapes", choices=("authors", "shapes")),
+    Rule("character.frame", "choice", "one of authors, ours", choices=("authors", "ours")),
     Rule("character.urdf", "value", "null or the path of an existing URDF file",
          lambda v: v is None or (isinstance(v, str) and Path(v).is_file())),
     Rule("filter.ratio", "number", "a finite number > 0 (Q/R)", positive),

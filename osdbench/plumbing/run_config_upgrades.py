@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 #: (key, value for a config written before it, the section's ``name`` it applies to or None, issue)
 UPGRADES: tuple[tuple[str, object, str | None, int], ...] = (
     ("character.urdf", None, None, 53),
+    ("character.frame", "ours", None, 53),
     ("dynamics.integration.pd_error", "rotation_vector", None, 53),
     ("dynamics.gains.per_coordinate", False, None, 53),
     ("dynamics.priors.root_angular_velocity", "world", None, 53),

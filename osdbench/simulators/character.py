@@ -51,6 +51,9 @@ def segment_shape_placement(seg: Segment) -> pin.SE3:
 
 
 INERTIA_CONVENTIONS = ("authors", "shapes")
+#: the body frame the model is built in (``character.frame``): ours (x right, y forward, z up) or the authors'
+#: (x left, y up, z forward; ``core.authors_frame``): its Z-X-Y chains then turn about their axes
+FRAMES = ("ours", "authors")
 
 #: the authors' URDF: each revolute link of a Z-X-Y chain (and every segment) carries this rotational inertia
 AUTHORS_LINK_INERTIA = 0.1   # kg m^2, diag(0.1, 0.1, 0.1)
@@ -92,10 +95,16 @@ class Character:
     boxes, cylinders and spheres; toes and hands ~1e-4 kg m^2).
     """
 
-    def __init__(self, skeleton: Skeleton | None = None, inertia: str = "authors", urdf: str | Path | None = None):
+    def __init__(self, skeleton: Skeleton | None = None, inertia: str = "authors", urdf: str | Path | None = None,
+                 frame: str = "ours"):
         if inertia not in INERTIA_CONVENTIONS:
             raise ValueError(f"character.inertia must be one of {', '.join(INERTIA_CONVENTIONS)}, got {inertia!r}")
+        if frame not in FRAMES:
+            raise ValueError(f"character.frame must be one of {', '.join(FRAMES)}, got {frame!r}")
         self.inertia = inertia
+        self.frame = frame
+        #: our frame -> the model's (row vectors: v_model = v_ours @ this): I, or A (= (A^T)^T) for the authors'
+        self._to_model = np.eye(3) if frame == "ours" else np.array(AUTHORS_TO_OURS)
         self.skeleton = skeleton or Skeleton()
         self.urdf_path = None if urdf is None else Path(urdf)
         self.model = self._build_model() if urdf is None else self._model_from_urdf(self.urdf_path)
@@ -106,9 +115,18 @@ class Character:
     def total_mass(self) -> float:
         return float(pin.computeTotalMass(self.model))
 
+    def _model_offsets(self) -> np.ndarray:
+        """The skeleton's offsets (26, 3) in the model's frame."""
+        return self.skeleton.offsets @ self._to_model
+
+    def _model_inertia(self, inertia: pin.Inertia) -> pin.Inertia:
+        """A body inertia given in our frame, in the model's."""
+        r = self._to_model.T  # v_model = r v_ours
+        return pin.Inertia(inertia.mass, r @ inertia.lever, r @ inertia.inertia @ r.T)
+
     def _build_model(self) -> pin.Model:
         sk = self.skeleton
-        offsets = sk.offsets
+        offsets = self._model_offsets()
         model = pin.Model()
         model.name = "osdbench_proxy"
         root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
@@ -125,7 +143,8 @@ class Character:
                 placement = pin.SE3.Identity()
             last[j] = parent_joint
         for seg in sk.segments:
-            model.appendBodyToJoint(last[seg.joint], segment_inertia(seg, self.inertia), pin.SE3.Identity())
+            model.appendBodyToJoint(last[seg.joint], self._model_inertia(segment_inertia(seg, self.inertia)),
+                                    pin.SE3.Identity())
         for k, name in enumerate(KEYPOINT_NAMES):
             j = KEYPOINT_JOINT[k]
             if j >= 0 or k == 0:  # keypoint at a joint origin (or the root)
@@ -147,7 +166,7 @@ class Character:
         if n_rev != 3 * len(JOINT_NAMES):
             raise ValueError(f"{path}: {n_rev} revolute joints, expected {3 * len(JOINT_NAMES)} (20 ball joints as "
                              "z, x, y revolute chains); fix: character.urdf=null for the proxy")
-        rot = np.array(AUTHORS_TO_OURS)
+        rot = np.array(AUTHORS_TO_OURS) if self.frame == "ours" else np.eye(3)  # the URDF's frame -> the model's
 
         def ours(inertia: pin.Inertia) -> pin.Inertia:
             return pin.Inertia(inertia.mass, rot @ inertia.lever, rot @ inertia.inertia @ rot.T)
@@ -179,7 +198,7 @@ class Character:
                 model.appendBodyToJoint(parent_joint, ours(src.inertias[src_first + i]), pin.SE3.Identity())
                 placement = pin.SE3.Identity()
             last[j] = parent_joint
-        offsets = self.skeleton.offsets
+        offsets = self._model_offsets()
         for k, name in enumerate(KEYPOINT_NAMES):
             j = KEYPOINT_JOINT[k]
             if j >= 0 or k == 0:
@@ -197,7 +216,7 @@ class Character:
         starts = [k for k in range(2, src.njoints) if (k - 2) % 3 == 0]
         chain_of_last = {k + 2: k for k in starts}  # a chain's y joint -> its z joint
         parent_chain = {k: (-1 if src.parents[k] == 1 else chain_of_last.get(src.parents[k])) for k in starts}
-        offsets = self.skeleton.offsets
+        offsets = self._model_offsets()
         # a chain's place and its first child chain's (collars and the neck may start at one point)
         children = {k: [c for c in starts if parent_chain[c] == k] for k in starts}
         n = len(JOINT_NAMES)

@@ -49,20 +49,21 @@ class PDDynamics(nn.Module):
     """Meta-PD controller and forward dynamics on the proxy character (B batched sequences per call).
 
     ``requires``: what the system provides besides the YAML (the character's inertia convention, from the
-    root config's ``character.inertia`` and ``character.urdf``: a URDF of the authors' structure whose bodies replace
-    the proxy's, or None).
+    root config's ``character.inertia``, ``character.urdf``: a URDF of the authors' structure whose bodies replace
+    the proxy's, or None, and ``character.frame``: the body frame and Euler axes of the loop's state).
     """
 
     simulates = True
     drives_loop = False  # the system runs the loop (OSDSystem); dynamics=quamo owns its own
-    requires = ("character_inertia", "character_urdf")
+    requires = ("character_inertia", "character_urdf", "character_frame")
 
     def __init__(self, name: str, inertia_bias: bool, control: dict, gains: dict, contacts: dict,
-                 integration: dict, priors: dict, character_inertia: str, character_urdf: str | None):
+                 integration: dict, priors: dict, character_inertia: str, character_urdf: str | None,
+                 character_frame: str):
         super().__init__()
         self.name = name
         self.inertia_bias = bool(inertia_bias)
-        self.character = Character(inertia=character_inertia, urdf=character_urdf)
+        self.character = Character(inertia=character_inertia, urdf=character_urdf, frame=character_frame)
         self.total_mass = self.character.total_mass
         control = dict(control)
         #: what the PD's damping pulls the velocity toward: ``absolute`` (zero, the authors' -kd qd),
