@@ -39,16 +39,14 @@ def _euler(rotations: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
 
 
 def to_authors(q: torch.Tensor) -> torch.Tensor:
-    """Our q (..., 67) -> the same physical pose in their body frame and Euler axes (..., 67) (float64)."""
-    q = q.double()
+    """Our q (..., 67) -> the same physical pose in their body frame and Euler axes (..., 67), in q's dtype."""
     a = frame_rotation(q)
     root = state.quat_to_matrix(state.root_quat(q)) @ a                       # world <- their body
     return state.compose_q(state.root_position(q), state.matrix_to_quat(root), _euler(a.T @ _joint_rotations(q) @ a, q))
 
 
 def from_authors(q: torch.Tensor) -> torch.Tensor:
-    """Their q (..., 67) -> ours (..., 67) (float64): the inverse of :func:`to_authors`."""
-    q = q.double()
+    """Their q (..., 67) -> ours (..., 67), in q's dtype: the inverse of :func:`to_authors`."""
     a = frame_rotation(q)
     root = state.quat_to_matrix(state.root_quat(q)) @ a.T
     return state.compose_q(state.root_position(q), state.matrix_to_quat(root), _euler(a @ _joint_rotations(q) @ a.T, q))

@@ -302,8 +302,11 @@ class OSDSystem(nn.Module):
         return self.start.velocity(ls.q, self.to_loop(obs0), self.to_loop(obs1))
 
     def _loop_fk(self, q: torch.Tensor, subject: torch.Tensor | None, keypoints=None) -> torch.Tensor:
-        """World keypoints (B, K, 3) of a loop state (the same in either body frame)."""
-        return self.fk(self.from_loop(q), keypoints, subject=subject)
+        """World keypoints (B, K, 3) of a loop state: the bones turned into the loop's body frame (no conversion of
+        q; the same keypoints as our FK of ``from_loop(q)``)."""
+        if not self.authors_frame:
+            return self.fk(q, keypoints, subject=subject)
+        return self.fk(q, keypoints, subject=subject, frame=authors_frame.frame_rotation(q).T)
 
     def _feet(self, q: torch.Tensor, subject: torch.Tensor | None) -> torch.Tensor:
         return self._loop_fk(q, subject, FOOT_POINTS)
@@ -313,12 +316,14 @@ class OSDSystem(nn.Module):
         """Start from the (pre-filtered) first observation (B, 67) (and the second, obs1 (B, 67), which
         ``model.initial_velocity`` may read; None: none), as ``model.initial_state`` says (``LoopStart``);
         ``subject`` (B, 26): the sequences' bone log scales (used with ``model.skeleton=subject``)."""
-        subject = self.subject_bones(subject)
-        if subject is not None:
-            subject = subject.to(obs0)
+        subject = self._subject(subject, obs0)
         if self.dynamics.drives_loop:  # the controller's own state (dynamics=quamo)
             return self.dynamics.start(obs0, self._root_relative_keypoints(obs0, subject))
         return self._start(self.to_loop(obs0), subject, None if obs1 is None else self.to_loop(obs1))
+
+    def _subject(self, subject: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor | None:
+        subject = self.subject_bones(subject)
+        return None if subject is None else subject.to(like)
 
     def _start(self, obs0: torch.Tensor, subject: torch.Tensor | None, obs1: torch.Tensor | None = None
                ) -> LoopState:
@@ -351,16 +356,19 @@ class OSDSystem(nn.Module):
             return new, {"q": new.q}
         if valid_next is None:
             valid_next = torch.ones(obs_next.shape[0], dtype=obs_next.dtype, device=obs_next.device)
-        obs_next = self.to_loop(obs_next)
+        new, out = self._loop_step(ls, self.to_loop(obs_next), valid_next)
+        if self.authors_frame:  # the poses back in our convention (the velocities, qdd and K stay the loop's)
+            out = {**out, "q": self.from_loop(out["q"]), "q_pred": self.from_loop(out["q_pred"])}
+        return new, out
+
+    def _loop_step(self, ls: LoopState, obs_next: torch.Tensor, valid_next: torch.Tensor) -> tuple[LoopState, dict]:
+        """:meth:`step` on an observation in the loop's convention; its outputs in the loop's convention."""
         ls = self.after_gap(ls, obs_next, valid_next, lambda obs: self._start(obs, ls.subject))
         if self.compiled and not torch.is_grad_enabled():  # the graph reads the folded weights, never builds them
             symmetric_fold.refresh(self)
         # (Pinocchio stays inside the compiled function, as graph breaks: passing its outputs in as graph
         # inputs was ~0.03 ms a frame faster but corrupted the heap in compiled training, torch 2.13)
-        new, out = self._step(ls, obs_next, valid_next)
-        if self.authors_frame:  # the poses back in our convention (the velocities, qdd and K stay the loop's)
-            out = {**out, "q": self.from_loop(out["q"]), "q_pred": self.from_loop(out["q_pred"])}
-        return new, out
+        return self._step(ls, obs_next, valid_next)
 
     def _step_eager(self, ls: LoopState, obs_next: torch.Tensor, valid: torch.Tensor) -> tuple[LoopState, dict]:
         frame = self._frame(ls, obs_next, valid)
@@ -633,11 +641,12 @@ class OSDSystem(nn.Module):
         if valid is None:
             valid = torch.ones(obs.shape[:2], dtype=obs.dtype, device=obs.device)
         valid = valid.to(obs)
-        ls = self.init_loop(obs[:, 0], subject, obs[:, 1] if obs.shape[1] > 1 else None)
-        q0 = self.loop_pose(ls)[:, None]
+        obs = self.to_loop(obs)  # the whole window at once (the loop's outputs go back at the end)
+        ls = self._start(obs[:, 0], self._subject(subject, obs), obs[:, 1] if obs.shape[1] > 1 else None)
+        q0 = ls.q[:, None]
         outs = []
         for t in range(obs.shape[1] - 1):
-            ls, o = self.step(ls, obs[:, t + 1], valid[:, t + 1])
+            ls, o = self._loop_step(ls, obs[:, t + 1], valid[:, t + 1])
             outs.append(o)
             if on_frame is not None:
                 on_frame()
@@ -648,4 +657,6 @@ class OSDSystem(nn.Module):
             seq = torch.stack([o[key] for o in outs], 1)
             head = q0 if key in ("q", "q_pred") else seq[:, :1]  # frame 0 has no step: repeat step 1's
             res[key] = torch.cat([head, seq], 1)
+            if key in ("q", "q_pred"):
+                res[key] = self.from_loop(res[key])
         return res

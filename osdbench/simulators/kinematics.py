@@ -133,13 +133,18 @@ class ForwardKinematics(nn.Module):
         return self.base_offsets * self.log_scale.exp()
 
     def forward(self, q: torch.Tensor, keypoints: tuple[int, ...] | None = None,
-                subject: torch.Tensor | None = None) -> torch.Tensor:
+                subject: torch.Tensor | None = None, frame: torch.Tensor | None = None) -> torch.Tensor:
         """q (B, ..., 67) -> keypoints (B, ..., 26, 3), or (B, ..., len(keypoints), 3) for a subset.
 
         ``subject``: per-sequence bone log scales (B, 26) (the sequence's own skeleton, e.g. the retargeting's
         fit), added to the learned ones: sequence b's bones are ``base * exp(log_scale + subject[b])``.
-        None = the same bones for every sequence."""
-        return forward_kinematics(q, self.offsets_for(subject, q.dim()).to(q.dtype), keypoints=keypoints)
+        None = the same bones for every sequence. ``frame``: R (3, 3) taking our body frame's vectors into the
+        one q is written in (``core.authors_frame``: A^T for the authors'); None = ours. The keypoints are world
+        positions either way."""
+        offsets = self.offsets_for(subject, q.dim()).to(q.dtype)
+        if frame is not None:
+            offsets = offsets @ frame.to(q.dtype).T
+        return forward_kinematics(q, offsets, keypoints=keypoints)
 
     def from_rotations(self, root: torch.Tensor, rotations: torch.Tensor, subject: torch.Tensor | None = None
                        ) -> torch.Tensor:
