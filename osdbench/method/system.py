@@ -287,11 +287,13 @@ class OSDSystem(nn.Module):
     def to_loop(self, q: torch.Tensor) -> torch.Tensor:
         """A state (..., 67) in our convention -> the loop's (the authors' body frame and Euler axes with
         ``character.frame: authors``; as given otherwise)."""
-        return authors_frame.to_authors(q).to(q.dtype) if self.authors_frame else q
+        # (in float64: the Euler angles' asin and atan2 are steep near gimbal lock, and a row that flails in
+        # training reaches it; in float32 its gradient went non-finite, cKF 1/100 at step 27)
+        return authors_frame.to_authors(q.double()).to(q.dtype) if self.authors_frame else q
 
     def from_loop(self, q: torch.Tensor) -> torch.Tensor:
         """A loop state (..., 67) -> our convention (the inverse of :meth:`to_loop`)."""
-        return authors_frame.from_authors(q).to(q.dtype) if self.authors_frame else q
+        return authors_frame.from_authors(q.double()).to(q.dtype) if self.authors_frame else q
 
     def loop_pose(self, ls: LoopState) -> torch.Tensor:
         """The pose (B, 67) of a loop state, in our convention."""
