@@ -64,11 +64,12 @@ def rows() -> list[list[str]]:
     seen, out = set(), []
     for path in sorted(root.glob("*.yaml")):
         for row in yaml.safe_load(path.read_text())["rows"]:
-            ov = [o for o in row["overrides"] if not o.startswith("observation.")]
+            # (the data's and the observation's keys change the inputs, not the loop; the smoke data has its own)
+            ov = [o for o in row["overrides"] if not o.startswith(("observation.", "dataset.", "trainer."))]
             if tuple(ov) not in seen:
                 seen.add(tuple(ov))
                 out.append(ov)
-    for ov in EXTRA_ROWS:
+    for ov in ([rename_override(o) for o in row] for row in EXTRA_ROWS):  # (written with keys since moved)
         if tuple(ov) not in seen:
             seen.add(tuple(ov))
             out.append(ov)
@@ -141,7 +142,9 @@ def check(path: str, cache: str, tol: float) -> int:
     worst_all = 0.0
     bad = 0
     for i, row in enumerate(store["rows"]):
-        ov = [rename_override(o) for o in row["overrides"]]
+        # (QuaMo's own keys, e.g. dynamics.kp_ceiling, are not the PD dynamics' moved ones)
+        quamo = "dynamics=quamo" in row["overrides"]
+        ov = row["overrides"] if quamo else [rename_override(o) for o in row["overrides"]]
         system = _system(ov, cache)
         system.load_state_dict(rename_params(row["state_dict"]), strict=True)
         out = _rollout(system, store["obs"], store["valid"])

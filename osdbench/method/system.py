@@ -209,9 +209,6 @@ class OSDSystem(nn.Module):
         """OSDNet, the complementary low-pass and the training noise of the rows that simulate."""
         dyn = self.dynamics
         if self.heads == "authors":
-            if self.state_input != "authors":
-                raise ConfigurationError("model.heads=authors reads the authors' state (keypoints, centre of mass): "
-                                         "set model.state_input=authors, or model.heads=ours")
             self.net = AuthorsOSDNet(state_dim, hidden=int(model["hidden"]), n_layers=int(model["n_layers"]),
                                      head_width=int(model["head_width"]),
                                      feed_mass_matrix=bool(model["feed_mass_matrix"]), inertia_bias=dyn.inertia_bias)
@@ -426,7 +423,8 @@ class OSDSystem(nn.Module):
         q_pred = dyn.integrator.predict(ls.q, ls.qd, self.dt)
         obs = state.align_quat_hemisphere(obs_next, q_pred)
         host = dyn.priors.host_state(ls.q, ls.qd)  # before this step queues any kernel (see RigidBodyPriors.step)
-        authors_state = self.state_input == "authors"
+        # the authors' state vector and their contact input read the keypoints of q_t and the centre of mass
+        authors_state = self.state_input == "authors" or self.heads == "authors"
         # the state vector carries the centre of mass / M: the priors before the network
         priors = dyn.priors.step(host) if authors_state or self.net.feed_mass_matrix else None
         keypoints = self._loop_fk(ls.q, ls.subject) if authors_state else None
