@@ -132,27 +132,25 @@ class OSDSystem(nn.Module):
         self.gain_input = model["gain_input"]
         self.innovation = INNOVATIONS[model["innovation"]]()
         self.reset_rule = RESET_RULES[model["reset"]["rule"]](model["reset"]["threshold"])
-        self.after_gap = AFTER_GAP_RULES[model.get("after_gap", "continue")]()  # absent from runs trained before it
-        # absent from runs trained before it: the filtered target's velocity, the correction included
-        self.reference_after_gap = str(model.get("reference_after_gap", "target"))
-        # absent from runs trained before it: the root's position filtered by the gain, as every coordinate
-        self.root_position = str(model.get("root_position", "filtered"))
+        self.after_gap = AFTER_GAP_RULES[model["after_gap"]]()
+        self.reference_after_gap = str(model["reference_after_gap"])
+        self.root_position = str(model["root_position"])
         state_dim = features.state_vector_dim(self.state_input)
         #: the GRU reads the mass matrix with the authors' gain input when the trunk does
         self.gain_reads_mass = self.gain_input == "authors" and bool(model["feed_mass_matrix"])
         #: the gain also reads the sizes of its observation differences (features.difference_sizes)
-        self.gain_reads_sizes = bool(model.get("gain_reads_sizes", False))  # absent from runs trained before it
+        self.gain_reads_sizes = bool(model["gain_reads_sizes"])
         #: the gain also reads how many frames the loop has predicted since its last observation
-        self.gain_reads_gap = bool(model.get("gain_reads_gap", False))  # absent from runs trained before it
+        self.gain_reads_gap = bool(model["gain_reads_gap"])
         #: where the contact and force heads see the feet from (features.feet_features)
-        self.feet_frame = str(model.get("feet_frame", "world"))  # absent from runs trained before it
-        unit = model.get("feet_unit")  # absent from runs trained before it: None, m and m/s
+        self.feet_frame = str(model["feet_frame"])
+        unit = model["feet_unit"]  # None: m and m/s
         self.feet_unit = None if unit is None else float(unit)
         #: the contact logit's prior: none (the head alone) or the paper's rule on the loop's feet
-        self.contact_prior = str(model.get("contact_prior", "none"))  # absent from runs trained before it
-        self.contact_prior_rule = model.get("contact_prior_rule")  # read with paper_rule only
+        self.contact_prior = str(model["contact_prior"])
+        self.contact_prior_rule = model["contact_prior_rule"]  # read with paper_rule only
         #: whose feet the rule reads: the loop's own at q_t (``loop``) or the newest observation's (``observation``)
-        self.contact_prior_feet = str(model.get("contact_prior_feet", "loop"))  # absent from runs trained before it
+        self.contact_prior_feet = str(model["contact_prior_feet"])
         #: the contact head's sigmoid temperature (the authors' 0.1)
         self.contact_temperature = float(model["contact_temperature"])
         #: whose OSDNet: ``authors`` (common/networks.py: two-layer heads, the 73-value contact input) | ``ours``
@@ -173,22 +171,21 @@ class OSDSystem(nn.Module):
         self.fk = ForwardKinematics(learn_bone_lengths=bool(model["learn_bone_lengths"]) and trains)
         #: subject: each sequence's own bones (its ``bone_log_scale``) in the loop, the loss and the metrics;
         #: average: the proxy's average bones for every sequence
-        self.skeleton = str(model.get("skeleton", "average"))  # absent from runs trained before it: their protocol
+        self.skeleton = str(model["skeleton"])
         self.net = None
         if self.dynamics.simulates:
             self._build_body_model(model, state_dim)
         if self.filter.fuses:  # observation / adaptation matrices (trained, fixed at test; or held at I)
-            learn = bool(model.get("learn_observation_matrices", True))  # absent from runs trained before it
+            learn = bool(model["learn_observation_matrices"])
             self.H = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
             self.C = nn.Parameter(torch.eye(state.Q_DIM), requires_grad=learn)
-        #: the estimator's root path rescaled by the subject's size (absent from runs trained before it: none)
-        self.root_scale = str(model.get("root_scale", "none"))
-        self.root_scale_power = float(model.get("root_scale_power", 1.0))
+        #: the estimator's root path rescaled by the subject's size
+        self.root_scale = str(model["root_scale"])
+        self.root_scale_power = float(model["root_scale_power"])
         self.register_buffer("_bone_shares", torch.from_numpy(bone_length_shares()).float(), persistent=False)
-        #: the state a sequence starts from (absent from runs trained before it: the first observation at rest;
-        #: built last, so its learned parameters' draws leave the other layers' initialisation as it was)
-        self.start = LoopStart(model.get("initial_state", "observation"), model.get("initial_velocity", "zero"),
-                               self.dt)
+        #: the state a sequence starts from (built last, so its learned parameters' draws leave the other layers'
+        #: initialisation as it was)
+        self.start = LoopStart(model["initial_state"], model["initial_velocity"], self.dt)
         # `compile=true`: the closed-loop step through torch.compile (Pinocchio runs inside it, as graph breaks)
         # (automatic dynamic shapes: a batch-size change recompiles once, then the batch dim is symbolic)
         self._compiled = bool(compile)

@@ -68,16 +68,12 @@ class PDDynamics(nn.Module):
         control = dict(control)
         #: what the PD's damping pulls the velocity toward: ``absolute`` (zero, the authors' -kd qd),
         #: ``relative`` (the target's own velocity, -kd (qd - qd_target)) or ``relative_root`` (the root's six
-        #: coordinates relative, the joints absolute); absent from configs before it
-        self.damping = str(control.pop("damping", "absolute"))
+        #: coordinates relative, the joints absolute)
+        self.damping = str(control.pop("damping"))
         self.law = make_force_law(**control, total_mass=self.total_mass,
                                   mass_regularization=priors["mass_regularization"])
         self.gains = PDGains(**gains)
-        # (run configs written before ``no_slip``, ``ground``, ``ground_point`` or ``support`` existed lack them:
-        # they ran without)
-        self.contacts = ContactModel(**{"no_slip": False, "ground": "none", "ground_point": "lowest",
-                                        "support": "authors", "support_floor": 0.1, **contacts},
-                                     compensate_double_support=self.law.compensates_double_support)
+        self.contacts = ContactModel(**contacts, compensate_double_support=self.law.compensates_double_support)
         self.integrator = SubstepIntegrator(**integration)
         self.priors = RigidBodyPriors(self.character, **priors, with_inverse=self.law.needs_inverse)
 
