@@ -135,24 +135,12 @@ class Character:
         for j, name in enumerate(JOINT_NAMES):
             kp = JOINT_KEYPOINT[j]
             parent_joint = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
-            placement = pin.SE3(np.eye(3), offsets[kp])
-            for suffix, jtype, _ in _AXES:
-                parent_joint = model.addJoint(parent_joint, jtype(), placement, f"{name}_{suffix}")
-                if self.inertia == "authors":
-                    model.appendBodyToJoint(parent_joint, authors_link_inertia(), pin.SE3.Identity())
-                placement = pin.SE3.Identity()
-            last[j] = parent_joint
+            links = [authors_link_inertia()] * 3 if self.inertia == "authors" else [None] * 3
+            last[j] = _add_chain(model, parent_joint, name, offsets[kp], links)
         for seg in sk.segments:
             model.appendBodyToJoint(last[seg.joint], self._model_inertia(segment_inertia(seg, self.inertia)),
                                     pin.SE3.Identity())
-        for k, name in enumerate(KEYPOINT_NAMES):
-            j = KEYPOINT_JOINT[k]
-            if j >= 0 or k == 0:  # keypoint at a joint origin (or the root)
-                parent, placement = last[j], pin.SE3.Identity()
-            else:  # end site: fixed offset from the parent keypoint's joint
-                parent = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[k]]]
-                placement = pin.SE3(np.eye(3), offsets[k])
-            model.addFrame(pin.Frame(f"kp_{name}", parent, placement, pin.FrameType.OP_FRAME))
+        _add_keypoint_frames(model, last, offsets)
         return model
 
     def _model_from_urdf(self, path: Path) -> pin.Model:
@@ -191,22 +179,10 @@ class Character:
         for j, name in enumerate(JOINT_NAMES):
             kp = JOINT_KEYPOINT[j]
             parent_joint = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[kp]]]
-            src_first = chains[j]
-            placement = pin.SE3(np.eye(3), rot @ src.jointPlacements[src_first].translation)
-            for i, (suffix, jtype, _) in enumerate(_AXES):
-                parent_joint = model.addJoint(parent_joint, jtype(), placement, f"{name}_{suffix}")
-                model.appendBodyToJoint(parent_joint, ours(src.inertias[src_first + i]), pin.SE3.Identity())
-                placement = pin.SE3.Identity()
-            last[j] = parent_joint
-        offsets = self._model_offsets()
-        for k, name in enumerate(KEYPOINT_NAMES):
-            j = KEYPOINT_JOINT[k]
-            if j >= 0 or k == 0:
-                parent, placement = last[j], pin.SE3.Identity()
-            else:
-                parent = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[k]]]
-                placement = pin.SE3(np.eye(3), offsets[k])
-            model.addFrame(pin.Frame(f"kp_{name}", parent, placement, pin.FrameType.OP_FRAME))
+            first = chains[j]
+            last[j] = _add_chain(model, parent_joint, name, rot @ src.jointPlacements[first].translation,
+                                 [ours(src.inertias[first + i]) for i in range(3)])
+        _add_keypoint_frames(model, last, self._model_offsets())
         return model
 
     def _urdf_chains(self, src: pin.Model, rot: np.ndarray, path: Path) -> list[int]:
@@ -328,6 +304,31 @@ class Character:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.urdf())
         return path
+
+
+def _add_chain(model: pin.Model, parent: int, name: str, origin: np.ndarray, bodies: list) -> int:
+    """One ball joint as revolute joints Z, X, Y at ``origin`` in ``parent``'s frame, each carrying its body of
+    ``bodies`` (a ``pin.Inertia`` or None); returns the last (Y) joint."""
+    placement = pin.SE3(np.eye(3), np.asarray(origin, dtype=float))
+    for (suffix, jtype, _), body in zip(_AXES, bodies):
+        parent = model.addJoint(parent, jtype(), placement, f"{name}_{suffix}")
+        if body is not None:
+            model.appendBodyToJoint(parent, body, pin.SE3.Identity())
+        placement = pin.SE3.Identity()
+    return parent
+
+
+def _add_keypoint_frames(model: pin.Model, last: dict, offsets: np.ndarray) -> None:
+    """A frame ``kp_<name>`` per keypoint: at its joint's origin (or the root), or an end site at its offset from
+    the parent keypoint's joint; ``last``: our joint index (-1 the root) -> its last Pinocchio joint."""
+    for k, name in enumerate(KEYPOINT_NAMES):
+        j = KEYPOINT_JOINT[k]
+        if j >= 0 or k == 0:
+            parent, placement = last[j], pin.SE3.Identity()
+        else:
+            parent = last[KEYPOINT_JOINT[KEYPOINT_PARENTS[k]]]
+            placement = pin.SE3(np.eye(3), offsets[k])
+        model.addFrame(pin.Frame(f"kp_{name}", parent, placement, pin.FrameType.OP_FRAME))
 
 
 def load_urdf(path: str | Path) -> pin.Model:
