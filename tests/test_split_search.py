@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 
-from osdbench.data.split_search import (SplitRules, broken_rules, rule_report, search, split_minutes,
+from osdbench.data.split_search import (SplitRules, broken_rules, observation_gap, rule_report, search, split_minutes,
                                         unit_minutes)
 
 
@@ -48,3 +48,23 @@ def test_a_kind_one_person_recorded_is_reported_as_what_gives():
     best = search(t, SplitRules(min_val_minutes=0.5), top=1)[0]
     assert best["broken"] == 1  # sports, one subject: on one side only wherever it goes
     assert rule_report(t, best["split"])["broken"]["sports"] != ""
+
+
+def test_observation_gap_by_hand():
+    """Units a (2 windows at 80 mm), b (1 at 110), c (1 at 100): a+b train -> 90 mm; c test -> 100: +11.1 %."""
+    difficulty = np.array([[2.0, 80.0], [1.0, 110.0], [1.0, 100.0]])
+    gap = observation_gap(np.array([[0, 0, 2], [0, 2, 1], [1, 1, 1]]), difficulty)
+    assert np.allclose(gap, [100 / 90 - 1, 110 / 80 - 1, 0.0])
+
+
+def test_search_prefers_the_split_whose_observation_error_is_alike():
+    """Two walkers, the same minutes: the one whose observation is as hard as the training data's goes to test."""
+    t = _table({"w1": {"walk": 10.0}, "w2": {"walk": 3.0}, "w3": {"walk": 3.0}, "v": {"walk": 2.0}})
+    difficulty = pd.DataFrame({"windows": [10.0, 3.0, 3.0, 2.0], "obs_mpjpe": [80.0, 120.0, 82.0, 90.0]},
+                              index=["w1", "w2", "w3", "v"])
+    rules = SplitRules(test_share=(0.1, 0.4), min_val_minutes=2.0, max_val_share=0.3, min_train_share=0.4)
+    best = search(t, rules, top=1, difficulty=difficulty)[0]
+    assert best["split"]["w3"] == "test" and best["split"]["w2"] != "test"
+    assert abs(best["observation_gap"]) <= rules.max_observation_gap
+    blind = search(t, rules, top=8)  # without the measurement, the harder walker may be the test split
+    assert any(b["split"]["w2"] == "test" for b in blind)

@@ -12,8 +12,8 @@ stride: 50
 align: recording            # the paper's protocol: whole recording aligned at frame 0, then cut into windows;
                              # window: each window aligned at its own first frame (hides drift)
 # split units: a CMU subject, or a group recorded together (60+61: the salsa couple); the rest train
-test_subjects: ["7", "6", "94", "127"]
-val_subjects: ["131", "8", "3", "143"]
+test_subjects: ["127", "131", "5", "94", "acrnn-martial"]
+val_subjects: ["1", "143", "6", "7"]
 evaluate_on: test            # test | val: the validation subjects are evaluated and the test subjects dropped
 test_clips: null             # a list of clip names overrides the subject split: those test, all others train
 train_draws: 1               # independent observation draws per training clip (each its own sequence)

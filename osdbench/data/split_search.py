@@ -10,10 +10,14 @@ of motion recorded by one subject alone lands on one side only. The rules a spli
   amounts, on both sides);
 * **size**: the test split holds ``test_share`` of all minutes, the validation split at least
   ``min_val_minutes`` and at most ``max_val_share``, the training split at least ``min_train_share``;
+* **observation alike**: where each unit's observation error is given (:func:`search`'s ``difficulty``: its
+  windows and mean observation MPJPE), the test split's window-weighted observation MPJPE within
+  ``max_observation_gap`` of the training split's (a test split the estimator finds harder than its training
+  data changes the motion as well as the person);
 * no unit in two splits (an assignment gives each unit one split).
 
 :func:`search` scores all 3^U assignments of the U units (U <= 16: 43 M assignments in chunks) and returns the
-best: fewest broken coverage rules, then the sizes met, then the fewest key kinds missing from validation,
+best: fewest broken coverage rules, then the observation rule, then the sizes met, then the fewest key kinds missing from validation,
 then the most even key kinds (the smallest train/test minute ratio over them, the larger the better). What
 no assignment meets is what the data cannot give: the rows of the best split's :func:`rule_report` say
 which rule and by how much.
@@ -39,6 +43,7 @@ class SplitRules:
     min_val_minutes: float = 2.0
     max_val_share: float = 0.2
     min_train_share: float = 0.6
+    max_observation_gap: float = 0.10
 
 
 def unit_minutes(manifest: pd.DataFrame) -> pd.DataFrame:
@@ -78,6 +83,19 @@ def sizes_missed(per_split: np.ndarray, rules: SplitRules) -> np.ndarray:
             + (share[:, TRAIN] < rules.min_train_share).astype(int))
 
 
+def observation_gap(assign: np.ndarray, difficulty: np.ndarray) -> np.ndarray:
+    """(N,) test's window-weighted observation MPJPE over train's, minus 1, for N assignments (N, U) of units
+    whose (windows, observation MPJPE) are ``difficulty`` (U, 2); 0 where a side has no window."""
+    windows, mpjpe = difficulty[:, 0], difficulty[:, 1]
+    onehot = (assign[..., None] == np.arange(3)).astype(np.float64)  # (N, U, 3)
+    count = np.einsum("nus,u->ns", onehot, windows)
+    error = np.einsum("nus,u->ns", onehot, windows * mpjpe)
+    train = error[:, TRAIN] / np.maximum(count[:, TRAIN], 1e-12)
+    test = error[:, TEST] / np.maximum(count[:, TEST], 1e-12)
+    both = (count[:, TRAIN] > 0) & (count[:, TEST] > 0)
+    return np.where(both, test / np.maximum(train, 1e-12) - 1.0, 0.0)
+
+
 def val_kinds_missing(per_split: np.ndarray, kinds: list[str]) -> np.ndarray:
     """(N,) how many key kinds present in the data the validation split has no minute of."""
     key = [i for i, k in enumerate(kinds) if k in KEY_KINDS]
@@ -96,15 +114,21 @@ def evenness(per_split: np.ndarray, kinds: list[str]) -> np.ndarray:
 
 
 def search(table: pd.DataFrame, rules: SplitRules = SplitRules(), top: int = 5, chunk: int = 200_000,
-           fixed: dict[str, int] | None = None) -> list[dict]:
+           fixed: dict[str, int] | None = None, difficulty: pd.DataFrame | None = None) -> list[dict]:
     """The ``top`` best assignments of ``table``'s units (:func:`unit_minutes`) to train / val / test: each a dict
-    of ``split`` (unit -> split name), ``broken`` (coverage rules broken), ``sizes_missed``,
+    of ``split`` (unit -> split name), ``broken`` (coverage rules broken), ``observation_gap`` (test's
+    observation MPJPE over train's, minus 1; 0 without ``difficulty``), ``sizes_missed``,
     ``val_kinds_missing``, ``evenness``.
-    ``fixed``: units held in a split (name -> 0 train, 1 val, 2 test)."""
+    ``fixed``: units held in a split (name -> 0 train, 1 val, 2 test). ``difficulty``: per unit (index as
+    ``table``'s) columns ``windows`` and ``obs_mpjpe``; an assignment whose gap exceeds
+    ``rules.max_observation_gap`` ranks after every one that meets it (and has no more broken coverage rules)."""
     units, kinds = [str(u) for u in table.index], [str(k) for k in table.columns]
     if len(units) > 16:
         raise ValueError(f"{len(units)} split units: the exhaustive search takes at most 16 (3^16 assignments)")
     minutes = table.to_numpy(dtype=np.float64)
+    hardness = (np.zeros((len(units), 2)) if difficulty is None else
+                difficulty.set_axis([str(u) for u in difficulty.index]).loc[units, ["windows", "obs_mpjpe"]]
+                .to_numpy(dtype=np.float64))
     fixed = {str(k): int(v) for k, v in (fixed or {}).items()}
     free = [i for i, u in enumerate(units) if u not in fixed]
     best: list[tuple] = []
@@ -117,13 +141,17 @@ def search(table: pd.DataFrame, rules: SplitRules = SplitRules(), top: int = 5, 
         for u, s in fixed.items():
             assign[:, units.index(u)] = s
         per_split = split_minutes(assign, minutes)
-        score = np.stack([broken_rules(per_split, kinds, rules), sizes_missed(per_split, rules),
-                          val_kinds_missing(per_split, kinds), -evenness(per_split, kinds)], -1)
+        gap = observation_gap(assign, hardness)
+        score = np.stack([broken_rules(per_split, kinds, rules), (np.abs(gap) > rules.max_observation_gap),
+                          sizes_missed(per_split, rules), val_kinds_missing(per_split, kinds),
+                          -evenness(per_split, kinds), np.abs(gap)], -1)
         order = np.lexsort(score.T[::-1])[:top]
         best += [(tuple(score[i]), assign[i].copy()) for i in order]
         best = sorted(best, key=lambda b: b[0])[:top]
-    return [{"split": {u: SPLITS[s] for u, s in zip(units, a)}, "broken": int(sc[0]), "sizes_missed": int(sc[1]),
-             "val_kinds_missing": int(sc[2]), "evenness": float(-sc[3])} for sc, a in best]
+    gaps = {tuple(a): float(observation_gap(a[None], hardness)[0]) for _, a in best}
+    return [{"split": {u: SPLITS[s] for u, s in zip(units, a)}, "broken": int(sc[0]),
+             "observation_gap": gaps[tuple(a)], "sizes_missed": int(sc[2]), "val_kinds_missing": int(sc[3]),
+             "evenness": float(-sc[4])} for sc, a in best]
 
 
 def rule_report(table: pd.DataFrame, split: dict[str, str], rules: SplitRules = SplitRules()) -> pd.DataFrame:
