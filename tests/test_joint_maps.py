@@ -60,3 +60,25 @@ def test_h36m_joints_land_on_the_keypoint_of_the_same_side_and_part(joint_map):
 
 def test_evaluation_joints_are_the_authors_list_by_name():
     assert tuple(KEYPOINT_NAMES[k] for k in EVAL_KEYPOINTS) == EVAL_NAMES
+
+
+def test_from_keypoints_writes_the_dataset_order_and_inverts_the_map():
+    """Human3.6M's files list the right hip second (index 1), the left hip fifth (4): our keypoints written by
+    ``from_keypoints`` must put r_hip there, and reading them back gives our keypoints at ``ids``."""
+    import numpy as np
+
+    from osdbench.core.skeleton import KEYPOINT_NAMES
+    from osdbench.data.conventions import COCO17, H36M17
+
+    kp = np.random.default_rng(0).normal(size=(4, len(KEYPOINT_NAMES), 3))
+    joints = H36M17.from_keypoints(kp)
+    assert joints.shape == (4, 17, 3)
+    assert np.array_equal(joints[:, 1], kp[:, KEYPOINT_NAMES.index("r_hip")])
+    assert np.array_equal(joints[:, 4], kp[:, KEYPOINT_NAMES.index("l_hip")])
+    assert np.array_equal(H36M17(joints), kp[:, H36M17.ids])
+    try:
+        COCO17.from_keypoints(kp)  # its nose and eyes are none of our keypoints
+    except ValueError as e:
+        assert "nose" in str(e)
+    else:
+        raise AssertionError("COCO17 has joints that are not our keypoints")

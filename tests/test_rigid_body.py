@@ -24,15 +24,19 @@ def test_model_dimensions_and_mass(character):
     assert abs(Character(inertia="shapes").total_mass - Skeleton().total_mass) < 1e-9
 
 
-def test_fk_matches_pinocchio_frames(character, rng):
-    q = random_q(rng, 128, angle=np.pi)
+@pytest.mark.parametrize("frames", [128, 300])  # below / above kinematics.LEVELWISE_MIN_FRAMES: both schemes
+def test_fk_matches_pinocchio_frames(character, rng, frames):
+    from osdbench.simulators import kinematics
+
+    assert (frames >= kinematics.LEVELWISE_MIN_FRAMES) == (frames == 300)
+    q = random_q(rng, frames, angle=np.pi)
     ref = rb.keypoint_positions(character, q)
     ours = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets)).numpy()
-    assert ours.shape == (128, 26, 3)
+    assert ours.shape == (frames, 26, 3)
     assert np.abs(ours - ref).max() <= 1e-6
     feet = (3, 4, 5, 8, 9, 10)  # a subset walks only its ancestors
     sub = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets), keypoints=feet)
-    assert sub.shape == (128, 6, 3) and np.abs(sub.numpy() - ref[:, list(feet)]).max() <= 1e-6
+    assert sub.shape == (frames, 6, 3) and np.abs(sub.numpy() - ref[:, list(feet)]).max() <= 1e-6
     hand = forward_kinematics(torch.from_numpy(q), torch.from_numpy(character.skeleton.offsets), keypoints=(22,))
     assert np.abs(hand.numpy() - ref[:, [22]]).max() <= 1e-6
 
@@ -307,3 +311,25 @@ def test_fk_rotations_match_pinocchio_frames(character, rng):
         pin.framesForwardKinematics(character.model, data, state.to_pinocchio_q(q[b]))
         ref = np.stack([data.oMf[fid].rotation for fid in character.keypoint_frame_ids])
         assert np.abs(rot[b].numpy() - ref).max() <= 1e-12
+
+
+def test_fk_schemes_agree_on_rotations_per_sequence_bones_and_gradients(rng, monkeypatch):
+    """Level by level (large batches) and pointer doubling (small ones) are the same products in another
+    order: positions, frame rotations, per-sequence bones (B, 1, 26, 3) and gradients to rounding."""
+    from osdbench.simulators import kinematics
+
+    q = torch.from_numpy(random_q(rng, 300, angle=np.pi)).reshape(3, 100, 67)
+    fk = ForwardKinematics(learn_bone_lengths=True).double()
+    subject = torch.from_numpy(rng.normal(0, 0.05, (3, 26)))
+
+    def run(min_frames):
+        monkeypatch.setattr(kinematics, "LEVELWISE_MIN_FRAMES", min_frames)
+        qq = q.clone().requires_grad_()
+        offsets = fk.offsets_for(subject, 3)
+        pos, rot = forward_kinematics(qq, offsets, return_rotations=True)
+        sub = forward_kinematics(qq, offsets, keypoints=(17, 5))
+        (pos.square().sum() + rot.sum() + sub.sum()).backward()
+        return pos.detach(), rot.detach(), sub.detach(), qq.grad
+
+    for a, b in zip(run(1), run(10 ** 9)):
+        assert torch.allclose(a, b, atol=1e-12, rtol=0)

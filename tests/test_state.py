@@ -84,8 +84,10 @@ def test_matrix_to_quat_inverse(rng):
     assert np.allclose(np.abs(np.sum(back * q, axis=1)), 1.0, atol=1e-12)
 
 
-def test_euler_zxy_matches_scipy_intrinsic(rng):
-    ang = rng.uniform(-np.pi / 2 + 0.05, np.pi / 2 - 0.05, size=(100, 3))
+@pytest.mark.parametrize("n", [100, 5000])  # both forms: below and above state.EULER_ELEMENTWISE_MIN
+def test_euler_zxy_matches_scipy_intrinsic(rng, n):
+    assert (n >= state.EULER_ELEMENTWISE_MIN) == (n == 5000)
+    ang = rng.uniform(-np.pi / 2 + 0.05, np.pi / 2 - 0.05, size=(n, 3))
     ours = state.euler_zxy_to_matrix(torch.from_numpy(ang)).numpy()
     ref = Rotation.from_euler("ZXY", ang).as_matrix()  # uppercase: intrinsic, R = Rz Rx Ry
     assert np.allclose(ours, ref, atol=1e-12)

@@ -6,7 +6,8 @@
 ``write`` builds every distinct row of ``configs/ablation/*.yaml`` (plus a few variants the tables do
 not reach) at the smoke profile, perturbs every parameter with seeded noise (so no path sits at an
 initial value that hides a change), rolls 4 windows of the smoke test split for 12 frames with two frames
-missing in half the batch, and stores overrides, weights and outputs. ``check`` rebuilds each row from the
+missing in half the batch, and stores overrides, weights, outputs and the parameters' gradients of a fixed
+random weighting of the outputs (the backward pass through the loop). ``check`` rebuilds each row from the
 stored overrides (renamed through :data:`KEY_RENAMES` where a key has moved), loads the stored weights
 (parameter names through :data:`PARAM_RENAMES`) and prints the largest relative difference per row; it
 exits 1 if any exceeds ``--tol`` (1e-6).
@@ -121,6 +122,22 @@ def _rollout(system, obs, valid) -> dict[str, torch.Tensor]:
         return {k: v.detach().clone() for k, v in system.rollout(obs.to(torch.float32), valid).items()}
 
 
+def _gradients(system, obs, valid) -> dict[str, torch.Tensor]:
+    """Every trainable parameter's gradient of a fixed random weighting of the rollout's outputs (seeded per
+    output key and shape): the backward pass through the whole loop, which the training step runs."""
+    system.zero_grad(set_to_none=True)
+    out = system.rollout(obs.to(torch.float32), valid)
+    total = 0.0
+    for k in sorted(out):
+        gen = torch.Generator().manual_seed(sum(map(ord, k)))
+        if out[k].requires_grad:
+            total = total + (out[k] * torch.randn(out[k].shape, generator=gen, dtype=out[k].dtype)).sum()
+    if not torch.is_tensor(total):
+        return {}
+    total.backward()
+    return {n: p.grad.detach().clone() for n, p in system.named_parameters() if p.grad is not None}
+
+
 def write(path: str, cache: str) -> None:
     obs, valid = _inputs(cache)
     store = {"obs": obs, "valid": valid, "rows": []}
@@ -131,7 +148,7 @@ def write(path: str, cache: str) -> None:
             for p in system.parameters():
                 p.add_(0.01 * torch.randn_like(p))
         store["rows"].append({"overrides": ov, "state_dict": {k: v.clone() for k, v in system.state_dict().items()},
-                              "out": _rollout(system, obs, valid)})
+                              "out": _rollout(system, obs, valid), "grads": _gradients(system, obs, valid)})
         print(f"{i:3d} {' '.join(ov)}")
     torch.save(store, path)
     print(f"wrote {len(store['rows'])} rows to {path}")
@@ -153,9 +170,17 @@ def check(path: str, cache: str, tol: float) -> int:
             print(f"{i:3d} outputs differ: {sorted(out)} vs {sorted(row['out'])}")
             bad += 1
             continue
-        for k, ref in row["out"].items():
+        compared = [(out[k], ref) for k, ref in row["out"].items()]
+        if "grads" in row:  # references written before gradients were stored compare the outputs only
+            grads = _gradients(system, store["obs"], store["valid"])
+            if set(grads) != set(rename_params(row["grads"])):
+                print(f"{i:3d} gradients differ in which parameters have one")
+                bad += 1
+                continue
+            compared += [(grads[n], g) for n, g in rename_params(row["grads"]).items()]
+        for new, ref in compared:
             scale = ref.abs().max().clamp_min(1e-12)
-            worst = max(worst, float((out[k] - ref).abs().max() / scale))
+            worst = max(worst, float((new - ref).abs().max() / scale))
         worst_all = max(worst_all, worst)
         flag = "" if worst <= tol else "  <-- DIFFERS"
         bad += worst > tol

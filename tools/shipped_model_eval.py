@@ -56,9 +56,9 @@ def test_clips(n: int | None, split: str = "test"):
 
 def h36m17_of(keypoints: np.ndarray) -> np.ndarray:
     """(T, 17, 3) Human3.6M-17 joints at our keypoints (every one of the 17 has one: ``OURS_FOR_H36M``)."""
-    from osdbench.data.conventions import H36M17_NAMES, OURS, OURS_FOR_H36M
+    from osdbench.data.conventions import H36M17
 
-    return keypoints[:, [OURS[OURS_FOR_H36M[n]] for n in H36M17_NAMES]]
+    return H36M17.from_keypoints(keypoints)
 
 
 def limbs_h36m17() -> dict[str, list[int]]:

@@ -317,18 +317,30 @@ _EULER_ZXY_INDEX = torch.tensor([0, 6, 9, 3, 0, 9, 9, 9, 10,    # Rz(a) = [[ca, 
                                  10, 9, 9, 9, 1, 7, 9, 4, 1,    # Rx(b) = [[1, 0, 0], [0, cb, -sb], [0, sb, cb]]
                                  2, 9, 5, 9, 10, 9, 8, 9, 2])   # Ry(c) = [[cc, 0, sc], [0, 1, 0], [-sc, 0, cc]]
 _ZERO_ONE = torch.tensor([0.0, 1.0])
+#: from this many rotations at once :func:`euler_zxy_to_matrix` writes the product out elementwise (5 x faster
+#: forward and backward at the loss's 32 x 50 x 20 and the IK's clips); below it, the loop's one frame of a
+#: batch (32 x 20), two batched 3 x 3 products (the form the loop's rollouts are pinned to)
+EULER_ELEMENTWISE_MIN = 4096
 
 
 def euler_zxy_to_matrix(angles: torch.Tensor) -> torch.Tensor:
-    """Euler angles (..., 3) = (a, b, c) about (z, x, y) -> R = Rz(a) @ Rx(b) @ Ry(c), (..., 3, 3).
-
-    The three factors are gathered from one [cos, sin, -sin, 0, 1] tensor by a constant index and multiplied
-    in two batched 3 x 3 products (forward kinematics calls this every frame; a dozen dispatched ops)::
+    """Euler angles (..., 3) = (a, b, c) about (z, x, y) -> R = Rz(a) @ Rx(b) @ Ry(c), (..., 3, 3)::
 
         R = [[ca cc - sa sb sc, -sa cb, ca sc + sa sb cc],
              [sa cc + ca sb sc,  ca cb, sa sc - ca sb cc],
              [-cb sc,            sb,    cb cc           ]]
+
+    Large batches (:data:`EULER_ELEMENTWISE_MIN`) compute the nine entries elementwise; small ones gather the
+    three factors from one [cos, sin, -sin, 0, 1] tensor by a constant index and multiply them in two
+    batched 3 x 3 products (a dozen dispatched ops). The two agree to rounding.
     """
+    if angles.numel() >= 3 * EULER_ELEMENTWISE_MIN:
+        ca, cb, cc = torch.cos(angles).unbind(-1)
+        sa, sb, sc = torch.sin(angles).unbind(-1)
+        r = torch.stack([ca * cc - sa * sb * sc, -sa * cb, ca * sc + sa * sb * cc,
+                         sa * cc + ca * sb * sc, ca * cb, sa * sc - ca * sb * cc,
+                         -cb * sc, sb, cb * cc], -1)
+        return r.unflatten(-1, (3, 3))
     c, s = torch.cos(angles), torch.sin(angles)
     table = torch.cat([c, s, -s, constant_like(_ZERO_ONE, c).expand(*c.shape[:-1], 2)], -1)
     factors = table.index_select(-1, constant_like(_EULER_ZXY_INDEX, c)).view(-1, 3, 3, 3)

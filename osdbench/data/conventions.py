@@ -185,6 +185,15 @@ class JointMap:
     def __call__(self, joints: np.ndarray) -> np.ndarray:
         return np.stack([joints[:, src].mean(1) for src in self.sources], 1)
 
+    def from_keypoints(self, keypoints: np.ndarray) -> np.ndarray:
+        """The inverse of ``__call__``: our keypoints (T, 26, 3) -> (T, J, 3) in the dataset's own joint order
+        (what its files hold), for maps whose every joint is one of our keypoints (no derived joints)."""
+        ours = {src[0]: k for k, src in zip(self.ids, self.sources) if len(src) == 1}
+        if len(ours) != self.n_joints:
+            missing = [n for j, n in enumerate(self.names) if j not in ours]
+            raise ValueError(f"joints {', '.join(missing)} are not our keypoints: no inverse map")
+        return keypoints[:, [ours[j] for j in range(self.n_joints)]]
+
     def source_of(self, keypoint: str) -> list[str]:
         """Dataset joint names feeding our keypoint ``keypoint`` ([] if not measured)."""
         k = OURS[keypoint]

@@ -183,17 +183,20 @@ def keypoints_of(q: np.ndarray, log_scale: np.ndarray) -> np.ndarray:
         return forward_kinematics(torch.as_tensor(np.asarray(q, dtype=np.float64)), base * scale).numpy()
 
 
-def _fit_clip(target, ids, iters, lr, smooth, limit, feet, fixed_bones=None):
-    torch.manual_seed(0)
-    tgt = torch.from_numpy(target)
-    n = len(tgt)
-    base = torch.from_numpy(Skeleton().offsets)
-    root_pos = tgt[:, ids.index(0)].clone().requires_grad_()
-    root_rv = _initial_root(tgt, ids).clone().requires_grad_()
-    angles = torch.zeros(n, 60, dtype=torch.float64)
+def _initial_guess(tgt: torch.Tensor, ids: list[int]):
+    """(root position (T, 3), root rotation vector (T, 3), joint angles (T, 60)) to start a fit from: the root
+    at the target's, turned by the hips and spine, every joint at zero but the shoulders (arms down)."""
+    angles = torch.zeros(len(tgt), 60, dtype=tgt.dtype)
     arm = [JOINT_NAMES.index(f"{s}_shoulder") * 3 + 2 for s in "lr"]
     angles[:, arm[0]], angles[:, arm[1]] = -1.2, 1.2  # start with the arms down, not in a T-pose
-    angles.requires_grad_()
+    return tgt[:, ids.index(0)].clone(), _initial_root(tgt, ids), angles
+
+
+def _fit_clip(target, ids, iters, lr, smooth, limit, feet, fixed_bones=None, start=None):
+    torch.manual_seed(0)
+    tgt = torch.from_numpy(target)
+    base = torch.from_numpy(Skeleton().offsets)
+    root_pos, root_rv, angles = (x.clone().requires_grad_() for x in (start or _initial_guess(tgt, ids)))
     if fixed_bones is None:
         log_scale = torch.zeros(26, 1, dtype=torch.float64, requires_grad=True)
     else:

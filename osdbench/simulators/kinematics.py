@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from osdbench.core import state
 
@@ -31,7 +32,38 @@ def _plan(keypoints: tuple[int, ...] | None, device: torch.device):
 
 def _placed_plan(keypoints, device):
     joints, rot_index, links, ancestors, order = _make_plan(keypoints)
-    return joints, rot_index.to(device), links.to(device), [a.to(device) for a in ancestors], order.to(device)
+    levels, level_order = _level_plan(keypoints)
+    return (joints, rot_index.to(device), links.to(device), [a.to(device) for a in ancestors], order.to(device),
+            [(n.to(device), p.to(device)) for n, p in levels], level_order.to(device))
+
+
+def _level_plan(keypoints: tuple[int, ...] | None):
+    """The level-by-level scheme of :func:`_compose_by_level` for :func:`_make_plan`'s nodes: per depth d >= 1
+    (node positions at depth d, each one's parent as a position in depth d - 1's list), and where each
+    requested keypoint sits in the depths' lists concatenated (the root, depth 0, first)."""
+    nodes = sorted(_needed(keypoints))
+    pos = {k: i for i, k in enumerate(nodes)}
+    depth = {k: 0 if KEYPOINT_PARENTS[k] < 0 else None for k in nodes}
+    for k in nodes:  # parents come before children in keypoint order
+        if depth[k] is None:
+            depth[k] = depth[KEYPOINT_PARENTS[k]] + 1
+    by_depth = [[k for k in nodes if depth[k] == d] for d in range(max(depth.values()) + 1)]
+    levels = [(torch.tensor([pos[k] for k in ks]), torch.tensor([by_depth[d - 1].index(KEYPOINT_PARENTS[k])
+                                                                 for k in ks]))
+              for d, ks in enumerate(by_depth) if d]
+    flat = [k for ks in by_depth for k in ks]
+    ids = range(N_KEYPOINTS) if keypoints is None else keypoints
+    return levels, torch.tensor([flat.index(k) for k in ids])
+
+
+def _needed(keypoints: tuple[int, ...] | None) -> set[int]:
+    """The keypoints FK computes for ``keypoints`` (None: all): those and their ancestors."""
+    needed = set(range(N_KEYPOINTS)) if keypoints is None else {0}
+    for k in keypoints or ():
+        while k >= 0:
+            needed.add(k)
+            k = KEYPOINT_PARENTS[k]
+    return needed
 
 
 def _make_plan(keypoints: tuple[int, ...] | None):
@@ -44,12 +76,7 @@ def _make_plan(keypoints: tuple[int, ...] | None):
     bone offsets), with N_KEYPOINTS for I (a zero offset); per doubling round the index of each node's
     ancestor 2^r levels up (I above the root, I's own is I); where each requested keypoint sits).
     """
-    needed = set(range(N_KEYPOINTS)) if keypoints is None else {0}
-    for k in keypoints or ():
-        while k >= 0:
-            needed.add(k)
-            k = KEYPOINT_PARENTS[k]
-    nodes = sorted(needed)
+    nodes = sorted(_needed(keypoints))
     pos = {k: i for i, k in enumerate(nodes)}
     identity = len(nodes)
     joints = sorted({KEYPOINT_JOINT[k] for k in nodes if KEYPOINT_JOINT[k] >= 0})
@@ -96,27 +123,49 @@ def keypoints_from_rotations(root: torch.Tensor, rotations: torch.Tensor, offset
     return _compose(root, rotations[..., 0, :, :], joint_rot, offsets, False, keypoints)
 
 
+#: from this many frames a call composes level by level (25 products of 3 x 4 transforms for the whole body)
+#: rather than by pointer doubling (81 products of 4 x 4, but 3 batched rounds: fewer dispatched ops, which
+#: is what counts for the loop's one frame of a batch); the loss's windows and the IK's clips are larger
+LEVELWISE_MIN_FRAMES = 256
+
+
 def _compose(root, root_rot, joint_rot, offsets, return_rotations, keypoints):
     """The keypoints from the root position (..., 3), its rotation (..., 3, 3) and the used joints' rotations
-    (..., J, 3, 3). All local transforms are built at once as (..., N + 1, 4, 4) (an identity node last),
-    then composed by pointer doubling: in round r every node's frame is left-multiplied by that of its
-    ancestor 2^r levels up (the identity above the root), so the 8-deep tree needs 3 rounds of one gather
-    and one batched product each, not one per level."""
-    _, rot_index, links, ancestors, order = _plan(None if keypoints is None else tuple(keypoints), root.device)
+    (..., J, 3, 3). All local transforms are built at once as (..., N + 1, 3, 4) [R | t] (an identity node
+    last), then composed: below :data:`LEVELWISE_MIN_FRAMES` frames by pointer doubling (in round r every
+    node's frame is left-multiplied by that of its ancestor 2^r levels up, the identity above the root: the
+    8-deep tree in 3 rounds of one gather and one batched product each), above it level by level."""
+    plan = _plan(None if keypoints is None else tuple(keypoints), root.device)
+    _, rot_index, links, ancestors, order, levels, level_order = plan
     batch = root.shape[:-1]
     eye = state.constant_like(_EYE4, root)
     rot = torch.cat([root_rot.unsqueeze(-3), joint_rot,
                      eye[:3, :3].expand(*batch, 1, 3, 3)], -3).index_select(-3, rot_index)  # (..., N + 1, 3, 3)
     bones = torch.cat([offsets.to(root.dtype), torch.zeros_like(offsets[..., :1, :])], -2).index_select(-2, links)
     trans = torch.cat([root.unsqueeze(-2), bones.expand(*batch, len(links), 3)], -2)
-    local = torch.cat([torch.cat([rot, trans.unsqueeze(-1)], -1),
-                       eye[3:].expand(*batch, len(rot_index), 1, 4)], -2)  # (..., N + 1, 4, 4)
-    for anc in ancestors:
-        local = local.index_select(-3, anc) @ local
-    frames = local.index_select(-3, order)[..., :3, :]  # (..., K, 3, 4)
+    affine = torch.cat([rot, trans.unsqueeze(-1)], -1)  # (..., N + 1, 3, 4)
+    if batch.numel() >= LEVELWISE_MIN_FRAMES:
+        frames = _compose_by_level(affine, levels).index_select(-3, level_order)
+    else:
+        local = torch.cat([affine, eye[3:].expand(*batch, len(rot_index), 1, 4)], -2)  # (..., N + 1, 4, 4)
+        for anc in ancestors:
+            local = local.index_select(-3, anc) @ local
+        frames = local.index_select(-3, order)[..., :3, :]  # (..., K, 3, 4)
     if return_rotations:
         return frames[..., 3], frames[..., :3]
     return frames[..., 3]
+
+
+def _compose_by_level(affine: torch.Tensor, levels) -> torch.Tensor:
+    """World transforms (..., N, 3, 4) of the local ones ``affine`` (..., N + 1, 3, 4) (node 0 the root's,
+    already world), one depth at a time: a node's is its parent's [R | t] times its own, R R' | R t' + t.
+    Returned in depth order (the root, then depth 1's nodes, ...; ``_level_plan``'s ``level_order`` reads it)."""
+    world = [affine[..., :1, :, :]]
+    for nodes, parents in levels:
+        parent = world[-1].index_select(-3, parents)
+        own = affine.index_select(-3, nodes)
+        world.append(parent[..., :3] @ own + F.pad(parent[..., 3:], (3, 0)))
+    return torch.cat(world, -3)
 
 
 class ForwardKinematics(nn.Module):

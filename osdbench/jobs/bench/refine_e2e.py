@@ -30,7 +30,7 @@ def recording(frames: int) -> np.ndarray:
 
     walks = [s for s in load_asset(asset_path()) if s.meta.get("action") == "walk"]
     kp = max(walks, key=lambda s: s.n_frames).keypoints[::max(1, round(walks[0].fps / 25))]
-    joints = kp[:, list(H36M17.ids)]
+    joints = H36M17.from_keypoints(kp)  # in Human3.6M's order (right leg first), as its files hold them
     tiled = np.concatenate([joints, joints[::-1]] * (frames // (2 * len(joints)) + 1))
     return tiled[:frames]
 
