@@ -71,8 +71,8 @@ def main() -> int:
              f"has >= {rules.min_share:g} x its test minutes in train; a key kind in train >= {rules.min_share:g} x "
              "its train minutes in test, and none in validation alone; test "
              f"{rules.test_share[0]:g}-{rules.test_share[1]:g} of all minutes, validation >= "
-             f"{rules.min_val_minutes:g} min and <= {rules.max_val_share:g}, train >= {rules.min_train_share:g}; the test "
-             f"split's observation MPJPE within {rules.max_observation_gap:.0%} of train's.", "",
+             f"{rules.min_val_minutes:g} min and <= {rules.max_val_share:g}, train >= {rules.min_train_share:g}; "
+             f"the test split's observation MPJPE within {rules.max_observation_gap:.0%} of train's.", "",
              "| rank | test units | validation units | coverage rules broken | observation gap | size rules missed "
              "| key kinds not in validation | evenness |", "|---|---|---|---|---|---|---|---|"]
     for i, b in enumerate(best, 1):

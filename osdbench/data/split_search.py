@@ -17,10 +17,10 @@ of motion recorded by one subject alone lands on one side only. The rules a spli
 * no unit in two splits (an assignment gives each unit one split).
 
 :func:`search` scores all 3^U assignments of the U units (U <= 16: 43 M assignments in chunks) and returns the
-best: fewest broken coverage rules, then the observation rule, then the sizes met, then the fewest key kinds missing from validation,
-then the most even key kinds (the smallest train/test minute ratio over them, the larger the better). What
-no assignment meets is what the data cannot give: the rows of the best split's :func:`rule_report` say
-which rule and by how much.
+best: fewest broken coverage rules, then the observation rule, then the sizes met, then the fewest key kinds
+missing from validation, then the most even key kinds (the smallest train/test minute ratio over them, the
+larger the better). What no assignment meets is what the data cannot give: the rows of the best split's
+:func:`rule_report` say which rule and by how much.
 """
 
 from __future__ import annotations
