@@ -474,10 +474,11 @@ def load_row(model: str | Path) -> tuple[torch.nn.Module, object, str]:
     """(system, resolved config, label) of ``model``: a run folder (``config.yaml`` + checkpoints, read by
     ``load_system``), else a shipped model's name or a model folder (``osdbench.method.pretrained``)."""
     from osdbench.method import pretrained
-    from osdbench.training.runner import load_system, run_config
 
     path = Path(model)
     if (path / "config.yaml").exists() and not (path / pretrained.CARD).exists():
+        from osdbench.training.runner import load_system, run_config  # (Lightning: ~3 s of imports, runs only)
+
         return load_system(path), run_config(path), str(path)
     loaded = pretrained.load_pretrained(model)
     if loaded.card.get("known_issue"):  # what the model card says a user must know (docs/models.md)
