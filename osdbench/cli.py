@@ -101,6 +101,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--ground", default="refined", choices=["refined", "physics"],
                    help="refined (default): put the output on the floor by the input's rule (5th percentile of "
                         "the lowest foot point); physics: keep the heights the loop produced")
+    r.add_argument("--feet", default="planted", choices=["planted", "loop"],
+                   help="planted (default): a last stage pins each stance foot where it landed, on the floor, and "
+                        "smooths the rest (osdbench.method.foot_cleanup); loop: the loop's output as it is")
     r.add_argument("--view", action="store_true", help="also write OUTPUT.gif and OUTPUT.html (osdbench view)")
     r.add_argument("--format", default="auto", dest="fmt",
                    choices=["auto", "states", "h36m17", "smpl24", "coco17", "bvh", "trace"],
@@ -242,7 +245,7 @@ def _dispatch(args) -> int | None:
 
         model, input_path = _refine_paths(args)
         return refine.main(model, input_path, args.output, args.fps, args.up_axis, args.ground, args.units,
-                           view=args.view, fmt=args.fmt, passes=args.passes)
+                           view=args.view, fmt=args.fmt, passes=args.passes, feet=args.feet)
     if cmd == "model":
         from osdbench.jobs import model_export
 

@@ -40,6 +40,7 @@ from osdbench.plumbing import outputs
 
 from refine_roundtrip import METRICS, score  # noqa: E402 - the round trip's scoring (tools/ is on the path)
 NOISE = ("clean", "per_frame", "temporal", "occlusion", "trace_like")
+PLAUSIBILITY = ("stance_slide_mm", "stance_float_mm", "penetration_mm", "jitter_mm")
 
 
 def test_clips(n: int | None, split: str = "test"):
@@ -124,11 +125,30 @@ def loop_input(clip, c: int, noise: str, ocfg: dict, tmp: Path, plausibility, sc
     return q, shift, subject
 
 
+#: the smoother a practitioner would reach for instead: a temporal Gaussian of this sigma (frames) on the
+#: input's keypoints (scipy.ndimage.gaussian_filter1d), scored as a row of its own
+GAUSSIAN_SIGMA = 1.0
+
+
+def scored(pred: np.ndarray, gt: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
+    """:func:`refine_roundtrip.score` and the plausibility measures (``osdbench.core.plausibility``) on the
+    ground truth's own stance: the planted feet's slide and float, penetration, jitter (mm)."""
+    from osdbench.core import plausibility as pl
+
+    return {**score(pred, gt, contacts), "stance_slide_mm": pl.stance_slide(pred, contacts),
+            "stance_float_mm": pl.stance_float(pred, contacts), "penetration_mm": pl.penetration(pred),
+            "jitter_mm": pl.jitter(pred)}
+
+
 def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: float = 1.0,
-             split: str = "test", passes: tuple[int, ...] = (2,), draws: int = 1) -> pd.DataFrame:
-    """One row per (clip, noise, draw, model): the input's scores once, then each model's, refined with each of
-    ``passes`` (refine's ``--passes``; with more than one, the model column says which: ``M (1 pass)``);
-    ``draws`` independent draws of each noise per clip (:func:`noise_rng`)."""
+             split: str = "test", passes: tuple[int, ...] = (2,), draws: int = 1,
+             feet: tuple[str, ...] = ("planted",)) -> pd.DataFrame:
+    """One row per (clip, noise, draw, model): the input's scores once and a temporal Gaussian's
+    (:data:`GAUSSIAN_SIGMA`), then each model's, refined with each of ``passes`` (refine's ``--passes``) and
+    ``feet`` (refine's ``--feet``; with more than one of either, the model column says which: ``M (1 pass,
+    feet loop)``); ``draws`` independent draws of each noise per clip (:func:`noise_rng`)."""
+    from scipy.ndimage import gaussian_filter1d
+
     from tqdm.auto import tqdm
 
     from osdbench.core.state import Plausibility
@@ -147,10 +167,11 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
             t0 = time.perf_counter()
             fitted = fit_input(src, clip.fps, clip.fps, plausibility)  # once for every model (the rows run at 25 Hz)
             fit_s = time.perf_counter() - t0
-            runs = [(model, n) for model in models for n in passes]
-            for m, (model, n) in enumerate(runs):
+            runs = [(model, n, f) for model in models for n in passes for f in feet]
+            for m, (model, n, f) in enumerate(runs):
                 t0 = time.perf_counter()
-                res = refine(model, src, Path(tmp) / f"{c}-{noise}-{m}", fps=clip.fps, fitted=fitted, passes=n)
+                res = refine(model, src, Path(tmp) / f"{c}-{noise}-{m}", fps=clip.fps, fitted=fitted, passes=n,
+                             feet=f)
                 if res["fps"] != clip.fps:
                     raise SystemExit(f"{model}: runs at {res['fps']:g} Hz; this tool fits inputs at the clips' "
                                      f"{clip.fps:g} Hz")
@@ -158,11 +179,15 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
                 base = {"clip": clip.meta["name"], "kind": clip.meta.get("action", ""), "noise": noise, "draw": d,
                         "scale": scale, "frames": len(out["keypoints"])}
                 if m == 0:
-                    rows.append({**base, "model": "input", **score(out["input_keypoints"], clip.keypoints,
-                                                                    clip.contacts)})
-                label = model if len(passes) == 1 else f"{model} ({n} pass{'es' if n > 1 else ''})"
+                    rows.append({**base, "model": "input", **scored(out["input_keypoints"], clip.keypoints,
+                                                                     clip.contacts)})
+                    smooth = gaussian_filter1d(out["input_keypoints"], GAUSSIAN_SIGMA, axis=0, mode="nearest")
+                    rows.append({**base, "model": f"gaussian (sigma {GAUSSIAN_SIGMA:g} frame)",
+                                 **scored(smooth, clip.keypoints, clip.contacts)})
+                which = [f"{n} pass{'es' if n > 1 else ''}"] * (len(passes) > 1) + [f"feet {f}"] * (len(feet) > 1)
+                label = model if not which else f"{model} ({', '.join(which)})"
                 rows.append({**base, "model": label, "fit_s": fit_s, "loop_s": time.perf_counter() - t0,
-                             **score(out["keypoints"], clip.keypoints, clip.contacts)})
+                             **scored(out["keypoints"], clip.keypoints, clip.contacts)})
     return pd.DataFrame(rows)
 
 
@@ -172,9 +197,10 @@ def summary(df: pd.DataFrame) -> pd.DataFrame:
 
     def agg(g):
         ww = w.loc[g.index]
-        return pd.Series({k: float(np.average(g[k], weights=ww)) for k in METRICS} | {"clips": len(g)})
+        return pd.Series({k: float(np.average(g[k], weights=ww)) for k in columns} | {"clips": len(g)})
 
-    out = df.groupby(["noise", "model"], sort=False)[list(METRICS)].apply(agg).reset_index()
+    columns = [k for k in (*METRICS, *PLAUSIBILITY) if k in df]
+    out = df.groupby(["noise", "model"], sort=False)[columns].apply(agg).reset_index()
     return out
 
 
@@ -231,6 +257,8 @@ def main(argv=None) -> int:
                    help="multiply the joint-space models' error (the same draws; clean and trace_like unchanged)")
     p.add_argument("--passes", nargs="+", type=int, default=[2], choices=[1, 2],
                    help="refine's --passes to score each model with (default 2, refine's default; 1 2: both)")
+    p.add_argument("--feet", nargs="+", default=["planted"], choices=["planted", "loop"],
+                   help="refine's --feet to score each model with (default planted, refine's default)")
     p.add_argument("--draws", type=int, default=1,
                    help="independent draws of each noise per clip (default 1); the differences to the input get "
                         "standard errors over the (clip, draw) pairs")
@@ -242,7 +270,7 @@ def main(argv=None) -> int:
     from osdbench.plumbing.versions import git_commit
 
     started, commit = time.perf_counter(), git_commit()  # the code that ran, read before it runs
-    df = evaluate(a.model, a.noise, a.clips, a.scale, a.split, tuple(a.passes), a.draws)
+    df = evaluate(a.model, a.noise, a.clips, a.scale, a.split, tuple(a.passes), a.draws, tuple(a.feet))
     base = Path(a.out)
     named = lambda ext: base.parent / f"{base.name}{ext}"  # noqa: E731 - not with_suffix: a stem may hold a dot
     outputs.write_table(df, named(".csv"), index=False, float_format="%.4g")
@@ -250,11 +278,14 @@ def main(argv=None) -> int:
     outputs.write_table(summ, named("_summary.csv"), index=False, float_format="%.4g")
     head = ["# Refining estimators the model was not trained with (held-out CMU clips)", "",
             f"Generated by `python tools/shipped_model_eval.py --model {' '.join(a.model)} --scale {a.scale:g} "
-            f"--split {a.split} --passes {' '.join(map(str, a.passes))} --draws {a.draws}` at "
+            f"--split {a.split} --passes {' '.join(map(str, a.passes))} --feet {' '.join(a.feet)} "
+            f"--draws {a.draws}` at "
             f"code `{commit}` in {time.perf_counter() - started:.0f} s: the {df['clip'].nunique()} clips of the "
             f"cmu {a.split} subjects, each through the observation models below ({a.draws} draw"
             f"{'s' if a.draws > 1 else ''} each), refined by `osdbench refine`; `input` "
-            "is what refine read (its IK fit, grounded). Frames 1 ... T-1, frame-weighted; mm, skating in %. "
+            "is what refine read (its IK fit, grounded), `gaussian` that input smoothed over frames. Frames 1 ... T-1, "
+            "frame-weighted; mm, skating in %; stance slide (mm/frame) and stance float on the truth's stance, "
+            "penetration and jitter (mm/frame^2) as `osdbench/core/plausibility.py` defines them. "
             "Observation models: `osdbench/data/joint_noise.py` (joint space, never trained on) and `trace_like` "
             "(the benchmark's, the family the rows train on).", "", ""]
     table = outputs.markdown_table(summ)

@@ -86,12 +86,23 @@ def feet_report(keypoints: np.ndarray, stance: np.ndarray) -> dict:
 
 def fit_clip(target: np.ndarray, ids: list[int], iters: int = 600, lr: float = 0.03,
              smooth: float = 1.0, limit: float = 10.0, feet: FeetTerms | None = None,
-             log_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+             log_scale: np.ndarray | None = None, start_q: np.ndarray | None = None,
+             weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Batched IK: target keypoints (T, K, 3) for keypoint ids -> (q (T, 67), keypoints (T, 26, 3),
     bone log-scales (26,), mean keypoint residual in metres). ``feet``: the foot terms (module docstring);
-    ``log_scale`` (26,): the bones, held fixed (None: fitted with the poses)."""
+    ``log_scale`` (26,): the bones, held fixed (None: fitted with the poses). ``start_q`` (T, 67): the poses
+    to start from (None: the root at the target's, arms down); ``weights`` (T, K): each target's weight in
+    the keypoint term (None: all 1)."""
+    start = None if start_q is None else _start_of(np.asarray(start_q, dtype=np.float64))
     with torch.enable_grad():  # an optimisation: needs gradients whatever the caller disabled
-        return _fit_clip(target, ids, iters, lr, smooth, limit, feet, log_scale)
+        return _fit_clip(target, ids, iters, lr, smooth, limit, feet, log_scale, start, weights)
+
+
+def _start_of(q: np.ndarray):
+    """(root position, root rotation vector, joint angles) of poses q (T, 67): a fit's starting point."""
+    qt = torch.from_numpy(q)
+    return (state.root_position(qt).clone(), state.quat_log(state.quat_normalize(state.root_quat(qt))),
+            qt[:, state.JOINT_ANGLES].clone())
 
 
 def _roughness(angles: torch.Tensor) -> torch.Tensor:
@@ -192,7 +203,7 @@ def _initial_guess(tgt: torch.Tensor, ids: list[int]):
     return tgt[:, ids.index(0)].clone(), _initial_root(tgt, ids), angles
 
 
-def _fit_clip(target, ids, iters, lr, smooth, limit, feet, fixed_bones=None, start=None):
+def _fit_clip(target, ids, iters, lr, smooth, limit, feet, fixed_bones=None, start=None, weights=None):
     torch.manual_seed(0)
     tgt = torch.from_numpy(target)
     base = torch.from_numpy(Skeleton().offsets)
@@ -204,11 +215,13 @@ def _fit_clip(target, ids, iters, lr, smooth, limit, feet, fixed_bones=None, sta
     lo, hi = _limits_tensor()
     opt = torch.optim.Adam([root_pos, root_rv, angles] + ([log_scale] if fixed_bones is None else []), lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, iters)
+    w = None if weights is None else torch.from_numpy(np.asarray(weights, dtype=np.float64))
     for _ in range(iters):
         opt.zero_grad()
         q = state.compose_q(root_pos, state.quat_exp(root_rv), angles)
         kp = forward_kinematics(q, base * log_scale.exp())
-        err = (kp[:, ids] - tgt).square().sum(-1).mean()
+        sq = (kp[:, ids] - tgt).square().sum(-1)
+        err = sq.mean() if w is None else (w * sq).sum() / w.sum()
         loss = (err + smooth * _roughness(angles) + limit * _violation(angles, lo, hi)
                 + 1e-3 * log_scale.square().mean())
         loss.backward()

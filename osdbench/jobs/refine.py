@@ -54,7 +54,7 @@ from osdbench.data.contacts import ground_height, foot_height_offset
 from osdbench.data.conventions import COCO17, H36M17, SMPL24, UP_TO_OURS, up_rotation
 from osdbench.data.schema import DataError
 from osdbench.core.metrics import FOOT_POINTS
-from osdbench.method import two_pass
+from osdbench.method import foot_cleanup, two_pass
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
@@ -546,7 +546,7 @@ def _resampled_points(points: np.ndarray, fps_in: float, fps_out: float) -> np.n
 
 def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: float = 25.0,
            up_axis: str | None = "z", ground: str = "refined", units: str = "m", fmt: str = "auto",
-           fitted: Fitted | None = None, passes: int = two_pass.DEFAULT_PASSES) -> dict:
+           fitted: Fitted | None = None, passes: int = two_pass.DEFAULT_PASSES, feet: str = "planted") -> dict:
     """Refine one sequence with ``model`` (``default``, another shipped model, a model folder or a run folder:
     :func:`load_row`); returns the written paths and a summary. See the module docstring.
 
@@ -558,11 +558,17 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     ``units``: the input's length unit (m, cm, mm); ``fmt``: the input's layout (``FORMATS``; auto: by shape).
     ``fitted``: the input already brought to the row's rate (:func:`fit_input`), to refine one input with
     several rows without fitting it again. ``passes``: 2 (default) runs the row forward and backward over the
-    recording and meets the two halfway (:mod:`osdbench.method.two_pass`); 1 the forward pass alone."""
+    recording and meets the two halfway (:mod:`osdbench.method.two_pass`); 1 the forward pass alone.
+    ``feet``: ``planted`` (default) pins every stance foot of the refined motion where it landed, on the floor,
+    and smooths the rest (:func:`osdbench.method.foot_cleanup.plant_refined`); ``loop`` keeps the loop's output.
+    The summary's ``plausibility`` holds :func:`osdbench.method.foot_cleanup.plausibility_of` the input and the
+    output."""
     started = time.perf_counter()
     stem = check_options(fps, up_axis or "z", ground, units, output, passes, input_path)
     if fmt not in FORMATS:
         raise ValueError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if feet not in FEET_MODES:
+        raise ValueError(f"--feet must be one of {', '.join(FEET_MODES)}, got {feet!r}")
     from osdbench.plumbing.config import root_section
 
     system, cfg, label = load_row(model)  # one line when it is not a model, its files are damaged or do not fit
@@ -598,28 +604,51 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     obs[:, state.ROOT_POS] += back
     kp_ref += back + lift
     kp_obs += back
+    if feet == "planted":
+        q_ref, kp_ref = foot_cleanup.plant_refined(q_ref, bones)
+    before, after = (foot_cleanup.plausibility_of(kp) for kp in (kp_obs, kp_ref))
     base = stem
     npz = outputs.save_npz(outputs.with_extension(base, ".npz"), q=q_ref, keypoints=kp_ref, observation=obs,
-                           input_keypoints=kp_obs, fps=rate, bone_offsets=bones)
+                           input_keypoints=kp_obs, fps=rate, bone_offsets=bones,
+                           plausibility_keys=np.array(list(before)), plausibility_input=np.array(list(before.values())),
+                           plausibility_output=np.array(list(after.values())))
     bvh = write_bvh(outputs.with_extension(base, ".bvh"), q_ref, bones, rate)
     png = plot(outputs.with_extension(base, ".png"), kp_obs, kp_ref, rate, f"{Path(input_path).name} refined by "
                f"{cfg.filter.name} + {cfg.dynamics.name} ({label})")
     seconds = time.perf_counter() - started
     return {"npz": npz, "bvh": bvh, "png": png, "frames": len(q_ref), "fps": rate, "input": kind, "model": label,
-            "height_shift_m": float(lift[2]), "seconds": seconds, "passes": passes}
+            "height_shift_m": float(lift[2]), "seconds": seconds, "passes": passes, "feet": feet,
+            "plausibility": {"input": before, "output": after}}
+
+
+#: what ``--feet`` accepts (:func:`refine`)
+FEET_MODES = ("planted", "loop")
+
+
+
+def plausibility_table(p: dict) -> str:
+    """The input's and the output's plausibility (``refine``'s summary) side by side, one line each."""
+    names = {"stance_slide_mm": "stance slide mm/frame", "penetration_mm": "penetration mm",
+             "stance_float_mm": "stance float mm", "jitter_mm": "jitter mm/frame^2", "bone_spread_mm": "bone spread mm"}
+    width = max(map(len, names.values()))
+    lines = [f"{'plausibility':<{width}}  {'input':>8}  {'output':>8}"]
+    lines += [f"{names[k]:<{width}}  {p['input'][k]:>8.1f}  {p['output'][k]:>8.1f}" for k in p["input"]]
+    return "\n".join(lines)
 
 
 def main(model: str, input_path: str, output: str, fps: float, up_axis: str | None, ground: str = "refined",
-         units: str = "m", view: bool = False, fmt: str = "auto", passes: int | None = None) -> int:
+         units: str = "m", view: bool = False, fmt: str = "auto", passes: int | None = None,
+         feet: str = "planted") -> int:
     passes = two_pass.DEFAULT_PASSES if passes is None else passes
-    res = refine(model, input_path, output, fps, up_axis, ground, units, fmt, passes=passes)
+    res = refine(model, input_path, output, fps, up_axis, ground, units, fmt, passes=passes, feet=feet)
     if view:
         from osdbench.jobs.view import view as write_view
 
         res.update(write_view(res["npz"]))
     views = "".join(f", {res[k]}" for k in ("gif", "html") if k in res)
+    print(plausibility_table(res["plausibility"]))
     print(f"refined {res['frames']} frames ({res['input']} input, {res['fps']:g} Hz; {res['model']}; "
-          f"{'forward and backward' if res['passes'] == 2 else 'forward'}) in "
+          f"{'forward and backward' if res['passes'] == 2 else 'forward'}; feet {res['feet']}) in "
           f"{res['seconds']:.1f} s "
           f"({res['frames'] / max(res['seconds'], 1e-9):.0f} frames/s): wrote {res['npz']}, {res['bvh']}, "
           f"{res['png']}{views}")
