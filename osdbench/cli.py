@@ -103,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
                         "the lowest foot point); physics: keep the heights the loop produced")
     r.add_argument("--feet", default="planted", choices=["planted", "loop"],
                    help="planted (default): a last stage pins each stance foot where it landed, on the floor, and "
-                        "smooths the rest (osdbench.method.foot_cleanup); loop: the loop's output as it is")
+                        "smooths the rest (osdbench.data.foot_cleanup); loop: the loop's output as it is")
     r.add_argument("--view", action="store_true", help="also write OUTPUT.gif and OUTPUT.html (osdbench view)")
     r.add_argument("--format", default="auto", dest="fmt",
                    choices=["auto", "states", "h36m17", "smpl24", "coco17", "bvh", "trace"],

@@ -111,13 +111,14 @@ def test_refine_end_to_end_with_a_row_without_training(tmp_path):
     np.savez(tmp_path / "short.npz", q=noisy[:8])
     with pytest.raises(DataError, match="at least 10"):
         refine.refine(run, tmp_path / "short.npz", tmp_path / "o2", fps=50.0)
-    # --ground: `refined` puts the output's lowest foot point where the grounded input's is (the median over
-    # frames), `physics` leaves the heights alone; the two differ by exactly the reported shift
+    # --ground: `refined` puts the loop's output's lowest foot point where the grounded input's is (the median
+    # over frames), `physics` leaves the heights alone; the two differ by exactly the reported shift (with
+    # --feet loop: the planted stage then puts each stance foot on the floor, whichever)
     lifted = noisy.copy()
     lifted[:, 2] += 0.3  # an input 30 cm up: the input grounding takes it down, the output follows
     np.savez(tmp_path / "up.npz", q=lifted)
-    a = refine.refine(run, tmp_path / "up.npz", tmp_path / "a", fps=50.0, ground="refined")
-    b = refine.refine(run, tmp_path / "up.npz", tmp_path / "b", fps=50.0, ground="physics")
+    a = refine.refine(run, tmp_path / "up.npz", tmp_path / "a", fps=50.0, ground="refined", feet="loop")
+    b = refine.refine(run, tmp_path / "up.npz", tmp_path / "b", fps=50.0, ground="physics", feet="loop")
     za = np.load(a["npz"])
     ka, kb = za["keypoints"], np.load(b["npz"])["keypoints"]
     low = lambda k: k[:, [3, 4, 5, 8, 9, 10], 2].min(-1)  # noqa: E731 - the lowest foot point per frame

@@ -161,8 +161,10 @@ def test_summary_says_frames_per_second(tmp_path, clip, passthrough, capsys):
     q, _kp = clip
     np.savez(tmp_path / "states.npz", q=q)
     assert refine.main(str(passthrough), str(tmp_path / "states.npz"), str(tmp_path / "o"), 50.0, "z") == 0
-    assert re.search(r"refined 25 frames \(states input, 25 Hz; \S+; forward and backward\) in [\d.]+ s "
-                     r"\(\d+ frames/s\)", capsys.readouterr().out)
+    out = capsys.readouterr().out
+    assert re.search(r"refined 25 frames \(states input, 25 Hz; \S+; forward and backward; feet planted\) in "
+                     r"[\d.]+ s \(\d+ frames/s\)", out)
+    assert re.search(r"stance slide mm/frame +[\d.]+ +[\d.]+", out)  # the plausibility, input then output
 
 
 @pytest.mark.parametrize("fmt", ["smpl24", "coco17", "h36m17", "bvh"])

@@ -45,7 +45,8 @@ def test_profiles_keep_a_real_datasets_splits():
     assert list(cfg.dataset.test_subjects) == ["S9", "S11"]
     assert list(compose(["profile=smoke"]).dataset.test_subjects) == [2]  # the smoke profile's synthetic data
     assert list(compose(["dataset=synthetic"]).dataset.test_subjects) == [6, 7]
-    assert list(compose([]).dataset.test_subjects) == ["7", "6", "94", "127"]  # the default: cmu's test subjects
+    # the default: cmu's test subjects (issue 54's split, tools/split_search.py)
+    assert list(compose([]).dataset.test_subjects) == ["127", "131", "5", "94", "acrnn-martial"]
 
 
 # ---- 1, 3, 9: outputs are never destroyed ------------------------------------------------------------------

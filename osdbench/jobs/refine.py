@@ -54,7 +54,8 @@ from osdbench.data.contacts import ground_height, foot_height_offset
 from osdbench.data.conventions import COCO17, H36M17, SMPL24, UP_TO_OURS, up_rotation
 from osdbench.data.schema import DataError
 from osdbench.core.metrics import FOOT_POINTS
-from osdbench.method import foot_cleanup, two_pass
+from osdbench.data import foot_cleanup
+from osdbench.method import two_pass
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
@@ -560,8 +561,8 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     several rows without fitting it again. ``passes``: 2 (default) runs the row forward and backward over the
     recording and meets the two halfway (:mod:`osdbench.method.two_pass`); 1 the forward pass alone.
     ``feet``: ``planted`` (default) pins every stance foot of the refined motion where it landed, on the floor,
-    and smooths the rest (:func:`osdbench.method.foot_cleanup.plant_refined`); ``loop`` keeps the loop's output.
-    The summary's ``plausibility`` holds :func:`osdbench.method.foot_cleanup.plausibility_of` the input and the
+    and smooths the rest (:func:`osdbench.data.foot_cleanup.plant_refined`); ``loop`` keeps the loop's output.
+    The summary's ``plausibility`` holds :func:`osdbench.data.foot_cleanup.plausibility_of` the input and the
     output."""
     started = time.perf_counter()
     stem = check_options(fps, up_axis or "z", ground, units, output, passes, input_path)
@@ -591,8 +592,9 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     obs[:, state.ROOT_POS] -= shift
     with torch.no_grad(), _frame_bar(len(obs), passes) as bar:
         vt = None if valid is None else torch.from_numpy(valid).float()[None]
-        q_ref = two_pass.rollout(system, torch.from_numpy(obs).float()[None], vt, subject, passes,
-                                 on_frame=bar.update)[0].double()
+        q_ref, rho = two_pass.rollout_with_contacts(system, torch.from_numpy(obs).float()[None], vt, subject,
+                                                    passes, on_frame=bar.update)
+        q_ref = q_ref[0].double()
         kp_ref = system.keypoints(q_ref.float()[None], subject)[0].double().numpy()
         kp_obs = fk_input(torch.from_numpy(obs).float()[None], subject=subject)[0].double().numpy()
         bones = system.fk.offsets_for(system.subject_bones(subject)).detach().double().numpy().reshape(-1, 26, 3)[0]
@@ -610,6 +612,7 @@ def refine(model: str | Path, input_path: str | Path, output: str | Path, fps: f
     base = stem
     npz = outputs.save_npz(outputs.with_extension(base, ".npz"), q=q_ref, keypoints=kp_ref, observation=obs,
                            input_keypoints=kp_obs, fps=rate, bone_offsets=bones,
+                           **({} if rho is None else {"contact_probability": rho[0].double().numpy()}),
                            plausibility_keys=np.array(list(before)), plausibility_input=np.array(list(before.values())),
                            plausibility_output=np.array(list(after.values())))
     bvh = write_bvh(outputs.with_extension(base, ".bvh"), q_ref, bones, rate)

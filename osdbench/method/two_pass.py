@@ -39,19 +39,36 @@ def rollout(system, obs: torch.Tensor, valid: torch.Tensor | None = None, subjec
     subject (B, 26): ``passes`` 1 is ``system.rollout``'s output; 2 that output met halfway with the backward
     pass (:func:`met_with_backward`). ``on_frame`` is called after every step of each pass (a progress bar over
     ``passes * (T - 1)`` frames)."""
+    return rollout_with_contacts(system, obs, valid, subject, passes, on_frame)[0]
+
+
+def rollout_with_contacts(system, obs: torch.Tensor, valid: torch.Tensor | None = None,
+                          subject: torch.Tensor | None = None, passes: int = 2, on_frame=None
+                          ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """:func:`rollout`'s poses and the loop's contact probabilities (B, T, 2) (the mean of the two passes'
+    at each frame; None for a row without a contact model)."""
     if passes not in PASSES:
         raise ValueError(f"passes must be one of {', '.join(map(str, PASSES))}, got {passes!r}")
     if passes == 1:
-        return system.rollout(obs, valid, subject, on_frame=on_frame)["q"]
+        out = system.rollout(obs, valid, subject, on_frame=on_frame)
+        return out["q"], _probabilities(out)
     # both passes as one batch of 2B sequences (they are independent): one loop over T frames, not two (the
     # loop's per-step cost barely grows with the batch; refine's two passes took twice one pass's time)
     back_obs, back_valid = reversed_in_time(obs, valid)
     both_valid = None if valid is None else torch.cat([valid, back_valid])
     both_subject = None if subject is None else torch.cat([subject, subject])
     counted = None if on_frame is None else (lambda *a: (on_frame(*a), on_frame(*a)))  # a step of each pass
-    q = system.rollout(torch.cat([obs, back_obs]), both_valid, both_subject, on_frame=counted)["q"]
+    out = system.rollout(torch.cat([obs, back_obs]), both_valid, both_subject, on_frame=counted)
+    q = out["q"]
     forward, backward = q[: len(obs)], q[len(obs):].flip(1)
-    return state.midpoint(forward, backward)
+    rho = _probabilities(out)
+    if rho is not None:
+        rho = 0.5 * (rho[: len(obs)] + rho[len(obs):].flip(1))
+    return state.midpoint(forward, backward), rho
+
+
+def _probabilities(out: dict) -> torch.Tensor | None:
+    return torch.sigmoid(out["contact_logit"]) if "contact_logit" in out else None
 
 
 def met_with_backward(system, forward: torch.Tensor, obs: torch.Tensor, valid: torch.Tensor | None = None,

@@ -1,7 +1,7 @@
 """Planted feet as ``osdbench refine``'s last stage: a foot that is down stays where it landed, on the floor.
 
-The loop's physics pushes a stance foot toward the ground but does not hold it (``reports/loop_anatomy.md``
-and issue 58: its feet slide about as much as its input's). This stage takes the refined poses, the stance of
+The loop's physics pushes a stance foot toward the ground but does not hold it (issue 58: its feet slide
+about as much as its input's). This stage takes the refined poses, the stance of
 each foot (:func:`stance_from_probabilities`: the loop's contact probabilities, with short gaps closed and
 single-frame stances dropped) and pins each stance's foot: its three contact points (ankle, foot, toe) keep one
 horizontal place for the whole stance (their mean over it), the lowest of them on the floor, the foot's own
