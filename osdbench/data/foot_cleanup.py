@@ -73,8 +73,14 @@ def pinned_targets(keypoints: np.ndarray, stance: np.ndarray, ramp: int = 3) -> 
     return targets, weights
 
 
-def plant_feet(q: np.ndarray, log_scale: np.ndarray | None, stance: np.ndarray, iters: int = 120,
-               ramp: int = 3, lr: float = 0.01, smooth_sigma: float = 0.0) -> np.ndarray:
+#: the IK's steps and learning rate (chosen on 6 validation clips, per-frame noise: 60 at 0.02 scored as 120 at
+#: 0.01 in half the time -- MPJPE 18.5 against 18.8, stance slide 5.0 against 4.5 mm/frame -- and 40 at 0.03
+#: let the feet slide again, 8.5)
+PLANT_STEPS, PLANT_LR = 60, 0.02
+
+
+def plant_feet(q: np.ndarray, log_scale: np.ndarray | None, stance: np.ndarray, iters: int = PLANT_STEPS,
+               ramp: int = 3, lr: float = PLANT_LR, smooth_sigma: float = 0.0) -> np.ndarray:
     """Poses q (T, 67) with each stance foot (stance (T, 2)) pinned (:func:`pinned_targets`) by a short IK
     from q itself on the bones ``log_scale`` (26,) (None: the average proxy's), every other keypoint held
     (at its position smoothed over frames by a Gaussian of ``smooth_sigma`` frames; 0: as it is)."""
