@@ -119,6 +119,15 @@ def test_animation_and_page_are_written(tmp_path):
     assert "<script" in html and "http://" not in html and "https://" not in html  # nothing from the network
     scene = json.loads(re.search(r"const scene = (\{.*?\});\n", html).group(1))
     assert scene["frames"] == 12 and len(scene["refined"][0]) == 26
+    assert scene["plausibility"] is None  # an output without refine's summary
+    # refine's plausibility summary (its three fields) reaches the page, input and output side by side
+    with np.load(tmp_path / "out.npz") as z:
+        fields = dict(z)
+    np.savez(tmp_path / "p.npz", **fields, plausibility_keys=np.array(["stance_slide_mm", "jitter_mm"]),
+             plausibility_input=np.array([51.4, 79.7]), plausibility_output=np.array([3.0, 12.3]))
+    page = view.view(tmp_path / "p.npz", gif=False)["html"].read_text()
+    scene = json.loads(re.search(r"const scene = (\{.*?\});\n", page).group(1))
+    assert scene["plausibility"] == {"stance_slide_mm": [51.4, 3.0], "jitter_mm": [79.7, 12.3]}
 
 
 # ---------------------------------------------------------------------------------------------

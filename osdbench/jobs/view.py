@@ -43,6 +43,8 @@ class Scene:
     refined_contacts: np.ndarray  # (T, 2)
     truth: np.ndarray | None = None
     title: str = ""
+    #: refine's plausibility summary, {measure: (input, output)} (mm; ``OUTPUT.npz``'s plausibility_*), or None
+    plausibility: dict | None = None
 
     @property
     def frames(self) -> int:
@@ -131,8 +133,12 @@ def load_scene(output_npz: str | Path, truth: str | Path | None = None) -> Scene
     if len(refined) < 2:
         raise ViewError(f"{path}: field 'keypoints' has {len(refined)} frame(s); an animation needs at least 2")
     fps = _frame_rate(path, data["fps"])
+    plausibility = None
+    if all(k in data for k in ("plausibility_keys", "plausibility_input", "plausibility_output")):
+        plausibility = {str(k): (float(a), float(b)) for k, a, b in zip(
+            data["plausibility_keys"], data["plausibility_input"], data["plausibility_output"])}
     return Scene(fps=fps, input=inp, refined=refined, input_contacts=contact_labels(inp),
-                 refined_contacts=contact_labels(refined), truth=gt, title=path.stem)
+                 refined_contacts=contact_labels(refined), truth=gt, title=path.stem, plausibility=plausibility)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -247,6 +253,7 @@ def scene_json(scene: Scene) -> str:
         "input_contacts": _round(scene.input_contacts, 0), "refined_contacts": _round(scene.refined_contacts, 0),
         "truth": None if scene.truth is None else _round(scene.truth),
         "mpjpe": None if metrics is None else {k: _round(v, 1) for k, v in metrics.items()},
+        "plausibility": scene.plausibility,
     }, separators=(",", ":"))
 
 
@@ -297,6 +304,7 @@ PAGE = r"""<!DOCTYPE html>
   <span id="time"></span>
 </div>
 <div id="metrics"></div>
+<table id="plausibility"></table>
 <script>
 "use strict";
 (function () {
@@ -307,6 +315,12 @@ PAGE = r"""<!DOCTYPE html>
   const playButton = document.getElementById("play");
   scrub.max = String(scene.frames - 1);
   document.getElementById("title").textContent = scene.title;
+  if (scene.plausibility) {  // refine's summary, input -> output (osdbench/core/plausibility.py)
+    const table = document.getElementById("plausibility");
+    const row = cells => { const tr = table.insertRow(); cells.forEach(c => { tr.insertCell().textContent = c; }); };
+    row(["plausibility (mm)", "input", "refined"]);
+    for (const [name, v] of Object.entries(scene.plausibility)) row([name, v[0].toFixed(1), v[1].toFixed(1)]);
+  }
 
   // the camera: turntable around the scene's centre (drag to turn), perspective projection
   const all = scene.input.concat(scene.refined).flat();
