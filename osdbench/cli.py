@@ -27,6 +27,7 @@ import sys
 
 from osdbench.plumbing.config import ConfigError, compose, to_yaml
 
+
 def _count(lowest: int):
     """An argparse type: a whole number >= ``lowest``, refused in one line naming the option's rule."""
     def parse(text: str) -> int:
@@ -192,9 +193,9 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except Exception as e:  # noqa: BLE001 - user-facing errors get one line; -v shows the traceback
         from osdbench.data.schema import DataError
-        from osdbench.training.lightning_module import NonFiniteLossError
-        from osdbench.plumbing.outputs import OutputError
         from osdbench.method.system import ConfigurationError
+        from osdbench.plumbing.outputs import OutputError
+        from osdbench.training.lightning_module import NonFiniteLossError
 
         if args.verbose:
             raise

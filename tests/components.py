@@ -6,7 +6,6 @@ from omegaconf import OmegaConf
 
 import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
-
 from osdbench.plumbing.config import compose
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
 

@@ -46,8 +46,8 @@ def smoke_cache(tmp_path_factory):
 @pytest.fixture(scope="session")
 def smoke_windows(smoke_cache):
     """(N, W, 67) test-split observation windows of the smoke dataset."""
-    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
 
     dm = MotionDataModule(compose(["profile=smoke", f"cache_dir={smoke_cache}"]))
     dm.setup()

@@ -19,12 +19,12 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from osdbench.core import state
+from osdbench.core.skeleton import JOINT_NAMES, KEYPOINT_NAMES, Skeleton
 from osdbench.data import conventions as cv
 from osdbench.data.cmu import asset_path, load_asset
 from osdbench.data.trace import SMPL_FOR_JOINT, SMPL_TO_OURS
 from osdbench.data.windows import resample
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.core.skeleton import JOINT_NAMES, KEYPOINT_NAMES, Skeleton
 
 CAMS = ("54138969", "55011271", "58860488", "60457274")
 

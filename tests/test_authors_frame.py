@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import math
 
+import components
 import numpy as np
 import pinocchio as pin
 import pytest
 import torch
 
-import components
 from osdbench.core import state
 from osdbench.core.authors_frame import AUTHORS_TO_OURS, from_authors, to_authors, velocity_map
 from osdbench.core.skeleton import JOINT_KEYPOINT, JOINT_NAMES, KEYPOINT_JOINT, KEYPOINT_PARENTS, Skeleton

@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from osdbench.core import state
-from osdbench.jobs.calibration import TARGETS, objective_value, split_pose_error, systematic_share
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, Skeleton
 from osdbench.data import observation as obs
 from osdbench.data.synthetic import generate_clip, subject_scales
+from osdbench.jobs.calibration import TARGETS, objective_value, split_pose_error, systematic_share
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.core.skeleton import CONTACT_KEYPOINTS, Skeleton
 
 FOOT = [k for f in CONTACT_KEYPOINTS for k in f]
 #: every random error off, every systematic one off: the observation is the ground truth

@@ -5,11 +5,11 @@ import pytest
 import torch
 
 from osdbench.core import state
+from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_LIMITS, JOINT_NAMES
 from osdbench.data.contacts import contact_labels, foot_height_offset, ground_height
 from osdbench.data.schema import DataError, Sequence, load_sequences, save_sequences, validate_sequence
 from osdbench.data.synthetic import FAMILIES, generate_clip
 from osdbench.data.windows import make_windows, resample
-from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_LIMITS, JOINT_NAMES
 
 
 def _seq(t=20):
@@ -56,8 +56,8 @@ def test_synthetic_is_deterministic():
 
 
 def test_synthetic_dataset_build_is_deterministic(tmp_path):
-    from osdbench.plumbing.config import compose
     from osdbench.data.datasets import load_dataset
+    from osdbench.plumbing.config import compose
 
     cfg = compose(["profile=smoke", f"cache_dir={tmp_path / 'a'}"])
     a = load_dataset(cfg)
@@ -192,8 +192,8 @@ def test_valid_mask_roundtrips_and_defaults(tmp_path):
 
 def test_missing_observation_means_no_kalman_update():
     """valid = 0: the filtered state is the physics prediction (K masked); valid = 1: the observation pulls."""
-    from osdbench.plumbing.config import compose
     from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
 
     system = OSDSystem.from_config(compose(["profile=smoke", "filter=classical_kf", "filter.ratio=1"])).eval()
     t = 8

@@ -16,9 +16,9 @@ from osdbench.simulators.kinematics import ForwardKinematics
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from contact_diagnosis import contact_scores, stance_scores  # noqa: E402
 from dropout_gaps import by_age, observation_age  # noqa: E402
-from shipped_model_eval import against_input  # noqa: E402
 from prediction_error import constant_velocity, constant_velocity_keypoints  # noqa: E402
 from root_diagnosis import odometry_steps  # noqa: E402
+from shipped_model_eval import against_input  # noqa: E402
 from velocity_carry import carried_by_recursion, measured_carry  # noqa: E402
 
 LEFT_HEEL = 3  # CONTACT_KEYPOINTS[0][0]: a point of the left foot

@@ -3,8 +3,8 @@
 import torch
 
 from osdbench.core import features, state
-from osdbench.plumbing.config import compose
 from osdbench.method.system import OSDSystem
+from osdbench.plumbing.config import compose
 
 
 def test_authors_state_vector_has_the_authors_size():

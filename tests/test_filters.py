@@ -8,11 +8,10 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.ndimage import gaussian_filter1d
 
+import osdbench.filters  # noqa: F401
 from osdbench.core import state
 from osdbench.plumbing.config import compose
 from osdbench.plumbing.registry import FILTERS
-
-import osdbench.filters  # noqa: F401
 
 from .conftest import random_q
 

@@ -6,8 +6,8 @@ import pytest
 from osdbench.core import plausibility as pl
 from osdbench.core import state
 from osdbench.core.skeleton import N_KEYPOINTS, Skeleton
-from osdbench.data.ik import keypoints_of
 from osdbench.data import foot_cleanup as fc
+from osdbench.data.ik import keypoints_of
 
 
 def _standing(frames: int = 20) -> np.ndarray:

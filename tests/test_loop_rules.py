@@ -12,8 +12,15 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from osdbench.core import features, state
-from osdbench.method.loop_rules import (AuthorsReset, ContinueAfterGap, GeodesicInnovation, LinearInnovation,
-                                       LoopStart, OursReset, ProductInnovation)
+from osdbench.method.loop_rules import (
+    AuthorsReset,
+    ContinueAfterGap,
+    GeodesicInnovation,
+    LinearInnovation,
+    LoopStart,
+    OursReset,
+    ProductInnovation,
+)
 
 
 def _pose(pos=(0.0, 0.0, 0.9), yaw=0.0, angles=0.0, batch=1) -> torch.Tensor:

@@ -5,13 +5,13 @@ import pickle
 
 import numpy as np
 import pytest
+import real_formats as rf
 import torch
 from scipy.spatial.transform import Rotation
 
-import real_formats as rf
-from osdbench.core import state
 from osdbench.cli import main
-from osdbench.plumbing.config import compose
+from osdbench.core import state
+from osdbench.core.skeleton import KEYPOINT_NAMES, Skeleton
 from osdbench.data import conventions as cv
 from osdbench.data import trace
 from osdbench.data.contacts import contact_labels
@@ -19,8 +19,8 @@ from osdbench.data.fit3d import fit3d
 from osdbench.data.h36m import h36m
 from osdbench.data.schema import DataError
 from osdbench.data.sportspose import sportspose
+from osdbench.plumbing.config import compose
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.core.skeleton import KEYPOINT_NAMES, Skeleton
 
 IK = "dataset.ik_iters=300"
 #: the known motion (a CMU walk on the default bones) is not on a floor (its toes dip 7 cm below z = 0): the

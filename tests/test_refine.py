@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from osdbench.jobs import refine
+from osdbench.core.skeleton import KEYPOINT_NAMES, Skeleton
 from osdbench.data.schema import DataError
 from osdbench.data.synthetic import generate_clip
+from osdbench.jobs import refine
 from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.core.skeleton import KEYPOINT_NAMES, Skeleton
 
 
 def test_bvh_reads_back_with_bvhio_to_the_same_joint_positions(tmp_path):
@@ -87,9 +87,10 @@ def test_read_input_formats_and_errors(tmp_path):
 def test_refine_end_to_end_with_a_row_without_training(tmp_path):
     """A Gaussian-smoothing row (nothing to train) over a noisy clip: the three files, the frame count at the
     row's rate, a too-short input refused."""
-    from osdbench.plumbing.config import compose
-    from osdbench.plumbing import outputs
     from omegaconf import OmegaConf
+
+    from osdbench.plumbing import outputs
+    from osdbench.plumbing.config import compose
 
     run = tmp_path / "run"
     run.mkdir()

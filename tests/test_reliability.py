@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 import torch
 
-from osdbench.plumbing import outputs
-from osdbench.core import state
 from osdbench.cli import main
+from osdbench.core import state
+from osdbench.plumbing import outputs
 from osdbench.plumbing.config import ConfigError, compose
 
 
@@ -87,10 +87,10 @@ def test_eager_tracker_runs_in_inference_mode_and_training_still_works_after_it(
     """The eager tracker steps under inference mode (``compiled`` false unless ``compile=true``); the
     constants cached on its way (FK plans, triangle indices, converted constants, folded weights) are
     ordinary tensors, so autograd through the same system afterwards still works."""
-    from osdbench.speed import symmetric_fold
-    from osdbench.simulators import kinematics
     from osdbench.method.system import OSDSystem
     from osdbench.method.tracker import OnlineTracker
+    from osdbench.simulators import kinematics
+    from osdbench.speed import symmetric_fold
 
     assert OSDSystem.from_config(compose(["profile=smoke", "filter=kalmannet", "compile=true"])).compiled
     kinematics._PLANS.clear()

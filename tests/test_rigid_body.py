@@ -1,17 +1,16 @@
 """Character, rigid-body priors and torch FK against Pinocchio itself (the oracle)."""
 
+import components
 import numpy as np
 import pinocchio as pin
 import pytest
-
-import components
 import torch
 
 from osdbench.core import state
+from osdbench.core.skeleton import JOINT_KEYPOINT, JOINT_NAMES, Skeleton
 from osdbench.simulators import rigid_body as rb
 from osdbench.simulators.character import Character, load_urdf
 from osdbench.simulators.kinematics import ForwardKinematics, forward_kinematics
-from osdbench.core.skeleton import JOINT_KEYPOINT, JOINT_NAMES, Skeleton
 
 from .conftest import random_q
 
@@ -285,9 +284,9 @@ def test_authors_dynamics_fall_like_pinocchio_aba():
 
 def test_untrained_authors_loop_stays_bounded_on_the_smoke_set():
     """The untrained system with the authors' dynamics (defaults) over smoke windows: finite, no blow-up."""
-    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
     from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
 
     cfg = compose(["profile=smoke"])
     dm = MotionDataModule(cfg)

@@ -142,8 +142,8 @@ def _standing_observations(seed: int) -> torch.Tensor:
 @pytest.mark.slow
 def test_compiled_step_equals_eager():
     """compile=true (torch.compile of the loop step) gives the eager outputs up to float32 rounding."""
-    from osdbench.plumbing.config import compose
     from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
 
     obs = _standing_observations(seed=0)
     outs = []
@@ -159,8 +159,8 @@ def test_compiled_step_equals_eager():
 def test_compiled_training_gradients_equal_eager():
     """compile=true in training (autograd through the compiled step, Pinocchio's priors as graph breaks):
     the backward runs (a heap corruption once did) and gives the eager gradients up to float32 rounding."""
-    from osdbench.plumbing.config import compose
     from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
 
     obs = _standing_observations(seed=1)
     grads = []

@@ -111,8 +111,8 @@ def test_a_trial_killed_before_its_first_heartbeat_is_retried(tmp_path, monkeypa
 
 
 def test_missing_postgres_driver_is_one_line(monkeypatch):
-    from osdbench.plumbing.config import ConfigError
     from osdbench.jobs.sweep import _storage_error
+    from osdbench.plumbing.config import ConfigError
 
     e = _storage_error("postgresql://u@h/db", ModuleNotFoundError("No module named 'psycopg2'"))
     assert isinstance(e, ConfigError) and '".[postgres]"' in str(e) and "\n" not in str(e)
@@ -137,7 +137,6 @@ def test_local_submitit_jobs_complete_one_grid(tmp_path, uninterrupted):
 def test_slurm_executor_parameters_and_sqlite_warning(tmp_path, monkeypatch):
     submitit = pytest.importorskip("submitit")
     from osdbench.jobs import launch
-
     from osdbench.plumbing.config import ConfigError
 
     cfg = compose(["ablation=ckf_ratios", "launcher=slurm", "launcher.partition=gpu", "launcher.workers=8",
@@ -248,8 +247,8 @@ def test_concurrent_workers_never_claim_one_queued_trial_twice(tmp_path):
 
 def test_a_trial_between_its_row_and_seed_suggestions_is_not_a_grid_point(tmp_path):
     """Another process reads the study while a fresh trial has suggested "row" but not yet "seed"."""
-    from osdbench.plumbing.progress import grid_params
     from osdbench.jobs.sweep import _trial_keys
+    from osdbench.plumbing.progress import grid_params
 
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}")
     trial = study.ask()

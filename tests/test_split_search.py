@@ -3,8 +3,15 @@
 import numpy as np
 import pandas as pd
 
-from osdbench.data.split_search import (SplitRules, broken_rules, observation_gap, rule_report, search, split_minutes,
-                                        unit_minutes)
+from osdbench.data.split_search import (
+    SplitRules,
+    broken_rules,
+    observation_gap,
+    rule_report,
+    search,
+    split_minutes,
+    unit_minutes,
+)
 
 
 def _table(rows: dict[str, dict[str, float]]) -> pd.DataFrame:

@@ -141,8 +141,8 @@ def test_tune_ckf_ratio_writes_best_params(tmp_path):
 
 def test_rows_can_carry_their_own_seeds():
     """parity.yaml gives its first and last steps 3 seeds and the others the sweep's seeds."""
-    from osdbench.plumbing.config import compose
     from osdbench.jobs.sweep import all_seeds, grid
+    from osdbench.plumbing.config import compose
 
     cfg = compose(["ablation=parity"])
     g = grid(cfg)
@@ -155,8 +155,8 @@ def test_rows_can_carry_their_own_seeds():
 def test_a_table_swept_on_another_dataset_keeps_its_own_runs():
     """The default dataset's rows under ``<table>-default/``, another dataset's under ``<table>-default-<dataset>/``
     (a synthetic sweep of a table once replaced the real-motion sweep's checkpoints); the row and seed as given."""
-    from osdbench.plumbing.config import compose
     from osdbench.jobs.sweep import row_config
+    from osdbench.plumbing.config import compose
 
     on_default = row_config(compose(["ablation=grounding"]), ["ablation=grounding"], 1, 2)
     on_synthetic = row_config(compose(["ablation=grounding", "dataset=synthetic"]),

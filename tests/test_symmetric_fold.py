@@ -3,9 +3,9 @@
 import pytest
 import torch
 
-from osdbench.speed import symmetric_fold as sf
-from osdbench.plumbing.config import compose
 from osdbench.method.system import OSDSystem
+from osdbench.plumbing.config import compose
+from osdbench.speed import symmetric_fold as sf
 
 
 def _symmetric(b, n, g):

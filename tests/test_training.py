@@ -5,8 +5,8 @@ import os
 
 import pandas as pd
 import pytest
-from omegaconf import OmegaConf
 import torch
+from omegaconf import OmegaConf
 
 from osdbench.plumbing.config import compose
 
@@ -98,8 +98,8 @@ def test_a_damaged_checkpoint_is_retrained_never_reused(tmp_path, smoke_cache, m
 
 
 def test_sweep_study_changes_with_the_code_version(monkeypatch):
-    from osdbench.training import runner
     from osdbench.jobs.sweep import study_name
+    from osdbench.training import runner
 
     cfg = compose(["ablation=ckf_ratios", "profile=smoke"])
     a = study_name(cfg, ["ablation=ckf_ratios", "profile=smoke"])
@@ -224,10 +224,10 @@ def test_sequence_weights_make_each_sequence_count_relative_to_its_observation()
 def test_load_system_gives_the_runs_tracker(tmp_path, smoke_cache):
     """load_system(run dir) restores the trained weights: its rollout equals the trained module's."""
     from osdbench.data.datamodule import MotionDataModule
-    from osdbench.training.lightning_module import OSDModule
-    from osdbench.training.runner import load_system, run
     from osdbench.method.system import OSDSystem
     from osdbench.method.tracker import OnlineTracker
+    from osdbench.training.lightning_module import OSDModule
+    from osdbench.training.runner import load_system, run
 
     cfg = _cfg(tmp_path, smoke_cache)
     res = run(cfg, progress=False, print_table=False)

@@ -19,8 +19,8 @@ import re
 import signal
 import subprocess
 import sys
-import time
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable

@@ -29,7 +29,6 @@ import numpy as np
 import pandas as pd
 import torch
 from omegaconf import OmegaConf
-
 from refine_roundtrip import score  # noqa: E402 - tools/ is on the path
 from shipped_model_eval import NOISE, begin_report, loop_input, test_clips  # noqa: E402
 

@@ -33,8 +33,8 @@ def bvh_max_mm(path: Path, keypoints: np.ndarray) -> float:
     """Largest distance (mm) between the BVH's joints as bvhio reads them and our keypoints (every 10th frame)."""
     import bvhio
 
-    from osdbench.jobs.refine import TO_BVH
     from osdbench.core.skeleton import KEYPOINT_NAMES
+    from osdbench.jobs.refine import TO_BVH
 
     root = bvhio.readAsHierarchy(str(path))
     joints = {j[0].Name: j[0] for j in root.layout()}
@@ -60,9 +60,8 @@ def score(pred: np.ndarray, gt: np.ndarray, contacts: np.ndarray) -> dict[str, f
 def roundtrip(run_dir: Path, clips: list[str] | None) -> pd.DataFrame:
     from osdbench.data.cmu import cmu
     from osdbench.jobs.refine import GROUND_MODES, refine
-    from osdbench.simulators.kinematics import ForwardKinematics
-
     from osdbench.plumbing.config import compose
+    from osdbench.simulators.kinematics import ForwardKinematics
 
     cfg = OmegaConf.load(run_dir / "config.yaml")
     split = {}

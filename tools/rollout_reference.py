@@ -98,8 +98,8 @@ def rename_params(sd: dict) -> dict:
 
 
 def _inputs(cache: str) -> tuple[torch.Tensor, torch.Tensor]:
-    from osdbench.plumbing.config import compose
     from osdbench.data.datamodule import MotionDataModule
+    from osdbench.plumbing.config import compose
 
     dm = MotionDataModule(compose(["profile=smoke", f"cache_dir={cache}"]))
     dm.setup()
@@ -111,8 +111,8 @@ def _inputs(cache: str) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def _system(overrides: list[str], cache: str):
-    from osdbench.plumbing.config import compose
     from osdbench.method.system import OSDSystem
+    from osdbench.plumbing.config import compose
 
     return OSDSystem.from_config(compose(["profile=smoke", f"cache_dir={cache}", *overrides])).eval()
 

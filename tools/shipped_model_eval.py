@@ -35,10 +35,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
+from refine_roundtrip import METRICS, score  # noqa: E402 - the round trip's scoring (tools/ is on the path)
 
 from osdbench.plumbing import outputs
 
-from refine_roundtrip import METRICS, score  # noqa: E402 - the round trip's scoring (tools/ is on the path)
 NOISE = ("clean", "per_frame", "temporal", "occlusion", "trace_like")
 PLAUSIBILITY = ("stance_slide_mm", "stance_float_mm", "penetration_mm", "jitter_mm")
 
@@ -148,7 +148,6 @@ def evaluate(models: list[str], noises: list[str], n_clips: int | None, scale: f
     ``feet`` (refine's ``--feet``; with more than one of either, the model column says which: ``M (1 pass,
     feet loop)``); ``draws`` independent draws of each noise per clip (:func:`noise_rng`)."""
     from scipy.ndimage import gaussian_filter1d
-
     from tqdm.auto import tqdm
 
     from osdbench.core.state import Plausibility

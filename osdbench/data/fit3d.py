@@ -32,7 +32,6 @@ from .real import Entry, RawRecording, check_units, register, require_dir, split
 from .schema import DataError
 from .trace import find_trace, trace_observation
 
-
 #: Fit3D's two foot points per foot (joints 19-20 hang from the left ankle, 17-18 from the right, as the
 #: dataset tools' limbs draw them), left then right: (2, 2) indices into the 25 joints
 FOOT_POINTS = np.array([[cv.FIT3D25_NAMES.index(f"{side}_foot_point_{i}") for i in (1, 2)]

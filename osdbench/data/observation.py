@@ -54,10 +54,10 @@ from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from osdbench.core import state
-from osdbench.simulators.kinematics import forward_kinematics
-from osdbench.data.schema import held_source
 from osdbench.core.metrics import FOOT_POINTS
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, JOINT_KEYPOINT, JOINT_NAMES, KEYPOINT_PARENTS, Skeleton
+from osdbench.data.schema import held_source
+from osdbench.simulators.kinematics import forward_kinematics
 
 CHAINS = {
     "l_leg": ["l_hip", "l_knee", "l_ankle"],

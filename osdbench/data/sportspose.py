@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import conventions as cv
-from .real import Entry, RawRecording, check_clock, check_units, register, require_dir, split_of
 from osdbench.plumbing.safe_files import load_pickle
 
+from . import conventions as cv
+from .real import Entry, RawRecording, check_clock, check_units, register, require_dir, split_of
 from .schema import DataError
 from .trace import find_trace, trace_observation
 

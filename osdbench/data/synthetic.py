@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from osdbench.core import state
-from osdbench.simulators.kinematics import forward_kinematics
 from osdbench.core.skeleton import JOINT_NAMES, Skeleton
+from osdbench.simulators.kinematics import forward_kinematics
 
 from .schema import Sequence
 

@@ -23,13 +23,12 @@ import torch
 from torch import nn
 
 from osdbench.core import state
-from osdbench.speed.functional import norm_act
 from osdbench.plumbing.registry import FILTERS
+from osdbench.speed.functional import norm_act
 from osdbench.speed.rollout_linear import RolloutLinear
 from osdbench.speed.symmetric_fold import SymmetricTail, folding
 
 from .base import Filter
-
 
 ARCHITECTURES = ("authors", "projected")
 

@@ -204,8 +204,8 @@ def fit_learned(cfg, overrides: list[str], observation: dict, trials: int, progr
     points). Returns [(share, ratio, cKF MPJPE, TRACE MPJPE)] for every finished point."""
     import optuna
 
-    from osdbench.training import runner
     from osdbench.plumbing.config import compose
+    from osdbench.training import runner
 
     name, row_overrides, _target = LEARNED_ROW
     total = float(np.hypot(observation["definition_offset"], observation["pose_bias"]))

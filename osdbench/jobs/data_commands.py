@@ -21,13 +21,14 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from osdbench.plumbing.config import compose
 from osdbench.data.contacts import contact_labels
-from osdbench.data.datasets import load_dataset, split, summary_counts
 from osdbench.data.datamodule import windows_for
-from osdbench.simulators.kinematics import ForwardKinematics
+from osdbench.data.datasets import load_dataset, split, summary_counts
 from osdbench.jobs.calibration import observation_metrics
 from osdbench.plumbing import outputs
+from osdbench.plumbing.config import compose
+from osdbench.simulators.kinematics import ForwardKinematics
+
 
 def build(cfg) -> int:
     t0 = time.perf_counter()

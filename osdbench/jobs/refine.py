@@ -48,16 +48,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from osdbench.plumbing import outputs
 from osdbench.core import state
-from osdbench.data.contacts import ground_height, foot_height_offset
+from osdbench.core.metrics import FOOT_POINTS
+from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
+from osdbench.data import foot_cleanup
+from osdbench.data.contacts import foot_height_offset, ground_height
 from osdbench.data.conventions import COCO17, H36M17, SMPL24, UP_TO_OURS, up_rotation
 from osdbench.data.schema import DataError
-from osdbench.core.metrics import FOOT_POINTS
-from osdbench.data import foot_cleanup
 from osdbench.method import two_pass
+from osdbench.plumbing import outputs
 from osdbench.simulators.kinematics import ForwardKinematics
-from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_NAMES, KEYPOINT_PARENTS, N_KEYPOINTS
 
 MIN_FRAMES = 10
 STATE_KEYS = ("q", "states")

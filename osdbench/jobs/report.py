@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from osdbench.plumbing.config import compose, group_options
-from osdbench.plumbing import outputs
-from osdbench.plumbing.outputs import csv_suffix, run_group
 from osdbench.core.metrics import HIGHER_IS_BETTER
 from osdbench.jobs import by_kind
+from osdbench.plumbing import outputs
+from osdbench.plumbing.config import compose, group_options
+from osdbench.plumbing.outputs import csv_suffix, run_group
 
 SIGNED = {"foot_float"}  # metrics whose best value is the one nearest 0
 
@@ -274,8 +274,8 @@ def trajectory_plots(cfg, out_dir: Path) -> list[Path]:
     t = np.arange(kept["q"].shape[1]) * dt
     paths = []
     # the lowest point of the left foot: the observation's by the average skeleton (the TRACE rows' FK)
-    from osdbench.simulators.kinematics import ForwardKinematics
     from osdbench.core.skeleton import CONTACT_KEYPOINTS
+    from osdbench.simulators.kinematics import ForwardKinematics
 
     left = list(CONTACT_KEYPOINTS[0])
     foot = {"q_gt": kept["p_gt"][0][:, left, 2].min(-1), "q": kept["p"][0][:, left, 2].min(-1),

@@ -505,8 +505,8 @@ def main(overrides: list[str], progress: bool = True, show_status: bool = False)
 def _launch(cfg, overrides, study, progress: bool) -> int:
     """Submit the workers through submitit (``osdbench/jobs/launch.py``); wait for local jobs, return at once for
     SLURM (follow with ``--status``; the last job writes the table)."""
-    from osdbench.jobs import launch
     from osdbench.data.datasets import load_dataset
+    from osdbench.jobs import launch
 
     warning = launch.shared_storage_warning(cfg, storage_url(cfg))
     if warning:

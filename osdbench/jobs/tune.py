@@ -21,10 +21,10 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
+from osdbench.jobs.sweep import _extra_overrides, make_storage, storage_url
 from osdbench.plumbing import outputs
 from osdbench.plumbing.config import ConfigError, compose
 from osdbench.plumbing.outputs import csv_suffix
-from osdbench.jobs.sweep import _extra_overrides, make_storage, storage_url
 
 log = logging.getLogger("osdbench.jobs.tune")
 

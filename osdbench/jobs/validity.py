@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from osdbench.plumbing import outputs
 from osdbench.jobs.calibration import LEARNED_ROW, TARGETS
+from osdbench.plumbing import outputs
 
 TABLES = {"optimal_state": "Table 3", "ckf_ratios": "Table 4", "physics_metrics": "Table 5"}
 RANK_METRICS = ("mpjpe", "mpjpe_g", "grp", "accel")
@@ -126,7 +126,6 @@ def scatter(rel: pd.DataFrame, path: Path, title: str) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
     from matplotlib.ticker import NullFormatter
 
     rel = rel[np.isfinite(rel["paper_rel"]) & np.isfinite(rel["ours_rel"])]

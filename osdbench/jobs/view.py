@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from osdbench.plumbing import outputs
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, KEYPOINT_PARENTS, N_KEYPOINTS
+from osdbench.plumbing import outputs
 
 #: refine's output keys the viewer reads (``osdbench/jobs/refine.py``)
 NEEDED = ("keypoints", "observation", "fps", "bone_offsets")

@@ -34,13 +34,18 @@ import osdbench.filters  # noqa: F401  (registers the filters)
 import osdbench.simulators  # noqa: F401  (registers the dynamics)
 from osdbench.core import authors_frame, features, state
 from osdbench.core.skeleton import CONTACT_KEYPOINTS, bone_length_shares
-from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart, observed_after_gap
 from osdbench.method.authors_net import AuthorsOSDNet
+from osdbench.method.loop_rules import AFTER_GAP_RULES, INNOVATIONS, RESET_RULES, LoopStart, observed_after_gap
 from osdbench.method.model import OSDNet
 from osdbench.plumbing.registry import DYNAMICS, FILTERS
 from osdbench.plumbing.run_config_upgrades import upgrade
-from osdbench.simulators.contacts import (foot_jacobians, lowest_foot_height, rule_contact_logit, stance_height,
-                                         stance_slip_velocity)
+from osdbench.simulators.contacts import (
+    foot_jacobians,
+    lowest_foot_height,
+    rule_contact_logit,
+    stance_height,
+    stance_slip_velocity,
+)
 from osdbench.simulators.kinematics import ForwardKinematics
 from osdbench.speed import symmetric_fold
 

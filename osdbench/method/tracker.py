@@ -11,7 +11,6 @@ from osdbench.core import state
 from osdbench.core.skeleton import N_KEYPOINTS
 from osdbench.method.system import ConfigurationError, OSDSystem
 
-
 #: bone log scales per skeleton: one per keypoint (its bone from the parent)
 N_BONES = N_KEYPOINTS
 

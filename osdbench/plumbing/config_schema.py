@@ -8,10 +8,9 @@ A rule applies only where its key exists (a dataset without ``ik_iters`` is not 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 from omegaconf import DictConfig, ListConfig, OmegaConf

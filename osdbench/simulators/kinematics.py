@@ -12,9 +12,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from osdbench.core import state
-
 from osdbench.core.skeleton import KEYPOINT_JOINT, KEYPOINT_PARENTS, N_KEYPOINTS, Skeleton
-
 
 _PLANS: dict = {}
 _EYE4 = torch.eye(4)

@@ -23,9 +23,9 @@ import numpy as np
 import pinocchio as pin
 
 from osdbench.core import state
+from osdbench.core.skeleton import CONTACT_KEYPOINTS
 
 from .character import Character
-from osdbench.core.skeleton import CONTACT_KEYPOINTS
 
 
 def _np(x) -> np.ndarray:

@@ -13,11 +13,11 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import logging
 import os
 import pickle
 import re
 import shutil
-import logging
 import subprocess
 import time
 import warnings
@@ -26,14 +26,14 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from osdbench.plumbing.config import compose
 from osdbench.data.datamodule import MotionDataModule
 from osdbench.data.datasets import config_hash
-from osdbench.training.evaluate import evaluate, summarize, summarize_by_kind
-from osdbench.training.lightning_module import NonFiniteLossError, OSDModule
 from osdbench.method.model import count_parameters
 from osdbench.plumbing import outputs
+from osdbench.plumbing.config import compose
 from osdbench.plumbing.versions import git_commit, library_versions
+from osdbench.training.evaluate import evaluate, summarize, summarize_by_kind
+from osdbench.training.lightning_module import NonFiniteLossError, OSDModule
 
 log = logging.getLogger("osdbench.run")
 

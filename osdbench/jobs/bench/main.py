@@ -7,19 +7,16 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from osdbench.plumbing.config import compose
-from osdbench.plumbing import outputs
-
-from osdbench.jobs.bench.timing import machine, torch_threads, MachineLimits
 from osdbench.jobs.bench.online import bench_online, bench_step_parts
 from osdbench.jobs.bench.precision import bench_precision
-from osdbench.jobs.bench.ukf import bench_ukf
 from osdbench.jobs.bench.priors import bench_priors
-from osdbench.jobs.bench.training import (bench_training, bench_eval, bench_refine, bench_sweep,
-                                          bench_sweep_throughput)
 from osdbench.jobs.bench.refine_e2e import bench_refine_end_to_end
 from osdbench.jobs.bench.render import compare, write_markdown
-
+from osdbench.jobs.bench.timing import MachineLimits, machine, torch_threads
+from osdbench.jobs.bench.training import bench_eval, bench_refine, bench_sweep, bench_sweep_throughput, bench_training
+from osdbench.jobs.bench.ukf import bench_ukf
+from osdbench.plumbing import outputs
+from osdbench.plumbing.config import compose
 
 PARTS = {  # part -> the row names it writes
     "online": ("online_latency/",),

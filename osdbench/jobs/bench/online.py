@@ -9,9 +9,8 @@ import time
 
 import torch
 
+from osdbench.jobs.bench.timing import linear_flops_and_bytes, median_time, with_floor_ratio
 from osdbench.plumbing.config import compose
-
-from osdbench.jobs.bench.timing import median_time, linear_flops_and_bytes, with_floor_ratio
 
 
 # ---------------------------------------------------------------------------------------------

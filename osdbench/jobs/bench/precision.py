@@ -8,10 +8,8 @@ from pathlib import Path
 
 import torch
 
-
-from osdbench.jobs.bench.timing import median_time, with_floor_ratio
 from osdbench.jobs.bench.online import bench_system
-
+from osdbench.jobs.bench.timing import median_time, with_floor_ratio
 
 PRECISIONS = ("float32", "float16", "bfloat16", "int8")
 

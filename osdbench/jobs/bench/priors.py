@@ -7,7 +7,6 @@ import os
 import numpy as np
 import torch
 
-
 from osdbench.jobs.bench.timing import median_time
 
 

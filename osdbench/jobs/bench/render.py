@@ -7,9 +7,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from osdbench.plumbing import outputs
-
 from osdbench.jobs.bench.timing import KEYS
+from osdbench.plumbing import outputs
 
 
 # ---------------------------------------------------------------------------------------------

@@ -13,9 +13,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
-
-
 KEYS = ["name", "size", "batch", "torch_threads"]
 
 

@@ -9,10 +9,9 @@ import torch
 
 from osdbench.data.observation import dropout_mask
 from osdbench.data.schema import held_source
-from osdbench.plumbing.config import compose
-
-from osdbench.jobs.bench.timing import median_time, linear_flops_and_bytes, with_floor_ratio
 from osdbench.jobs.bench.online import bench_system, rest_observation
+from osdbench.jobs.bench.timing import linear_flops_and_bytes, median_time, with_floor_ratio
+from osdbench.plumbing.config import compose
 
 
 def training_batch(module, b, window, device, missing: float = 0.0):

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import torch
-
 
 from osdbench.jobs.bench.timing import median_time
 
