@@ -127,7 +127,9 @@ def test_swapped_legs_in_smpl_order_are_caught(tmp_path, clip, capsys):
     joints[:, [swap[1], swap[0], swap[3], swap[2]]] = joints[:, swap]
     np.savez(tmp_path / "swapped.npz", joints3d=joints)
     refine.to_states(refine.read_input(tmp_path / "swapped.npz", "z"), 50.0, iters=200)
-    assert "smpl24 joints fit the proxy with a mean residual" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "smpl24 joints fit the proxy with a mean residual" in out
+    assert "the left and right legs look exchanged" in out  # the cause, by the fits with the sides swapped
 
 
 def test_bad_format_requests_are_one_line(tmp_path, clip):
@@ -178,3 +180,19 @@ def test_the_shipped_model_gives_clean_input_back_in_each_format(tmp_path, clip,
     mpjpe = np.linalg.norm((out - out[:, :1]) - (truth - truth[:, :1]), axis=-1).mean()
     assert mpjpe < 0.010, (fmt, mpjpe)
     assert np.linalg.norm(out - truth, axis=-1).mean() < 0.015, fmt
+
+
+def test_a_file_with_left_and_right_exchanged_is_told_from_noisy_joints(clip):
+    """refine's residual warning names the cause: Human3.6M joints whose sides were written exchanged fit far
+    better swapped back; the same joints as written fit worse swapped."""
+    from osdbench.data.conventions import H36M17
+
+    _q, kp = clip
+    joints = H36M17.from_keypoints(kp)
+    exchanged = joints.copy()
+    exchanged[:, [1, 2, 3, 4, 5, 6]] = joints[:, [4, 5, 6, 1, 2, 3]]          # the legs
+    exchanged[:, [11, 12, 13, 14, 15, 16]] = joints[:, [14, 15, 16, 11, 12, 13]]  # the arms
+    given, swapped, which = refine.sides_swapped(H36M17(exchanged), H36M17.ids)
+    assert swapped < 0.6 * given and which == "legs and arms"
+    given, swapped, _ = refine.sides_swapped(H36M17(joints), H36M17.ids)
+    assert given < swapped

@@ -217,9 +217,49 @@ def to_states(seq: Input, fps: float, iters: int = 400) -> tuple[np.ndarray, np.
     q = q.copy()
     q[:, state.ROOT_HEIGHT] += floor
     if resid > IK_RESIDUAL_WARNING:
-        print(f"warning: the {seq.kind} joints fit the proxy with a mean residual of {resid * 1000:.0f} mm: very "
-              "noisy joints, or check the joint order (--format), the units (--units) and --up-axis", flush=True)
+        swapped = sides_swapped(target, ids)
+        cause = (f"the left and right {swapped[2]} look exchanged (the fit with them swapped is "
+                 f"{swapped[1] * 1000:.0f} mm against {swapped[0] * 1000:.0f}): check the joint order (--format)"
+                 if swapped[1] < 0.6 * swapped[0] else
+                 "the joints are noisy (exchanging left and right does not fit them better); if they should be "
+                 "clean, check the units (--units) and --up-axis")
+        print(f"warning: the {seq.kind} joints fit the proxy with a mean residual of {resid * 1000:.0f} mm: {cause}",
+              flush=True)
     return q, log_scale
+
+
+#: frames and IK steps of :func:`sides_swapped`'s two quick fits (a check, not the fit refine uses)
+SWAP_CHECK_FRAMES, SWAP_CHECK_STEPS = 40, 200
+
+
+#: the keypoint names each side-exchange check swaps between l_ and r_ (:func:`sides_swapped`)
+SWAP_GROUPS = {"legs": ("hip", "knee", "ankle", "foot", "toe"), "arms": ("neck_base", "shoulder", "elbow", "wrist",
+                                                                        "hand")}
+
+
+def sides_swapped(target: np.ndarray, ids: list[int]) -> tuple[float, float, str]:
+    """(mean residual as given, the best mean residual with the left and right joints exchanged, which: ``legs``,
+    ``arms`` or ``legs and arms``), in metres, of quick fits (:data:`SWAP_CHECK_STEPS` IK steps on
+    :data:`SWAP_CHECK_FRAMES` frames spread over the recording) of joints (T, K, 3) at our keypoints ``ids``: a
+    file whose sides are exchanged fits far better swapped back; noisy joints fit no better."""
+    from osdbench.data.ik import fit_clip
+
+    rows = np.linspace(0, len(target) - 1, min(len(target), SWAP_CHECK_FRAMES)).round().astype(int)
+    sample = target[rows]
+    flip = {"l_": "r_", "r_": "l_"}
+
+    def swapped_fit(parts: tuple[str, ...]) -> float:
+        names = [KEYPOINT_NAMES[k] for k in ids]
+        mirrored = [KEYPOINT_NAMES.index(flip[n[:2]] + n[2:]) if n[:2] in flip and n[2:] in parts else k
+                    for n, k in zip(names, ids)]
+        order = np.argsort(mirrored)  # fit_clip reads the targets in ids' order: the swapped ids, sorted
+        return fit_clip(sample[:, order], [mirrored[i] for i in order], iters=SWAP_CHECK_STEPS)[3]
+
+    as_given = fit_clip(sample, ids, iters=SWAP_CHECK_STEPS)[3]
+    legs, arms = SWAP_GROUPS["legs"], SWAP_GROUPS["arms"]
+    tried = {"legs": swapped_fit(legs), "arms": swapped_fit(arms), "legs and arms": swapped_fit(legs + arms)}
+    which = min(tried, key=tried.get)
+    return as_given, tried[which], which
 
 
 def foot_terms(target: np.ndarray, ids: list[int], fps: float):
