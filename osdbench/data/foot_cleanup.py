@@ -1,14 +1,16 @@
 """Planted feet as ``osdbench refine``'s last stage: a foot that is down stays where it landed, on the floor.
 
 The loop's physics pushes a stance foot toward the ground but does not hold it (issue 58: its feet slide
-about as much as its input's). This stage takes the refined poses, the stance of
-each foot (:func:`stance_from_probabilities`: the loop's contact probabilities, with short gaps closed and
-single-frame stances dropped) and pins each stance's foot: its three contact points (ankle, foot, toe) keep one
-horizontal place for the whole stance (their mean over it), the lowest of them on the floor, the foot's own
-tilt kept. A short IK (:func:`osdbench.data.ik.fit_clip`, started from the refined poses, bones held) then
-moves the body to those feet with every other keypoint held where the loop put it: hips, knees and ankles take
-up the difference. Each pin is blended in and out over ``ramp`` frames at the stance's ends, so a foot lifts
-off without a jump.
+about as much as its input's). :func:`plant_refined` takes the refined poses and the stance of each foot
+(:func:`stance_of`: the paper's contact rule on the refined keypoints smoothed over :data:`STANCE_SIGMA` frames)
+and pins each stance's foot: its three contact points (ankle, foot, toe) keep one horizontal place for the
+whole stance (their mean over it), the lowest of them on the floor, the foot's own tilt kept. A short IK
+(:func:`osdbench.data.ik.fit_clip`, started from the refined poses, bones held) then moves the body to those
+feet with every other keypoint held at the refined one smoothed over :data:`PLANTED_SIGMA` frames: hips, knees
+and ankles take up the difference. Each pin is blended in and out over ``ramp`` frames at the stance's ends, so
+a foot lifts off without a jump. :func:`stance_from_probabilities` reads a stance from the loop's contact
+probabilities instead (measured against the rule in docs/refine.md, and not the default: the shipped model's
+contact head agrees with the true stance on 77 % of validation frames, the rule on 94 %).
 
     q_planted = plant_feet(q, log_scale, stance)        # (T, 67), (26,) or None, (T, 2) -> (T, 67)
 """
